@@ -1,0 +1,119 @@
+"""The Python API behind ``lca-ros solve``: resolve a problem, solve it, summarise the answer.
+
+``target`` is a built-in scenario name (``lca-ros scenarios``), a YAML file that changes one
+(see :mod:`lca_ros.userproblem`), or ``module:function`` returning a :class:`Problem`
+(optionally ``(Problem, ADMMOptions)``). ``overrides`` are the ``--set KEY=VALUE`` pairs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from .core.admm import ADMMOptions, SolveResult, solve_admm, solve_ilqr
+from .core.problem import Problem
+from .core.rollout import rollout
+
+METHODS = ("admm", "ilqr")
+OPTION_KEYS = ("tol", "rho", "max_iters", "tracker_iters", "balance_rho", "mu", "tau")
+BUILD_KEYS = ("horizon", "x0", "cost_form", "goal")
+
+
+class InputError(ValueError):
+    """Bad input from the user (unknown scenario or key, bad shapes, malformed file): exit 2."""
+
+
+@dataclass(frozen=True)
+class Spec:
+    """A resolved problem: the problem, its ADMM options, the baseline's iteration limit."""
+
+    name: str
+    problem: Problem
+    options: ADMMOptions
+    baseline_iters: int = 200
+
+
+def _split_overrides(overrides: dict) -> tuple[dict, dict, dict]:
+    opts = {k: v for k, v in overrides.items() if k in OPTION_KEYS}
+    build = {k: v for k, v in overrides.items() if k in BUILD_KEYS}
+    params = {k: v for k, v in overrides.items() if k not in OPTION_KEYS and k not in BUILD_KEYS}
+    return opts, build, params
+
+
+def _options(base: ADMMOptions, opts: dict) -> ADMMOptions:
+    try:
+        return dataclasses.replace(base, **opts)
+    except (TypeError, ValueError) as e:
+        raise InputError(str(e)) from None
+
+
+def resolve(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = None) -> Spec:
+    """The :class:`Spec` for ``target`` with initial state ``ic`` of ``seed`` and ``overrides``."""
+    from . import scenarios
+
+    overrides = dict(overrides or {})
+    opts, build, params = _split_overrides(overrides)
+    try:
+        if target.endswith((".yaml", ".yml")):
+            from .userproblem import load_yaml
+
+            return load_yaml(target, ic=ic, seed=seed, overrides=overrides)
+        if ":" in target and target.split(":", 1)[0] not in scenarios.SCENARIOS:
+            from .userproblem import load_python
+
+            return load_python(target, overrides=overrides)
+        sc = scenarios.get(target)
+        if "x0" not in build:
+            build["x0"] = scenarios.initial_state(target, ic, seed)
+        problem = sc.build(**build, **params)
+        return Spec(target, problem, _options(sc.options, opts), sc.baseline_iters)
+    except InputError:
+        raise
+    except (ValueError, TypeError, KeyError) as e:
+        raise InputError(str(e).strip("'\"")) from None
+
+
+def solve(spec: Spec, method: str = "admm", **kwargs) -> SolveResult:
+    """Solve a resolved problem with ADMM (the layered controller) or the iLQR baseline."""
+    if method not in METHODS:
+        raise InputError(f"unknown method {method!r}; expected one of {list(METHODS)}")
+    if method == "ilqr":
+        return solve_ilqr(spec.problem, max_iters=spec.baseline_iters, **kwargs)
+    return solve_admm(spec.problem, spec.options, **kwargs)
+
+
+def executed_terminal_error(problem: Problem, u: np.ndarray) -> float:
+    """Terminal error of the executed (noise-free, model) rollout of the returned inputs."""
+    x = rollout(problem.dynamics, problem.x0, u)
+    return problem.terminal_error(x[-1])
+
+
+def summary(spec: Spec, result: SolveResult) -> dict:
+    """The JSON object of ``lca-ros solve --json`` (see the README for the definitions)."""
+    p = spec.problem
+    err = executed_terminal_error(p, result.u)
+    viol = p.constraint_violation(result.r, result.a)
+    out = {
+        "scenario": spec.name,
+        "method": result.method,
+        "converged": bool(result.converged),
+        "admm_iterations": int(result.iterations) if result.method == "admm" else 0,
+        "oracle_calls": int(result.oracle_calls),
+        "primal_residual": float(result.primal_residual),
+        "dual_residual": float(result.dual_residual),
+        "rho": float(result.rho),
+        "cost": p.cost(result.x, result.u),
+        "terminal_error": err,
+        "success": bool(err <= p.success_radius),
+        "constraint_violation": {k: float(v) for k, v in viol.items()},
+        "wall_time_s": float(result.wall_time_s),
+        "x0": np.asarray(p.x0).tolist(),
+        "x": np.asarray(result.x).tolist(),
+        "u": np.asarray(result.u).tolist(),
+        "r": np.asarray(result.r).tolist(),
+    }
+    if result.a is not None:
+        out["a"] = np.asarray(result.a).tolist()
+    return out

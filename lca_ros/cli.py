@@ -1,0 +1,152 @@
+"""``lca-ros``: the command line.
+
+Exit codes: 0 success (converged); 3 finished without converging (the JSON is still printed);
+2 bad input or an infeasible problem (one line on stderr naming it); 1 anything else.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+EXIT_OK, EXIT_ERROR, EXIT_INPUT, EXIT_NOT_CONVERGED = 0, 1, 2, 3
+
+
+class CliError(Exception):
+    def __init__(self, message: str, code: int = EXIT_INPUT):
+        super().__init__(message)
+        self.code = code
+
+
+def parse_set(pairs: list[str] | None) -> dict:
+    """``["tol=1e-3", "x0=[0, 1, 0]"]`` -> ``{"tol": 0.001, "x0": [0, 1, 0]}`` (YAML values)."""
+    import yaml
+
+    out = {}
+    for pair in pairs or []:
+        key, sep, value = pair.partition("=")
+        if not sep or not key.strip():
+            raise CliError(f"--set expects KEY=VALUE, got {pair!r}")
+        try:
+            out[key.strip()] = yaml.safe_load(value)
+        except yaml.YAMLError as e:
+            raise CliError(f"--set {key}: cannot parse value {value!r}: {e}") from None
+    return out
+
+
+def _add_problem_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("scenario", help="scenario name, path/to/problem.yaml, or module:function")
+    p.add_argument("--ic", type=int, default=0, help="index of the seeded initial state (0-based)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the initial-state draw")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override tol, rho, max_iters, tracker_iters, horizon, x0, cost_form, goal, or a system parameter")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def _print_summary(s: dict, file=sys.stdout) -> None:
+    status = "converged" if s["converged"] else "NOT converged"
+    lines = [
+        f"{s['scenario']} [{s['method']}]: {status}",
+        f"  ADMM iterations {s['admm_iterations']}, oracle calls {s['oracle_calls']}, rho {s['rho']:g}",
+        f"  primal residual {s['primal_residual']:.3e}, dual residual {s['dual_residual']:.3e}",
+        f"  cost {s['cost']:.6g}, terminal error {s['terminal_error']:.4f} -> {'success' if s['success'] else 'failure'}",
+        f"  wall time {s['wall_time_s'] * 1e3:.1f} ms",
+    ]
+    for name, v in s.get("constraint_violation", {}).items():
+        lines.append(f"  {name}: worst violation {v:+.2e} ({'ok' if v <= 1e-6 else 'VIOLATED'})")
+    if "closed_loop" in s:
+        cl = s["closed_loop"]
+        lines.append("  closed loop: " + ", ".join(f"{k} {v}" for k, v in cl.items() if not isinstance(v, (list, dict))))
+    print("\n".join(lines), file=file)
+
+
+def cmd_scenarios(args) -> int:
+    from .scenarios import SCENARIOS
+
+    width = max(map(len, SCENARIOS))
+    for name, sc in SCENARIOS.items():
+        print(f"{name:<{width}}  {sc.summary}")
+    return EXIT_OK
+
+
+def cmd_solve(args) -> int:
+    from . import api
+
+    spec = api.resolve(args.scenario, ic=args.ic, seed=args.seed, overrides=parse_set(args.set))
+    result = api.solve(spec, args.method)
+    s = api.summary(spec, result)
+    if args.json:
+        print(json.dumps(s))
+    else:
+        _print_summary(s)
+    return EXIT_OK if s["converged"] else EXIT_NOT_CONVERGED
+
+
+def cmd_bench(args) -> int:
+    from .bench import main as bench_main
+
+    return bench_main(args)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="lca-ros", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    sub.add_parser("scenarios", help="list the built-in scenarios").set_defaults(func=cmd_scenarios)
+
+    p = sub.add_parser("solve", help="solve one problem in-process")
+    _add_problem_args(p)
+    p.add_argument("--method", default="admm", choices=["admm", "ilqr"])
+    p.set_defaults(func=cmd_solve)
+
+    p = sub.add_parser("bench", help="benchmark: medians and ratios side by side")
+    p.add_argument("scenarios", nargs="*", help="scenarios (default: a representative set)")
+    p.add_argument("--repeats", type=int, default=5)
+    p.add_argument("--ics", type=int, default=5, help="initial states per scenario")
+    p.add_argument("--graph", action="store_true", help="also time the node graph against the in-process solve")
+    p.set_defaults(func=cmd_bench)
+
+    _add_graph_commands(sub)
+    return parser
+
+
+def _add_graph_commands(sub) -> None:
+    try:
+        from .graph_cli import add_commands
+    except ImportError:
+        return
+    add_commands(sub, _add_problem_args)
+
+
+def main(argv: list[str] | None = None) -> int:
+    from .api import InputError
+
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    except CliError as e:
+        print(f"lca-ros: error: {e}", file=sys.stderr)
+        return e.code
+    except InputError as e:
+        print(f"lca-ros: error: {e}", file=sys.stderr)
+        return EXIT_INPUT
+    except ValueError as e:
+        from .core.planner import InfeasiblePlanError
+
+        if isinstance(e, InfeasiblePlanError):
+            print(f"lca-ros: error: infeasible planning problem: {e}", file=sys.stderr)
+            return EXIT_INPUT
+        print(f"lca-ros: error: ValueError: {e}", file=sys.stderr)
+        return EXIT_ERROR
+    except Exception as e:  # noqa: BLE001 - the last resort: one line, exit 1
+        print(f"lca-ros: error: {type(e).__name__}: {e}", file=sys.stderr)
+        return EXIT_ERROR
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,159 @@
+"""The ADMM loop that composes the three layers, paper eq. (6), and records its history.
+
+One iteration ``k -> k+1``::
+
+    (r, a)  = planner.update(C x^k + v^k, rho, u^k + w^k)        # trajectory generation (6a)
+    (x, u)  = tracker.track(x0, r, v^k, rho, a, w^k, u_init=u^k)  # feedback control     (6b)
+    (v, w)  = dual.step(C x, r, u, a)                              # coordination        (6c)
+
+Initialisation: ``u^0 = u_ref`` (or a warm start), ``x^0`` its rollout, ``v^0 = w^0 = 0``.
+
+Termination, in this order:
+
+1. both residuals ``<= tol`` (see :mod:`.dual`): ``converged = True``;
+2. ``max_iters`` iterations done: ``converged = False`` (no exception; the answer is returned).
+
+``oracle_calls`` is the paper's count, ``sum_k (1 + i_k)`` with ``i_k`` the tracker iterations
+(1 for the exact linear solve). The node graph runs the same three layer objects, one per process.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .dual import DualLayer
+from .planner import Planner
+from .problem import Problem
+from .rollout import rollout
+from .tracker import TrackResult
+
+
+@dataclass(frozen=True)
+class ADMMOptions:
+    """ADMM settings. Defaults follow the paper's appendix (rho0 = 25, 10 iLQR iterations)."""
+
+    rho: float = 25.0
+    tol: float = 1e-2
+    max_iters: int = 300
+    tracker_iters: int = 10
+    balance_rho: bool = True
+    mu: float = 10.0
+    tau: float = 2.0
+
+    def __post_init__(self):
+        if self.rho <= 0:
+            raise ValueError(f"rho must be positive, got {self.rho}")
+        if self.tol <= 0:
+            raise ValueError(f"tol must be positive, got {self.tol}")
+        if int(self.max_iters) < 1:
+            raise ValueError(f"max_iters must be >= 1, got {self.max_iters}")
+        if int(self.tracker_iters) < 1:
+            raise ValueError(f"tracker_iters must be >= 1, got {self.tracker_iters}")
+
+
+@dataclass(frozen=True)
+class SolveResult:
+    """What a solve returns (ADMM or the iLQR baseline), with the history a plot needs.
+
+    ``x: [N+1, n]``, ``u: [N, m]``, ``r: [N+1, q]`` (for iLQR, ``C x``), ``a: [N, m]`` or None;
+    ``gains`` the final tracker's gains; ``history`` maps ``primal_residual``,
+    ``dual_residual``, ``rho``, ``tracker_iterations`` to per-iteration lists.
+    """
+
+    method: str
+    x: np.ndarray
+    u: np.ndarray
+    r: np.ndarray
+    a: np.ndarray | None
+    v: np.ndarray | None
+    w: np.ndarray | None
+    converged: bool
+    iterations: int
+    oracle_calls: int
+    primal_residual: float
+    dual_residual: float
+    rho: float
+    gains: object
+    wall_time_s: float
+    history: dict = field(default_factory=dict)
+
+
+def make_tracker(problem: Problem, options: ADMMOptions):
+    """The exact LQR tracker for linear systems, iLQR otherwise."""
+    if problem.is_linear and problem.full_order:
+        from .tracker.lqr import LQRTracker
+
+        return LQRTracker(problem)
+    from .tracker.ilqr import ILQRTracker
+
+    return ILQRTracker(problem, max_iters=int(options.tracker_iters))
+
+
+def initial_guess(problem: Problem, u_init=None) -> tuple[np.ndarray, np.ndarray]:
+    """``(x^0, u^0)``: the warm start (default ``u_ref`` at every step) and its rollout."""
+    N, m = problem.N, problem.m
+    u0 = np.tile(np.asarray(problem.u_ref, dtype=float), (N, 1)) if u_init is None else np.asarray(u_init, dtype=float)
+    if u0.shape != (N, m):
+        raise ValueError(f"u_init has shape {u0.shape}, expected {(N, m)}")
+    return rollout(problem.dynamics, problem.x0, u0), u0
+
+
+def solve_admm(problem: Problem, options: ADMMOptions = ADMMOptions(), *, u_init=None,
+               planner: Planner | None = None, tracker=None, callback=None) -> SolveResult:
+    """Solve ``problem`` by ADMM, layer by layer (eq. 6). ``callback(k, dual_update)`` per iteration.
+
+    ``planner`` / ``tracker`` may be passed in to reuse what they built (cvxpy problem, jit).
+    """
+    start = time.perf_counter()
+    C = np.asarray(problem.C, dtype=float)
+    planner = planner or Planner(problem)
+    tracker = tracker or make_tracker(problem, options)
+    x, u = initial_guess(problem, u_init)
+    use_a = problem.has_input_reference
+    dual = DualLayer(np.zeros((problem.N + 1, problem.q)), np.zeros_like(u) if use_a else None,
+                     options.rho, x @ C.T, u if use_a else None, tol=options.tol,
+                     balance=options.balance_rho, mu=options.mu, tau=options.tau)
+    hist = {"primal_residual": [], "dual_residual": [], "rho": [], "tracker_iterations": []}
+    oracle_calls, converged, k = 0, False, 0
+    plan = track = upd = None
+    for k in range(1, int(options.max_iters) + 1):
+        rho = dual.rho
+        plan = planner.update(x @ C.T + dual.v, rho, (u + dual.w) if use_a else None)
+        track: TrackResult = tracker.track(problem.x0, plan.r, dual.v, rho, plan.a, dual.w, u_init=u)
+        x, u = track.x, track.u
+        upd = dual.step(x @ C.T, plan.r, u, plan.a)
+        oracle_calls += 1 + int(track.iterations)
+        hist["primal_residual"].append(upd.primal_residual)
+        hist["dual_residual"].append(upd.dual_residual)
+        hist["rho"].append(rho)
+        hist["tracker_iterations"].append(int(track.iterations))
+        if callback is not None:
+            callback(k, upd)
+        if upd.converged:
+            converged = True
+            break
+    return SolveResult(
+        method="admm", x=x, u=u, r=plan.r, a=plan.a, v=dual.v, w=dual.w, converged=converged,
+        iterations=k, oracle_calls=oracle_calls, primal_residual=upd.primal_residual,
+        dual_residual=upd.dual_residual, rho=upd.rho, gains=track.gains,
+        wall_time_s=time.perf_counter() - start, history=hist,
+    )
+
+
+def solve_ilqr(problem: Problem, max_iters: int = 200, *, u_init=None) -> SolveResult:
+    """The paper's baseline: standalone iLQR on the original objective (eq. 1)."""
+    from .tracker import ILQRGains
+    from .tracker.ilqr import solve_ilqr_baseline
+
+    start = time.perf_counter()
+    res = solve_ilqr_baseline(problem, max_iters=max_iters, u_init=u_init)
+    x = np.asarray(res.x)
+    return SolveResult(
+        method="ilqr", x=x, u=np.asarray(res.u), r=x @ np.asarray(problem.C).T, a=None, v=None, w=None,
+        converged=bool(res.converged), iterations=int(res.iterations), oracle_calls=int(res.iterations),
+        primal_residual=0.0, dual_residual=0.0, rho=0.0, gains=ILQRGains(K=np.asarray(res.K)),
+        wall_time_s=time.perf_counter() - start, history={"cost": [float(res.cost)]},
+    )

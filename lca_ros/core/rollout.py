@@ -1,0 +1,27 @@
+"""Open-loop rollout ``x_{t+1} = f(x_t, u_t, t)`` of a control sequence, jitted once per dynamics."""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import jax
+import numpy as np
+
+
+@lru_cache(maxsize=64)
+def _rollout_fn(dynamics):
+    def run(x0, u):
+        def body(x, tu):
+            t, ut = tu
+            nxt = dynamics(x, ut, t)
+            return nxt, nxt
+
+        _, xs = jax.lax.scan(body, x0, (jax.numpy.arange(u.shape[0]), u))
+        return jax.numpy.concatenate([x0[None], xs], axis=0)
+
+    return jax.jit(run)
+
+
+def rollout(dynamics, x0, u) -> np.ndarray:
+    """States ``[N+1, n]`` from ``x0: [n]`` under inputs ``u: [N, m]``."""
+    return np.asarray(_rollout_fn(dynamics)(np.asarray(x0, dtype=float), np.asarray(u, dtype=float)))

@@ -1,0 +1,37 @@
+"""Cart-pole, paper eq. (20): ``H(q) qdd + C(q, qd) qd + G(q) = F``, ``q = (p, theta)``.
+
+``x = (p, theta, pd, thetad)``; ``theta = 0`` hangs down, ``theta = pi`` is upright::
+
+    H = [[m_c + m_p, m_p l cos th], [m_p l cos th, m_p l^2]]
+    C = [[0, -m_p l thd sin th], [0, 0]]
+    G = [0, m_p g l sin th],   F = (force, 0)
+
+The authors' public code uses ``m_c = 10, m_p = 1, l = 0.5, g = 9.81`` and applies the input
+through the saturation ``force = 5 tanh(u)``; we write it ``force_limit * tanh(u / input_gain)``
+with ``force_limit = 5``, ``input_gain = 1`` by default.
+"""
+
+from __future__ import annotations
+
+import jax.numpy as jnp
+
+PARAMS = {"m_c": 10.0, "m_p": 1.0, "l": 0.5, "g": 9.81, "force_limit": 5.0, "input_gain": 1.0}
+N_STATE, N_INPUT = 4, 1
+
+
+def force(u, params=PARAMS):
+    """The applied horizontal force ``force_limit * tanh(u / input_gain)``."""
+    return params["force_limit"] * jnp.tanh(u[0] / params["input_gain"])
+
+
+def ode(x, u, params=PARAMS):
+    """``xdot = (qd, H^{-1} (F - C qd - G))``."""
+    mc, mp, l, g = params["m_c"], params["m_p"], params["l"], params["g"]
+    th, pd, thd = x[1], x[2], x[3]
+    c, s = jnp.cos(th), jnp.sin(th)
+    Hm = jnp.array([[mc + mp, mp * l * c], [mp * l * c, mp * l * l]])
+    Cq = jnp.array([-mp * l * thd * s * thd, 0.0])  # C(q, qd) qd
+    G = jnp.array([0.0, mp * g * l * s])
+    F = jnp.array([force(u, params), 0.0])
+    qdd = jnp.linalg.solve(Hm, F - Cq - G)
+    return jnp.concatenate([jnp.array([pd, thd]), qdd])
