@@ -1,0 +1,14 @@
+# SolveRequest (client -> planner): starts a new optimal-control solve.
+
+# Stamp and frame of the message.
+std_msgs/Header header
+# Identity of the requested solve.
+uint64 solve_id
+# State dimension n and initial state, n values.
+uint32 state_dim
+float64[] x0
+# Input dimension m and warm-start inputs, N*m values row-major or empty.
+uint32 input_dim
+float64[] u_init
+# Goal state (empty = scenario default).
+float64[] goal
