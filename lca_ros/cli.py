@@ -29,7 +29,13 @@ def parse_set(pairs: list[str] | None) -> dict:
         if not sep or not key.strip():
             raise CliError(f"--set expects KEY=VALUE, got {pair!r}")
         try:
-            out[key.strip()] = yaml.safe_load(value)
+            parsed = yaml.safe_load(value)
+            if isinstance(parsed, str):  # YAML 1.1 reads "1e-8" as a string
+                try:
+                    parsed = float(parsed)
+                except ValueError:
+                    pass
+            out[key.strip()] = parsed
         except yaml.YAMLError as e:
             raise CliError(f"--set {key}: cannot parse value {value!r}: {e}") from None
     return out
