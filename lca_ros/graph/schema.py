@@ -125,7 +125,7 @@ def msg_dir() -> Path:
 
 _FIELD_RE = re.compile(
     r"^(?P<type>[A-Za-z0-9_/]+)(?P<sbound><=\d+)?(?P<arr>\[(?P<abound><=)?(?P<n>\d*)\])?"
-    r"\s+(?P<name>[a-z][a-z0-9_]*)(?P<rest>.*)$"
+    r"\s+(?P<name>[A-Za-z][A-Za-z0-9_]*)(?P<rest>.*)$"
 )
 
 
@@ -177,7 +177,12 @@ def parse_msg(text: str, typename: str) -> dict[str, Any]:
         else:
             if m["sbound"]:
                 raise ValueError(f"{typename}: bound on non-string type (line {lineno})")
-            entry = _resolve_nested(ttype, package)
+            try:
+                entry = _resolve_nested(ttype, package)
+            except KeyError:
+                raise ValueError(
+                    f"{typename}: unknown field type {ttype!r} on line {lineno}: {raw!r}"
+                ) from None
         if m["arr"]:
             if m["abound"]:
                 entry = Sequence(entry, int(m["n"]))

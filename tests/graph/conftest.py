@@ -1,0 +1,65 @@
+"""Fixtures for the graph tests: loopback-only DDS on a private domain, child processes.
+
+Every participant (in-process or in a child process) is confined to loopback: the
+discovery range is forced to LOCALHOST, static peers are removed and a session-private
+ROS_DOMAIN_ID keeps concurrent test runs apart. Child processes are started in their own
+process group and always killed at teardown, even when a test fails.
+"""
+
+from __future__ import annotations
+
+import os
+import random
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+PROC = Path(__file__).with_name("graph_proc.py")
+
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+os.environ.pop("ROS_STATIC_PEERS", None)
+os.environ.pop("ROS_LOCALHOST_ONLY", None)
+os.environ["ROS_DOMAIN_ID"] = str(random.Random(os.getpid()).randint(100, 230))
+# Also guard any participant created outside lca_ros.graph.Context (same loopback config).
+from lca_ros.graph.config import participant_config_xml  # noqa: E402
+
+os.environ["CYCLONEDDS_URI"] = participant_config_xml()
+
+
+def _child_env() -> dict[str, str]:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(REPO), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+@pytest.fixture
+def spawn():
+    """Start ``graph_proc.py <role> args...`` as a child process; all are killed at teardown."""
+    procs: list[subprocess.Popen] = []
+
+    def _spawn(*args: str) -> subprocess.Popen:
+        proc = subprocess.Popen(
+            [sys.executable, str(PROC), *args], env=_child_env(), stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE, text=True, start_new_session=True,
+        )
+        procs.append(proc)
+        return proc
+
+    yield _spawn
+    for proc in procs:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGTERM)
+    for proc in procs:
+        try:
+            proc.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+        for stream in (proc.stdout, proc.stderr):
+            if stream is not None:
+                stream.close()
