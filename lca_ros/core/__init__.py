@@ -8,4 +8,4 @@ Nothing here imports middleware. Layers (paper eq. 6):
 - :mod:`.admm`     the loop that composes them and records the history.
 """
 
-from . import _jax  # noqa: F401  (float64 + persistent compile cache, before any tracing)
+from .. import _jax  # noqa: F401  (float64 + persistent compile cache, before any tracing)

@@ -6,6 +6,7 @@ the one-step map ``f(x, u, t)`` the solvers use (Euler at ``dt = 0.1`` as the pa
 the plant integrates the same field with RK4 sub-steps and optionally scaled parameters.
 """
 
+from .. import _jax  # noqa: F401  (float64 before any tracing)
 from .integrators import discretize, euler_step, rk4_step
 
 __all__ = ["discretize", "euler_step", "rk4_step"]
