@@ -99,6 +99,10 @@ class Problem:
     goal, goal_index, angle_index: success is ``||wrap(x_N[goal_index] - goal)|| <= success_radius``
         with the angles among ``goal_index`` positions ``angle_index`` wrapped to ``(-pi, pi]``.
     dt: the sampling time (for plotting and the plant).
+    ode, integrator: the continuous vector field ``ode(x, u, params)`` behind ``dynamics`` and
+        the integrator that discretised it (``"euler"``, ``"rk4"``, or ``"exact"`` for a
+        discrete-time system, ``ode`` None); the plant integrates ``ode`` with RK4 sub-steps.
+    params: the system parameters ``ode`` takes (model mismatch scales them).
     """
 
     name: str
@@ -123,6 +127,8 @@ class Problem:
     B: np.ndarray | None = None
     H: np.ndarray | None = None
     dt: float = 0.1
+    ode: Callable | None = None
+    integrator: str = "exact"
     params: dict = field(default_factory=dict)
 
     # ---- derived sizes -------------------------------------------------------------------

@@ -108,7 +108,7 @@ def _cartpole(method: str):
             dynamics=dynamics_for("cartpole", method, p),
             x0=np.zeros(4) if x0 is None else np.asarray(x0, float), horizon=N, m=1, C=np.eye(4),
             Q=Q, goal_ref=g, R=0.01 * np.eye(1), u_ref=np.zeros(1), goal=CARTPOLE_GOAL,
-            goal_index=(0, 1, 2, 3), angle_index=(1,), params=p,
+            goal_index=(0, 1, 2, 3), angle_index=(1,), ode=cartpole.ode, integrator=method, params=p,
         )
 
     return build
@@ -151,7 +151,7 @@ def _unicycle(name, low_order=False, with_corridor=False, speed=False, obstacle=
             state_constraints=corridor(N, q) if with_corridor else (),
             input_box=InputBox(lower=np.array([-SPEED_LIMIT, -np.inf]), upper=np.array([SPEED_LIMIT, np.inf]),
                                name=f"speed limit |v| <= {SPEED_LIMIT:g}") if speed else None,
-            obstacles=(OBSTACLE,) if obstacle else (), workspace=ws,
+            obstacles=(OBSTACLE,) if obstacle else (), workspace=ws, ode=unicycle.ode, integrator="euler",
         )
 
     return build
@@ -172,7 +172,7 @@ def _quadrotor(low_order=False):
             dynamics=dynamics_for("quadrotor", "euler", p),
             x0=np.zeros(12) if x0 is None else np.asarray(x0, float), horizon=N, m=4, C=C, Q=Q, goal_ref=g,
             R=0.01 * np.eye(4), u_ref=quadrotor.hover_input(p), goal=QUADROTOR_GOAL[:3], goal_index=(0, 1, 2),
-            params=p,
+            ode=quadrotor.ode, integrator="euler", params=p,
         )
 
     return build

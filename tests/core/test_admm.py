@@ -1,0 +1,72 @@
+"""ADMM (eq. 6) against the whole OCP solved directly, and the loop's bookkeeping."""
+
+import cvxpy as cp
+import numpy as np
+import pytest
+
+from lca_ros import scenarios
+from lca_ros.core.admm import ADMMOptions, solve_admm
+from lca_ros.core.problem import AffineConstraint
+
+
+def direct_qp(problem, extra_constraints=()):
+    """min C_x(x) + C_u(u) s.t. x_{t+1} = A x_t + B u_t, x_0 = xi, (G x_t <= h): one QP."""
+    N, n, m = problem.N, problem.n, problem.m
+    x, u = cp.Variable((N + 1, n)), cp.Variable((N, m))
+    cons = [x[0] == problem.x0]
+    cons += [x[t + 1] == problem.A @ x[t] + problem.B @ u[t] for t in range(N)]
+    for c in extra_constraints:
+        cons += [c.G @ x[t] <= c.h for t in c.steps]
+    Lq = np.linalg.cholesky(problem.Q[0])  # Q_t = I for linear2d
+    Lr = np.linalg.cholesky(problem.R)
+    obj = cp.sum_squares((x - problem.goal_ref) @ Lq) + cp.sum_squares(u @ Lr)
+    prob = cp.Problem(cp.Minimize(obj), cons)
+    prob.solve(solver=cp.CLARABEL, tol_gap_abs=1e-12, tol_gap_rel=1e-12, tol_feas=1e-12)
+    return x.value, u.value, prob.value
+
+
+TIGHT = ADMMOptions(rho=25.0, tol=1e-8, max_iters=5000)
+
+
+def test_linear2d_admm_equals_the_direct_qp():
+    p = scenarios.get("linear2d").build()
+    res = solve_admm(p, TIGHT)
+    x, u, cost = direct_qp(p)
+    assert res.converged
+    assert abs(p.cost(res.x, res.u) - cost) / cost <= 1e-4
+    np.testing.assert_allclose(res.x, x, atol=1e-3)
+    np.testing.assert_allclose(res.r, res.x, atol=1e-3)
+
+
+def test_linear2d_with_a_corridor_equals_the_direct_qp():
+    p0 = scenarios.get("linear2d").build()
+    band = AffineConstraint(G=np.array([[1.0, 0.0], [-1.0, 0.0]]), h=np.array([1.2, 1.2]),
+                            steps=tuple(range(1, p0.N + 1)), name="band |x1| <= 1.2")
+    p = p0.replace(state_constraints=(band,))
+    res = solve_admm(p, TIGHT)
+    x, u, cost = direct_qp(p, (band,))
+    assert res.converged
+    assert np.max(np.abs(x[:, 0])) == pytest.approx(1.2, abs=1e-6)  # the constraint is active
+    assert abs(p.cost(res.x, res.u) - cost) / cost <= 1e-4
+    np.testing.assert_allclose(res.x, x, atol=1e-3)
+    assert band.violation(res.r) <= 1e-6
+
+
+def test_bookkeeping_oracle_calls_history_and_max_iters():
+    p = scenarios.get("linear2d").build()
+    res = solve_admm(p, ADMMOptions(tol=1e-12, max_iters=3))
+    assert not res.converged and res.iterations == 3
+    assert res.oracle_calls == 3 * (1 + 1)  # linear tracker counts 1 per solve
+    assert len(res.history["primal_residual"]) == 3
+    assert res.primal_residual == res.history["primal_residual"][-1]
+
+
+def test_unicycle_admm_converges_and_reaches_the_goal():
+    from lca_ros.api import executed_terminal_error
+
+    x0 = scenarios.initial_state("unicycle", 0, 0)
+    p = scenarios.get("unicycle").build(x0=x0)
+    res = solve_admm(p)
+    assert res.converged
+    assert res.primal_residual <= 1e-2 and res.dual_residual <= 1e-2
+    assert executed_terminal_error(p, res.u) <= 0.5
