@@ -230,3 +230,22 @@ def test_low_order_reference_rejected():
     p = make_problem(A2, B2, 10, C=np.array([[1.0, 0.0]]))
     with pytest.raises(ValueError, match="full-order reference"):
         LQRTracker(p)
+
+
+def test_augmented_system_propagates_error_and_lookahead():
+    """z_{t+1} = Abar z_t + Bbar u_t with z_t = (x_t - r_t, mu_t) (eq. 9, F of size n x n(N+2))."""
+    from lca_ros.core.tracker.lqr import augmented_system
+
+    rng = np.random.default_rng(4)
+    A, B, _ = random_system(rng)
+    N, (n, m) = 6, B.shape
+    Abar, Bbar = augmented_system(A, B, N)
+    assert Abar.shape == (n * (N + 2), n * (N + 2)) and Bbar.shape == (n * (N + 2), m)
+    r, u = rng.normal(size=(N + 1, n)), rng.normal(size=(N, m))
+    x = np.empty((N + 1, n))
+    x[0] = rng.normal(size=n)
+    for t in range(N):
+        x[t + 1] = A @ x[t] + B @ u[t]
+    z = lambda t: np.concatenate([x[t] - r[t], lookahead(r, t)])
+    for t in range(N):
+        assert np.allclose(Abar @ z(t) + Bbar @ u[t], z(t + 1), atol=1e-12)

@@ -56,8 +56,10 @@ obeys the ordinary Riccati recursion for ``(A, B, rho/2 I, S)`` and ``nu_t`` nee
     nu_t  = M_t^{-1} (B^T p^e_{t+1} - s_t),    M_t = S + B^T P^{ee}_{t+1} B
     p^e_t = rho/2 v_t + A^T (p^e_{t+1} - P^{ee}_{t+1} B nu_t),   p^e_N = rho/2 v_N,
 
-which is the cheap affine recursion run on every ADMM iteration; ``K_fb``, ``K_ff`` and ``P``
-are computed once per ``rho`` and cached.
+which is the cheap affine recursion of every ADMM iteration. ``K_fb``, ``K_ff``, ``P`` and,
+the recursion being linear in ``(v, s)``, its matrix ``vec(nu) = T_v vec(v) + T_s vec(s)``
+are computed once per ``rho`` and cached, so a call with an unchanged ``rho`` costs two
+mat-vecs for ``nu`` plus the ``N``-step closed-loop rollout.
 """
 
 from __future__ import annotations
@@ -106,10 +108,13 @@ def lookahead(r: np.ndarray, t: int) -> np.ndarray:
 class RiccatiSolution:
     """The ``r, v, x_0``-independent part of the solution, for one ``(rho, S)``.
 
-    ``K: [N, m, n_z]`` (``K_fb = K[:, :, :n]``, ``K_ff = K[:, :, n:]``), ``P0: [n_z, n_z]`` the
-    augmented cost-to-go matrix at ``t = 0``, ``P_ee: [N+1, n, n]`` the ``e``-blocks of all
-    ``P_t``; ``Minv: [N, m, m]`` ``= M_t^{-1}``, ``L: [N, m, n]`` ``= M_t^{-1} B^T`` and
-    ``G: [N, n, m]`` ``= A^T P^{ee}_{t+1} B`` drive the affine ``nu`` recursion.
+    ``K_fb: [N, m, n]``, ``K_ff: [N, m, (N+1) n]`` (the columns of ``K_t`` on ``e`` and ``mu``),
+    ``P0: [n_z, n_z]`` the augmented cost-to-go matrix at ``t = 0``, ``P_ee: [N+1, n, n]`` the
+    ``e``-blocks of all ``P_t``; ``Minv: [N, m, m]`` ``= M_t^{-1}``, ``L: [N, m, n]``
+    ``= M_t^{-1} B^T`` and ``G: [N, n, m]`` ``= A^T P^{ee}_{t+1} B`` drive the affine ``nu``
+    recursion. Since that recursion is linear in ``(v, s)``, it is also run once on the unit
+    vectors to give ``T_v: [N m, (N+1) n]`` and ``T_s: [N m, N m]`` with
+    ``vec(nu) = T_v vec(v) + T_s vec(s)``: the per-call coordination term is two mat-vecs.
     """
 
     rho: float
@@ -121,13 +126,49 @@ class RiccatiSolution:
     Minv: np.ndarray
     L: np.ndarray
     G: np.ndarray
+    T_v: np.ndarray
+    T_s: np.ndarray
+
+
+def _nu_recursion(L, G, Minv, A, rho, v, s):
+    """The affine recursion (module docstring) on a batch: ``v: [N+1, n, k]``, ``s: [N, m, k]``.
+
+    ``nu_t = L_t p_{t+1} - M_t^{-1} s_t``, ``p_t = rho/2 v_t + A^T p_{t+1} - G_t nu_t``,
+    ``p_N = rho/2 v_N``. Returns ``nu: [N, m, k]``.
+    """
+    N, m = L.shape[0], L.shape[1]
+    half = 0.5 * rho
+    Ms = np.einsum("tij,tjk->tik", Minv, s)
+    nu = np.empty((N, m, v.shape[2]))
+    p = half * v[N]
+    for t in range(N - 1, -1, -1):
+        nut = L[t] @ p - Ms[t]
+        nu[t] = nut
+        p = half * v[t] + A.T @ p - G[t] @ nut
+    return nu
+
+
+def _times_Abar(X: np.ndarray, A: np.ndarray, n: int) -> np.ndarray:
+    """``X @ Abar`` in ``O(k n_z n)`` using the structure of ``Abar`` (:func:`augmented_system`)."""
+    Xe = X[:, :n]
+    XeA = Xe @ A
+    Y = np.zeros_like(X)
+    Y[:, :n] = XeA
+    Y[:, n : 2 * n] = XeA
+    Y[:, 2 * n : 3 * n] = -Xe
+    Y[:, 2 * n :] += X[:, n : X.shape[1] - n]  # the block shift of mu
+    return Y
 
 
 def _solve_riccati(A: np.ndarray, B: np.ndarray, N: int, rho: float, S: np.ndarray) -> RiccatiSolution:
-    """Backward Riccati recursion of the augmented system (paper eqs. 11-12, corrected)."""
+    """Backward Riccati recursion of the augmented system (paper eqs. 11-12, corrected).
+
+    ``P_t = Qbar + Abar^T P_{t+1} Abar - (Bbar^T P_{t+1} Abar)^T M_t^{-1} (Bbar^T P_{t+1} Abar)``,
+    which equals the form ``Qbar + K_t^T S K_t + (Abar - Bbar K_t)^T P_{t+1} (Abar - Bbar K_t)``
+    for the optimal ``K_t``; products with ``Abar`` use its shift structure.
+    """
     n, m = B.shape
-    Abar, Bbar = augmented_system(A, B, N)
-    nz = Abar.shape[0]
+    nz = n * (N + 2)
     Qbar = np.zeros((nz, nz))
     Qbar[:n, :n] = 0.5 * rho * np.eye(n)
     P = Qbar.copy()
@@ -136,21 +177,23 @@ def _solve_riccati(A: np.ndarray, B: np.ndarray, N: int, rho: float, S: np.ndarr
     Minv = np.empty((N, m, m))
     P_ee[N] = P[:n, :n]
     for t in range(N - 1, -1, -1):
-        PB = P[:, :n] @ B  # P_{t+1} Bbar, [nz, m]  (Bbar has zero rows below n)
-        M = S + B.T @ PB[:n]
+        PA = _times_Abar(P, A, n)  # P_{t+1} Abar
+        BtPA = B.T @ PA[:n]  # Bbar^T P_{t+1} Abar, [m, nz]  (Bbar = [B; 0])
+        M = S + B.T @ P[:n, :n] @ B
         Mi = np.linalg.inv(M)
         Mi = 0.5 * (Mi + Mi.T)
-        BtPA = PB.T @ Abar  # Bbar^T P Abar, [m, nz]
         Kt = Mi @ BtPA
-        AmBK = Abar.copy()
-        AmBK[:n] -= B @ Kt
-        P = Qbar + Kt.T @ S @ Kt + AmBK.T @ P @ AmBK  # Joseph form, same K_t on both sides
+        AtPA = _times_Abar(PA.T.copy(), A, n).T  # Abar^T P_{t+1} Abar
+        P = Qbar + AtPA - BtPA.T @ Kt
         P = 0.5 * (P + P.T)
         K[t] = Kt
         Minv[t] = Mi
         P_ee[t] = P[:n, :n]
     L = Minv @ B.T  # [N, m, n]
     G = np.einsum("ji,tjk,kl->til", A, P_ee[1:], B)  # A^T P^ee_{t+1} B
+    kv, ks = (N + 1) * n, N * m
+    T_v = _nu_recursion(L, G, Minv, A, rho, np.eye(kv).reshape(N + 1, n, kv), np.zeros((N, m, kv)))
+    T_s = _nu_recursion(L, G, Minv, A, rho, np.zeros((N + 1, n, ks)), np.eye(ks).reshape(N, m, ks))
     return RiccatiSolution(
         rho=float(rho),
         S=S,
@@ -161,6 +204,8 @@ def _solve_riccati(A: np.ndarray, B: np.ndarray, N: int, rho: float, S: np.ndarr
         Minv=Minv,
         L=L,
         G=G,
+        T_v=T_v.reshape(ks, kv),
+        T_s=T_s.reshape(ks, ks),
     )
 
 
@@ -246,17 +291,7 @@ class LQRTracker:
             if a.shape != (N, m) or w.shape != (N, m):
                 raise ValueError(f"a and w must have shape {(N, m)}, got {a.shape} and {w.shape}")
             s = s + 0.5 * rho * (a - w)
-        Ms = np.einsum("tij,tj->ti", sol.Minv, s)
-        half = 0.5 * rho
-        AT = self.A.T
-        L, G = sol.L, sol.G
-        nu = np.empty((N, m))
-        p = half * v[N]
-        for t in range(N - 1, -1, -1):
-            nut = L[t] @ p - Ms[t]
-            nu[t] = nut
-            p = half * v[t] + AT @ p - G[t] @ nut
-        return nu
+        return (sol.T_v @ v.ravel() + sol.T_s @ np.ravel(s)).reshape(N, m)
 
     def gains(
         self,
@@ -337,13 +372,17 @@ def rollout_2dof(
     B = np.asarray(B, dtype=float)
     r = np.asarray(r, dtype=float)
     N, m, n = gains.nu.shape[0], gains.nu.shape[1], A.shape[0]
+    K_fb, nu = gains.K_fb, gains.nu
+    # all feedforward terms K_ff[t] mu_t at once: mu_t = rpad[t n : t n + (N+1) n]
+    rpad = np.concatenate([r.ravel(), np.zeros(N * n)])
+    idx = n * np.arange(N)[:, None] + np.arange((N + 1) * n)[None, :]
+    ff = np.einsum("tij,tj->ti", gains.K_ff, rpad[idx])
+    c = np.einsum("tij,tj->ti", K_fb, r[:N]) - ff - nu  # u_t = -K_fb[t] x_t + c_t
+    Acl = A[None] - B[None] @ K_fb
+    Bc = c @ B.T
     x = np.empty((N + 1, n))
-    u = np.empty((N, m))
     x[0] = np.asarray(x0, dtype=float)
-    K_fb, K_ff, nu = gains.K_fb, gains.K_ff, gains.nu
     for t in range(N):
-        tail = r[t:].ravel()
-        ut = -K_fb[t] @ (x[t] - r[t]) - K_ff[t][:, : tail.size] @ tail - nu[t]
-        u[t] = ut
-        x[t + 1] = A @ x[t] + B @ ut
+        x[t + 1] = Acl[t] @ x[t] + Bc[t]
+    u = c - np.einsum("tij,tj->ti", K_fb, x[:N])
     return x, u
