@@ -9,6 +9,7 @@ whenever a node or one of its readers/writers is created or destroyed, so that
 
 from __future__ import annotations
 
+import atexit
 import os
 import threading
 from dataclasses import dataclass, field
@@ -22,10 +23,21 @@ from .config import domain_id, participant_config_xml
 from .qos import QOS_DISCOVERY_INFO, to_dds_qos
 from .schema import get_type, type_hash
 
-__all__ = ["Context", "get_context", "shutdown_context", "gid_of", "DISCOVERY_TOPIC"]
+__all__ = ["Context", "get_context", "shutdown_context", "gid_of", "delete_entity",
+           "DISCOVERY_TOPIC"]
 
 DISCOVERY_TOPIC = "ros_discovery_info"
 _PEI = "rmw_dds_common/msg/ParticipantEntitiesInfo"
+
+
+def delete_entity(entity: Entity | None) -> None:
+    """Delete a Cyclone DDS entity (and its children) now instead of at garbage collection.
+
+    The Python binding deletes entities in ``__del__`` (idempotent), it has no public
+    ``delete``; calling it explicitly is how entities are destroyed deterministically.
+    """
+    if entity is not None:
+        entity.__del__()
 
 
 def gid_of(entity: Entity) -> bytes:
@@ -150,7 +162,8 @@ class Context:
         self.closed = True
         self._info_writer = None
         self._topics.clear()
-        self.participant = None  # entities are deleted when garbage collected
+        delete_entity(self.participant)  # deletes every reader/writer/topic under it
+        self.participant = None
 
 
 _default: Context | None = None
@@ -167,9 +180,13 @@ def get_context() -> Context:
 
 
 def shutdown_context() -> None:
-    """Close the process-wide default context, if any."""
+    """Close the process-wide default context, if any (also run at interpreter exit, so
+    peers see the participant leave at once instead of after its lease expires)."""
     global _default
     with _default_lock:
         if _default is not None:
             _default.close()
         _default = None
+
+
+atexit.register(shutdown_context)

@@ -36,7 +36,7 @@ from cyclonedds.core import GuardCondition, ReadCondition, SampleState, ViewStat
 from cyclonedds.pub import DataWriter
 from cyclonedds.sub import DataReader
 
-from .context import Context, get_context, gid_of
+from .context import Context, delete_entity, get_context, gid_of
 from .naming import logger_name, split_node_name, topic_to_dds
 from .qos import QOS_DEFAULT, QoSProfile, to_dds_qos
 from .schema import type_hash
@@ -350,9 +350,17 @@ class DDSNode(Node):
             return
         self._shutdown = True
         self._guard.set(True)
-        self.context.remove_node(id(self))
         for t in self._timers:
             t.cancel()
+        self.context.remove_node(id(self))
+        if self.context.closed:
+            return
+        for sub in self._subs:
+            self._waitset.detach(sub._condition)
+            delete_entity(sub._condition)
+            delete_entity(sub._reader)
+        for pub in self._pubs:
+            delete_entity(pub._writer)
 
     @property
     def is_shutdown(self) -> bool:

@@ -14,9 +14,15 @@ echo SECONDS
 
 from __future__ import annotations
 
+import signal
 import sys
 
 from lca_ros.graph import DDSNode, Reference, String, make_header
+
+
+def _stop_on_sigterm(node: DDSNode) -> None:
+    """SIGTERM (test teardown) ends spin() cleanly, so the participant leaves the graph."""
+    signal.signal(signal.SIGTERM, lambda *_: node.shutdown())
 
 
 def talker(seconds: float) -> None:
@@ -33,6 +39,7 @@ def talker(seconds: float) -> None:
 
     node.create_timer(0.05, tick)
     node.create_timer(seconds, node.shutdown)
+    _stop_on_sigterm(node)
     print("ready", flush=True)
     node.spin()
 
@@ -49,6 +56,7 @@ def listener(count: int, seconds: float) -> None:
 
     node.create_subscription(String, "/chatter", on_msg)
     node.create_timer(seconds, node.shutdown)
+    _stop_on_sigterm(node)
     print("ready", flush=True)
     node.spin()
 
@@ -58,6 +66,7 @@ def echo(seconds: float) -> None:
     pong = node.create_publisher(Reference, "/pong")
     node.create_subscription(Reference, "/ping", pong.publish)
     node.create_timer(seconds, node.shutdown)
+    _stop_on_sigterm(node)
     print("ready", flush=True)
     node.spin()
 

@@ -76,3 +76,14 @@ def test_parse_ros_args():
     argv = ["prog", "--ros-args", "-p", "rho:=2.5", "-p", "name:=abc", "--param", "on:=true"]
     assert parse_ros_args(argv) == {"rho": 2.5, "name": "abc", "on": True}
     assert parse_ros_args(["prog"]) == {}
+
+
+def test_graph_does_not_import_core():
+    import subprocess
+    import sys
+
+    code = "import sys, lca_ros.graph; print(any(m.startswith('lca_ros.core') for m in sys.modules))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60,
+                         env={**os.environ, "PYTHONPATH": os.getcwd()})
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "False"
