@@ -401,30 +401,31 @@ def ilqr_solve(
     def small(dec, J):
         return dec <= tol * jnp.abs(J) + atol
 
-    X = rollout(f, x0, U0, unroll=unroll)
-    J = cost_fn(X, U0)
-    mu = jnp.asarray(reg_init, ftype)
-    K, k, pred, ok = backward(X, U0, mu)
-    conv = ok & small(pred, J)
-    # state: i, X, U, J, K, k, ok, mu, status (-1 running)
-    status0 = jnp.where(conv, 0, -1).astype(jnp.int32)
-    init = (jnp.asarray(0, jnp.int32), X, U0, J, K, k, ok, mu, status0)
+    # Iteration i = -1 is set-up, run by the loop body so that the backward pass is compiled
+    # once (compile time): its line search with K = 0, k = 0 is the open-loop rollout of U0
+    # (always accepted), its backward pass the one at (rollout(U0), U0).
+    N_ = U0.shape[0]
+    X = jnp.broadcast_to(x0, (N_ + 1, n))
+    K, k = jnp.zeros((N_, m, n), ftype), jnp.zeros((N_, m), ftype)
+    init = (jnp.asarray(-1, jnp.int32), X, U0, jnp.asarray(jnp.inf, ftype), K, k, jnp.asarray(True),
+            jnp.asarray(reg_init, ftype), jnp.asarray(-1, jnp.int32))
 
     def cond(s):
         return (s[-1] < 0) & (s[0] < max_iters)
 
     def body(s):
         i, X, U, J, K, k, ok, mu, _ = s
+        setup = i < 0
         Xn, Un, Jn, _alpha = line_search(f, cost_fn, X, U, K, k, al, unroll=unroll)
-        acc = ok & (Jn < J)
-        conv_step = acc & small(J - Jn, J)
+        acc = setup | (ok & (Jn < J))
+        conv_step = acc & ~setup & small(J - Jn, J)
         X = jnp.where(acc, Xn, X)
         U = jnp.where(acc, Un, U)
         J = jnp.where(acc, Jn, J)
         failed = ~acc & (mu >= reg_max)
         mu_dn = jnp.where(mu / reg_factor < reg_min, 0.0, mu / reg_factor)
         mu_up = jnp.minimum(jnp.maximum(mu * reg_factor, reg_min), reg_max)
-        mu = jnp.where(acc, mu_dn, mu_up)
+        mu = jnp.where(setup, mu, jnp.where(acc, mu_dn, mu_up))
         K, k, pred, ok = backward(X, U, mu)
         conv = conv_step | (acc & ok & small(pred, J))
         status = jnp.where(conv, 0, jnp.where(failed, 2, -1)).astype(jnp.int32)
