@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import os
 import re
+import sys
+import sysconfig
 from pathlib import Path
 from typing import Any
 
@@ -104,17 +106,17 @@ def dds_type_name(name: str) -> str:
 def msg_dir() -> Path:
     """Directory holding the ``lca_msgs`` ``.msg`` files.
 
-    Looked up, in order: ``$LCA_MSGS_DIR``; ``lca_ros/msgs_schema/lca_msgs/msg`` (package
-    data of an installed wheel); ``<repo root>/msgs_schema/lca_msgs/msg`` (source tree).
+    Looked up, in order: ``$LCA_MSGS_DIR``; ``<repo root>/msgs_schema/lca_msgs/msg``
+    (source tree, editable install); ``<prefix>/share/lca_msgs/msg`` (installed wheel,
+    shipped as data files, the ament layout).
     """
     here = Path(__file__).resolve()
     candidates = []
     if os.environ.get("LCA_MSGS_DIR"):
         candidates.append(Path(os.environ["LCA_MSGS_DIR"]))
-    candidates += [
-        here.parents[1] / "msgs_schema" / "lca_msgs" / "msg",
-        here.parents[2] / "msgs_schema" / "lca_msgs" / "msg",
-    ]
+    candidates.append(here.parents[2] / "msgs_schema" / "lca_msgs" / "msg")
+    for prefix in dict.fromkeys([sysconfig.get_path("data"), sys.prefix]):
+        candidates.append(Path(prefix) / "share" / "lca_msgs" / "msg")
     for cand in candidates:
         if (cand / "Reference.msg").is_file():
             return cand

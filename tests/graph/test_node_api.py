@@ -6,6 +6,7 @@ import io
 import os
 import re
 import time
+from pathlib import Path
 
 import pytest
 
@@ -84,6 +85,6 @@ def test_graph_does_not_import_core():
 
     code = "import sys, lca_ros.graph; print(any(m.startswith('lca_ros.core') for m in sys.modules))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60,
-                         env={**os.environ, "PYTHONPATH": os.getcwd()})
+                         env={**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2])})
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "False"
