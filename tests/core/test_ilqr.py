@@ -371,3 +371,19 @@ def test_lqr_backward_flags_indefinite_quu():
                                   -jnp.eye(m), jnp.ones((N, m)), X, U)
     assert not bool(lqr_backward(A, B, Qxx, qx, Ruu, ru, 0.0)[3])
     assert bool(lqr_backward(A, B, Qxx, qx, Ruu, ru, 10.0)[3])
+
+
+def test_no_decrease_at_max_regularisation_stops_the_solve():
+    """Rule 3: every step from U0 = 0 gives a NaN state, so no step size ever lowers the cost;
+    mu climbs 0, 1e-6, ..., 1e-2 = reg_max and the failure there ends the solve."""
+
+    def poisoned(x, u, t):
+        return x + u + jnp.where(u == 0.0, 0.0, jnp.nan)
+
+    N = 5
+    cost = TrackingCost(W=np.ones((N + 1, 1, 1)), y=np.ones((N + 1, 1)), S=np.eye(1), c=np.ones((N, 1)))
+    res = ILQR(poisoned, np.eye(1), 1, 1, N, reg_max=1e-2).solve(np.zeros(1), cost, max_iters=50)
+    assert res.status == "no_decrease" and not res.converged
+    assert res.iterations == 6  # failures at mu = 0, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2
+    np.testing.assert_array_equal(res.u, 0.0)  # nothing accepted: the initial guess stands
+    assert res.cost == pytest.approx(cost.value(res.x, res.u, np.eye(1)))
