@@ -355,11 +355,14 @@ def ilqr_solve(
 
     Returns:
       ``(X [N+1, n], U [N, m], K [N, m, n], iterations, cost)``, plus ``status`` (a key of
-      :data:`STATUS`) when ``return_status``. ``X`` is the rollout of ``U``; ``K`` are the gains
-      of the linearisation at the returned ``(X, U)`` (the backward pass that ran the test of
-      rule 1; not counted in ``iterations``), so that ``u_t = U_t + K_t (x_t - X_t)`` is the
-      local feedback law; ``iterations`` counts backward pass + line search pairs (the paper's
-      oracle count), 0 when ``U0`` already passes rule 1.
+      :data:`STATUS`) when ``return_status``; ``iterations`` (int32) and ``cost`` are scalars.
+      ``X`` is the rollout of ``U`` (bit for bit: the accepted forward pass). ``K`` are the
+      gains of the linearisation at the returned ``(X, U)``, so that
+      ``u_t = U_t + K_t (x_t - X_t)`` is the local feedback law. ``iterations`` is the paper's
+      oracle count: an iteration is a line search followed by the backward pass at the
+      trajectory it leaves (which gives the next step, the test of rule 1 and the final ``K``);
+      the set-up backward pass at ``rollout(U0)`` is not counted, so ``iterations`` is 0 when
+      ``U0`` already passes rule 1.
 
     Raises:
       ValueError: on a bad option value or inconsistent shapes (checked at trace time).
