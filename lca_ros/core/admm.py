@@ -42,6 +42,7 @@ class ADMMOptions:
     balance_rho: bool = True
     mu: float = 10.0
     tau: float = 2.0
+    fused: bool = True
 
     def __post_init__(self):
         if self.rho <= 0:
@@ -106,7 +107,13 @@ def solve_admm(problem: Problem, options: ADMMOptions = ADMMOptions(), *, u_init
     """Solve ``problem`` by ADMM, layer by layer (eq. 6). ``callback(k, dual_update)`` per iteration.
 
     ``planner`` / ``tracker`` may be passed in to reuse what they built (cvxpy problem, jit).
+    With ``options.fused`` (default) and a closed-form planner with an iLQR tracker, the loop
+    runs as one jit (:mod:`.fused`), unless layer objects or a callback are passed in.
     """
+    from . import fused
+
+    if options.fused and planner is None and tracker is None and callback is None and fused.eligible(problem):
+        return fused.solve_fused(problem, options, u_init=u_init)
     start = time.perf_counter()
     C = np.asarray(problem.C, dtype=float)
     planner = planner or Planner(problem)

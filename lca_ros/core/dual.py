@@ -72,8 +72,10 @@ class DualLayer:
     balance: residual-balancing on/off; ``mu``, ``tau`` its constants; ``rho_bounds`` clip it.
     """
 
+    DEFAULT_RHO_BOUNDS = (1e-4, 1e6)
+
     def __init__(self, v0, w0, rho, r0, a0=None, *, tol=1e-2, balance=True, mu=10.0, tau=2.0,
-                 rho_bounds=(1e-4, 1e6)):
+                 rho_bounds=DEFAULT_RHO_BOUNDS):
         if rho <= 0:
             raise ValueError(f"rho must be positive, got {rho}")
         if tol <= 0:
