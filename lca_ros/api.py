@@ -17,7 +17,7 @@ from .core.problem import Problem
 from .core.rollout import rollout
 
 METHODS = ("admm", "ilqr")
-OPTION_KEYS = ("tol", "rho", "max_iters", "tracker_iters", "balance_rho", "mu", "tau", "fused")
+OPTION_KEYS = ("tol", "rho", "max_iters", "tracker_iters", "tracker_tol", "balance_rho", "mu", "tau", "fused")
 BUILD_KEYS = ("horizon", "x0", "cost_form", "goal")
 
 

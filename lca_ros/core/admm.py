@@ -39,6 +39,7 @@ class ADMMOptions:
     tol: float = 1e-2
     max_iters: int = 300
     tracker_iters: int = 10
+    tracker_tol: float = 1e-6
     balance_rho: bool = True
     mu: float = 10.0
     tau: float = 2.0
@@ -90,7 +91,7 @@ def make_tracker(problem: Problem, options: ADMMOptions):
         return LQRTracker(problem)
     from .tracker.ilqr import ILQRTracker
 
-    return ILQRTracker(problem, max_iters=int(options.tracker_iters))
+    return ILQRTracker(problem, max_iters=int(options.tracker_iters), tol=float(options.tracker_tol))
 
 
 def initial_guess(problem: Problem, u_init=None) -> tuple[np.ndarray, np.ndarray]:

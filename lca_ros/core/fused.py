@@ -40,7 +40,7 @@ def _compiled(dynamics, C_bytes: bytes, q: int, n: int, m: int, N: int, cap: int
     C = np.frombuffer(C_bytes, dtype=float).reshape(q, n)
     Cj = jnp.asarray(C)
 
-    def run(x0, U0, Q, g, R, u_ref, rho0, tol, max_iters, tracker_iters, balance, mu, tau, rho_lo, rho_hi):
+    def run(x0, U0, Q, g, R, u_ref, rho0, tol, max_iters, tracker_iters, tracker_tol, balance, mu, tau, rho_lo, rho_hi):
         from .tracker.ilqr import rollout
 
         X0 = rollout(dynamics, x0, U0)
@@ -59,7 +59,7 @@ def _compiled(dynamics, C_bytes: bytes, q: int, n: int, m: int, N: int, cap: int
             k, X, U, r_prev, v, rho, _, oracle, _, _, _, _, hist = s
             r = closed_form_r(Q, g, X @ Cj.T + v, rho, r0, xp=jnp)                       # (6a)
             X, U, K, iters, _ = ilqr_solve(dynamics, C, x0, U, rho * W_unit, r - v, R, c,  # (6b)
-                                           tracker_iters)
+                                           tracker_iters, tol=tracker_tol)
             CX = X @ Cj.T
             v = v + CX - r                                                                 # (6c)
             p = primal_residual(CX, r)
@@ -94,7 +94,8 @@ def solve_fused(problem: Problem, options, u_init=None):
     bounds = DualLayer.DEFAULT_RHO_BOUNDS
     out = run(np.asarray(problem.x0, float), U0, np.asarray(problem.Q, float), np.asarray(problem.goal_ref, float),
               np.asarray(problem.R, float), np.asarray(problem.u_ref, float), float(options.rho), float(options.tol),
-              np.int32(options.max_iters), np.int32(options.tracker_iters), bool(options.balance_rho),
+              np.int32(options.max_iters), np.int32(options.tracker_iters), float(options.tracker_tol),
+              bool(options.balance_rho),
               float(options.mu), float(options.tau), float(bounds[0]), float(bounds[1]))
     k, X, U, _, v, rho, conv, oracle, r, K, p, d, hist = jax.device_get(out)
     k = int(k)

@@ -25,13 +25,13 @@ def force(u, params=PARAMS):
 
 
 def ode(x, u, params=PARAMS):
-    """``xdot = (qd, H^{-1} (F - C qd - G))``."""
+    """``xdot = (qd, H^{-1} (F - C qd - G))``, with the 2x2 inverse written out."""
     mc, mp, l, g = params["m_c"], params["m_p"], params["l"], params["g"]
     th, pd, thd = x[1], x[2], x[3]
     c, s = jnp.cos(th), jnp.sin(th)
-    Hm = jnp.array([[mc + mp, mp * l * c], [mp * l * c, mp * l * l]])
-    Cq = jnp.array([-mp * l * thd * s * thd, 0.0])  # C(q, qd) qd
-    G = jnp.array([0.0, mp * g * l * s])
-    F = jnp.array([force(u, params), 0.0])
-    qdd = jnp.linalg.solve(Hm, F - Cq - G)
-    return jnp.concatenate([jnp.array([pd, thd]), qdd])
+    h11, h12, h22 = mc + mp, mp * l * c, mp * l * l        # H
+    b1 = force(u, params) + mp * l * thd * s * thd         # F - C qd - G, first row
+    b2 = -mp * g * l * s                                   # second row
+    det = h11 * h22 - h12 * h12
+    qdd = jnp.stack([(h22 * b1 - h12 * b2) / det, (h11 * b2 - h12 * b1) / det])
+    return jnp.concatenate([jnp.stack([pd, thd]), qdd])
