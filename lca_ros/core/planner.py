@@ -1,0 +1,483 @@
+"""Trajectory generation layer: the r-update, paper eq. (6a) with eqs. (21)-(22) of the appendix.
+
+::
+
+    (r, a) = argmin  C_x(r) + rho/2 ||y_r - r||^2  [+ rho/2 ||y_a - a||^2]
+             s.t.    r_t in R_t (t >= 1),  a_t in U,  r_0 = C x0 (pinned)
+
+with ``y_r = C x^k + v^k`` (``[N+1, q]``), ``y_a = u^k + w^k`` (``[N, m]``) and
+``C_x(r) = sum_t (r_t - g_t)^T Q_t (r_t - g_t)``.
+
+Structure used here (all exact, no approximation):
+
+- ``r_0`` is pinned, so the step-0 terms are constants and constraints at step 0 are skipped
+  (a corridor that excludes ``x0`` must not make the problem unsolvable).
+- The problem is separable: ``a`` enters neither ``C_x`` nor a constraint shared with ``r``, so
+  the ``a``-part is the Euclidean projection of ``y_a`` on the box ``U``, i.e. ``clip`` (exact).
+  (``Planner(..., input_in_qp=True)`` puts ``a`` into the QP instead; same answer, slower.)
+  Likewise every set acts on a single step, so feasibility is decided step by step, which is
+  how :class:`InfeasiblePlanError` names the culprit constraints and steps.
+- With no constraint on ``r`` at steps >= 1 the ``r``-part is the closed form
+  :func:`closed_form_r` and no solver is called.
+
+Otherwise one DPP-parametrized cvxpy problem is built at construction (parameters: ``rho/2``,
+the linear term ``-(2 Q_t g_t + rho y_t)``, and ``r_0 = C x0``) and re-solved with warm start on
+every :meth:`Planner.update`. Obstacles (appendix, Richards & How) use 4 binaries per step and
+obstacle with ``sum <= 3`` and a big-M derived from the workspace bounds, per face the largest
+violation possible inside the workspace plus a margin (not the paper's ``1e8``, which with
+solver tolerances lets points inside the box pass). After the MIQP the binaries are rounded and
+the resulting convex QP is re-solved accurately ("polish"), so the output is feasible to the
+QP solver's accuracy rather than to the MIQP solver's integrality tolerance.
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .problem import AffineConstraint, Problem, Rectangle
+
+__all__ = ["InfeasiblePlanError", "Plan", "Planner", "closed_form_r", "big_m"]
+
+QP_SOLVER = "CLARABEL"
+MIQP_SOLVER = "SCIP"
+_OK = ("optimal",)
+# SCIP stopped at its gap limit reads "optimal_inaccurate" in cvxpy; its point is feasible and
+# the polishing QP re-solves it accurately with the binaries fixed.
+_MIQP_OK = ("optimal", "optimal_inaccurate")
+SCIP_PARAMS = {"limits/gap": 1e-6}
+
+
+class InfeasiblePlanError(ValueError):
+    """The planning problem is infeasible (or its solver failed); the message names the sets."""
+
+
+@dataclass(frozen=True)
+class Plan:
+    """One r-update: ``r [N+1, q]`` (``r[0] = C x0``), ``a [N, m]`` or ``None``."""
+
+    r: np.ndarray
+    a: np.ndarray | None
+    solve_time_s: float
+    status: str
+
+
+def closed_form_r(Q, goal_ref, y, rho, r0, xp=np):
+    """Unconstrained minimiser: ``r_t = (2 Q_t + rho I)^{-1} (2 Q_t g_t + rho y_t)``, ``r_0 = r0``.
+
+    ``Q: [N+1, q, q]``, ``goal_ref, y: [N+1, q]``, ``rho > 0`` scalar (may be traced),
+    ``r0: [q]``. Array ops only, so ``xp=jax.numpy`` traces under ``jax.jit``.
+    """
+    Q = xp.asarray(Q)
+    g = xp.asarray(goal_ref)
+    y = xp.asarray(y)
+    q = Q.shape[-1]
+    Q1 = Q[1:]
+    lhs = 2.0 * Q1 + rho * xp.eye(q, dtype=Q1.dtype)
+    rhs = 2.0 * xp.einsum("tij,tj->ti", Q1, g[1:]) + rho * y[1:]
+    r1 = xp.linalg.solve(lhs, rhs[..., None])[..., 0]
+    r0 = xp.reshape(xp.asarray(r0, dtype=r1.dtype), (1, q))
+    return xp.concatenate([r0, r1], axis=0)
+
+
+def big_m(ob: Rectangle, workspace, margin: float | None = None) -> np.ndarray:
+    """Per-face big-M ``[4]`` for ``ob`` (faces: below xmin, above xmax, below ymin, above ymax).
+
+    Face ``j`` reads ``s_j(r) <= M_j b_j`` with ``s = (r_x - xmin, xmax - r_x, r_y - ymin,
+    ymax - r_y)``; ``M_j`` is the largest ``s_j`` inside the workspace plus ``margin``
+    (default: 1 % of the largest workspace span on the obstacle's axes, at least 1e-3).
+    """
+    lo, hi = (np.asarray(w, dtype=float) for w in workspace)
+    i, j = ob.axes
+    if not np.all(np.isfinite([lo[i], hi[i], lo[j], hi[j]])):
+        raise ValueError(f"{ob.name}: big-M needs finite workspace bounds on axes {ob.axes}")
+    (xmin, ymin), (xmax, ymax) = ob.lower, ob.upper
+    worst = np.array([hi[i] - xmin, xmax - lo[i], hi[j] - ymin, ymax - lo[j]], dtype=float)
+    if margin is None:
+        margin = max(1e-3, 1e-2 * float(max(hi[i] - lo[i], hi[j] - lo[j])))
+    return np.maximum(worst, 0.0) + margin
+
+
+# ---- feasibility diagnosis (per step; the sets never couple steps) --------------------------
+def _ranges(steps) -> str:
+    steps = sorted(steps)
+    out, start, prev = [], steps[0], steps[0]
+    for s in steps[1:] + [None]:
+        if s is not None and s == prev + 1:
+            prev = s
+            continue
+        out.append(f"{start}" if start == prev else f"{start}-{prev}")
+        if s is not None:
+            start = prev = s
+    return ("step " if len(steps) == 1 else "steps ") + ", ".join(out)
+
+
+def _lp_feasible(G: np.ndarray, h: np.ndarray) -> bool:
+    if G.shape[0] == 0:
+        return True
+    from scipy.optimize import linprog
+
+    res = linprog(np.zeros(G.shape[1]), A_ub=G, b_ub=h, bounds=(None, None), method="highs")
+    return res.status != 2  # 2 = infeasible; anything else: not proven empty
+
+
+def _outside_faces(ob: Rectangle, q: int):
+    """The 4 half-planes ``(g, h)`` (``g r <= h``) whose union is the complement of ``ob``."""
+    i, j = ob.axes
+    (xmin, ymin), (xmax, ymax) = ob.lower, ob.upper
+    faces = []
+    for axis, sign, bound in ((i, 1.0, xmin), (i, -1.0, -xmax), (j, 1.0, ymin), (j, -1.0, -ymax)):
+        g = np.zeros(q)
+        g[axis] = sign
+        faces.append((g, bound))
+    return faces
+
+
+class Planner:
+    """The r-update of one :class:`Problem`; build once, call :meth:`update` every iteration.
+
+    Parameters
+    ----------
+    problem: the OCP.
+    qp_solver: cvxpy solver for the convex case (default CLARABEL).
+    miqp_solver: cvxpy solver for obstacles (default SCIP).
+    tol: the largest constraint violation accepted on the output (default 1e-6).
+    input_in_qp: put ``a`` in the cvxpy problem instead of the exact projection ``clip``.
+    solver_opts: extra keyword arguments for the QP solver.
+    obstacle_method: ``"enumerate"`` (default: exact disjunctive form, one QP, see
+        :meth:`_build_enumeration`) or ``"bigm"`` (the paper's MIQP with workspace big-M, SCIP,
+        then a polishing QP with the binaries fixed).
+    """
+
+    def __init__(
+        self,
+        problem: Problem,
+        qp_solver: str = QP_SOLVER,
+        miqp_solver: str = MIQP_SOLVER,
+        tol: float = 1e-6,
+        input_in_qp: bool = False,
+        solver_opts: dict | None = None,
+        obstacle_method: str = "enumerate",
+    ) -> None:
+        self.problem = problem
+        self.N, self.q, self.m = problem.N, problem.q, problem.m
+        self.tol = float(tol)
+        self.qp_solver, self.miqp_solver = qp_solver, miqp_solver
+        self.solver_opts = dict(solver_opts or {})
+        self._C = np.asarray(problem.C, dtype=float)
+        self._Q = np.asarray(problem.Q, dtype=float)
+        self._g = np.asarray(problem.goal_ref, dtype=float)
+        self._Qg2 = 2.0 * np.einsum("tij,tj->ti", self._Q[1:], self._g[1:])  # [N, q]
+        box = problem.input_box
+        self._lo = None if box is None else np.asarray(box.lower, dtype=float)
+        self._hi = None if box is None else np.asarray(box.upper, dtype=float)
+        # state constraints at steps >= 1 only (r_0 is pinned)
+        self._cons = [
+            (c, tuple(sorted(s for s in set(c.steps) if s >= 1))) for c in problem.state_constraints
+        ]
+        self._cons = [(c, s) for c, s in self._cons if s]
+        self._obstacles = tuple(problem.obstacles)
+        self._workspace = None
+        if self._obstacles:
+            lo, hi = (np.asarray(w, dtype=float) for w in problem.workspace)
+            self._workspace = (lo, hi)
+        # [n_obstacles, 4] per-face big-M, derived from the workspace (see :func:`big_m`)
+        self.big_M = np.array([big_m(ob, problem.workspace) for ob in self._obstacles]).reshape(-1, 4)
+        self.r_closed_form = not (self._cons or self._obstacles)
+        self.input_in_qp = bool(input_in_qp and box is not None)
+        self.closed_form = problem.planner_is_closed_form or (self.r_closed_form and not self.input_in_qp)
+        if obstacle_method not in ("enumerate", "bigm"):
+            raise ValueError(f"obstacle_method must be 'enumerate' or 'bigm', got {obstacle_method!r}")
+        self.obstacle_method = obstacle_method if self._obstacles else None
+        self.n_builds = 0
+        self.prob = None
+        self.polish_prob = None
+        if not self.closed_form:
+            self._build()
+
+    # ---- construction ---------------------------------------------------------------------
+    def _objective(self, cp, R):
+        """``sum_{t>=1} (r_t-g_t)^T Q_t (r_t-g_t) + rho/2 ||y_t - r_t||^2`` up to a constant, for
+        ``R [N, q]`` holding ``r_1..r_N`` (DPP: ``rho/2`` times a parameter-free square, plus a
+        parameter-linear term)."""
+        import scipy.sparse as sp
+
+        z = cp.vec(R, order="C")
+        Qbig = sp.block_diag(list(self._Q[1:]), format="csc")
+        return cp.quad_form(z, cp.psd_wrap(Qbig)) + self._rho_half * cp.sum_squares(z) + self._lin_r @ z
+
+    def _polytope_rows(self, t: int):
+        """``(G, h)`` of every convex set on ``r_t`` (state constraints, workspace if obstacles)."""
+        Gs, hs = [], []
+        for c, steps in self._cons:
+            if t in steps:
+                Gs.append(np.asarray(c.G, dtype=float))
+                hs.append(np.asarray(c.h, dtype=float))
+        if self._workspace is not None:
+            lo, hi = self._workspace
+            G = np.vstack([np.eye(self.q), -np.eye(self.q)])
+            h = np.concatenate([hi, -lo])
+            keep = np.isfinite(h)
+            Gs.append(G[keep])
+            hs.append(h[keep])
+        if not Gs:
+            return np.zeros((0, self.q)), np.zeros(0)
+        return np.vstack(Gs), np.concatenate(hs)
+
+    def _convex_cons(self, R, steps=None):
+        """State constraints (and workspace bounds) on ``R [N, q] = r_1..r_N`` at ``steps``."""
+        steps = set(range(1, self.N + 1) if steps is None else steps)
+        cons = []
+        for c, csteps in self._cons:
+            idx = [s - 1 for s in csteps if s in steps]
+            if idx:
+                G, h = np.asarray(c.G, dtype=float), np.asarray(c.h, dtype=float)
+                cons.append(R[idx] @ G.T <= np.broadcast_to(h, (len(idx), h.shape[0])))
+        if self._workspace is not None:
+            idx = sorted(s - 1 for s in steps)
+            lo, hi = self._workspace
+            for k in range(self.q):
+                if idx and np.isfinite(lo[k]):
+                    cons.append(R[idx, k] >= lo[k])
+                if idx and np.isfinite(hi[k]):
+                    cons.append(R[idx, k] <= hi[k])
+        return cons
+
+    def _build(self) -> None:
+        import cvxpy as cp
+
+        N, q, m = self.N, self.q, self.m
+        self._rho_half = cp.Parameter(nonneg=True, name="rho_half")
+        self._lin_r = cp.Parameter(N * q, name="lin_r")  # -(2 Q_t g_t + rho y_t), t >= 1
+        self._r = r = cp.Variable((N + 1, q), name="r")
+        self._r0 = cp.Parameter(q, name="r0")
+        # the a-part (only with input_in_qp; otherwise a = clip(y_a), the exact projection)
+        a_obj, a_cons = 0, []
+        if self.input_in_qp:
+            self._a = a = cp.Variable((N, m), name="a")
+            self._lin_a = cp.Parameter(N * m, name="lin_a")  # -rho y_a
+            av = cp.vec(a, order="C")
+            a_obj = self._rho_half * cp.sum_squares(av) + self._lin_a @ av
+            for k in range(m):
+                if np.isfinite(self._lo[k]):
+                    a_cons.append(a[:, k] >= self._lo[k])
+                if np.isfinite(self._hi[k]):
+                    a_cons.append(a[:, k] <= self._hi[k])
+        if self.obstacle_method == "enumerate":
+            self.prob = self._build_enumeration(cp, a_obj, a_cons)
+        else:
+            obj = self._objective(cp, r[1:]) + a_obj
+            cons = [r[0] == self._r0] + self._convex_cons(r[1:]) + a_cons
+            self._b, self._b_fixed = [], []
+            obst_mi, obst_fixed = [], []
+            for ob, M in zip(self._obstacles, self.big_M):
+                b = cp.Variable((N, 4), boolean=True, name=f"b_{ob.name}")
+                bf = cp.Parameter((N, 4), name=f"bfix_{ob.name}")
+                self._b.append(b)
+                self._b_fixed.append(bf)
+                i, j = ob.axes
+                (xmin, ymin), (xmax, ymax) = ob.lower, ob.upper
+                s = [r[1:, i] - xmin, xmax - r[1:, i], r[1:, j] - ymin, ymax - r[1:, j]]
+                obst_mi += [s[k] <= M[k] * b[:, k] for k in range(4)] + [cp.sum(b, axis=1) <= 3]
+                obst_fixed += [s[k] <= M[k] * bf[:, k] for k in range(4)]
+            self.prob = cp.Problem(cp.Minimize(obj), cons + obst_mi)
+            if self._obstacles:
+                self.polish_prob = cp.Problem(cp.Minimize(obj), cons + obst_fixed)
+        for p in (self.prob, self.polish_prob):
+            if p is not None and not p.is_dcp(dpp=True):  # pragma: no cover - construction bug
+                raise AssertionError("planner problem is not DPP")
+        self.n_builds += 1
+
+    def _build_enumeration(self, cp, extra_obj, extra_cons):
+        """Disjunctive form of the obstacles, exact because every set acts on one step: one copy
+        ``R_c [N, q]`` of ``r_1..r_N`` per choice ``c`` of one outside face per obstacle, each
+        row constrained to the step's polytope and the chosen faces, only where that
+        intersection is non-empty (decided once here by LP: it depends on no parameter). One QP
+        solves every copy; per step the cheapest feasible copy is the MIQP's global optimum."""
+        N, q = self.N, self.q
+        faces = [_outside_faces(ob, q) for ob in self._obstacles]
+        self._combos = list(itertools.product(range(4), repeat=len(self._obstacles)))
+        feas = np.zeros((N, len(self._combos)), dtype=bool)
+        for t in range(1, N + 1):
+            G, h = self._polytope_rows(t)
+            for ci, combo in enumerate(self._combos):
+                Gf = np.vstack([G] + [faces[o][f][0][None, :] for o, f in enumerate(combo)])
+                hf = np.concatenate([h] + [[faces[o][f][1]] for o, f in enumerate(combo)])
+                feas[t - 1, ci] = _lp_feasible(Gf, hf)
+        self._combo_feasible = feas
+        self._R = []
+        ecost, econs = 0, []
+        for ci, combo in enumerate(self._combos):
+            Rc = cp.Variable((N, q), name=f"r_combo{ci}")
+            self._R.append(Rc)
+            steps = [t for t in range(1, N + 1) if feas[t - 1, ci]]
+            ecost = ecost + self._objective(cp, Rc)
+            econs += self._convex_cons(Rc, steps)
+            idx = [t - 1 for t in steps]
+            for o, f in enumerate(combo):
+                g, hb = faces[o][f]
+                if idx:
+                    econs.append(Rc[idx] @ g <= hb)
+        return cp.Problem(cp.Minimize(ecost + extra_obj), econs + list(extra_cons))
+
+    # ---- the update -----------------------------------------------------------------------
+    def update(self, y_r, rho: float, y_a=None, x0=None) -> Plan:
+        """Solve the r-update for ``y_r [N+1, q]`` (and ``y_a [N, m]`` when the problem has an
+        input box; ignored otherwise). ``x0`` (default ``problem.x0``) pins ``r_0 = C x0``.
+        Raises :class:`InfeasiblePlanError` when no plan satisfies the constraints."""
+        t_start = time.perf_counter()
+        N, q, m = self.N, self.q, self.m
+        y_r = np.asarray(y_r, dtype=float)
+        if y_r.shape != (N + 1, q):
+            raise ValueError(f"y_r has shape {y_r.shape}, expected {(N + 1, q)}")
+        rho = float(rho)
+        if not rho > 0:
+            raise ValueError(f"rho must be > 0, got {rho}")
+        r0 = self._C @ np.asarray(self.problem.x0 if x0 is None else x0, dtype=float)
+        a_needed = self._lo is not None
+        if a_needed:
+            if y_a is None:
+                raise ValueError("this problem has an input box: update needs y_a")
+            y_a = np.asarray(y_a, dtype=float)
+            if y_a.shape != (N, m):
+                raise ValueError(f"y_a has shape {y_a.shape}, expected {(N, m)}")
+
+        if self.closed_form:
+            r = closed_form_r(self._Q, self._g, y_r, rho, r0)
+            a = np.clip(y_a, self._lo, self._hi) if a_needed else None
+            self._verify(r, a, "closed_form")
+            return Plan(r, a, time.perf_counter() - t_start, "closed_form")
+
+        self._r0.value = r0
+        self._rho_half.value = 0.5 * rho
+        self._lin_r.value = -(self._Qg2 + rho * y_r[1:]).ravel()
+        if self.input_in_qp:
+            self._lin_a.value = -(rho * y_a).ravel()
+        if self.obstacle_method == "enumerate":
+            if not self._combo_feasible.any(axis=1).all():
+                raise InfeasiblePlanError(self.diagnose() or self._solver_failure("no feasible face"))
+            status = self._solve(self.prob, self.qp_solver)
+            if status not in _OK:
+                raise InfeasiblePlanError(self.diagnose() or self._solver_failure(status))
+            r = np.empty((N + 1, q))
+            r[0] = r0
+            cands = np.stack([np.asarray(R.value, dtype=float) for R in self._R], axis=1)  # [N, c, q]
+            d = cands - self._g[1:, None, :]
+            e = cands - y_r[1:, None, :]
+            cost = np.einsum("tci,tij,tcj->tc", d, self._Q[1:], d) + 0.5 * rho * np.sum(e * e, axis=2)
+            cost = np.where(self._combo_feasible, cost, np.inf)
+            r[1:] = cands[np.arange(N), np.argmin(cost, axis=1)]
+        else:
+            status = self._solve(self.prob, self.miqp_solver if self._obstacles else self.qp_solver)
+            if self._obstacles and status in _MIQP_OK:
+                for b, bf in zip(self._b, self._b_fixed):
+                    bf.value = np.clip(np.round(b.value), 0.0, 1.0)
+                status = self._solve(self.polish_prob, self.qp_solver)
+            if status not in _OK:
+                raise InfeasiblePlanError(self.diagnose() or self._solver_failure(status))
+            r = np.array(self._r.value, dtype=float)
+            r[0] = r0
+        if self.input_in_qp:
+            a = np.array(self._a.value, dtype=float)
+        else:
+            a = np.clip(y_a, self._lo, self._hi) if a_needed else None
+        self._verify(r, a, status)
+        return Plan(r, a, time.perf_counter() - t_start, status)
+
+    def _solve(self, prob, solver: str) -> str:
+        import cvxpy as cp
+
+        opts = dict(self.solver_opts) if solver == self.qp_solver else {}
+        if solver == "SCIP":
+            opts.setdefault("scip_params", dict(SCIP_PARAMS))
+        try:
+            prob.solve(solver=solver, warm_start=True, **opts)
+        except cp.error.SolverError as e:
+            return f"solver_error: {e}".splitlines()[0]
+        return str(prob.status)
+
+    def _solver_failure(self, status: str) -> str:
+        solver = self.miqp_solver if self._obstacles else self.qp_solver
+        return (
+            f"{self.problem.name}: planner solver {solver} failed ({status}) although every step's "
+            f"constraint set is non-empty"
+        )
+
+    # ---- checks ---------------------------------------------------------------------------
+    def violation(self, r, a=None) -> dict[str, float]:
+        """Worst violation per named set on a plan (steps >= 1; <= 0 holds). The same sets as
+        ``problem.constraint_violation`` with step 0 left out, plus the workspace bounds when
+        obstacles are present."""
+        r = np.asarray(r)
+        out: dict[str, float] = {}
+        for c, steps in self._cons:
+            v = float(max(np.max(np.asarray(c.G) @ r[t] - np.asarray(c.h)) for t in steps))
+            out[c.name] = max(out.get(c.name, -np.inf), v)
+        for ob in self._obstacles:
+            out[ob.name] = max(out.get(ob.name, -np.inf), float(np.max(ob.depth(r[1:]))))
+        if self._workspace is not None:
+            lo, hi = self._workspace
+            out["workspace bounds"] = float(max(np.max(r[1:] - hi), np.max(lo - r[1:])))
+        if self._lo is not None and a is not None:
+            out[self.problem.input_box.name] = self.problem.input_box.violation(a)
+        return out
+
+    def _verify(self, r, a, status: str) -> None:
+        if not (np.all(np.isfinite(r)) and (a is None or np.all(np.isfinite(a)))):
+            raise InfeasiblePlanError(f"{self.problem.name}: planner returned non-finite values ({status})")
+        bad = {k: v for k, v in self.violation(r, a).items() if v > self.tol}
+        if bad:
+            worst = ", ".join(f"'{k}' by {v:.2e}" for k, v in bad.items())
+            raise InfeasiblePlanError(
+                f"{self.problem.name}: planner solution ({status}) violates {worst} (tol {self.tol:g})"
+            )
+
+    def diagnose(self) -> str | None:
+        """Why the constraint sets admit no plan, as one line, or ``None`` when every step is
+        feasible. Per step (the sets never couple steps), the smallest group of named sets whose
+        intersection is empty: each set alone, then pairs, ... ; steps with the same culprit
+        group are merged into ranges."""
+        q = self.q
+        culprits: dict[tuple, list[int]] = {}
+        for t in range(1, self.N + 1):
+            sets: list[tuple[str, list]] = []  # (name, list of alternative (G, h))
+            by_name: dict[str, list] = {}
+            for c, steps in self._cons:
+                if t in steps:
+                    by_name.setdefault(c.name, []).append((np.asarray(c.G, float), np.asarray(c.h, float)))
+            for name, parts in by_name.items():
+                sets.append((f"state constraint '{name}'", [(np.vstack([G for G, _ in parts]), np.concatenate([h for _, h in parts]))]))
+            if self._workspace is not None:
+                lo, hi = self._workspace
+                G = np.vstack([np.eye(q), -np.eye(q)])
+                h = np.concatenate([hi, -lo])
+                keep = np.isfinite(h)
+                sets.append(("workspace bounds", [(G[keep], h[keep])]))
+            for ob in self._obstacles:
+                sets.append((f"obstacle '{ob.name}'", [(g[None, :], np.array([hb])) for g, hb in _outside_faces(ob, q)]))
+            found = None
+            for k in range(1, len(sets) + 1):
+                for combo in itertools.combinations(range(len(sets)), k):
+                    alts = itertools.product(*[sets[i][1] for i in combo])
+                    if not any(
+                        _lp_feasible(np.vstack([G for G, _ in alt]), np.concatenate([h for _, h in alt]))
+                        for alt in alts
+                    ):
+                        found = tuple(sets[i][0] for i in combo)
+                        break
+                if found:
+                    break
+            if found:
+                culprits.setdefault(found, []).append(t)
+        if not culprits:
+            return None
+        parts = []
+        for names, steps in culprits.items():
+            if len(names) == 1:
+                parts.append(f"{names[0]} is empty at {_ranges(steps)}")
+            else:
+                parts.append(f"{' together with '.join(names)} is infeasible at {_ranges(steps)}")
+        return f"{self.problem.name}: " + "; ".join(parts)
