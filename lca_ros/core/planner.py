@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import itertools
 import time
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -42,7 +43,16 @@ from .problem import AffineConstraint, Problem, Rectangle
 
 __all__ = ["InfeasiblePlanError", "Plan", "Planner", "closed_form_r", "big_m"]
 
-QP_SOLVER = "CLARABEL"
+QP_SOLVER = "OSQP"
+# OSQP with solution polishing (an active-set refinement) is exact to ~1e-10 on the measured
+# problems and the fastest; unpolished or failed OSQP solves fall back to CLARABEL with tight
+# tolerances (CLARABEL's defaults leave ~1e-3 errors in r: the objective without its constant
+# is ~1e4 and the gap tolerance is relative).
+QP_OPTS = {
+    "OSQP": dict(polish=True, eps_abs=1e-7, eps_rel=1e-7, max_iter=20000),
+    "CLARABEL": dict(tol_gap_abs=1e-10, tol_gap_rel=1e-10, tol_feas=1e-10),
+}
+FALLBACK_QP_SOLVER = "CLARABEL"
 MIQP_SOLVER = "SCIP"
 _OK = ("optimal",)
 # SCIP stopped at its gap limit reads "optimal_inaccurate" in cvxpy; its point is feasible and
@@ -193,6 +203,7 @@ class Planner:
             raise ValueError(f"obstacle_method must be 'enumerate' or 'bigm', got {obstacle_method!r}")
         self.obstacle_method = obstacle_method if self._obstacles else None
         self.n_builds = 0
+        self.n_fallbacks = 0
         self.prob = None
         self.polish_prob = None
         if not self.closed_form:
@@ -390,14 +401,27 @@ class Planner:
     def _solve(self, prob, solver: str) -> str:
         import cvxpy as cp
 
-        opts = dict(self.solver_opts) if solver == self.qp_solver else {}
+        opts = dict(QP_OPTS.get(solver, {}))
+        if solver == self.qp_solver:
+            opts.update(self.solver_opts)
         if solver == "SCIP":
             opts.setdefault("scip_params", dict(SCIP_PARAMS))
         try:
-            prob.solve(solver=solver, warm_start=True, **opts)
+            with warnings.catch_warnings():
+                if solver == "SCIP":  # stopping at the gap limit reads "inaccurate"; polished after
+                    warnings.filterwarnings("ignore", message="Solution may be inaccurate")
+                prob.solve(solver=solver, warm_start=True, **opts)
+            status = str(prob.status)
         except cp.error.SolverError as e:
-            return f"solver_error: {e}".splitlines()[0]
-        return str(prob.status)
+            status = f"solver_error: {e}".splitlines()[0]
+        if solver == "OSQP" and opts.get("polish") and status == "optimal":
+            info = getattr(prob.solver_stats.extra_stats, "info", None)
+            if getattr(info, "status_polish", 1) != 1:  # polish failed: not accurate enough
+                status = "unpolished"
+        if status not in _OK and solver == "OSQP" and solver != FALLBACK_QP_SOLVER:
+            self.n_fallbacks += 1
+            return self._solve(prob, FALLBACK_QP_SOLVER)
+        return status
 
     def _solver_failure(self, status: str) -> str:
         solver = self.miqp_solver if self._obstacles else self.qp_solver
