@@ -1,0 +1,268 @@
+"""The paper's studies (sec. 5, appendix): which scenario and method make which table row.
+
+Every row of an experiment is solved from the same seeded initial states: those of the
+experiment's *family* scenario, ``initial_states(family, n, seed)`` (all unicycle rows use the
+``unicycle`` draw, ...). Each solve goes through :func:`lca_ros.api.resolve` /
+:func:`~lca_ros.api.solve` / :func:`~lca_ros.api.summary` with ``ic=k``, so entry ``k`` of a row
+is exactly ``lca-ros solve SCENARIO --ic k --seed S [--method ilqr]``; :func:`check_initial_states`
+asserts that the family draw and each row scenario's own draw agree.
+
+A solve that raises (e.g. ``InfeasiblePlanError``) becomes a failed, unconverged entry carrying
+the error message; ``results.json`` is rewritten after every entry so nothing computed is lost.
+
+The noisy linear row ("Ours (noise)") solves the deterministic part by ADMM (``linear2d-noise``)
+and executes it in closed loop, ``u_t = u^d_t - K_LQR (x_t - x^d_t)`` with
+``K_LQR = lqr_gain(A, B, C^T Q_0 C, R)`` (sec. 3.2), on one noise realisation per initial
+state (``default_rng([seed, ic])``); its success is the terminal error of that noisy closed loop
+``<= 0.5``. The open loop (nominal inputs only, same noise) is recorded beside it for contrast.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from .. import api
+from .. import scenarios as _scenarios
+from . import tables
+
+NAMES = ("linear", "cartpole", "unicycle", "quadrotor", "obstacle")
+NOISE_SUCCESS_RADIUS = 0.5
+FIGURE_ROLLOUTS = 5
+
+
+@dataclass(frozen=True)
+class Row:
+    """One table line: ``label`` solved on ``scenario`` by ``method`` ("admm" or "ilqr")."""
+
+    label: str
+    scenario: str
+    method: str = "admm"
+    noise: bool = False  # execute the ADMM nominal in closed loop on the noisy linear system
+
+
+@dataclass(frozen=True)
+class Experiment:
+    name: str
+    title: str
+    family: str  # the scenario whose initial-state draw every row uses
+    rows: tuple[Row, ...]
+    figures: tuple[str, ...]  # the PNG files it writes
+
+
+EXPERIMENTS: dict[str, Experiment] = {
+    e.name: e
+    for e in [
+        Experiment(
+            "linear", "2-D linear system (eq. 19), with and without disturbance", "linear2d",
+            (Row("Ours (deterministic)", "linear2d"), Row("Ours (noise)", "linear2d-noise", noise=True)),
+            ("linear_deterministic.png", "linear_noise.png"),
+        ),
+        Experiment(
+            "cartpole", "Table 1: cart-pole", "cartpole",
+            (Row("Ours", "cartpole"), Row("iLQR", "cartpole", "ilqr"),
+             Row("Ours (rk4)", "cartpole-rk4"), Row("iLQR (rk4)", "cartpole-rk4", "ilqr")),
+            ("cartpole_traces.png", "cartpole_rk4_traces.png"),
+        ),
+        Experiment(
+            "unicycle", "Table 2: unicycle", "unicycle",
+            (Row("Ours", "unicycle"), Row("Ours (corridor)", "unicycle-corridor"),
+             Row("Ours (low order)", "unicycle-loworder"),
+             Row("Ours (low order corr.)", "unicycle-loworder-corridor"),
+             Row("Ours (low order, corr., vel constr)", "unicycle-loworder-corridor-speed"),
+             Row("iLQR", "unicycle", "ilqr")),
+            ("unicycle_trajectories.png", "unicycle_corridor.png", "unicycle_loworder_speed.png",
+             "unicycle_convergence.png"),
+        ),
+        Experiment(
+            "quadrotor", "Table 3: quadrotor", "quadrotor",
+            (Row("Ours", "quadrotor"), Row("Ours (low order)", "quadrotor-loworder"),
+             Row("iLQR", "quadrotor", "ilqr")),
+            ("quadrotor_3d.png",),
+        ),
+        Experiment(
+            "obstacle", "Unicycle with a rectangular obstacle (appendix, MIQP planner)", "unicycle",
+            (Row("Ours (obstacle)", "unicycle-obstacle"),),
+            ("unicycle_obstacle.png",),
+        ),
+    ]
+}
+
+
+def get(name: str) -> Experiment:
+    try:
+        return EXPERIMENTS[name]
+    except KeyError:
+        raise ValueError(f"unknown experiment {name!r}; expected one of {', '.join(NAMES + ('all',))}") from None
+
+
+def check_initial_states(exp: Experiment, n_ics: int, seed: int) -> np.ndarray:
+    """The family draw ``[n, dim]``; ``AssertionError`` if some row's scenario draws otherwise."""
+    x0s = _scenarios.initial_states(exp.family, n_ics, seed)
+    for row in exp.rows:
+        own = _scenarios.initial_states(row.scenario, n_ics, seed)
+        if own.shape != x0s.shape or not np.array_equal(own, x0s):
+            raise AssertionError(f"{row.scenario} draws other initial states than {exp.family} (seed {seed})")
+    return x0s
+
+
+@dataclass
+class Run:
+    """One solved (row, initial state), kept in memory for the figures."""
+
+    row: Row
+    ic: int
+    entry: dict
+    spec: object = None
+    result: object = None
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        return self.result is not None
+
+
+def _noisy_closed_loop(spec, result, seed: int, ic: int, n_rollouts: int = 1, stream: int = 0):
+    from ..core.stochastic import closed_loop_rollouts, lqr_gain, open_loop_rollouts
+
+    p = spec.problem
+    C = np.asarray(p.C)
+    K = lqr_gain(p.A, p.B, C.T @ np.asarray(p.Q[0]) @ C, p.R)
+    s = [int(seed), int(ic), int(stream)]
+    xc, _ = closed_loop_rollouts(p.A, p.B, p.H, result.x, result.u, K, n_rollouts, seed=s)
+    xo, _ = open_loop_rollouts(p.A, p.B, p.H, result.x, result.u, n_rollouts, seed=s)
+    return xc, xo
+
+
+def solve_one(row: Row, ic: int, seed: int) -> Run:
+    """Solve one (row, initial state) through the API; an exception becomes a failed entry."""
+    entry: dict = {"ic": ic}
+    t0 = time.perf_counter()
+    try:
+        spec = api.resolve(row.scenario, ic=ic, seed=seed)
+        result = api.solve(spec, row.method)
+        s = api.summary(spec, result)
+    except Exception as e:  # noqa: BLE001 - one bad initial state must not kill the study
+        entry.update(converged=False, success=False, error=f"{type(e).__name__}: {e}",
+                     elapsed_s=time.perf_counter() - t0,
+                     traceback=traceback.format_exc(limit=3))
+        return Run(row, ic, entry)
+    entry.update(
+        x0=s["x0"], converged=s["converged"], success=s["success"], oracle_calls=s["oracle_calls"],
+        admm_iterations=s["admm_iterations"], terminal_error=s["terminal_error"], cost=s["cost"],
+        primal_residual=s["primal_residual"], dual_residual=s["dual_residual"],
+        constraint_violation=s["constraint_violation"], wall_time_s=s["wall_time_s"], error=None,
+    )
+    run = Run(row, ic, entry, spec, result)
+    if row.noise:
+        xc, xo = _noisy_closed_loop(spec, result, seed, ic)
+        p = spec.problem
+        err_c, err_o = p.terminal_error(xc[0, -1]), p.terminal_error(xo[0, -1])
+        entry.update(
+            nominal_terminal_error=s["terminal_error"], nominal_success=s["success"],
+            terminal_error=err_c, success=bool(err_c <= NOISE_SUCCESS_RADIUS),
+            open_loop_terminal_error=err_o, open_loop_success=bool(err_o <= NOISE_SUCCESS_RADIUS),
+        )
+        run.extra["closed_loop_x"] = xc[0]
+    return run
+
+
+@dataclass
+class ExperimentResult:
+    experiment: Experiment
+    n_ics: int
+    seed: int
+    x0s: np.ndarray
+    runs: dict[str, list[Run]]
+    rows: list[dict]
+    out_dir: Path
+    files: list[str] = field(default_factory=list)
+    figure_errors: dict = field(default_factory=dict)
+    elapsed_s: float = 0.0
+
+    def to_json(self, complete: bool) -> dict:
+        return {
+            "experiment": self.experiment.name,
+            "title": self.experiment.title,
+            "n_ics": self.n_ics,
+            "seed": self.seed,
+            "family": self.experiment.family,
+            "x0s": np.asarray(self.x0s).tolist(),
+            "complete": complete,
+            "rows": self.rows,
+            "entries": {label: [r.entry for r in runs] for label, runs in self.runs.items()},
+            "figures": self.files,
+            "figure_errors": self.figure_errors,
+            "elapsed_s": round(self.elapsed_s, 3),
+        }
+
+
+def _write_json(path: Path, obj: dict) -> None:
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(json.dumps(obj, indent=1, default=float))
+    os.replace(tmp, path)
+
+
+def compute_rows(exp: Experiment, runs: dict[str, list[Run]]) -> list[dict]:
+    return [tables.row_stats(exp.name, row.label, row.scenario, row.method, [r.entry for r in runs[row.label]])
+            for row in exp.rows if runs.get(row.label)]
+
+
+def table_notes(res: ExperimentResult) -> list[str]:
+    notes = []
+    if res.experiment.name == "linear":
+        noisy = res.runs.get("Ours (noise)", [])
+        ol = [r.entry["open_loop_terminal_error"] for r in noisy if r.ok]
+        if ol:
+            notes.append(f"Ours (noise): success and mean terminal error of the noisy closed loop "
+                         f"u = u^d - K_LQR (x - x^d) (one noise draw per initial state); open loop "
+                         f"(u = u^d, same noise): mean terminal error {np.mean(ol):.4f}, success "
+                         f"{100 * np.mean([e <= NOISE_SUCCESS_RADIUS for e in ol]):.0f} %.")
+    if res.experiment.name == "cartpole":
+        notes.append("cartpole is the authors' model (m_c = 10, force 5 tanh(u), Euler, N = 40); "
+                     "cartpole-rk4 integrates with RK4, N = 50, force limit 20 N.")
+    return notes
+
+
+def run_experiment(name: str, n_ics: int = 20, seed: int = 0, out_dir: str | Path | None = None,
+                   progress: Callable[[Row, int, Run], None] | None = None, figures: bool = True) -> ExperimentResult:
+    """Solve every (row, initial state) of experiment ``name``; write table.md, results.json, PNGs."""
+    exp = get(name)
+    if n_ics < 1:
+        raise ValueError(f"--ics must be >= 1, got {n_ics}")
+    out = Path(out_dir) if out_dir is not None else Path("results") / name
+    out.mkdir(parents=True, exist_ok=True)
+    x0s = check_initial_states(exp, n_ics, seed)
+    res = ExperimentResult(exp, n_ics, seed, x0s, {row.label: [] for row in exp.rows}, [], out)
+    t0 = time.perf_counter()
+    json_path = out / "results.json"
+    for row in exp.rows:
+        for ic in range(n_ics):
+            run = solve_one(row, ic, seed)
+            if run.ok and not np.allclose(run.entry["x0"], x0s[ic]):
+                raise AssertionError(f"{row.scenario} --ic {ic}: x0 differs from the {exp.family} draw")
+            res.runs[row.label].append(run)
+            res.rows = compute_rows(exp, res.runs)
+            res.elapsed_s = time.perf_counter() - t0
+            _write_json(json_path, res.to_json(complete=False))
+            if progress is not None:
+                progress(row, ic, run)
+    if figures:
+        from . import figures as _figures
+
+        res.files, res.figure_errors = _figures.make_figures(res)
+    res.elapsed_s = time.perf_counter() - t0
+    (out / "table.md").write_text(tables.markdown(exp.name, exp.title, res.rows, n_ics, seed, table_notes(res)))
+    _write_json(json_path, res.to_json(complete=True))
+    return res
+
+
+def n_solves(names: list[str], n_ics: int) -> int:
+    return sum(len(get(n).rows) for n in names) * n_ics

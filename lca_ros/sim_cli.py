@@ -1,0 +1,114 @@
+"""``lca-ros experiment NAME``: run one of the paper's studies (or all) and write its outputs.
+
+Wire into :mod:`lca_ros.cli` with ``add_commands(sub)``; ``python -m lca_ros.sim_cli`` runs it
+standalone. Exit codes: 0 done (failures of single solves are data in the table), 2 bad input
+(one line on stderr).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+EXIT_OK, EXIT_INPUT = 0, 2
+
+
+def add_commands(sub) -> None:
+    """Add the ``experiment`` subcommand to an ``argparse`` subparsers object."""
+    from .sim.experiments import NAMES
+
+    p = sub.add_parser("experiment", help="run a study of the paper (tables 1-3, figures) over seeded initial states")
+    p.add_argument("name", metavar="NAME", help=f"one of {', '.join(NAMES)}, all")
+    p.add_argument("--ics", type=int, default=20, help="initial states per row (default 20, as the paper)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the initial-state draw")
+    p.add_argument("--out", default=None, help="output folder (default results/NAME; for all, results/ with one folder per study)")
+    p.add_argument("--json", action="store_true", help="print one JSON object with the rows")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    p.set_defaults(func=cmd_experiment)
+
+
+def _error(msg: str) -> int:
+    print(f"lca-ros: error: {msg}", file=sys.stderr)
+    return EXIT_INPUT
+
+
+def cmd_experiment(args) -> int:
+    from .sim import experiments, tables
+
+    if args.name != "all" and args.name not in experiments.EXPERIMENTS:
+        return _error(f"unknown experiment {args.name!r}; expected one of {', '.join(experiments.NAMES)}, all")
+    if args.ics < 1:
+        return _error(f"--ics must be >= 1, got {args.ics}")
+    names = list(experiments.NAMES) if args.name == "all" else [args.name]
+    if args.name == "all":
+        base = Path(args.out) if args.out else Path("results")
+        dirs = {n: base / n for n in names}
+    else:
+        base = Path(args.out) if args.out else Path("results") / args.name
+        dirs = {args.name: base}
+
+    from tqdm import tqdm
+
+    bar = tqdm(total=experiments.n_solves(names, args.ics), file=sys.stderr, unit="solve",
+               disable=args.no_progress, dynamic_ncols=True)
+
+    def progress(row, ic, run):
+        e = run.entry
+        bar.set_description(f"{row.label} [{row.scenario}/{row.method}]", refresh=False)
+        bar.set_postfix_str(f"ic {ic}: " + ("ERROR" if e.get("error") else
+                            f"{'ok' if e['success'] else 'fail'}, {e['oracle_calls']} calls"), refresh=False)
+        bar.update(1)
+
+    t0 = time.perf_counter()
+    results = {}
+    try:
+        for n in names:
+            results[n] = experiments.run_experiment(n, args.ics, args.seed, dirs[n], progress=progress)
+    finally:
+        bar.close()
+    elapsed = time.perf_counter() - t0
+
+    md = "\n".join(tables.markdown(n, r.experiment.title, r.rows, r.n_ics, r.seed, experiments.table_notes(r))
+                   for n, r in results.items())
+    if args.name == "all":
+        base.mkdir(parents=True, exist_ok=True)
+        (base / "table.md").write_text(md)
+        (base / "results.json").write_text(json.dumps({"experiments": {n: {"rows": r.rows} for n, r in results.items()}}, indent=1))
+
+    lines = [md]
+    for n, r in results.items():
+        lines.append(f"{n}: {len(r.files)} figure(s) in {r.out_dir}/ ({', '.join(r.files)}); {r.elapsed_s:.1f} s")
+        for k, v in r.figure_errors.items():
+            lines.append(f"  figure error ({k}): {v}")
+        for row in r.rows:
+            if row["n_errors"]:
+                lines.append(f"  {row['method']}: {row['n_errors']} solve(s) raised; see results.json")
+    lines.append(f"total {elapsed:.1f} s")
+    text = "\n".join(lines)
+    if args.json:
+        obj = ({"experiments": {n: {"rows": r.rows} for n, r in results.items()}} if args.name == "all"
+               else {"rows": results[args.name].rows})
+        print(text, file=sys.stderr)
+        print(json.dumps(obj))
+    else:
+        print(text)
+    return EXIT_OK
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="lca-ros")
+    sub = parser.add_subparsers(dest="command", required=True)
+    add_commands(sub)
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except KeyboardInterrupt:
+        print("interrupted (results.json holds the rows computed so far)", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
