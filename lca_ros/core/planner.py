@@ -22,12 +22,19 @@ Structure used here (all exact, no approximation):
 
 Otherwise one DPP-parametrized cvxpy problem is built at construction (parameters: ``rho/2``,
 the linear term ``-(2 Q_t g_t + rho y_t)``, and ``r_0 = C x0``) and re-solved with warm start on
-every :meth:`Planner.update`. Obstacles (appendix, Richards & How) use 4 binaries per step and
-obstacle with ``sum <= 3`` and a big-M derived from the workspace bounds, per face the largest
-violation possible inside the workspace plus a margin (not the paper's ``1e8``, which with
-solver tolerances lets points inside the box pass). After the MIQP the binaries are rounded and
-the resulting convex QP is re-solved accurately ("polish"), so the output is feasible to the
-QP solver's accuracy rather than to the MIQP solver's integrality tolerance.
+every :meth:`Planner.update` (default solver OSQP with polishing, CLARABEL fallback).
+
+Obstacles, two exact methods:
+
+- ``"enumerate"`` (default): since every set acts on one step, the MIQP splits per step into a
+  choice of one outside face per obstacle; one QP holds a copy of ``r_1..r_N`` per face choice
+  (rows only where that choice is feasible, decided once by LP) and per step the cheapest copy
+  wins. Global optimum of the MIQP, ~3-8 ms.
+- ``"bigm"``: the paper's formulation (appendix, Richards & How): 4 binaries per step and
+  obstacle, ``sum <= 3``, big-M derived from the workspace bounds, per face the largest
+  violation possible inside the workspace plus a margin (not the paper's ``1e8``, which with
+  solver tolerances lets points inside the box pass); SCIP (gap 1e-6), then the binaries are
+  rounded and the convex QP re-solved accurately ("polish"). ~0.8-1.3 s per update.
 """
 
 from __future__ import annotations
