@@ -1,0 +1,109 @@
+"""The graph commands of ``lca-ros``: ``run``, ``launch``, ``topic list|echo|hz``, ``node list``.
+
+Exit codes as ``lca-ros solve``: 0 converged, 3 not converged, 2 bad input, 1 a node failed.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+
+
+def cmd_run(args) -> int:
+    from .cli import parse_set
+    from .nodes import run_node
+
+    return run_node(args.node, args.scenario, ic=args.ic, seed=args.seed, overrides=parse_set(args.set),
+                    params={"mpc": True} if args.mpc else None)
+
+
+def cmd_launch(args) -> int:
+    from .cli import EXIT_NOT_CONVERGED, EXIT_OK, _print_summary, parse_set
+    from .launch import GraphError, launch
+
+    try:
+        s = launch(args.scenario, ic=args.ic, seed=args.seed, overrides=parse_set(args.set), mpc=args.mpc,
+                   record=args.record, timeout=args.timeout, startup_timeout=args.startup_timeout,
+                   log_dir=args.log_dir, verbose=not args.quiet)
+    except GraphError as e:
+        print(f"lca-ros: error: {e}", file=sys.stderr)
+        return e.code
+    except KeyboardInterrupt:
+        print("interrupted: graph stopped", file=sys.stderr)
+        return 130
+    if args.json:
+        print(json.dumps(s))
+    else:
+        _print_summary(s)
+    return EXIT_OK if s["converged"] else EXIT_NOT_CONVERGED
+
+
+def cmd_topic(args) -> int:
+    from .graph import topic_echo, topic_hz, topic_list
+
+    if args.topic_command == "list":
+        topic_list(wait=args.wait, show_types=args.show_types, file=sys.stdout)
+    elif args.topic_command == "echo":
+        try:
+            msgs = topic_echo(args.topic, once=args.once, count=args.count, timeout=args.timeout, file=sys.stdout)
+        except TimeoutError as e:
+            print(f"lca-ros: error: {e}", file=sys.stderr)
+            return 1
+        return 0 if msgs or not (args.once or args.count) else 1
+    else:
+        try:
+            rate = topic_hz(args.topic, duration=args.duration, file=sys.stdout)
+        except TimeoutError as e:
+            print(f"lca-ros: error: {e}", file=sys.stderr)
+            return 1
+        return 0 if rate is not None else 1
+    return 0
+
+
+def cmd_node(args) -> int:
+    from .graph import node_list
+
+    node_list(wait=args.wait, file=sys.stdout)
+    return 0
+
+
+def add_commands(sub, add_problem_args) -> None:
+    """Add ``run``, ``launch``, ``topic``, ``node`` to the ``lca-ros`` sub-parsers."""
+    from .nodes import NODES
+
+    p = sub.add_parser("run", help="run one node of the graph (planner, tracker, dual, plant)")
+    p.add_argument("node", choices=NODES)
+    add_problem_args(p)
+    p.add_argument("--mpc", action="store_true", help="plant: receding horizon")
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("launch", help="solve (and run the closed loop) on the node graph")
+    add_problem_args(p)
+    p.add_argument("--mpc", action="store_true", help="receding horizon in the plant")
+    p.add_argument("--record", metavar="FILE", help="record every /lca topic to this rosbag2 (MCAP) directory")
+    p.add_argument("--timeout", type=float, default=None, help="overall limit in seconds after start-up")
+    p.add_argument("--startup-timeout", type=float, default=180.0, help="seconds allowed for start-up (JIT)")
+    p.add_argument("--log-dir", default=None, help="directory for the node logs (default: a temporary one)")
+    p.add_argument("--quiet", action="store_true", help="no launcher log lines on stderr")
+    p.set_defaults(func=cmd_launch)
+
+    p = sub.add_parser("topic", help="topic introspection (list, echo, hz)")
+    tsub = p.add_subparsers(dest="topic_command", required=True)
+    q = tsub.add_parser("list", help="topics in the graph")
+    q.add_argument("-t", "--show-types", action="store_true")
+    q.add_argument("--wait", type=float, default=1.0, help="discovery time (s)")
+    q = tsub.add_parser("echo", help="print a topic's messages as YAML")
+    q.add_argument("topic")
+    q.add_argument("--once", action="store_true")
+    q.add_argument("--count", type=int, default=None)
+    q.add_argument("--timeout", type=float, default=None)
+    q = tsub.add_parser("hz", help="measure a topic's rate")
+    q.add_argument("topic")
+    q.add_argument("--duration", type=float, default=5.0)
+    p.set_defaults(func=cmd_topic)
+
+    p = sub.add_parser("node", help="node introspection (list)")
+    nsub = p.add_subparsers(dest="node_command", required=True)
+    q = nsub.add_parser("list", help="nodes in the graph")
+    q.add_argument("--wait", type=float, default=1.0, help="discovery time (s)")
+    p.set_defaults(func=cmd_node)

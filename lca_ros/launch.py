@@ -1,0 +1,338 @@
+"""Launch the node graph (planner, tracker, dual, plant: one process each) and collect its answer.
+
+:func:`launch` starts ``python -m lca_ros run NODE ...`` four times (each in its own process
+group, logs in ``log_dir``), plus the launcher's own DDS node ``/lca/launcher``, which listens to
+the protocol topics and the plant summary. It returns the ``lca-ros solve`` summary
+(:func:`lca_ros.api.summary`) computed from the graph's final ``Reference``/``Trajectory``/``Dual``
+of the first solve, plus ``closed_loop`` (the plant's JSON) and ``graph`` (timings, per-solve
+statistics, log directory).
+
+Failure handling: start-up may take ``startup_timeout`` s (JIT; the JAX persistent cache makes
+repeats fast); afterwards a node that dies, or that does not answer within ``node_timeout`` s
+(``--set node_timeout=...``, default 30), raises :class:`GraphError` naming it. Every process
+group is stopped on success, failure, SIGTERM and Ctrl-C (``try/finally``), and each node also
+exits if the launcher disappears.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .nodes import NODES, common as c
+
+DEFAULT_NODE_TIMEOUT = 30.0
+DEFAULT_STARTUP_TIMEOUT = 180.0
+RECORD_TOPICS = (c.T_REQUEST, c.T_REFERENCE, c.T_TRAJECTORY, c.T_DUAL, c.T_STATE, c.T_SUMMARY, c.T_REF_PATH,
+                 c.T_EXEC_PATH, c.T_READY, c.T_GOAL)
+
+
+class GraphError(RuntimeError):
+    """The graph failed (a node died or stopped answering): exit code 1 (2 for bad input)."""
+
+    def __init__(self, message: str, node: str | None = None, code: int = 1):
+        super().__init__(message)
+        self.node, self.code = node, code
+
+
+def _set_args(overrides: dict) -> list[str]:
+    out = []
+    for k, v in overrides.items():
+        out += ["--set", f"{k}={json.dumps(v.tolist() if isinstance(v, np.ndarray) else v)}"]
+    return out
+
+
+def node_command(name: str, target: str, ic: int = 0, seed: int = 0, overrides: dict | None = None,
+                 mpc: bool = False) -> list[str]:
+    """The command line of node ``name`` (``python -m lca_ros run NAME TARGET ...``)."""
+    cmd = [sys.executable, "-m", "lca_ros", "run", name, target, "--ic", str(ic), "--seed", str(seed)]
+    cmd += _set_args(dict(overrides or {}))
+    if name == "plant" and mpc:
+        cmd.append("--mpc")
+    return cmd
+
+
+def _tail(path: Path, lines: int = 15) -> str:
+    try:
+        return "\n".join(path.read_text(errors="replace").splitlines()[-lines:])
+    except OSError:
+        return ""
+
+
+class _Collector:
+    """The launcher's node: records what the graph says and when."""
+
+    def __init__(self, node) -> None:
+        self.node = node
+        self.t0 = time.monotonic()
+        self.last = self.t0
+        self.last_kind = None
+        self.ready: set[str] = set()
+        self.requests: dict[int, float] = {}
+        self.refs, self.trajs = {}, {}
+        self.duals: dict[int, list] = {}
+        self.final: dict[int, tuple[int, float]] = {}
+        self.oracle: dict[int, int] = {}
+        self.summary = None
+        self.steps = 0
+        node.create_subscription(c.String, c.T_READY, lambda m: self.ready.add(m.data), c.QOS_READY)
+        self.subs = [
+            node.create_subscription(c.SolveRequest, c.T_REQUEST, self.on_request, c.QOS_PROTOCOL),
+            node.create_subscription(c.Reference, c.T_REFERENCE, self.on_reference, c.QOS_PROTOCOL),
+            node.create_subscription(c.Trajectory, c.T_TRAJECTORY, self.on_trajectory, c.QOS_PROTOCOL),
+            node.create_subscription(c.Dual, c.T_DUAL, self.on_dual, c.QOS_PROTOCOL),
+            node.create_subscription(c.String, c.T_SUMMARY, self.on_summary, c.QOS_SUMMARY),
+            node.create_subscription(c.PlantState, c.T_STATE, self.on_state),
+        ]
+        self.pub_ready = node.create_publisher(c.String, c.T_READY, c.QOS_READY)
+        c.announce_ready(node, self.pub_ready, [lambda: all(s.get_publisher_count() >= 1 for s in self.subs)])
+
+    def _progress(self, kind: str) -> None:
+        self.last, self.last_kind = time.monotonic(), kind
+
+    def on_request(self, m) -> None:
+        self.requests.setdefault(int(m.solve_id), time.monotonic())
+        self._progress("request")
+
+    def on_reference(self, m) -> None:
+        if m.solve_id == 1:
+            self.refs[int(m.iteration)] = m
+        self._progress("reference")
+
+    def on_trajectory(self, m) -> None:
+        if m.solve_id == 1:
+            self.trajs[int(m.iteration)] = m
+        self.oracle[int(m.solve_id)] = self.oracle.get(int(m.solve_id), 0) + 1 + int(m.tracker_iterations)
+        self._progress("trajectory")
+
+    def on_dual(self, m) -> None:
+        self.duals.setdefault(int(m.solve_id), []).append(m)
+        if m.converged or m.finished:
+            self.final.setdefault(int(m.solve_id), (int(m.iteration), time.monotonic()))
+            self._progress("final")
+        else:
+            self._progress("dual")
+
+    def on_state(self, m) -> None:
+        self.steps = int(m.step)
+        self._progress("state")
+
+    def on_summary(self, m) -> None:
+        self.summary = json.loads(m.data)
+        self._progress("summary")
+
+    def awaited(self) -> str:
+        """The node whose answer the graph is waiting for."""
+        return {"request": "/lca/dual", "dual": "/lca/planner", "reference": "/lca/tracker",
+                "trajectory": "/lca/dual", "final": "/lca/plant", "state": "/lca/plant",
+                None: "/lca/plant"}.get(self.last_kind, "/lca/plant")
+
+
+def _stop(procs: dict, grace: float = 5.0) -> None:
+    """SIGTERM every process group, then SIGKILL what is left; reap them all."""
+    for proc in procs.values():
+        if proc.poll() is None:
+            try:
+                os.killpg(proc.pid, signal.SIGTERM)
+            except ProcessLookupError:
+                pass
+    deadline = time.monotonic() + grace
+    for proc in procs.values():
+        try:
+            proc.wait(timeout=max(0.1, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            pass
+    for proc in procs.values():
+        try:  # the group too: anything a node spawned
+            os.killpg(proc.pid, signal.SIGKILL)
+        except (ProcessLookupError, PermissionError):
+            pass
+        proc.wait()
+
+
+def _result(spec, col: _Collector, closed_loop: dict | None):
+    """The :class:`~lca_ros.core.admm.SolveResult` of solve 1 as the graph computed it."""
+    from .core.admm import SolveResult
+
+    p = spec.problem
+    K, t_end = col.final[1]
+    ref, traj = col.refs[K], col.trajs[K]
+    duals = sorted(col.duals[1], key=lambda d: d.iteration)
+    d = duals[-1]
+    x, u, gains = c.parse_trajectory(traj, p)
+    r, a, _ = c.parse_reference(ref, p)
+    v, w = c.parse_dual(d, p)
+    hist = {"primal_residual": [m.primal_residual for m in duals[1:]],
+            "dual_residual": [m.dual_residual for m in duals[1:]],
+            "rho": [m.rho for m in duals[:-1]],
+            "tracker_iterations": [int(col.trajs[k].tracker_iterations) for k in sorted(col.trajs)]}
+    return SolveResult(method="admm", x=x, u=u, r=r, a=a, v=v, w=w, converged=bool(d.converged), iterations=K,
+                       oracle_calls=col.oracle.get(1, 0), primal_residual=d.primal_residual,
+                       dual_residual=d.dual_residual, rho=d.rho, gains=gains,
+                       wall_time_s=t_end - col.requests[1], history=hist)
+
+
+def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = None, mpc: bool = False,
+           record: str | os.PathLike | None = None, timeout: float | None = None,
+           startup_timeout: float = DEFAULT_STARTUP_TIMEOUT, log_dir: str | os.PathLike | None = None,
+           verbose: bool = True, on_started=None) -> dict:
+    """Run the graph on ``target`` (as ``lca-ros solve``: ``ic``, ``seed``, ``overrides``) and return
+    ``api.summary`` of its answer plus ``closed_loop`` and ``graph``.
+
+    Parameters
+    ----------
+    overrides : the ``--set`` pairs; node parameters (:data:`lca_ros.nodes.common.GRAPH_KEYS`,
+        e.g. ``node_timeout``, ``mpc_every``, ``noise_std``) go to the nodes, the rest to ``api.resolve``.
+    mpc : receding horizon in the plant.
+    record : rosbag2 MCAP directory recording every ``/lca`` topic.
+    timeout : overall limit in seconds after start-up (None: none).
+    startup_timeout : seconds for the nodes to start (JIT compile) and announce readiness.
+    log_dir : where each node's log goes (default: a new temporary directory).
+    on_started : ``callback({name: pid})`` once the processes run (tests use it).
+
+    Raises
+    ------
+    lca_ros.api.InputError : bad scenario/overrides (before anything starts).
+    GraphError : a node died or never answered (names it); the others are stopped.
+    """
+    from . import api
+    from .graph import DDSNode, get_context
+
+    overrides = dict(overrides or {})
+    problem_overrides, graph_params = c.split_overrides(overrides)
+    spec = api.resolve(target, ic=ic, seed=seed, overrides=problem_overrides)
+    node_timeout = float(graph_params.get("node_timeout", DEFAULT_NODE_TIMEOUT))
+    log_dir = Path(log_dir or tempfile.mkdtemp(prefix="lca_ros_launch_"))
+    log_dir.mkdir(parents=True, exist_ok=True)
+    env = dict(os.environ, PYTHONUNBUFFERED="1", LCA_ROS_WATCH_PARENT="1")
+
+    procs: dict[str, subprocess.Popen] = {}
+    node = recorder = None
+    old_term = None
+    if threading.current_thread() is threading.main_thread():
+        def _on_term(*_):
+            raise KeyboardInterrupt("SIGTERM")
+        old_term = signal.signal(signal.SIGTERM, _on_term)
+    try:
+        node = DDSNode(c.LAUNCHER_NAME, context=get_context())
+        log = node.get_logger()
+        col = _Collector(node)
+        if record is not None:
+            from .graph import BagRecorder
+
+            recorder = BagRecorder(record, topics=list(RECORD_TOPICS)).start()
+        for name in NODES:
+            extra = {"wait_launcher": True} if name == "plant" else {}
+            cmd = node_command(name, target, ic, seed, {**overrides, **extra}, mpc)
+            with open(log_dir / f"{name}.log", "wb") as fh:
+                procs[name] = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=fh, stderr=subprocess.STDOUT,
+                                               env=env, start_new_session=True)
+            if verbose:
+                log.info(f"started {c.NODE_NAMES[name]} (pid {procs[name].pid}), log {log_dir / (name + '.log')}")
+        if on_started is not None:
+            on_started({c.NODE_NAMES[k]: p.pid for k, p in procs.items()})
+
+        t_start = time.monotonic()
+        started_at = None
+        while col.summary is None:
+            node.spin_once(0.05)
+            for name, proc in procs.items():
+                rc = proc.poll()
+                if rc is not None:
+                    full = c.NODE_NAMES[name]
+                    raise GraphError(f"node {full} died (exit code {rc}); last lines of its log:\n"
+                                     f"{_tail(log_dir / (name + '.log'))}", node=full, code=2 if rc == 2 else 1)
+            now = time.monotonic()
+            if started_at is None:
+                if col.requests:
+                    started_at = now
+                    col.last = now
+                    if verbose:
+                        log.info(f"graph ready after {now - t_start:.1f} s; solving")
+                elif now - t_start > startup_timeout:
+                    missing = sorted(set(c.NODE_NAMES.values()) - col.ready - {"/lca/plant"})
+                    raise GraphError(f"start-up timed out after {startup_timeout:g} s; not ready: "
+                                     f"{', '.join(missing) or '/lca/plant'}", node=(missing or ['/lca/plant'])[0])
+                continue
+            if now - col.last > node_timeout:
+                who = col.awaited()
+                raise GraphError(f"node {who} did not answer within {node_timeout:g} s "
+                                 f"(last message: {col.last_kind})", node=who)
+            if timeout is not None and now - started_at > timeout:
+                raise GraphError(f"graph did not finish within {timeout:g} s", node=col.awaited())
+        t_done = time.monotonic()
+        if 1 not in col.final:
+            raise GraphError("the plant finished but the first solve's final Dual was not received")
+        res = _result(spec, col, col.summary)
+        out = api.summary(spec, res)
+        out["closed_loop"] = {k: v for k, v in col.summary.items() if k != "x_final"}
+        solves = {s: {"iterations": col.final[s][0], "solve_time_s": col.final[s][1] - col.requests[s]}
+                  for s in sorted(col.final) if s in col.requests}
+        out["graph"] = {
+            "solve_time_s": res.wall_time_s,
+            "per_iteration_s": res.wall_time_s / max(1, res.iterations),
+            "closed_loop_time_s": t_done - col.final[1][1],
+            "solves": solves,
+            "log_dir": str(log_dir),
+        }
+        return out
+    finally:
+        _stop(procs)
+        if node is not None:
+            node.shutdown()
+        if recorder is not None:
+            recorder.stop()
+        if old_term is not None:
+            signal.signal(signal.SIGTERM, old_term)
+
+
+def bench_graph(scenario: str, ic: int = 0, seed: int = 0, overrides: dict | None = None, mpc: bool = False,
+                repeats: int = 1, **launch_kwargs) -> dict:
+    """Per-ADMM-iteration wall time of the graph vs the in-process :func:`solve_admm`.
+
+    The in-process figure is the best of ``repeats`` solves after a warm-up solve (no JIT in the
+    timing); the graph figure is from solve 1 of :func:`launch` (SolveRequest to the final Dual
+    as the launcher sees them), best of ``repeats`` launches. With ``mpc`` also the re-solve rate.
+    """
+    from . import api
+
+    problem_overrides, _ = c.split_overrides(overrides)
+    spec = api.resolve(scenario, ic=ic, seed=seed, overrides=problem_overrides)
+    api.solve(spec)
+    inproc = [api.solve(spec) for _ in range(max(1, repeats))]
+    best = min(inproc, key=lambda r: r.wall_time_s)
+    runs = [launch(scenario, ic, seed, overrides, mpc=mpc, verbose=False, **launch_kwargs)
+            for _ in range(max(1, repeats))]
+    g = min(runs, key=lambda r: r["graph"]["per_iteration_s"])
+    out = {
+        "scenario": scenario,
+        "admm_iterations": g["admm_iterations"],
+        "inprocess_iterations": int(best.iterations),
+        "inprocess_solve_s": best.wall_time_s,
+        "inprocess_per_iteration_s": best.wall_time_s / max(1, best.iterations),
+        "graph_solve_s": g["graph"]["solve_time_s"],
+        "graph_per_iteration_s": g["graph"]["per_iteration_s"],
+    }
+    out["graph_over_inprocess"] = out["graph_per_iteration_s"] / max(out["inprocess_per_iteration_s"], 1e-12)
+    if mpc:
+        solves = g["graph"]["solves"]
+        later = [v["solve_time_s"] for s, v in solves.items() if s > 1]
+        out.update({
+            "mpc_solves": g["closed_loop"]["mpc_solves"],
+            "mpc_overruns": g["closed_loop"]["mpc_overruns"],
+            "mpc_steps": g["closed_loop"]["steps"],
+            "mpc_resolve_rate_hz": len(later) / max(g["graph"]["closed_loop_time_s"], 1e-9),
+            "mpc_mean_resolve_s": float(np.mean(later)) if later else None,
+            "mpc_mean_resolve_iterations": float(np.mean([v["iterations"] for s, v in solves.items() if s > 1]))
+            if later else None,
+        })
+    return out

@@ -1,0 +1,310 @@
+"""What the solver nodes share: topic names, message <-> array conversion, per-solve problems.
+
+Shapes follow :mod:`lca_ros.core`: ``x: [N+1, n]``, ``u: [N, m]``, ``r, v: [N+1, q]``,
+``a, w: [N, m]`` (or None without an input reference). Every ``parse_*`` function first runs
+:func:`lca_ros.graph.check_dims` (the message is self-consistent) and then checks the declared
+dimensions against the node's problem; both raise ``ValueError`` naming the field, which the
+node logs (warn) before dropping the message (:func:`guarded`).
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import signal
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..graph import check_dims, from_field, make_header, to_field
+from ..graph.msgs import Dual, Path, PlantState, PoseStamped, Reference, SolveRequest, String, Trajectory
+from ..graph.qos import QOS_LATCHED, QoSProfile
+from ..graph.schema import get_type
+
+# ---- names ---------------------------------------------------------------------------------
+NS = "/lca"
+NODE_NAMES = {"planner": "/lca/planner", "tracker": "/lca/tracker", "dual": "/lca/dual", "plant": "/lca/plant"}
+LAUNCHER_NAME = "/lca/launcher"
+T_REQUEST = "/lca/solve_request"
+T_REFERENCE = "/lca/reference"
+T_TRAJECTORY = "/lca/trajectory"
+T_DUAL = "/lca/dual"
+T_STATE = "/lca/plant/state"
+T_SUMMARY = "/lca/plant/summary"
+T_REF_PATH = "/lca/viz/reference_path"
+T_EXEC_PATH = "/lca/viz/executed_path"
+T_GOAL = "/lca/goal"
+T_READY = "/lca/ready"  # std_msgs/String "<node name>", latched: start-up handshake
+FRAME = "map"
+
+#: Protocol topics keep every sample of a solve (a burst of iterations must not be dropped).
+QOS_PROTOCOL = QoSProfile(depth=100)
+QOS_READY = QoSProfile(depth=1, transient_local=True)
+QOS_SUMMARY = QOS_LATCHED
+
+#: ``--set`` keys that are node parameters, not problem/option overrides (see :func:`split_overrides`).
+GRAPH_KEYS = ("node_timeout", "plant_integrator", "plant_substeps", "mismatch", "noise", "noise_std",
+              "noise_seed", "mpc_every", "mpc_steps", "plant_rate_hz", "wait_launcher", "watch_parent")
+
+
+def split_overrides(overrides: dict | None) -> tuple[dict, dict]:
+    """``--set`` pairs -> (problem/option overrides for :func:`lca_ros.api.resolve`, node parameters)."""
+    overrides = dict(overrides or {})
+    graph = {k: overrides.pop(k) for k in list(overrides) if k in GRAPH_KEYS}
+    return overrides, graph
+
+
+# ---- message -> arrays -----------------------------------------------------------------------
+def _expect(msg, field: str, want: int) -> None:
+    got = int(getattr(msg, field))
+    if got != int(want):
+        name = type(msg).__ros_typename__.split("/")[-1]
+        raise ValueError(f"{name}.{field}: expected {want} for this problem, got {got}")
+
+
+def parse_request(msg, problem) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+    """SolveRequest -> ``(x0 [n], u_init [N, m] or None, goal or None)``."""
+    check_dims(msg)
+    _expect(msg, "state_dim", problem.n)
+    _expect(msg, "input_dim", problem.m)
+    x0 = from_field(msg, "x0", (problem.n,))
+    u_init = from_field(msg, "u_init", (problem.N, problem.m)) if len(msg.u_init) else None
+    goal = np.asarray(msg.goal, dtype=float) if len(msg.goal) else None
+    if goal is not None and goal.shape != (len(problem.goal_index),):
+        raise ValueError(f"SolveRequest.goal: expected {len(problem.goal_index)} values, got {goal.size}")
+    return x0, u_init, goal
+
+
+def parse_reference(msg, problem) -> tuple[np.ndarray, np.ndarray | None, float]:
+    """Reference -> ``(r [N+1, q], a [N, m] or None, rho)``."""
+    check_dims(msg)
+    _expect(msg, "horizon", problem.N)
+    _expect(msg, "ref_dim", problem.q)
+    _expect(msg, "input_dim", problem.m if problem.has_input_reference else 0)
+    r = from_field(msg, "r", (problem.N + 1, problem.q))
+    a = from_field(msg, "a", (problem.N, problem.m)) if problem.has_input_reference else None
+    if not msg.rho > 0:
+        raise ValueError(f"Reference.rho: must be > 0, got {msg.rho}")
+    return r, a, float(msg.rho)
+
+
+def parse_dual(msg, problem) -> tuple[np.ndarray, np.ndarray | None]:
+    """Dual -> ``(v [N+1, q], w [N, m] or None)``."""
+    check_dims(msg)
+    _expect(msg, "horizon", problem.N)
+    _expect(msg, "ref_dim", problem.q)
+    _expect(msg, "input_dim", problem.m if problem.has_input_reference else 0)
+    v = from_field(msg, "v", (problem.N + 1, problem.q))
+    w = from_field(msg, "w", (problem.N, problem.m)) if problem.has_input_reference else None
+    if not msg.rho > 0:
+        raise ValueError(f"Dual.rho: must be > 0, got {msg.rho}")
+    return v, w
+
+
+def parse_trajectory(msg, problem):
+    """Trajectory -> ``(x [N+1, n], u [N, m], gains)`` (LinearGains or ILQRGains)."""
+    from ..core.tracker import ILQRGains, LinearGains
+
+    check_dims(msg)
+    N, n, m = problem.N, problem.n, problem.m
+    _expect(msg, "horizon", N)
+    _expect(msg, "state_dim", n)
+    _expect(msg, "input_dim", m)
+    x = from_field(msg, "x", (N + 1, n))
+    u = from_field(msg, "u", (N, m))
+    K = from_field(msg, "k_fb", (N, m, n))
+    if msg.gain_type == "lqr_2dof":
+        gains = LinearGains(K_fb=K, K_ff=from_field(msg, "k_ff", (N, m, msg.ff_dim)),
+                            nu=from_field(msg, "nu", (N, m)))
+    else:
+        gains = ILQRGains(K=K)
+    return x, u, gains
+
+
+# ---- arrays -> message -----------------------------------------------------------------------
+def request_msg(solve_id: int, x0, m: int, u_init=None, goal=None):
+    x0 = np.asarray(x0, dtype=float)
+    return SolveRequest(header=make_header(FRAME), solve_id=int(solve_id), state_dim=x0.size, x0=to_field(x0),
+                        input_dim=int(m), u_init=to_field(u_init), goal=to_field(goal))
+
+
+def reference_msg(solve_id: int, k: int, r, a, rho: float):
+    r = np.asarray(r, dtype=float)
+    return Reference(header=make_header(FRAME), solve_id=int(solve_id), iteration=int(k), horizon=r.shape[0] - 1,
+                     ref_dim=r.shape[1], r=to_field(r), input_dim=0 if a is None else np.shape(a)[1],
+                     a=to_field(a), rho=float(rho))
+
+
+def dual_msg(solve_id: int, k: int, v, w, rho: float, primal=0.0, dual=0.0, converged=False, finished=False):
+    v = np.asarray(v, dtype=float)
+    return Dual(header=make_header(FRAME), solve_id=int(solve_id), iteration=int(k), horizon=v.shape[0] - 1,
+                ref_dim=v.shape[1], v=to_field(v), input_dim=0 if w is None else np.shape(w)[1], w=to_field(w),
+                rho=float(rho), primal_residual=float(primal), dual_residual=float(dual),
+                converged=bool(converged), finished=bool(finished))
+
+
+def trajectory_msg(solve_id: int, k: int, track):
+    """A :class:`~lca_ros.core.tracker.TrackResult` as Trajectory(s, k)."""
+    from ..core.tracker import LinearGains
+
+    x, u, g = np.asarray(track.x), np.asarray(track.u), track.gains
+    N, m = u.shape
+    common = dict(header=make_header(FRAME), solve_id=int(solve_id), iteration=int(k), horizon=N,
+                  state_dim=x.shape[1], input_dim=m, x=to_field(x), u=to_field(u),
+                  tracker_iterations=int(track.iterations))
+    if isinstance(g, LinearGains):
+        return Trajectory(**common, gain_type="lqr_2dof", k_fb=to_field(g.K_fb), ff_dim=g.K_ff.shape[2],
+                          k_ff=to_field(g.K_ff), nu=to_field(g.nu))
+    return Trajectory(**common, gain_type="ilqr", k_fb=to_field(g.K), ff_dim=0, k_ff=[], nu=[])
+
+
+_Pose = get_type("geometry_msgs/msg/Pose")
+_Point = get_type("geometry_msgs/msg/Point")
+_Quat = get_type("geometry_msgs/msg/Quaternion")
+
+
+def positions(problem, states, reference: bool = False) -> np.ndarray:
+    """``[T, 3]`` positions in the goal's coordinates (``goal_index``, zero-padded to 3) of
+    states ``[T, n]`` (or of references ``[T, q]`` mapped back with ``pinv(C)``)."""
+    s = np.atleast_2d(np.asarray(states, dtype=float))
+    if reference:
+        s = s @ np.linalg.pinv(np.asarray(problem.C, dtype=float)).T
+    idx = list(problem.goal_index)[:3]
+    out = np.zeros((s.shape[0], 3))
+    out[:, : len(idx)] = s[:, idx]
+    return out
+
+
+def path_msg(points) -> object:
+    header = make_header(FRAME)
+    poses = [PoseStamped(header=header, pose=_Pose(position=_Point(x=float(p[0]), y=float(p[1]), z=float(p[2])),
+                                                   orientation=_Quat(x=0.0, y=0.0, z=0.0, w=1.0)))
+             for p in np.asarray(points)]
+    return Path(header=header, poses=poses)
+
+
+# ---- per-solve problem -----------------------------------------------------------------------
+@dataclass
+class SolveState:
+    """Bookkeeping of the solve a node is working on."""
+
+    solve_id: int
+    problem: object
+    x0: np.ndarray
+    x: np.ndarray  # x^k
+    u: np.ndarray  # u^k
+    k: int = 0
+    active: bool = True
+    key: object = None  # goal key of the layer objects
+
+
+class ProblemCache:
+    """The node's problem for a SolveRequest: the spec's problem with ``x0`` replaced, and, when
+    the request carries a goal, the scenario re-resolved with that goal (layer objects cached)."""
+
+    def __init__(self, spec, target: str, ic: int, seed: int, overrides: dict, logger) -> None:
+        self.spec, self.target, self.ic, self.seed = spec, target, ic, seed
+        self.overrides, self.logger = dict(overrides or {}), logger
+        self._by_goal: dict = {None: spec.problem}
+
+    def base(self, goal=None):
+        key = None if goal is None or np.allclose(goal, self.spec.problem.goal) else tuple(np.round(goal, 12))
+        if key not in self._by_goal:
+            from .. import api
+
+            try:
+                self._by_goal[key] = api.resolve(self.target, self.ic, self.seed,
+                                                 {**self.overrides, "goal": list(key)}).problem
+            except api.InputError as e:
+                self.logger.warn(f"goal {list(key)} not supported by {self.target} ({e}); keeping its goal")
+                self._by_goal[key] = self.spec.problem
+        return key, self._by_goal[key]
+
+    def for_request(self, x0, goal=None):
+        key, base = self.base(goal)
+        if np.array_equal(np.asarray(x0, dtype=float), np.asarray(base.x0, dtype=float)):
+            return key, base
+        return key, base.replace(x0=np.asarray(x0, dtype=float))
+
+
+def guarded(method):
+    """Log (warn, naming the field) and drop a message a callback cannot parse; keep running."""
+
+    @functools.wraps(method)
+    def wrapper(self, msg):
+        try:
+            return method(self, msg)
+        except ValueError as e:
+            from ..core.planner import InfeasiblePlanError
+
+            if isinstance(e, InfeasiblePlanError):
+                raise
+            self.node.get_logger().warn(f"dropped {type(msg).__ros_typename__.split('/')[-1]} "
+                                        f"(solve {getattr(msg, 'solve_id', '?')}, iteration "
+                                        f"{getattr(msg, 'iteration', '?')}): {e}")
+    return wrapper
+
+
+def buffer_put(buf: dict, solve_id: int, current: int, key, value, limit: int = 2000) -> None:
+    """Keep messages of the current or a future solve, keyed by ``(solve_id, iteration)``."""
+    if solve_id < current:
+        return
+    buf[(solve_id, key)] = value
+    if len(buf) > limit:
+        for k in sorted(buf)[: len(buf) - limit]:
+            del buf[k]
+
+
+def drop_older(buf: dict, solve_id: int) -> None:
+    for key in [k for k in buf if k[0] < solve_id]:
+        del buf[key]
+
+
+# ---- process helpers ------------------------------------------------------------------------
+class StopFlag:
+    """Set by SIGTERM/SIGINT (or the launcher's disappearance); the spin loop checks it, so
+    entities are never deleted in the middle of a callback."""
+
+    def __init__(self) -> None:
+        self.stop = False
+
+    def set(self, *_) -> None:
+        self.stop = True
+
+
+def install_shutdown(node, watch_parent: bool = False) -> StopFlag:
+    """SIGTERM/SIGINT end the spin loop cleanly; optionally also the launcher's disappearance."""
+    flag = StopFlag()
+    signal.signal(signal.SIGTERM, flag.set)
+    signal.signal(signal.SIGINT, flag.set)
+    if watch_parent:
+        parent = os.getppid()
+
+        def check():
+            if os.getppid() != parent:
+                node.get_logger().warn("launcher gone: shutting down")
+                flag.set()
+
+        node.create_timer(0.5, check)
+    return flag
+
+
+def spin_until(node, flag: StopFlag, period: float = 0.1) -> None:
+    while not flag.stop and not node.is_shutdown:
+        node.spin_once(period)
+
+
+def announce_ready(node, pub_ready, checks, period: float = 0.05) -> None:
+    """Once every ``check()`` holds, log and publish ``String(node name)`` on :data:`T_READY` (latched)."""
+    timer = None
+
+    def poll():
+        if all(c() for c in checks):
+            timer.cancel()
+            pub_ready.publish(String(data=node.full_name))
+            node.get_logger().info("ready")
+
+    timer = node.create_timer(period, poll)
+
+
+__all__ = [n for n in dir() if not n.startswith("_")]

@@ -1,0 +1,88 @@
+"""``/lca/dual``: the coordination layer, paper eq. (6c), one ADMM iteration per Trajectory.
+
+On ``SolveRequest(s)`` it builds the :class:`~lca_ros.core.dual.DualLayer` as
+:func:`~lca_ros.core.admm.solve_admm` does (``v^0 = w^0 = 0``, ``rho = options.rho``,
+``r^0 = C x^0``, ``a^0 = u^0``) and publishes ``Dual(s, 0)``. On ``Trajectory(s, k)`` and
+``Reference(s, k)`` (buffered by ``(solve_id, iteration)``)::
+
+    (v, w, rho, residuals, converged) = dual.step(C x^k, r^k, u^k, a^k)  ->  Dual(s, k)
+
+with ``finished = (k == max_iters)``; the solve ends at a converged or finished Dual.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..core.admm import initial_guess
+from ..core.dual import DualLayer
+from . import common as c
+
+
+class DualNode:
+    def __init__(self, spec, cache: c.ProblemCache, node) -> None:
+        self.spec, self.cache, self.node = spec, cache, node
+        self.solve: c.SolveState | None = None
+        self.layer: DualLayer | None = None
+        self.current = 0
+        self.refs: dict = {}
+        self.trajs: dict = {}
+        self.pub_dual = node.create_publisher(c.Dual, c.T_DUAL, c.QOS_PROTOCOL)
+        self.pub_ready = node.create_publisher(c.String, c.T_READY, c.QOS_READY)
+        self.sub_req = node.create_subscription(c.SolveRequest, c.T_REQUEST, self.on_request, c.QOS_PROTOCOL)
+        self.sub_ref = node.create_subscription(c.Reference, c.T_REFERENCE, self.on_reference, c.QOS_PROTOCOL)
+        self.sub_traj = node.create_subscription(c.Trajectory, c.T_TRAJECTORY, self.on_trajectory, c.QOS_PROTOCOL)
+        initial_guess(spec.problem)  # compile the rollout before announcing readiness
+        c.announce_ready(node, self.pub_ready, [lambda: self.pub_dual.get_subscription_count() >= 3,
+                                                lambda: self.sub_ref.get_publisher_count() >= 1,
+                                                lambda: self.sub_traj.get_publisher_count() >= 1,
+                                                lambda: self.sub_req.get_publisher_count() >= 1])
+
+    @c.guarded
+    def on_request(self, msg) -> None:
+        x0, u_init, goal = c.parse_request(msg, self.spec.problem)
+        if msg.solve_id <= self.current:
+            return
+        _, problem = self.cache.for_request(x0, goal)
+        x, u = initial_guess(problem, u_init)
+        o, use_a = self.spec.options, problem.has_input_reference
+        C = np.asarray(problem.C, dtype=float)
+        self.layer = DualLayer(np.zeros((problem.N + 1, problem.q)), np.zeros_like(u) if use_a else None,
+                               o.rho, x @ C.T, u if use_a else None, tol=o.tol, balance=o.balance_rho,
+                               mu=o.mu, tau=o.tau)
+        self.current = int(msg.solve_id)
+        self.solve = c.SolveState(self.current, problem, x0, x, u, k=1)
+        c.drop_older(self.refs, self.current)
+        c.drop_older(self.trajs, self.current)
+        L = self.layer
+        self.pub_dual.publish(c.dual_msg(self.current, 0, L.v, L.w, L.rho))
+        self.advance()
+
+    @c.guarded
+    def on_reference(self, msg) -> None:
+        r, a, _ = c.parse_reference(msg, self.spec.problem)
+        c.buffer_put(self.refs, msg.solve_id, self.current, msg.iteration, (r, a))
+        self.advance()
+
+    @c.guarded
+    def on_trajectory(self, msg) -> None:
+        x, u, _ = c.parse_trajectory(msg, self.spec.problem)
+        c.buffer_put(self.trajs, msg.solve_id, self.current, msg.iteration, (x, u))
+        self.advance()
+
+    def advance(self) -> None:
+        """Dual-update every iteration whose reference and trajectory have arrived (eq. 6c)."""
+        s = self.solve
+        while s is not None and s.active:
+            key = (s.solve_id, s.k)
+            if key not in self.refs or key not in self.trajs:
+                return
+            (r, a), (x, u) = self.refs.pop(key), self.trajs.pop(key)
+            C = np.asarray(s.problem.C, dtype=float)
+            upd = self.layer.step(x @ C.T, r, u, a)
+            finished = s.k >= int(self.spec.options.max_iters)
+            self.pub_dual.publish(c.dual_msg(s.solve_id, s.k, upd.v, upd.w, upd.rho, upd.primal_residual,
+                                             upd.dual_residual, upd.converged, finished))
+            if upd.converged or finished:
+                s.active = False
+            s.k += 1

@@ -1,0 +1,91 @@
+"""``/lca/planner``: the trajectory generation layer, paper eq. (6a), one ADMM iteration per Dual.
+
+On ``SolveRequest(s)``: ``(x^0, u^0) = initial_guess(problem, u_init)``. On ``Dual(s, k)`` (with
+``Trajectory(s, k)`` for ``k >= 1``; messages are buffered by ``(solve_id, iteration)``)::
+
+    (r, a) = planner.update(C x^k + v^k, rho^k, u^k + w^k, x0)  ->  Reference(s, k+1)
+
+until ``Dual(s, k).converged`` or ``.finished``. Also publishes ``r`` as a Path on
+``/lca/viz/reference_path``. An infeasible planning problem is fatal (exit code 2).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..core.admm import initial_guess
+from ..core.planner import Planner
+from . import common as c
+
+
+class PlannerNode:
+    def __init__(self, spec, cache: c.ProblemCache, node) -> None:
+        self.spec, self.cache, self.node = spec, cache, node
+        self._planners: dict = {}
+        self.solve: c.SolveState | None = None
+        self.current = 0
+        self.duals: dict = {}
+        self.trajs: dict = {}
+        self.pub_ref = node.create_publisher(c.Reference, c.T_REFERENCE, c.QOS_PROTOCOL)
+        self.pub_path = node.create_publisher(c.Path, c.T_REF_PATH)
+        self.pub_ready = node.create_publisher(c.String, c.T_READY, c.QOS_READY)
+        self.sub_req = node.create_subscription(c.SolveRequest, c.T_REQUEST, self.on_request, c.QOS_PROTOCOL)
+        self.sub_dual = node.create_subscription(c.Dual, c.T_DUAL, self.on_dual, c.QOS_PROTOCOL)
+        self.sub_traj = node.create_subscription(c.Trajectory, c.T_TRAJECTORY, self.on_trajectory, c.QOS_PROTOCOL)
+        self.planner(None)  # build the cvxpy problem before announcing readiness
+        c.announce_ready(node, self.pub_ready, [lambda: self.pub_ref.get_subscription_count() >= 3,
+                                                lambda: self.sub_dual.get_publisher_count() >= 1,
+                                                lambda: self.sub_traj.get_publisher_count() >= 1,
+                                                lambda: self.sub_req.get_publisher_count() >= 1])
+
+    def planner(self, key):
+        if key not in self._planners:
+            self._planners[key] = Planner(self.cache.base(None if key is None else np.asarray(key))[1])
+        return self._planners[key]
+
+    @c.guarded
+    def on_request(self, msg) -> None:
+        x0, u_init, goal = c.parse_request(msg, self.spec.problem)
+        if msg.solve_id <= self.current:
+            return
+        key, problem = self.cache.for_request(x0, goal)
+        x, u = initial_guess(problem, u_init)
+        self.current = int(msg.solve_id)
+        self.solve = c.SolveState(self.current, problem, x0, x, u, key=key)
+        c.drop_older(self.duals, self.current)
+        c.drop_older(self.trajs, self.current)
+        self.advance()
+
+    @c.guarded
+    def on_dual(self, msg) -> None:
+        v, w = c.parse_dual(msg, self.spec.problem)
+        c.buffer_put(self.duals, msg.solve_id, self.current, msg.iteration, (v, w, msg))
+        self.advance()
+
+    @c.guarded
+    def on_trajectory(self, msg) -> None:
+        x, u, _ = c.parse_trajectory(msg, self.spec.problem)
+        c.buffer_put(self.trajs, msg.solve_id, self.current, msg.iteration, (x, u))
+        self.advance()
+
+    def advance(self) -> None:
+        """Run every iteration whose inputs have arrived (eq. 6a)."""
+        s = self.solve
+        while s is not None and s.active:
+            d = self.duals.get((s.solve_id, s.k))
+            t = self.trajs.get((s.solve_id, s.k)) if s.k > 0 else (s.x, s.u)
+            if d is None or t is None:
+                return
+            v, w, msg = self.duals.pop((s.solve_id, s.k))
+            self.trajs.pop((s.solve_id, s.k), None)
+            s.x, s.u = t
+            if msg.converged or msg.finished:
+                s.active = False
+                return
+            p = s.problem
+            C = np.asarray(p.C, dtype=float)
+            use_a = p.has_input_reference
+            plan = self.planner(s.key).update(s.x @ C.T + v, msg.rho, (s.u + w) if use_a else None, s.x0)
+            s.k += 1
+            self.pub_ref.publish(c.reference_msg(s.solve_id, s.k, plan.r, plan.a, msg.rho))
+            self.pub_path.publish(c.path_msg(c.positions(p, plan.r, reference=True)))

@@ -1,0 +1,271 @@
+"""``/lca/plant``: the simulated plant that requests solves and executes their feedback law.
+
+Start-up: once ``/lca/planner``, ``/lca/tracker``, ``/lca/dual`` (and ``/lca/launcher`` with
+``wait_launcher``) have announced readiness on ``/lca/ready`` and every protocol topic is
+matched, it publishes ``SolveRequest(1, x0)``. When ``Dual(s, k)`` arrives converged (or
+finished) with ``Trajectory(s, k)`` and ``Reference(s, k)``, it runs the law in closed loop,
+one step per timer tick (``plant_rate_hz``):
+
+- linear: ``u_t = apply_2dof(gains, r, t, x)`` (eq. 14); with noise (``problem.H``) the 2DOF law
+  runs on the noise-free nominal ``x^d = x*`` and the deviation is fed back once through
+  ``K_LQR = lqr_gain(A, B, Q_0, R)``: ``u_t = apply_2dof(gains, r, t, x^d_t) - K_LQR (x_t - x^d_t)``;
+- nonlinear: ``u_t = u*_t + K_t (x_t - x*_t)``;
+
+clipped to ``problem.input_box``, integrated by RK4 (``plant_integrator=rk4``, ``plant_substeps``
+per ``dt``, parameters scaled by ``mismatch``) or by the model (``model``; linear systems always
+``A x + B u + H w``), with seeded process noise (``noise`` for ``H w``, ``noise_std`` on the
+state). Past the plan's end the last input and gain are held. Each step publishes PlantState and
+the executed Path; the end publishes the JSON summary on ``/lca/plant/summary``.
+
+``mpc``: every ``mpc_every`` steps a new ``SolveRequest(s+1, x, u_init = plan shifted)``; one
+solve outstanding at a time (a boundary reached while one is pending counts an overrun); a
+solution is adopted at the index offset of the steps elapsed since its request; ``mpc_steps``
+steps in all. A PoseStamped on ``/lca/goal`` starts a new solve to that goal from the current state.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from ..core.tracker import LinearGains
+from ..core.tracker.lqr import apply_2dof
+from . import common as c
+
+DEFAULTS = dict(mpc=False, mpc_every=5, mpc_steps=None, plant_rate_hz=50.0, plant_integrator="rk4",
+                plant_substeps=10, mismatch={}, noise=False, noise_std=0.0, noise_seed=0, wait_launcher=False)
+
+
+def make_step(problem, integrator: str = "rk4", substeps: int = 10, mismatch: dict | None = None):
+    """The true one-step map ``x_{t+1} = F(x_t, u_t)`` (noise-free; numpy in, numpy out)."""
+    import jax
+
+    mismatch = dict(mismatch or {})
+    if problem.is_linear:
+        if mismatch:
+            raise ValueError(f"mismatch {sorted(mismatch)}: {problem.name} is linear and has no parameters")
+        A, B = np.asarray(problem.A, dtype=float), np.asarray(problem.B, dtype=float)
+        return lambda x, u: A @ x + B @ u
+    unknown = sorted(set(mismatch) - set(problem.params))
+    if unknown:
+        raise ValueError(f"mismatch: unknown parameter(s) {unknown}; {problem.name} has {sorted(problem.params)}")
+    if integrator not in ("rk4", "model"):
+        raise ValueError(f"plant_integrator must be 'rk4' or 'model', got {integrator!r}")
+    params = {k: v * float(mismatch.get(k, 1.0)) for k, v in problem.params.items()}
+    if integrator == "model" and not mismatch:
+        f = problem.dynamics
+    else:
+        from ..systems import discretize
+
+        ode = problem.ode
+        f = discretize(lambda x, u: ode(x, u, params) if params else ode(x, u), problem.dt,
+                       "rk4" if integrator == "rk4" else problem.integrator,
+                       int(substeps) if integrator == "rk4" else 1)
+    fj = jax.jit(lambda x, u: f(x, u, 0))
+    return lambda x, u: np.asarray(fj(np.asarray(x, dtype=float), np.asarray(u, dtype=float)))
+
+
+def violation(problem, x, step: int) -> float:
+    """Worst violation (> 0 violated) of the problem's state constraints/obstacles at ``C x``."""
+    r = np.asarray(problem.C, dtype=float) @ np.asarray(x, dtype=float)
+    worst = -np.inf
+    for con in problem.state_constraints:
+        if step in con.steps:
+            worst = max(worst, float(np.max(np.asarray(con.G) @ r - np.asarray(con.h))))
+    for ob in problem.obstacles:
+        worst = max(worst, float(ob.depth(r[None])[0]))
+    return worst
+
+
+class PlantNode:
+    def __init__(self, spec, cache: c.ProblemCache, node) -> None:
+        self.spec, self.cache, self.node = spec, cache, node
+        p = self.problem = spec.problem
+        prm = {k: node.declare_parameter(k, v) for k, v in DEFAULTS.items()}
+        self.mpc = bool(prm["mpc"])
+        self.every = int(prm["mpc_every"])
+        self.total = int(prm["mpc_steps"] or 2 * p.N) if self.mpc else p.N
+        self.step_fn = make_step(p, prm["plant_integrator"], prm["plant_substeps"], prm["mismatch"])
+        self.noise, self.noise_std = bool(prm["noise"]), float(prm["noise_std"])
+        self.rng = np.random.default_rng(int(prm["noise_seed"]))
+        self.K_lqr = None
+        if p.is_linear and p.H is not None:
+            from ..core.stochastic import lqr_gain
+
+            self.K_lqr = lqr_gain(p.A, p.B, p.Q[0], p.R)
+        self.step_fn(np.asarray(p.x0, dtype=float), np.asarray(p.u_ref, dtype=float))  # compile
+        self.x = np.asarray(p.x0, dtype=float)
+        self.goal = None
+        self.t = 0  # steps executed
+        self.solve_id = 0
+        self.outstanding = None  # (solve_id, step of the request)
+        self.plan = None  # dict(x, u, gains, r, problem); self.plan_t its index
+        self.plan_t = 0
+        self.refs, self.trajs, self.finals = {}, {}, {}
+        self.errors, self.violations, self.path = [], [], [c.positions(p, self.x)[0]]
+        self.solves = self.overruns = 0
+        self.done = False
+        self.ready: set[str] = set()
+        self.need = {c.NODE_NAMES[k] for k in ("planner", "tracker", "dual")}
+        if prm["wait_launcher"]:
+            self.need.add(c.LAUNCHER_NAME)
+        self.pub_req = node.create_publisher(c.SolveRequest, c.T_REQUEST, c.QOS_PROTOCOL)
+        self.pub_state = node.create_publisher(c.PlantState, c.T_STATE)
+        self.pub_path = node.create_publisher(c.Path, c.T_EXEC_PATH)
+        self.pub_summary = node.create_publisher(c.String, c.T_SUMMARY, c.QOS_SUMMARY)
+        self.sub_ready = node.create_subscription(c.String, c.T_READY, self.on_ready, c.QOS_READY)
+        self.sub_ref = node.create_subscription(c.Reference, c.T_REFERENCE, self.on_reference, c.QOS_PROTOCOL)
+        self.sub_traj = node.create_subscription(c.Trajectory, c.T_TRAJECTORY, self.on_trajectory, c.QOS_PROTOCOL)
+        self.sub_dual = node.create_subscription(c.Dual, c.T_DUAL, self.on_dual, c.QOS_PROTOCOL)
+        self.sub_goal = node.create_subscription(c.PoseStamped, c.T_GOAL, self.on_goal)
+        self.start_timer = node.create_timer(0.05, self.try_start)
+        self.timer = node.create_timer(1.0 / float(prm["plant_rate_hz"]), self.tick)
+
+    # ---- start-up -----------------------------------------------------------------------------
+    def on_ready(self, msg) -> None:
+        self.ready.add(msg.data)
+
+    def try_start(self) -> None:
+        subs = [self.sub_ref, self.sub_traj, self.sub_dual]
+        if self.need <= self.ready and self.pub_req.get_subscription_count() >= 3 \
+                and all(s.get_publisher_count() >= 1 for s in subs):
+            self.start_timer.cancel()
+            self.node.get_logger().info("solver nodes ready: requesting the first solve")
+            self.request()
+
+    def request(self) -> None:
+        u_init = None
+        if self.plan is not None:
+            u = self.plan["u"]
+            t = min(self.plan_t, u.shape[0])
+            u_init = np.concatenate([u[t:], np.repeat(u[-1:], t, axis=0)])
+        self.solve_id += 1
+        self.outstanding = (self.solve_id, self.t)
+        self.pub_req.publish(c.request_msg(self.solve_id, self.x, self.problem.m, u_init, self.goal))
+
+    # ---- the solution ------------------------------------------------------------------------
+    @c.guarded
+    def on_reference(self, msg) -> None:
+        r, _, _ = c.parse_reference(msg, self.problem)
+        c.buffer_put(self.refs, msg.solve_id, self.solve_id, msg.iteration, r, limit=4)
+        self.try_adopt()
+
+    @c.guarded
+    def on_trajectory(self, msg) -> None:
+        c.buffer_put(self.trajs, msg.solve_id, self.solve_id, msg.iteration, c.parse_trajectory(msg, self.problem),
+                     limit=4)
+        self.try_adopt()
+
+    @c.guarded
+    def on_dual(self, msg) -> None:
+        c.parse_dual(msg, self.problem)
+        if msg.converged or msg.finished:
+            self.finals[msg.solve_id] = int(msg.iteration)
+            self.try_adopt()
+
+    def try_adopt(self) -> None:
+        if self.outstanding is None:
+            return
+        s, t_req = self.outstanding
+        k = self.finals.get(s)
+        if k is None or (s, k) not in self.trajs or (s, k) not in self.refs:
+            return
+        x, u, gains = self.trajs.pop((s, k))
+        self.plan = dict(x=x, u=u, gains=gains, r=self.refs.pop((s, k)))
+        self.plan_t = self.t - t_req
+        self.outstanding = None
+        self.solves += 1
+        c.drop_older(self.refs, s + 1)
+        c.drop_older(self.trajs, s + 1)
+        if self.done:  # a goal solve after the loop ended: run it again
+            self.done, self.t, self.errors, self.violations = False, 0, [], []
+
+    def on_goal(self, msg) -> None:
+        goal = np.array(self.goal if self.goal is not None else self.problem.goal, dtype=float)
+        pos = [msg.pose.position.x, msg.pose.position.y, msg.pose.position.z]
+        k = min(len(goal), 3)
+        goal[:k] = pos[:k]
+        self.goal = goal
+        self.node.get_logger().info(f"new goal {goal.tolist()}: new solve from the current state")
+        if self.outstanding is None:
+            self.request()
+
+    # ---- the closed loop -----------------------------------------------------------------------
+    def control(self, x) -> np.ndarray:
+        P, t = self.plan, self.plan_t
+        xs, us, g, r = P["x"], P["u"], P["gains"], P["r"]
+        N = us.shape[0]
+        xd = xs[min(t, N)]
+        if isinstance(g, LinearGains):
+            if t < N:
+                u = apply_2dof(g, r, t, xd if self.K_lqr is not None else x)
+                if self.K_lqr is not None:
+                    u = u - self.K_lqr @ (x - xd)
+            else:
+                K = self.K_lqr if self.K_lqr is not None else g.K_fb[N - 1]
+                u = us[N - 1] - K @ (x - xd)
+        else:
+            tt = min(t, N - 1)
+            u = us[tt] + g.K[tt] @ (x - xd)
+        box = self.problem.input_box
+        if box is not None:
+            u = np.clip(u, box.lower, box.upper)
+        return np.asarray(u, dtype=float)
+
+    def tick(self) -> None:
+        if self.plan is None or self.done:
+            return
+        if self.mpc and self.t > 0 and self.t % self.every == 0 and self.t != getattr(self, "_last_boundary", -1):
+            self._last_boundary = self.t
+            if self.outstanding is not None:
+                self.overruns += 1
+            else:
+                self.request()
+        p = self.problem
+        u = self.control(self.x)
+        x = self.step_fn(self.x, u)
+        if self.noise and p.H is not None:
+            x = x + np.asarray(p.H) @ self.rng.standard_normal(np.shape(p.H)[1])
+        if self.noise_std > 0:
+            x = x + self.noise_std * self.rng.standard_normal(p.n)
+        self.x = np.asarray(x, dtype=float)
+        self.t += 1
+        self.plan_t += 1
+        xs = self.plan["x"]
+        err = float(np.linalg.norm(self.x - xs[min(self.plan_t, xs.shape[0] - 1)]))
+        viol = violation(p, self.x, min(self.t, p.N))
+        self.errors.append(err)
+        self.violations.append(viol)
+        self.path.append(c.positions(p, self.x)[0])
+        self.pub_state.publish(c.PlantState(
+            header=c.make_header(c.FRAME), solve_id=self.solve_id - (self.outstanding is not None), step=self.t,
+            time=self.t * float(p.dt), state_dim=p.n, input_dim=p.m, x=c.to_field(self.x), u=c.to_field(u),
+            tracking_error=err, constraint_violated=bool(viol > 1e-6)))
+        self.pub_path.publish(c.path_msg(self.path))
+        if self.t >= self.total:
+            self.finish()
+
+    def summary(self) -> dict:
+        p = self.problem
+        if self.goal is not None:
+            _, p = self.cache.base(self.goal)
+        err = p.terminal_error(self.x)
+        viol = np.asarray(self.violations) if self.violations else np.zeros(1)
+        return {
+            "terminal_error": float(err),
+            "success": bool(err <= p.success_radius),
+            "rms_tracking_error": float(np.sqrt(np.mean(np.square(self.errors)))) if self.errors else 0.0,
+            "constraint_violations": int(np.sum(viol > 1e-6)),
+            "max_violation": float(max(0.0, np.max(viol))) if np.isfinite(np.max(viol)) else 0.0,
+            "steps": int(self.t),
+            "mpc_solves": int(self.solves),
+            "mpc_overruns": int(self.overruns),
+            "x_final": self.x.tolist(),
+        }
+
+    def finish(self) -> None:
+        self.done = True
+        s = self.summary()
+        self.pub_summary.publish(c.String(data=json.dumps(s)))
+        self.node.get_logger().info(f"closed loop done: {json.dumps(s)}")

@@ -1,0 +1,93 @@
+"""``/lca/tracker``: the feedback control layer, paper eq. (6b), one ADMM iteration per Reference.
+
+On ``Reference(s, k)`` once ``Dual(s, k-1)`` is also held (buffered by ``(solve_id, iteration)``)::
+
+    (x, u, gains) = tracker.track(x0, r^k, v^{k-1}, rho, a^k, w^{k-1}, u_init=u^{k-1})  ->  Trajectory(s, k)
+
+with ``u^0`` from ``initial_guess`` (computed on ``SolveRequest(s)``). The tracker is
+:func:`lca_ros.core.admm.make_tracker`'s: exact LQR (gains ``lqr_2dof``) or iLQR (``ilqr``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..core.admm import initial_guess, make_tracker
+from . import common as c
+
+
+class TrackerNode:
+    def __init__(self, spec, cache: c.ProblemCache, node) -> None:
+        self.spec, self.cache, self.node = spec, cache, node
+        self._trackers: dict = {}
+        self.solve: c.SolveState | None = None
+        self.current = 0
+        self.refs: dict = {}
+        self.duals: dict = {}
+        self.pub_traj = node.create_publisher(c.Trajectory, c.T_TRAJECTORY, c.QOS_PROTOCOL)
+        self.pub_ready = node.create_publisher(c.String, c.T_READY, c.QOS_READY)
+        self.sub_req = node.create_subscription(c.SolveRequest, c.T_REQUEST, self.on_request, c.QOS_PROTOCOL)
+        self.sub_ref = node.create_subscription(c.Reference, c.T_REFERENCE, self.on_reference, c.QOS_PROTOCOL)
+        self.sub_dual = node.create_subscription(c.Dual, c.T_DUAL, self.on_dual, c.QOS_PROTOCOL)
+        self.warm_up()
+        c.announce_ready(node, self.pub_ready, [lambda: self.pub_traj.get_subscription_count() >= 3,
+                                                lambda: self.sub_ref.get_publisher_count() >= 1,
+                                                lambda: self.sub_dual.get_publisher_count() >= 1,
+                                                lambda: self.sub_req.get_publisher_count() >= 1])
+
+    def tracker(self, key):
+        if key not in self._trackers:
+            self._trackers[key] = make_tracker(self.cache.base(None if key is None else np.asarray(key))[1],
+                                               self.spec.options)
+        return self._trackers[key]
+
+    def warm_up(self) -> None:
+        """Compile (JIT) before the first solve; the trackers are pure, so nothing changes."""
+        p = self.spec.problem
+        x, u = initial_guess(p)
+        use_a = p.has_input_reference
+        self.tracker(None).track(p.x0, x @ np.asarray(p.C).T, np.zeros((p.N + 1, p.q)), self.spec.options.rho,
+                                 u if use_a else None, np.zeros_like(u) if use_a else None, u_init=u)
+
+    @c.guarded
+    def on_request(self, msg) -> None:
+        x0, u_init, goal = c.parse_request(msg, self.spec.problem)
+        if msg.solve_id <= self.current:
+            return
+        key, problem = self.cache.for_request(x0, goal)
+        x, u = initial_guess(problem, u_init)
+        self.current = int(msg.solve_id)
+        self.solve = c.SolveState(self.current, problem, x0, x, u, k=1, key=key)
+        c.drop_older(self.refs, self.current)
+        c.drop_older(self.duals, self.current)
+        self.advance()
+
+    @c.guarded
+    def on_reference(self, msg) -> None:
+        r, a, rho = c.parse_reference(msg, self.spec.problem)
+        c.buffer_put(self.refs, msg.solve_id, self.current, msg.iteration, (r, a, rho))
+        self.advance()
+
+    @c.guarded
+    def on_dual(self, msg) -> None:
+        v, w = c.parse_dual(msg, self.spec.problem)
+        c.buffer_put(self.duals, msg.solve_id, self.current, msg.iteration, (v, w, msg.converged or msg.finished))
+        self.advance()
+
+    def advance(self) -> None:
+        """Track every reference whose dual has arrived (eq. 6b); ``s.k`` is the next iteration."""
+        s = self.solve
+        while s is not None and s.active:
+            ref = self.refs.get((s.solve_id, s.k))
+            dual = self.duals.get((s.solve_id, s.k - 1))
+            if dual is not None and dual[2]:  # the solve ended at iteration k-1
+                s.active = False
+                return
+            if ref is None or dual is None:
+                return
+            del self.refs[(s.solve_id, s.k)], self.duals[(s.solve_id, s.k - 1)]
+            (r, a, rho), (v, w, _) = ref, dual
+            track = self.tracker(s.key).track(s.x0, r, v, rho, a, w, u_init=s.u)
+            s.x, s.u = np.asarray(track.x), np.asarray(track.u)
+            self.pub_traj.publish(c.trajectory_msg(s.solve_id, s.k, track))
+            s.k += 1
