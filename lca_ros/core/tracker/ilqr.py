@@ -312,6 +312,11 @@ def line_search(dynamics: Callable, cost_fn: Callable, X, U, K, k, alphas, *, un
 
 
 # ---- the solver --------------------------------------------------------------------------
+def _open_loop(f, cost_fn, x0, U, unroll):
+    X = rollout(f, x0, U, unroll=unroll)
+    return X, U, cost_fn(X, U)
+
+
 def ilqr_solve(
     dynamics: Callable,
     C,
@@ -419,7 +424,13 @@ def ilqr_solve(
     def body(s):
         i, X, U, J, K, k, ok, mu, _ = s
         setup = i < 0
-        Xn, Un, Jn, _alpha = line_search(f, cost_fn, X, U, K, k, al, unroll=unroll)
+        # set-up: the open-loop rollout of U0 (what the line search gives for K = 0, k = 0),
+        # without the line search's other step sizes
+        Xn, Un, Jn = lax.cond(
+            setup,
+            lambda: _open_loop(f, cost_fn, x0, U, unroll),
+            lambda: line_search(f, cost_fn, X, U, K, k, al, unroll=unroll)[:3],
+        )
         acc = setup | (ok & (Jn < J))
         conv_step = acc & ~setup & small(J - Jn, J)
         X = jnp.where(acc, Xn, X)

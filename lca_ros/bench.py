@@ -1,0 +1,106 @@
+"""``lca-ros bench``: medians and ratios side by side, in one run.
+
+Per scenario: the one-time JIT compile (persistent cache off, so it is the real figure), the
+median wall time of a full solve after warm-up for the fused path and the layer-by-layer
+path (and their ratio), the median oracle calls and ADMM iterations, the success rate over
+the initial states; then iLQR's time per iteration against trajax's (measured on this kind of
+machine: 0.8-1.1 ms per iteration on cartpole, N = 40); with ``--graph``, the node graph's
+time per ADMM iteration next to the in-process solver's.
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+
+import numpy as np
+
+DEFAULT_SCENARIOS = ("linear2d", "unicycle", "unicycle-loworder-corridor-speed", "cartpole", "cartpole-rk4", "quadrotor")
+TRAJAX_MS_PER_ITER = (0.8, 1.1)  # trajax iLQR on cartpole, N = 40, this 2-core machine (the team's measurement)
+
+
+def _timed(fn):
+    t = time.perf_counter()
+    out = fn()
+    return out, time.perf_counter() - t
+
+
+def bench_scenario(name: str, ics: int, repeats: int) -> dict:
+    from . import api
+
+    specs = [api.resolve(name, ic=i) for i in range(ics)]
+    _, first = _timed(lambda: api.solve(specs[0]))  # compile (cache off) + one solve
+    fused, layered, oracle, iters, success = [], [], [], [], []
+    for spec in specs:
+        for _ in range(repeats):
+            res, dt = _timed(lambda: api.solve(spec))
+            fused.append(dt)
+        oracle.append(res.oracle_calls)
+        iters.append(res.iterations)
+        success.append(api.summary(spec, res)["success"])
+    lay_specs = [api.resolve(name, ic=i, overrides={"fused": False}) for i in range(ics)]
+    api.solve(lay_specs[0])
+    for spec in lay_specs:
+        _, dt = _timed(lambda: api.solve(spec))
+        layered.append(dt)
+    warm = statistics.median(fused)
+    return {
+        "scenario": name, "compile_s": max(first - warm, 0.0), "fused_ms": 1e3 * warm,
+        "layered_ms": 1e3 * statistics.median(layered), "oracle_calls": float(np.mean(oracle)),
+        "admm_iterations": float(np.mean(iters)), "success": float(np.mean(success)),
+    }
+
+
+def bench_ilqr_iteration(repeats: int = 30) -> list[dict]:
+    """Time per iLQR iteration of the baseline (200 iterations max) after warm-up."""
+    from . import api
+    from .core.tracker.ilqr import solve_ilqr_baseline
+
+    rows = []
+    for name in ("cartpole", "unicycle", "quadrotor"):
+        spec = api.resolve(name, ic=0)
+        solve_ilqr_baseline(spec.problem, max_iters=50)
+        per_iter = []
+        for _ in range(repeats):
+            res, dt = _timed(lambda: solve_ilqr_baseline(spec.problem, max_iters=50))
+            per_iter.append(dt / max(res.iterations, 1))
+        rows.append({"scenario": name, "ms_per_iter": 1e3 * statistics.median(per_iter)})
+    return rows
+
+
+def main(args) -> int:
+    import jax
+
+    jax.config.update("jax_enable_compilation_cache", False)
+    names = args.scenarios or list(DEFAULT_SCENARIOS)
+    print(f"lca-ros bench: {args.ics} initial states x {args.repeats} repeats per scenario; medians after warm-up")
+    head = f"{'scenario':<34}{'compile s':>10}{'fused ms':>10}{'layered ms':>12}{'ratio':>7}{'oracle':>8}{'ADMM it':>9}{'success':>9}"
+    print(head)
+    print("-" * len(head))
+    for name in names:
+        r = bench_scenario(name, args.ics, args.repeats)
+        ratio = r["layered_ms"] / r["fused_ms"] if r["fused_ms"] > 0 else float("nan")
+        print(f"{name:<34}{r['compile_s']:>10.2f}{r['fused_ms']:>10.1f}{r['layered_ms']:>12.1f}{ratio:>7.2f}"
+              f"{r['oracle_calls']:>8.1f}{r['admm_iterations']:>9.1f}{100 * r['success']:>8.0f}%", flush=True)
+    print("(fused = the whole ADMM loop in one jit where the planner has a closed form; elsewhere both columns"
+          " run the layered path)")
+    print()
+    lo, hi = TRAJAX_MS_PER_ITER
+    print(f"{'iLQR per iteration':<34}{'ours ms':>10}{'trajax ms':>12}{'ratio':>8}")
+    for r in bench_ilqr_iteration():
+        mid = 0.5 * (lo + hi)
+        trajax = f"{lo:.1f}-{hi:.1f}" if r["scenario"] == "cartpole" else "-"
+        ratio = f"{r['ms_per_iter'] / mid:.2f}" if r["scenario"] == "cartpole" else "-"
+        print(f"{r['scenario']:<34}{r['ms_per_iter']:>10.3f}{trajax:>12}{ratio:>8}")
+    if args.graph:
+        from .launch import bench_graph
+
+        print()
+        print(f"{'graph vs in-process':<34}{'graph ms/it':>12}{'in-proc ms/it':>15}{'added ms/it':>13}")
+        for name in ("linear2d", "unicycle"):
+            g = bench_graph(name)
+            print(f"{name:<34}{g['graph_ms_per_iter']:>12.2f}{g['inprocess_ms_per_iter']:>15.2f}"
+                  f"{g['graph_ms_per_iter'] - g['inprocess_ms_per_iter']:>13.2f}")
+            if "mpc_rate_hz" in g:
+                print(f"  MPC re-solve rate {g['mpc_rate_hz']:.1f} Hz")
+    return 0
