@@ -196,7 +196,7 @@ def unicycle(res, out: Path) -> list[str]:
     else:
         _corridor(ax)
         _xy(ax, run)
-        ax.set_title(f"Ours (corridor), initial state {ic}: {_status(run)}", fontsize=9)
+        ax.set_title(f"Ours (corridor), initial state {ic}\n{_status(run)}", fontsize=9)
         ax.legend(fontsize=7, loc="lower right")
     _save(fig, out / "unicycle_corridor.png")
     files.append("unicycle_corridor.png")
@@ -299,7 +299,7 @@ def obstacle(res, out: Path) -> list[str]:
         ax.set_xlabel("$x_1$")
         ax.set_ylabel("$x_2$")
         ax.set_aspect("equal", adjustable="datalim")
-        ax.set_title(f"Obstacle avoidance, initial state {ic}: {_status(run)}", fontsize=9)
+        ax.set_title(f"Obstacle avoidance, initial state {ic}\n{_status(run)}", fontsize=9)
         ax.legend(fontsize=7, loc="best")
     _save(fig, out / "unicycle_obstacle.png")
     return ["unicycle_obstacle.png"]
