@@ -33,12 +33,17 @@ from .tracker import TrackResult
 
 @dataclass(frozen=True)
 class ADMMOptions:
-    """ADMM settings. Defaults follow the paper's appendix (rho0 = 25, 10 iLQR iterations)."""
+    """ADMM settings. ``rho0 = 25`` and residual balancing (mu = 10, tau = 2) as the paper.
+
+    ``tracker_iters`` caps the warm-started iLQR iterations per (x, u)-update: the paper uses
+    10; 2 reach the same success with fewer oracle calls (``--set tracker_iters=10`` for the
+    paper's setting). ``fused`` runs the whole loop as one jit where that is possible.
+    """
 
     rho: float = 25.0
     tol: float = 1e-2
-    max_iters: int = 300
-    tracker_iters: int = 10
+    max_iters: int = 1000
+    tracker_iters: int = 2
     tracker_tol: float = 1e-6
     balance_rho: bool = True
     mu: float = 10.0

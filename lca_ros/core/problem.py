@@ -193,10 +193,16 @@ class Problem:
         return float(np.linalg.norm(d))
 
     def constraint_violation(self, r: np.ndarray, a: np.ndarray | None = None) -> dict[str, float]:
-        """Worst violation per constraint set on a reference (and input) trajectory; <= 0 holds."""
+        """Worst violation per constraint set on a reference (and input) trajectory; <= 0 holds.
+
+        Path constraints apply from step 1 (``r_0`` is the given initial state)."""
         out: dict[str, float] = {}
+        r = np.asarray(r)
         for c in self.state_constraints:
-            out[c.name] = max(out.get(c.name, -np.inf), c.violation(r))
+            steps = [t for t in c.steps if t >= 1]
+            if steps:
+                worst = max(float(np.max(c.G @ r[t] - c.h)) for t in steps)
+                out[c.name] = max(out.get(c.name, -np.inf), worst)
         for ob in self.obstacles:
             out[ob.name] = max(out.get(ob.name, -np.inf), float(np.max(ob.depth(np.asarray(r)[1:]))))
         if self.input_box is not None and a is not None:

@@ -64,6 +64,25 @@ def dynamics_for(system: str, method: str, params: dict) -> Callable:
     return _discrete(system, method, tuple(sorted(params.items())))
 
 
+def _x0(x0, n: int, system: str) -> np.ndarray:
+    if x0 is None:
+        return np.zeros(n)
+    x = np.asarray(x0, dtype=float)
+    if x.shape != (n,):
+        raise ValueError(f"x0 has shape {x.shape}, expected ({n},): the {system} state is {n}-D")
+    return x
+
+
+def _goal(default: np.ndarray, goal) -> np.ndarray:
+    """The state-space goal: the default, or a user's (a full state, or its leading coordinates)."""
+    if goal is None:
+        return default
+    g = np.asarray(goal, dtype=float).reshape(-1)
+    if g.size > default.size or g.size == 0:
+        raise ValueError(f"goal has {g.size} entries, expected 1..{default.size} (the state is {default.size}-D)")
+    return np.concatenate([g, default[g.size:]])
+
+
 def _system_params(defaults: dict, params: dict) -> dict:
     unknown = sorted(set(params) - set(defaults))
     if unknown:
@@ -73,14 +92,16 @@ def _system_params(defaults: dict, params: dict) -> dict:
 
 # ---- linear 2-D (eq. 19) ------------------------------------------------------------------
 def _linear2d(noise: bool):
-    def build(x0=None, horizon=None, cost_form="goal", **params) -> Problem:
+    def build(x0=None, horizon=None, cost_form="goal", goal=None, **params) -> Problem:
         if params:
             raise ValueError(f"unknown parameter(s) {sorted(params)}; linear2d has none")
+        if goal is not None:
+            raise ValueError("linear2d tracks the circle s_t: it takes no goal")
         N = 20 if horizon is None else int(horizon)
         s = linear2d.reference_signal(N)
         return Problem(
             name="linear2d-noise" if noise else "linear2d", dynamics=linear2d.step,
-            x0=np.zeros(2) if x0 is None else np.asarray(x0, float), horizon=N, m=2, C=np.eye(2),
+            x0=_x0(x0, 2, "linear2d"), horizon=N, m=2, C=np.eye(2),
             Q=np.tile(np.eye(2), (N + 1, 1, 1)), goal_ref=s, R=0.001 * np.eye(2), u_ref=np.zeros(2),
             goal=s[-1], goal_index=(0, 1), A=linear2d.A, B=linear2d.B,
             H=linear2d.H if noise else None, dt=1.0,
@@ -99,15 +120,16 @@ def _cartpole(method: str):
     if method == "rk4":
         defaults["force_limit"] = CARTPOLE_RK4["force_limit"]
 
-    def build(x0=None, horizon=None, cost_form="goal", **params) -> Problem:
+    def build(x0=None, horizon=None, cost_form="goal", goal=None, **params) -> Problem:
         p = _system_params(defaults, params)
         N = (40 if method == "euler" else CARTPOLE_RK4["horizon"]) if horizon is None else int(horizon)
-        Q, g = _weights(N, 4, cost_form, CARTPOLE_GOAL)
+        goal = _goal(CARTPOLE_GOAL, goal)
+        Q, g = _weights(N, 4, cost_form, goal)
         return Problem(
             name="cartpole" if method == "euler" else "cartpole-rk4",
             dynamics=dynamics_for("cartpole", method, p),
-            x0=np.zeros(4) if x0 is None else np.asarray(x0, float), horizon=N, m=1, C=np.eye(4),
-            Q=Q, goal_ref=g, R=0.01 * np.eye(1), u_ref=np.zeros(1), goal=CARTPOLE_GOAL,
+            x0=_x0(x0, 4, "cartpole"), horizon=N, m=1, C=np.eye(4),
+            Q=Q, goal_ref=g, R=0.01 * np.eye(1), u_ref=np.zeros(1), goal=goal,
             goal_index=(0, 1, 2, 3), angle_index=(1,), ode=cartpole.ode, integrator=method, params=p,
         )
 
@@ -133,21 +155,22 @@ def corridor(N: int, q: int) -> tuple[AffineConstraint, AffineConstraint]:
 
 
 def _unicycle(name, low_order=False, with_corridor=False, speed=False, obstacle=False):
-    def build(x0=None, horizon=None, cost_form="goal", **params) -> Problem:
+    def build(x0=None, horizon=None, cost_form="goal", goal=None, **params) -> Problem:
         if params:
             raise ValueError(f"unknown parameter(s) {sorted(params)}; unicycle has none")
         N = 20 if horizon is None else int(horizon)
         C = np.eye(3)[:2] if low_order else np.eye(3)
         q = C.shape[0]
-        Q, g = _weights(N, q, cost_form, (C @ UNICYCLE_GOAL))
+        goal = _goal(UNICYCLE_GOAL, goal)
+        Q, g = _weights(N, q, cost_form, (C @ goal))
         ws = None
         if obstacle:
             bound = np.array([10.0, 10.0, 4 * np.pi])[:q]
             ws = (-bound, bound)
         return Problem(
             name=name, dynamics=dynamics_for("unicycle", "euler", {}),
-            x0=np.zeros(3) if x0 is None else np.asarray(x0, float), horizon=N, m=2, C=C, Q=Q, goal_ref=g,
-            R=0.01 * np.eye(2), u_ref=np.zeros(2), goal=UNICYCLE_GOAL[:2], goal_index=(0, 1),
+            x0=_x0(x0, 3, "unicycle"), horizon=N, m=2, C=C, Q=Q, goal_ref=g,
+            R=0.01 * np.eye(2), u_ref=np.zeros(2), goal=goal[:2], goal_index=(0, 1),
             state_constraints=corridor(N, q) if with_corridor else (),
             input_box=InputBox(lower=np.array([-SPEED_LIMIT, -np.inf]), upper=np.array([SPEED_LIMIT, np.inf]),
                                name=f"speed limit |v| <= {SPEED_LIMIT:g}") if speed else None,
@@ -162,16 +185,17 @@ QUADROTOR_GOAL = np.concatenate([[3.0, 2.0, 1.5], np.zeros(9)])
 
 
 def _quadrotor(low_order=False):
-    def build(x0=None, horizon=None, cost_form="goal", **params) -> Problem:
+    def build(x0=None, horizon=None, cost_form="goal", goal=None, **params) -> Problem:
         p = _system_params(quadrotor.PARAMS, params)
         N = 20 if horizon is None else int(horizon)
         C = np.eye(12)[:3] if low_order else np.eye(12)
-        Q, g = _weights(N, C.shape[0], cost_form, C @ QUADROTOR_GOAL)
+        goal = _goal(QUADROTOR_GOAL, goal)
+        Q, g = _weights(N, C.shape[0], cost_form, C @ goal)
         return Problem(
             name="quadrotor-loworder" if low_order else "quadrotor",
             dynamics=dynamics_for("quadrotor", "euler", p),
-            x0=np.zeros(12) if x0 is None else np.asarray(x0, float), horizon=N, m=4, C=C, Q=Q, goal_ref=g,
-            R=0.01 * np.eye(4), u_ref=quadrotor.hover_input(p), goal=QUADROTOR_GOAL[:3], goal_index=(0, 1, 2),
+            x0=_x0(x0, 12, "quadrotor"), horizon=N, m=4, C=C, Q=Q, goal_ref=g,
+            R=0.01 * np.eye(4), u_ref=quadrotor.hover_input(p), goal=goal[:3], goal_index=(0, 1, 2),
             ode=quadrotor.ode, integrator="euler", params=p,
         )
 
