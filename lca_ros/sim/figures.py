@@ -33,15 +33,15 @@ def _save(fig: Figure, path: Path) -> None:
 
 
 def pick_ic(res, ours: str, other: str | None = None) -> int:
-    """An initial state where ``other`` fails and ``ours`` succeeds, else where ``ours`` succeeds,
-    else the first one that solved (else 0)."""
+    """With ``other``: an initial state where ``other`` fails and ``ours`` succeeds, else the
+    first one. Without: the first where ``ours`` succeeds, else the first. (The first that
+    solved, if ``ours`` raised on initial state 0.)"""
     a = {r.ic: r for r in res.runs.get(ours, [])}
     b = {r.ic: r for r in res.runs.get(other, [])} if other else {}
     for ic, r in a.items():
-        if r.ok and r.entry["success"] and ic in b and not b[ic].entry["success"]:
-            return ic
-    for ic, r in a.items():
-        if r.ok and r.entry["success"]:
+        if r.ok and r.entry["success"] and (
+            other is None or (ic in b and not b[ic].entry["success"])
+        ):
             return ic
     for ic, r in a.items():
         if r.ok:
