@@ -62,8 +62,8 @@ ADMM_ROWS = [(name, row.label) for name, exp in experiments.EXPERIMENTS.items() 
 # Known solver-side shortfalls on the 2 seed-0 initial states (not the study's code): the test
 # reports them as xfail instead of hiding them; they turn into passes when the solver reaches them.
 KNOWN = {
-    ("cartpole", "Ours"): "authors' cart-pole model: ADMM stops at max_iters=300 without meeting tol",
-    ("cartpole", "Ours (rk4)"): "cartpole-rk4 ic 1 (seed 0): ADMM converges to a non-upright local solution",
+    ("cartpole", "Ours"): "authors' cart-pole model (m_c = 10, 5 tanh(u)): ADMM may stop at max_iters",
+    ("cartpole", "Ours (rk4)"): "cartpole-rk4: ADMM may stop at max_iters or settle on a non-upright local solution",
 }
 
 
