@@ -112,7 +112,7 @@ def _linear2d(noise: bool):
 
 # ---- cart-pole (eq. 20) ---------------------------------------------------------------------
 CARTPOLE_GOAL = np.array([0.0, np.pi, 0.0, 0.0])
-CARTPOLE_RK4 = {"force_limit": 20.0, "horizon": 50}
+CARTPOLE_RK4 = {"force_limit": 100.0, "horizon": 40}  # the paper's horizon, a force that can swing up
 
 
 def _cartpole(method: str):
@@ -216,8 +216,10 @@ SCENARIOS: dict[str, Scenario] = {
         Scenario("linear2d", "2-D linear system (eq. 19) tracking a circle; exact LQR tracker", _linear2d(False), _zeros(2)),
         Scenario("linear2d-noise", "linear2d with process noise H = 0.1 I; closed loop adds -K_LQR (x - x^d)",
                  _linear2d(True), _zeros(2)),
+        # mu = 3: with Boyd's mu = 10 the two residuals of this model stay within a factor 10 of
+        # each other for hundreds of iterations, rho never moves and ADMM creeps at a fixed rate.
         Scenario("cartpole", "cart-pole swing-up, the authors' Euler model (m_c=10, 5 tanh(u) force), N=40",
-                 _cartpole("euler"), lambda rng: rng.uniform(0.0, 1.0, 4)),
+                 _cartpole("euler"), lambda rng: rng.uniform(0.0, 1.0, 4), options=ADMMOptions(mu=3.0)),
         Scenario("cartpole-rk4", f"cart-pole with RK4 integration, N={CARTPOLE_RK4['horizon']}, force limit "
                  f"{CARTPOLE_RK4['force_limit']:g} N: a physically achievable swing-up",
                  _cartpole("rk4"), lambda rng: rng.uniform(0.0, 1.0, 4)),
