@@ -96,7 +96,7 @@ def cmd_bench(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="lca-ros", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="lca-ros", description="Optimal control as a layered control architecture (ADMM) on a ROS 2 node graph.")
     sub = parser.add_subparsers(dest="command", required=True)
 
     sub.add_parser("scenarios", help="list the built-in scenarios").set_defaults(func=cmd_scenarios)
@@ -118,11 +118,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _add_graph_commands(sub) -> None:
-    try:
-        from .graph_cli import add_commands
-    except ImportError:
-        return
-    add_commands(sub, _add_problem_args)
+    from .graph_cli import add_commands as add_graph
+    from .sim_cli import add_commands as add_experiment
+
+    add_graph(sub, _add_problem_args)
+    add_experiment(sub)
 
 
 def main(argv: list[str] | None = None) -> int:
