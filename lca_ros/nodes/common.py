@@ -39,7 +39,7 @@ FRAME = "map"
 
 #: Protocol topics keep every sample of a solve (a burst of iterations must not be dropped).
 QOS_PROTOCOL = QoSProfile(depth=100)
-QOS_READY = QoSProfile(depth=1, transient_local=True)
+QOS_READY = QoSProfile(depth=32, transient_local=True)  # keyless: the reader keeps every writer's
 QOS_SUMMARY = QOS_LATCHED
 
 #: ``--set`` keys that are node parameters, not problem/option overrides (see :func:`split_overrides`).
