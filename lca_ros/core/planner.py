@@ -118,6 +118,30 @@ def big_m(ob: Rectangle, workspace, margin: float | None = None) -> np.ndarray:
     return np.maximum(worst, 0.0) + margin
 
 
+def _step_boxes(cons, Q, N: int, q: int):
+    """Per-step bounds ``(lo, hi)``, each ``[N, q]`` for steps 1..N, when every constraint row is
+    ``+-e_i`` and every ``Q_t`` diagonal; ``None`` otherwise."""
+    if not cons:
+        return None
+    Qs = np.asarray(Q)[1:]
+    if np.any(np.abs(Qs - np.einsum("tii->ti", Qs)[:, :, None] * np.eye(q)) > 0):
+        return None
+    lo, hi = np.full((N, q), -np.inf), np.full((N, q), np.inf)
+    for c, steps in cons:
+        G, h = np.asarray(c.G, dtype=float), np.asarray(c.h, dtype=float)
+        for row, bound in zip(G, h):
+            nz = np.flatnonzero(row)
+            if len(nz) != 1:
+                return None
+            i, coef = nz[0], row[nz[0]]
+            for t in steps:
+                if coef > 0:
+                    hi[t - 1, i] = min(hi[t - 1, i], bound / coef)
+                else:
+                    lo[t - 1, i] = max(lo[t - 1, i], bound / coef)
+    return lo, hi
+
+
 # ---- feasibility diagnosis (per step; the sets never couple steps) --------------------------
 def _ranges(steps) -> str:
     steps = sorted(steps)
@@ -164,6 +188,8 @@ class Planner:
     tol: the largest constraint violation accepted on the output (default 1e-6).
     input_in_qp: put ``a`` in the cvxpy problem instead of the exact projection ``clip``.
     solver_opts: extra keyword arguments for the QP solver.
+    exact_boxes: when every state constraint is an axis bound and every ``Q_t`` diagonal, solve
+        the r-update exactly as the clipped closed form (no solver); False forces cvxpy.
     obstacle_method: ``"enumerate"`` (default: exact disjunctive form, one QP, see
         :meth:`_build_enumeration`) or ``"bigm"`` (the paper's MIQP with workspace big-M, SCIP,
         then a polishing QP with the binaries fixed).
@@ -178,6 +204,7 @@ class Planner:
         input_in_qp: bool = False,
         solver_opts: dict | None = None,
         obstacle_method: str = "enumerate",
+        exact_boxes: bool = True,
     ) -> None:
         self.problem = problem
         self.N, self.q, self.m = problem.N, problem.q, problem.m
@@ -204,6 +231,11 @@ class Planner:
         # [n_obstacles, 4] per-face big-M, derived from the workspace (see :func:`big_m`)
         self.big_M = np.array([big_m(ob, problem.workspace) for ob in self._obstacles]).reshape(-1, 4)
         self.r_closed_form = not (self._cons or self._obstacles)
+        # axis-aligned bounds with diagonal weights: the r-update separates per coordinate and
+        # its exact solution is the unconstrained minimiser clipped to the bounds (no solver)
+        self._box = None if (self._obstacles or not exact_boxes) else _step_boxes(self._cons, self._Q, N=self.N, q=self.q)
+        if self._box is not None and np.all(self._box[0] <= self._box[1]):
+            self.r_closed_form = True
         self.input_in_qp = bool(input_in_qp and box is not None)
         self.closed_form = problem.planner_is_closed_form or (self.r_closed_form and not self.input_in_qp)
         if obstacle_method not in ("enumerate", "bigm"):
@@ -365,6 +397,8 @@ class Planner:
 
         if self.closed_form:
             r = closed_form_r(self._Q, self._g, y_r, rho, r0)
+            if self._box is not None:
+                r[1:] = np.clip(r[1:], self._box[0], self._box[1])
             a = np.clip(y_a, self._lo, self._hi) if a_needed else None
             self._verify(r, a, "closed_form")
             return Plan(r, a, time.perf_counter() - t_start, "closed_form")
@@ -398,6 +432,14 @@ class Planner:
                 raise InfeasiblePlanError(self.diagnose() or self._solver_failure(status))
             r = np.array(self._r.value, dtype=float)
             r[0] = r0
+            if not self._obstacles and self.qp_solver != FALLBACK_QP_SOLVER and self._violates(r):
+                # an "optimal" first-order solution a hair outside a face: re-solve accurately
+                self.n_fallbacks += 1
+                status = self._solve(self.prob, FALLBACK_QP_SOLVER)
+                if status not in _OK:
+                    raise InfeasiblePlanError(self.diagnose() or self._solver_failure(status))
+                r = np.array(self._r.value, dtype=float)
+                r[0] = r0
         if self.input_in_qp:
             a = np.array(self._a.value, dtype=float)
         else:
@@ -455,6 +497,9 @@ class Planner:
         if self._lo is not None and a is not None:
             out[self.problem.input_box.name] = self.problem.input_box.violation(a)
         return out
+
+    def _violates(self, r) -> bool:
+        return any(v > self.tol for v in self.violation(r).values())
 
     def _verify(self, r, a, status: str) -> None:
         if not (np.all(np.isfinite(r)) and (a is None or np.all(np.isfinite(a)))):

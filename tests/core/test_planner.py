@@ -114,7 +114,7 @@ def test_corridor_and_input_box(full, with_box, input_in_qp):
     rng = np.random.default_rng(3)
     y = straight_y(p, rng, 0.5)
     y_a = 10.0 * rng.standard_normal((N, 2)) if with_box else None
-    planner = Planner(p, input_in_qp=input_in_qp)
+    planner = Planner(p, input_in_qp=input_in_qp, exact_boxes=False)
     plan = planner.update(y, RHO, y_a)
     assert plan.status == "optimal"
     np.testing.assert_array_equal(plan.r[0], p.C @ p.x0)
@@ -255,7 +255,7 @@ def test_pinned_r0_outside_corridor_is_not_infeasible():
 
 def test_verification_rejects_bad_solver_output(monkeypatch):
     p = unicycle(state_constraints=corridor(2))
-    planner = Planner(p)
+    planner = Planner(p, exact_boxes=False)
     planner.update(straight_y(p), RHO)
     # simulate a solver that reports success with a point outside the corridor
     monkeypatch.setattr(planner, "_solve", lambda prob, solver: (planner._r.__setattr__("value", np.full((N + 1, 2), 9.0)), "optimal")[1])
@@ -267,7 +267,7 @@ def test_verification_rejects_bad_solver_output(monkeypatch):
 @pytest.mark.parametrize("kw", [dict(state_constraints=corridor(2)), dict(obstacles=(OBSTACLE,), workspace=WORKSPACE)])
 def test_repeated_updates_reuse_problem_and_new_x0(kw):
     p = unicycle(**kw)
-    planner = Planner(p)
+    planner = Planner(p, exact_boxes=False)
     prob = planner.prob
     assert prob.is_dcp(dpp=True)
     rng = np.random.default_rng(7)
@@ -281,3 +281,19 @@ def test_repeated_updates_reuse_problem_and_new_x0(kw):
         if "state_constraints" in kw:  # matches a freshly built independent solve
             r_ref, _ = reference_solution(p.replace(x0=x0), y, RHO * (1 + k))
             np.testing.assert_allclose(plan.r, r_ref, atol=1e-6, rtol=0)
+
+
+@pytest.mark.parametrize("full_order", [False, True])
+def test_axis_bounds_are_solved_exactly_without_a_solver(full_order):
+    """The clipped closed form equals the cvxpy QP on the paper's corridor (+ input box)."""
+    box = InputBox(np.array([-7.0, -np.inf]), np.array([7.0, np.inf]))
+    p = unicycle(full=full_order, state_constraints=corridor(3 if full_order else 2), input_box=box)
+    rng = np.random.default_rng(3)
+    y = straight_y(p, rng, 0.5)
+    y_a = 10 * rng.standard_normal((N, 2))
+    fast, ref = Planner(p), Planner(p, exact_boxes=False)
+    assert fast.prob is None and ref.prob is not None
+    a, b = fast.update(y, RHO, y_a), ref.update(y, RHO, y_a)
+    np.testing.assert_allclose(a.r, b.r, atol=1e-6)
+    np.testing.assert_allclose(a.a, b.a, atol=1e-9)
+    assert max(fast.violation(a.r, a.a).values()) <= 0.0
