@@ -1,0 +1,69 @@
+"""Fixtures for the node-graph tests: real processes, real DDS, loopback only, a private domain.
+
+Every participant stays on loopback (discovery range forced to LOCALHOST, no static peers) and
+a session-private ROS_DOMAIN_ID keeps concurrent test runs apart. Processes started by a test
+are killed (process group) at teardown, even when the test fails.
+"""
+
+from __future__ import annotations
+
+import os
+import random
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+os.environ.pop("ROS_STATIC_PEERS", None)
+os.environ.pop("ROS_LOCALHOST_ONLY", None)
+os.environ["ROS_DOMAIN_ID"] = str(random.Random(os.getpid() * 7919).randint(100, 230))
+from lca_ros.graph.config import participant_config_xml  # noqa: E402
+
+os.environ["CYCLONEDDS_URI"] = participant_config_xml()
+
+
+def child_env() -> dict[str, str]:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(REPO), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+def alive(pid: int) -> bool:
+    """True while ``pid`` exists and is not a zombie."""
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except (FileNotFoundError, ProcessLookupError, IndexError):
+        return False
+
+
+@pytest.fixture
+def cli():
+    """Start ``python -m lca_ros ARGS...`` in its own process group; all killed at teardown."""
+    procs: list[subprocess.Popen] = []
+
+    def _start(*args: str) -> subprocess.Popen:
+        proc = subprocess.Popen([sys.executable, "-m", "lca_ros", *args], env=child_env(), cwd=REPO,
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+        procs.append(proc)
+        return proc
+
+    yield _start
+    for proc in procs:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGINT)
+    for proc in procs:
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+        for stream in (proc.stdout, proc.stderr):
+            if stream is not None:
+                stream.close()

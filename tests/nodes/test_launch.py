@@ -1,0 +1,114 @@
+"""The node graph reproduces the in-process ADMM loop; closed loop, MPC, bags, malformed input.
+
+The reference is ``solve_admm``'s layered loop (``fused=False``): the graph runs the same three
+layer objects with the same arithmetic, so states agree to 1e-9 (bit for bit in practice) and
+the iteration counts are equal.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from lca_ros import api
+from lca_ros.graph import DDSNode, bag_topics, read_bag
+from lca_ros.launch import RECORD_TOPICS, launch
+from lca_ros.nodes import common as c
+
+pytestmark = [pytest.mark.graph, pytest.mark.timeout(400)]
+
+
+def _reference(target, overrides=None):
+    spec = api.resolve(target, 0, 0, {**(overrides or {}), "fused": False})
+    return api.summary(spec, api.solve(spec))
+
+
+def _same_answer(graph: dict, ref: dict) -> None:
+    assert graph["converged"] == ref["converged"]
+    assert graph["admm_iterations"] == ref["admm_iterations"]
+    assert graph["oracle_calls"] == ref["oracle_calls"]
+    for key in ("x", "u", "r"):
+        np.testing.assert_allclose(graph[key], ref[key], atol=1e-9, rtol=0)
+    assert graph["rho"] == pytest.approx(ref["rho"], rel=1e-12)
+    assert graph["primal_residual"] == pytest.approx(ref["primal_residual"], rel=1e-6, abs=1e-12)
+
+
+@pytest.fixture(scope="module")
+def linear2d(tmp_path_factory):
+    bag = tmp_path_factory.mktemp("bag") / "linear2d"
+    return launch("linear2d", record=bag, verbose=False), bag
+
+
+def test_linear2d_matches_in_process(linear2d):
+    out, _ = linear2d
+    ref = _reference("linear2d")
+    assert ref["converged"]
+    _same_answer(out, ref)
+    cl = out["closed_loop"]
+    assert cl["steps"] == 20 and cl["mpc_solves"] == 1 and cl["success"]
+    # linear, noise-free, model = plant: the closed loop retraces the plan
+    assert cl["rms_tracking_error"] < 1e-9
+    assert cl["terminal_error"] == pytest.approx(out["terminal_error"], abs=1e-9)
+
+
+def test_bag_has_every_topic(linear2d):
+    _, bag = linear2d
+    topics = bag_topics(bag)
+    expected = set(RECORD_TOPICS) - {c.T_GOAL}  # nobody publishes a goal in this run
+    assert expected <= set(topics), sorted(expected - set(topics))
+    assert topics[c.T_DUAL] == "lca_msgs/msg/Dual"
+    counts = {}
+    for topic, _, _ in read_bag(bag):
+        counts[topic] = counts.get(topic, 0) + 1
+    assert counts[c.T_REFERENCE] >= 8 and counts[c.T_TRAJECTORY] >= 8 and counts[c.T_DUAL] >= 9
+    assert counts[c.T_STATE] == 20 and counts[c.T_SUMMARY] == 1
+
+
+def test_cartpole_matches_in_process():
+    ov = {"max_iters": 20}
+    out = launch("cartpole", overrides=ov, verbose=False)
+    _same_answer(out, _reference("cartpole", ov))
+    assert out["closed_loop"]["steps"] == 40
+
+
+def test_malformed_message_is_logged_and_dropped(tmp_path):
+    """A Reference with the wrong number of values is dropped (warn naming the field); the solve
+    still completes with the in-process answer."""
+    spec = api.resolve("unicycle", 0, 0)
+    p = spec.problem
+    stop = threading.Event()
+
+    def inject():
+        node = DDSNode("/lca/test_injector")
+        pub = node.create_publisher(c.Reference, c.T_REFERENCE, c.QOS_PROTOCOL)
+        bad = c.Reference(header=c.make_header("map"), solve_id=1, iteration=1, horizon=p.N, ref_dim=p.q,
+                          r=[0.0] * ((p.N + 1) * p.q - 1), input_dim=0, a=[], rho=1.0)
+        while not stop.is_set():
+            if pub.get_subscription_count() >= 3:
+                pub.publish(bad)
+            time.sleep(0.02)
+        node.shutdown()
+
+    th = threading.Thread(target=inject, daemon=True)
+    th.start()
+    try:
+        out = launch("unicycle", log_dir=tmp_path, verbose=False)
+    finally:
+        stop.set()
+        th.join(timeout=5)
+    _same_answer(out, _reference("unicycle"))
+    log = (tmp_path / "tracker.log").read_text()
+    assert "[WARN]" in log and "dropped Reference" in log and "Reference.r" in log
+
+
+def test_mpc_unicycle_with_noise_reaches_goal():
+    out = launch("unicycle", overrides={"noise_std": 0.02, "noise_seed": 3}, mpc=True, verbose=False)
+    cl = out["closed_loop"]
+    assert cl["steps"] == 40
+    assert cl["mpc_solves"] >= 2
+    assert cl["mpc_solves"] - 1 + cl["mpc_overruns"] <= 40 // 5 - 1  # one request per 5-step boundary
+    assert cl["success"], cl
+    assert len(out["graph"]["solves"]) == cl["mpc_solves"]
