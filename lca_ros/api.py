@@ -17,7 +17,7 @@ from .core.problem import Problem
 from .core.rollout import rollout
 
 METHODS = ("admm", "ilqr")
-OPTION_KEYS = ("tol", "rho", "max_iters", "tracker_iters", "tracker_tol", "balance_rho", "mu", "tau", "fused")
+OPTION_KEYS = ("tol", "rho", "max_iters", "tracker_iters", "tracker_tol", "balance_rho", "mu", "tau", "rho_max", "stall_iters", "fused")
 BUILD_KEYS = ("horizon", "x0", "cost_form", "goal")
 
 
@@ -99,6 +99,7 @@ def summary(spec: Spec, result: SolveResult) -> dict:
         "scenario": spec.name,
         "method": result.method,
         "converged": bool(result.converged),
+        "stop_reason": result.history.get("stop_reason", "converged" if result.converged else "max_iters"),
         "admm_iterations": int(result.iterations) if result.method == "admm" else 0,
         "oracle_calls": int(result.oracle_calls),
         "primal_residual": float(result.primal_residual),

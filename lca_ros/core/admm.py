@@ -11,7 +11,10 @@ Initialisation: ``u^0 = u_ref`` (or a warm start), ``x^0`` its rollout, ``v^0 = 
 Termination, in this order:
 
 1. both residuals ``<= tol`` (see :mod:`.dual`): ``converged = True``;
-2. ``max_iters`` iterations done: ``converged = False`` (no exception; the answer is returned).
+2. stalled: the primal residual made no progress for ``stall_iters`` iterations (the
+   constraints are incompatible with the dynamics from this initial state): ``converged =
+   False``, ``history["stop_reason"] = "stalled"``;
+3. ``max_iters`` iterations done: ``converged = False`` (no exception; the answer is returned).
 
 ``oracle_calls`` is the paper's count, ``sum_k (1 + i_k)`` with ``i_k`` the tracker iterations
 (1 for the exact linear solve). The node graph runs the same three layer objects, one per process.
@@ -48,6 +51,8 @@ class ADMMOptions:
     balance_rho: bool = True
     mu: float = 10.0
     tau: float = 2.0
+    rho_max: float = 1e4
+    stall_iters: int = 150
     fused: bool = True
 
     def __post_init__(self):
@@ -128,7 +133,9 @@ def solve_admm(problem: Problem, options: ADMMOptions = ADMMOptions(), *, u_init
     use_a = problem.has_input_reference
     dual = DualLayer(np.zeros((problem.N + 1, problem.q)), np.zeros_like(u) if use_a else None,
                      options.rho, x @ C.T, u if use_a else None, tol=options.tol,
-                     balance=options.balance_rho, mu=options.mu, tau=options.tau)
+                     balance=options.balance_rho, mu=options.mu, tau=options.tau,
+                     rho_bounds=(DualLayer.DEFAULT_RHO_BOUNDS[0], options.rho_max),
+                     stall_iters=int(options.stall_iters))
     hist = {"primal_residual": [], "dual_residual": [], "rho": [], "tracker_iterations": []}
     oracle_calls, converged, k = 0, False, 0
     plan = track = upd = None
@@ -148,6 +155,9 @@ def solve_admm(problem: Problem, options: ADMMOptions = ADMMOptions(), *, u_init
         if upd.converged:
             converged = True
             break
+        if upd.stalled:
+            break
+    hist["stop_reason"] = "converged" if converged else ("stalled" if upd.stalled else "max_iters")
     return SolveResult(
         method="admm", x=x, u=u, r=plan.r, a=plan.a, v=dual.v, w=dual.w, converged=converged,
         iterations=k, oracle_calls=oracle_calls, primal_residual=upd.primal_residual,

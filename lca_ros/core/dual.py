@@ -11,6 +11,9 @@ Definitions used by every output and check of the project:
   the paper's stopping rule ``||x - r||_2^2 <= 1e-2``;
 - ``dual_residual = rho^2 (||r^{k+1} - r^k||^2 + ||a^{k+1} - a^k||^2)`` (Boyd et al. 2011, s^k);
 - ``converged`` when both are ``<= tol``;
+- ``stalled`` when the primal residual has not fallen below 0.99 of its best for
+  ``stall_iters`` iterations: the constraint sets are then incompatible with the dynamics from
+  this initial state (the duals grow without bound, as ADMM's do on an infeasible problem);
 - residual balancing (Boyd et al. sec. 3.4.1, eq. 3.13) on the unsquared norms: ``rho *= tau``
   when ``||r_p|| > mu ||s||``, ``rho /= tau`` when ``||s|| > mu ||r_p||``; the scaled duals are
   rescaled by ``rho_old / rho_new`` so the unscaled multiplier ``rho v`` is unchanged.
@@ -24,6 +27,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
+
+STALL_FACTOR = 0.99
+"""Progress that resets the stall count: the primal residual below 0.99 of its best."""
 
 
 def primal_residual(Cx, r, u=None, a=None):
@@ -58,6 +65,7 @@ class DualUpdate:
     primal_residual: float
     dual_residual: float
     converged: bool
+    stalled: bool = False
 
 
 class DualLayer:
@@ -69,13 +77,15 @@ class DualLayer:
     rho: initial penalty.
     r0, a0: the reference (and input reference) the first dual residual is measured from.
     tol: convergence threshold on both squared residuals.
+    stall_iters: iterations without progress of the primal residual that count as a stall
+        (None: never).
     balance: residual-balancing on/off; ``mu``, ``tau`` its constants; ``rho_bounds`` clip it.
     """
 
     DEFAULT_RHO_BOUNDS = (1e-4, 1e6)
 
     def __init__(self, v0, w0, rho, r0, a0=None, *, tol=1e-2, balance=True, mu=10.0, tau=2.0,
-                 rho_bounds=DEFAULT_RHO_BOUNDS):
+                 rho_bounds=DEFAULT_RHO_BOUNDS, stall_iters=None):
         if rho <= 0:
             raise ValueError(f"rho must be positive, got {rho}")
         if tol <= 0:
@@ -87,6 +97,8 @@ class DualLayer:
         self.a_prev = None if a0 is None else np.array(a0, dtype=float)
         self.tol, self.balance, self.mu, self.tau = float(tol), bool(balance), float(mu), float(tau)
         self.rho_bounds = rho_bounds
+        self.stall_iters = stall_iters
+        self.best_primal, self.since_best = np.inf, 0
 
     def step(self, Cx, r, u=None, a=None) -> DualUpdate:
         """Eq. (6c) for iterate ``k+1``; then residual balancing of rho (duals rescaled)."""
@@ -102,6 +114,11 @@ class DualLayer:
         p = float(primal_residual(Cx, r, u_, a_))
         d = float(dual_residual(self.rho, r, self.r_prev, a_, self.a_prev))
         converged = p <= self.tol and d <= self.tol
+        if p < STALL_FACTOR * self.best_primal:
+            self.best_primal, self.since_best = p, 0
+        else:
+            self.since_best += 1
+        stalled = bool(self.stall_iters) and not converged and self.since_best >= self.stall_iters
         self.r_prev, self.a_prev = r, a_
         if self.balance and not converged:
             new_rho = float(np.clip(balanced_rho(self.rho, p, d, self.mu, self.tau), *self.rho_bounds))
@@ -111,4 +128,4 @@ class DualLayer:
                 self.w = self.w * scale
             self.rho = new_rho
         return DualUpdate(v=self.v.copy(), w=None if self.w is None else self.w.copy(), rho=self.rho,
-                          primal_residual=p, dual_residual=d, converged=converged)
+                          primal_residual=p, dual_residual=d, converged=converged, stalled=stalled)
