@@ -294,12 +294,21 @@ def spin_until(node, flag: StopFlag, period: float = 0.1) -> None:
         node.spin_once(period)
 
 
+def holds(check) -> bool:
+    """``check()``, False when a matched-endpoint count races with discovery: the cyclonedds
+    binding's ``get_matched_*`` raises IndexError when a match arrives between its two calls."""
+    try:
+        return bool(check())
+    except IndexError:
+        return False
+
+
 def announce_ready(node, pub_ready, checks, period: float = 0.05) -> None:
     """Once every ``check()`` holds, log and publish ``String(node name)`` on :data:`T_READY` (latched)."""
     timer = None
 
     def poll():
-        if all(c() for c in checks):
+        if all(holds(c) for c in checks):
             timer.cancel()
             pub_ready.publish(String(data=node.full_name))
             node.get_logger().info("ready")

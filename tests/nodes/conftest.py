@@ -67,3 +67,19 @@ def cli():
         for stream in (proc.stdout, proc.stderr):
             if stream is not None:
                 stream.close()
+
+
+@pytest.fixture
+def run_cli():
+    """Run ``python -m lca_ros ARGS...`` to completion; returns the CompletedProcess."""
+
+    def _run(*args: str, timeout: float = 120.0) -> subprocess.CompletedProcess:
+        return subprocess.run([sys.executable, "-m", "lca_ros", *args], env=child_env(), cwd=REPO,
+                              capture_output=True, text=True, timeout=timeout)
+
+    return _run
+
+
+@pytest.fixture
+def pid_alive():
+    return alive

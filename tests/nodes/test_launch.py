@@ -87,7 +87,7 @@ def test_malformed_message_is_logged_and_dropped(tmp_path):
         bad = c.Reference(header=c.make_header("map"), solve_id=1, iteration=1, horizon=p.N, ref_dim=p.q,
                           r=[0.0] * ((p.N + 1) * p.q - 1), input_dim=0, a=[], rho=1.0)
         while not stop.is_set():
-            if pub.get_subscription_count() >= 3:
+            if c.holds(lambda: pub.get_subscription_count() >= 3):
                 pub.publish(bad)
             time.sleep(0.02)
         node.shutdown()

@@ -1,0 +1,88 @@
+"""``lca-ros launch/topic/node`` as a user runs them: separate processes on loopback DDS."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import select
+import signal
+import time
+
+import pytest
+
+pytestmark = [pytest.mark.graph, pytest.mark.timeout(300)]
+
+
+def _wait_stderr(proc, pattern: str, timeout: float = 180.0, lines: list | None = None) -> re.Match:
+    deadline = time.monotonic() + timeout
+    seen = lines if lines is not None else []
+    while time.monotonic() < deadline:
+        ready, _, _ = select.select([proc.stderr], [], [], 0.2)
+        if ready:
+            line = proc.stderr.readline()
+            if not line:
+                break
+            seen.append(line)
+            m = re.search(pattern, line)
+            if m:
+                return m
+        elif proc.poll() is not None:
+            break
+    raise AssertionError(f"no line matching {pattern!r}; stderr so far:\n{''.join(seen)}")
+
+
+def test_echo_hz_node_list_on_a_running_graph(cli, run_cli):
+    _run = run_cli
+    graph = cli("launch", "unicycle", "--mpc", "--set", "mpc_steps=3000", "--json")
+    _wait_stderr(graph, r"graph ready")
+    echo = _run("topic", "echo", "/lca/plant/state", "--once", "--timeout", "60")
+    assert echo.returncode == 0, echo.stderr
+    assert "state_dim: 3" in echo.stdout and echo.stdout.endswith("---\n")
+    ref = _run("topic", "echo", "/lca/reference", "--once", "--timeout", "60")
+    assert ref.returncode == 0 and "ref_dim: 3" in ref.stdout
+    hz = _run("topic", "hz", "/lca/plant/state", "--duration", "3")
+    rates = [float(v) for v in re.findall(r"average rate: ([0-9.]+)", hz.stdout)]
+    assert hz.returncode == 0 and rates, hz.stdout + hz.stderr
+    assert 10.0 < rates[-1] < 80.0  # plant_rate_hz = 50 on a loaded 2-core machine
+    nodes = _run("node", "list", "--wait", "1.5").stdout.split()
+    assert {"/lca/planner", "/lca/tracker", "/lca/dual", "/lca/plant", "/lca/launcher"} <= set(nodes)
+    topics = _run("topic", "list").stdout.split()
+    assert {"/lca/solve_request", "/lca/reference", "/lca/trajectory", "/lca/dual", "/lca/plant/state",
+            "/lca/plant/summary", "/lca/viz/reference_path", "/lca/viz/executed_path"} <= set(topics)
+    graph.send_signal(signal.SIGINT)  # Ctrl-C: the launcher tears the graph down
+    assert graph.wait(timeout=30) == 130
+
+
+def test_killed_node_is_reported_and_the_rest_stopped(cli, pid_alive):
+    graph = cli("launch", "cartpole", "--set", "node_timeout=20")
+    lines: list[str] = []
+    pids = {}
+    for _ in range(4):
+        m = _wait_stderr(graph, r"started (/lca/\w+) \(pid (\d+)\)", lines=lines)
+        pids[m.group(1)] = int(m.group(2))
+    _wait_stderr(graph, r"graph ready", lines=lines)
+    time.sleep(0.3)  # mid-solve (cartpole runs hundreds of iterations)
+    os.kill(pids["/lca/tracker"], signal.SIGKILL)
+    rc = graph.wait(timeout=60)
+    err = "".join(lines) + graph.stderr.read()
+    assert rc == 1, err
+    assert "node /lca/tracker died" in err
+    time.sleep(0.5)
+    assert not [name for name, pid in pids.items() if pid_alive(pid)], "a node process was left running"
+
+
+def test_launch_bad_input_exit_2(run_cli):
+    out = run_cli("launch", "no-such-scenario", "--quiet")
+    assert out.returncode == 2 and "unknown scenario" in out.stderr
+
+
+def test_launch_json_like_solve(run_cli):
+    _run = run_cli
+    out = _run("launch", "linear2d", "--json", "--quiet", timeout=200)
+    assert out.returncode == 0, out.stderr
+    s = json.loads(out.stdout)
+    ref = json.loads(_run("solve", "linear2d", "--json").stdout)
+    assert s["admm_iterations"] == ref["admm_iterations"] and s["converged"] is True
+    assert set(ref) - {"wall_time_s"} <= set(s) and "closed_loop" in s
+    assert max(abs(a - b) for xa, xb in zip(s["x"], ref["x"]) for a, b in zip(xa, xb)) < 1e-9
