@@ -70,3 +70,46 @@ def test_unicycle_admm_converges_and_reaches_the_goal():
     assert res.converged
     assert res.primal_residual <= 1e-2 and res.dual_residual <= 1e-2
     assert executed_terminal_error(p, res.u) <= 0.5
+
+
+@pytest.mark.parametrize("name, ic", [("unicycle", 1), ("quadrotor", 0), ("cartpole", 2)])
+def test_fused_path_agrees_with_the_layered_path(name, ic):
+    """The one-jit loop and the layer-by-layer loop (the node graph's) give the same answer."""
+    from dataclasses import replace
+
+    sc = scenarios.get(name)
+    p = sc.build(x0=scenarios.initial_state(name, ic, 0))
+    opts = replace(sc.options, max_iters=400)
+    fused = solve_admm(p, opts)
+    layered = solve_admm(p, replace(opts, fused=False))
+    assert fused.iterations == layered.iterations and fused.oracle_calls == layered.oracle_calls
+    assert fused.converged == layered.converged
+    np.testing.assert_allclose(fused.x, layered.x, atol=1e-6)
+    np.testing.assert_allclose(fused.u, layered.u, atol=1e-6)
+    np.testing.assert_allclose(fused.history["primal_residual"], layered.history["primal_residual"], rtol=1e-6, atol=1e-9)
+
+
+def test_dynamically_infeasible_constraints_stop_as_stalled_not_diverged():
+    """From x0 = (-2.3, -0.2, -1.2) no input with |v| <= 7 reaches the corridor x in [0, 1] at
+    step 1: x = r is unreachable, the primal residual stalls and ADMM stops, not converged."""
+    x0 = scenarios.initial_state("unicycle-loworder-corridor-speed", 4, 0)
+    p = scenarios.get("unicycle-loworder-corridor-speed").build(x0=x0)
+    res = solve_admm(p, ADMMOptions(stall_iters=100))
+    assert not res.converged and res.history["stop_reason"] == "stalled"
+    assert res.iterations < 1000
+    assert np.all(np.isfinite(res.x)) and np.max(np.abs(res.x)) < 100
+    reachable = x0[0] + 0.1 * 7.0 * abs(np.cos(x0[2]))
+    assert reachable < 0.0  # the corridor's x >= 0 really is out of reach at step 1
+
+
+def test_fused_and_layered_agree_step_by_step_on_a_sensitive_problem():
+    """quadrotor-loworder amplifies rounding (about 100x per iteration around k = 5): the two
+    paths agree to 1e-9 over the first iterations, which is what can be asked of them there."""
+    from dataclasses import replace
+
+    sc = scenarios.get("quadrotor-loworder")
+    p = sc.build(x0=scenarios.initial_state("quadrotor-loworder", 0, 0))
+    opts = replace(sc.options, max_iters=3)
+    a, b = solve_admm(p, opts), solve_admm(p, replace(opts, fused=False))
+    np.testing.assert_allclose(a.x, b.x, atol=1e-9)
+    np.testing.assert_allclose(a.history["primal_residual"], b.history["primal_residual"], rtol=1e-9)

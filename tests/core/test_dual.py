@@ -65,3 +65,13 @@ def test_input_reference_requires_u_and_a():
     layer = DualLayer(np.zeros((2, 1)), np.zeros((1, 1)), 1.0, np.zeros((2, 1)), np.zeros((1, 1)))
     with pytest.raises(ValueError, match="pass u and a"):
         layer.step(np.zeros((2, 1)), np.zeros((2, 1)))
+
+
+def test_stall_is_flagged_after_stall_iters_without_progress():
+    layer = DualLayer(np.zeros((2, 1)), None, 1.0, np.zeros((2, 1)), balance=False, stall_iters=3)
+    Cx, r = np.ones((2, 1)), np.zeros((2, 1))  # a residual that never shrinks
+    flags = [layer.step(Cx, r).stalled for _ in range(5)]
+    assert flags == [False, False, False, True, True]
+    layer = DualLayer(np.zeros((2, 1)), None, 1.0, np.zeros((2, 1)), balance=False, stall_iters=3)
+    flags = [layer.step(Cx * 0.5**k, r).stalled for k in range(6)]  # halving: progress every step
+    assert not any(flags)
