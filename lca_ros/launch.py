@@ -299,40 +299,49 @@ def bench_graph(scenario: str, ic: int = 0, seed: int = 0, overrides: dict | Non
                 repeats: int = 1, **launch_kwargs) -> dict:
     """Per-ADMM-iteration wall time of the graph vs the in-process :func:`solve_admm`.
 
-    The in-process figure is the best of ``repeats`` solves after a warm-up solve (no JIT in the
-    timing); the graph figure is from solve 1 of :func:`launch` (SolveRequest to the final Dual
-    as the launcher sees them), best of ``repeats`` launches. With ``mpc`` also the re-solve rate.
+    In-process figures are the best of ``repeats`` solves after a warm-up solve (no JIT in the
+    timing), for the layered loop (``fused=False``: the arithmetic the graph reproduces, so
+    ``graph - inprocess`` is the graph's overhead) and for the default (fused where eligible).
+    The graph figure is solve 1 of :func:`launch` (SolveRequest to the final Dual as the launcher
+    sees them), best of ``repeats`` launches. With ``mpc`` also the re-solve rate: solves after
+    the first per second of closed loop, and their mean latency.
     """
     from . import api
 
     problem_overrides, _ = c.split_overrides(overrides)
-    spec = api.resolve(scenario, ic=ic, seed=seed, overrides=problem_overrides)
-    api.solve(spec)
-    inproc = [api.solve(spec) for _ in range(max(1, repeats))]
-    best = min(inproc, key=lambda r: r.wall_time_s)
+
+    def best_inprocess(extra):
+        spec = api.resolve(scenario, ic=ic, seed=seed, overrides={**problem_overrides, **extra})
+        api.solve(spec)
+        return min((api.solve(spec) for _ in range(max(1, repeats))), key=lambda r: r.wall_time_s)
+
+    layered, default = best_inprocess({"fused": False}), best_inprocess({})
     runs = [launch(scenario, ic, seed, overrides, mpc=mpc, verbose=False, **launch_kwargs)
             for _ in range(max(1, repeats))]
     g = min(runs, key=lambda r: r["graph"]["per_iteration_s"])
+    per = lambda r: r.wall_time_s / max(1, r.iterations)  # noqa: E731
     out = {
         "scenario": scenario,
         "admm_iterations": g["admm_iterations"],
-        "inprocess_iterations": int(best.iterations),
-        "inprocess_solve_s": best.wall_time_s,
-        "inprocess_per_iteration_s": best.wall_time_s / max(1, best.iterations),
+        "inprocess_iterations": int(layered.iterations),
         "graph_solve_s": g["graph"]["solve_time_s"],
-        "graph_per_iteration_s": g["graph"]["per_iteration_s"],
+        "graph_ms_per_iter": 1e3 * g["graph"]["per_iteration_s"],
+        "inprocess_solve_s": layered.wall_time_s,
+        "inprocess_ms_per_iter": 1e3 * per(layered),
+        "inprocess_default_iterations": int(default.iterations),
+        "inprocess_default_ms_per_iter": 1e3 * per(default),
     }
-    out["graph_over_inprocess"] = out["graph_per_iteration_s"] / max(out["inprocess_per_iteration_s"], 1e-12)
+    out["graph_over_inprocess"] = out["graph_ms_per_iter"] / max(out["inprocess_ms_per_iter"], 1e-12)
     if mpc:
         solves = g["graph"]["solves"]
-        later = [v["solve_time_s"] for s, v in solves.items() if s > 1]
+        later = {s: v for s, v in solves.items() if s > 1}
         out.update({
             "mpc_solves": g["closed_loop"]["mpc_solves"],
             "mpc_overruns": g["closed_loop"]["mpc_overruns"],
             "mpc_steps": g["closed_loop"]["steps"],
-            "mpc_resolve_rate_hz": len(later) / max(g["graph"]["closed_loop_time_s"], 1e-9),
-            "mpc_mean_resolve_s": float(np.mean(later)) if later else None,
-            "mpc_mean_resolve_iterations": float(np.mean([v["iterations"] for s, v in solves.items() if s > 1]))
+            "mpc_rate_hz": len(later) / max(g["graph"]["closed_loop_time_s"], 1e-9),
+            "mpc_mean_resolve_s": float(np.mean([v["solve_time_s"] for v in later.values()])) if later else None,
+            "mpc_mean_resolve_iterations": float(np.mean([v["iterations"] for v in later.values()]))
             if later else None,
         })
     return out
