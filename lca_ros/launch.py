@@ -211,6 +211,13 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
     problem_overrides, graph_params = c.split_overrides(overrides)
     spec = api.resolve(target, ic=ic, seed=seed, overrides=problem_overrides)
     node_timeout = float(graph_params.get("node_timeout", DEFAULT_NODE_TIMEOUT))
+    try:  # the plant's parameters, checked before anything starts
+        from .nodes.plant import DEFAULTS, make_step
+
+        prm = {**DEFAULTS, **graph_params}
+        make_step(spec.problem, prm["plant_integrator"], prm["plant_substeps"], prm["mismatch"])
+    except (ValueError, TypeError, AttributeError) as e:
+        raise api.InputError(f"bad node parameter: {e}") from None
     log_dir = Path(log_dir or tempfile.mkdtemp(prefix="lca_ros_launch_"))
     log_dir.mkdir(parents=True, exist_ok=True)
     env = dict(os.environ, PYTHONUNBUFFERED="1", LCA_ROS_WATCH_PARENT="1")
