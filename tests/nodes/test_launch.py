@@ -112,3 +112,35 @@ def test_mpc_unicycle_with_noise_reaches_goal():
     assert cl["mpc_solves"] - 1 + cl["mpc_overruns"] <= 40 // 5 - 1  # one request per 5-step boundary
     assert cl["success"], cl
     assert len(out["graph"]["solves"]) == cl["mpc_solves"]
+
+
+def test_goal_message_starts_a_new_solve(tmp_path):
+    """A PoseStamped on /lca/goal re-plans from the plant's current state; the run ends at it."""
+    from lca_ros.graph.schema import get_type
+
+    Pose, Point, Quat = (get_type(f"geometry_msgs/msg/{n}") for n in ("Pose", "Point", "Quaternion"))
+    stop, sent = threading.Event(), threading.Event()
+
+    def send_goal():
+        node = DDSNode("/lca/test_goal")
+        pub = node.create_publisher(c.PoseStamped, c.T_GOAL)
+        node.create_subscription(c.PlantState, c.T_STATE, lambda m: sent.set() if m.step >= 10 else None)
+        while not stop.is_set() and not sent.is_set():
+            node.spin_once(0.05)
+        if sent.is_set():
+            pub.publish(c.PoseStamped(header=c.make_header("map"), pose=Pose(
+                position=Point(x=1.0, y=3.0, z=0.0), orientation=Quat(x=0.0, y=0.0, z=0.0, w=1.0))))
+        time.sleep(1.0)
+        node.shutdown()
+
+    th = threading.Thread(target=send_goal, daemon=True)
+    th.start()
+    try:
+        out = launch("unicycle", mpc=True, overrides={"mpc_steps": 250}, log_dir=tmp_path, verbose=False)
+    finally:
+        stop.set()
+        th.join(timeout=5)
+    assert sent.is_set()
+    assert "new goal [1.0, 3.0]" in (tmp_path / "plant.log").read_text()
+    cl = out["closed_loop"]
+    assert cl["success"], cl  # measured against the new goal
