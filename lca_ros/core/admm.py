@@ -11,8 +11,9 @@ Initialisation: ``u^0 = u_ref`` (or a warm start), ``x^0`` its rollout, ``v^0 = 
 Termination, in this order:
 
 1. both residuals ``<= tol`` (see :mod:`.dual`): ``converged = True``;
-2. stalled: the primal residual made no progress for ``stall_iters`` iterations (the
-   constraints are incompatible with the dynamics from this initial state): ``converged =
+2. stalled (only with constraint sets): the primal residual made no progress for
+   ``stall_iters`` iterations (the constraints are incompatible with the dynamics from this
+   initial state): ``converged =
    False``, ``history["stop_reason"] = "stalled"``;
 3. ``max_iters`` iterations done: ``converged = False`` (no exception; the answer is returned).
 
@@ -93,6 +94,11 @@ class SolveResult:
     history: dict = field(default_factory=dict)
 
 
+def stall_iters(problem: Problem, options: ADMMOptions) -> int | None:
+    """The stall rule applies where constraint sets can make ``x = r`` unreachable."""
+    return None if problem.planner_is_closed_form or not options.stall_iters else int(options.stall_iters)
+
+
 def make_tracker(problem: Problem, options: ADMMOptions):
     """The exact LQR tracker for linear systems, iLQR otherwise."""
     if problem.is_linear and problem.full_order:
@@ -135,7 +141,7 @@ def solve_admm(problem: Problem, options: ADMMOptions = ADMMOptions(), *, u_init
                      options.rho, x @ C.T, u if use_a else None, tol=options.tol,
                      balance=options.balance_rho, mu=options.mu, tau=options.tau,
                      rho_bounds=(DualLayer.DEFAULT_RHO_BOUNDS[0], options.rho_max),
-                     stall_iters=int(options.stall_iters))
+                     stall_iters=stall_iters(problem, options))
     hist = {"primal_residual": [], "dual_residual": [], "rho": [], "tracker_iterations": []}
     oracle_calls, converged, k = 0, False, 0
     plan = track = upd = None

@@ -4,7 +4,8 @@ When the r-update has the closed form of :func:`~.planner.closed_form_r` (no con
 and the tracker is iLQR, all three layers are pure array code, so the loop runs inside one
 ``lax.while_loop``: the same planner (eq. 6a), the same :func:`~.tracker.ilqr.ilqr_solve`
 (eq. 6b), the same dual update and residual balancing (eq. 6c), with no Python between
-iterations. It is compiled once per (dynamics, C, n, m, N, history capacity); ``x0``, the
+iterations. (No stall rule: without constraint sets the r-update can always meet x.)
+It is compiled once per (dynamics, C, n, m, N, history capacity); ``x0``, the
 costs, ``rho``, ``tol``, ``max_iters`` and ``tracker_iters`` are traced, so a new initial
 state never recompiles. The layered path stays the reference (the node graph runs it); the
 tests hold the two to 1e-6.
@@ -19,7 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
-from .dual import STALL_FACTOR, balanced_rho, dual_residual, primal_residual
+from .dual import balanced_rho, dual_residual, primal_residual
 from .planner import closed_form_r
 from .problem import Problem
 from .tracker.ilqr import ilqr_solve
@@ -40,8 +41,7 @@ def _compiled(dynamics, C_bytes: bytes, q: int, n: int, m: int, N: int, cap: int
     C = np.frombuffer(C_bytes, dtype=float).reshape(q, n)
     Cj = jnp.asarray(C)
 
-    def run(x0, U0, Q, g, R, u_ref, rho0, tol, max_iters, tracker_iters, tracker_tol, balance, mu, tau, rho_lo, rho_hi,
-            stall_iters):
+    def run(x0, U0, Q, g, R, u_ref, rho0, tol, max_iters, tracker_iters, tracker_tol, balance, mu, tau, rho_lo, rho_hi):
         from .tracker.ilqr import rollout
 
         X0 = rollout(dynamics, x0, U0)
@@ -50,15 +50,14 @@ def _compiled(dynamics, C_bytes: bytes, q: int, n: int, m: int, N: int, cap: int
         c = jnp.broadcast_to(u_ref, (N, m))
         hist = jnp.full((4, cap), jnp.nan)
         init = (jnp.int32(0), X0, U0, X0 @ Cj.T, jnp.zeros((N + 1, q)), rho0, jnp.asarray(False),
-                jnp.int32(0), X0 @ Cj.T, jnp.zeros((N, m, n)), jnp.asarray(0.0), jnp.asarray(0.0), hist,
-                jnp.asarray(jnp.inf), jnp.int32(0))
+                jnp.int32(0), X0 @ Cj.T, jnp.zeros((N, m, n)), jnp.asarray(0.0), jnp.asarray(0.0), hist)
 
         def cond(s):
-            k, conv, since = s[0], s[6], s[14]
-            return (k < max_iters) & ~conv & ~((stall_iters > 0) & (since >= stall_iters))
+            k, conv = s[0], s[6]
+            return (k < max_iters) & ~conv
 
         def body(s):
-            k, X, U, r_prev, v, rho, _, oracle, _, _, _, _, hist, best, since = s
+            k, X, U, r_prev, v, rho, _, oracle, _, _, _, _, hist = s
             r = closed_form_r(Q, g, X @ Cj.T + v, rho, r0, xp=jnp)                       # (6a)
             X, U, K, iters, _ = ilqr_solve(dynamics, C, x0, U, rho * W_unit, r - v, R, c,  # (6b)
                                            tracker_iters, tol=tracker_tol)
@@ -67,14 +66,11 @@ def _compiled(dynamics, C_bytes: bytes, q: int, n: int, m: int, N: int, cap: int
             p = primal_residual(CX, r)
             d = dual_residual(rho, r, r_prev)
             conv = (p <= tol) & (d <= tol)
-            better = p < STALL_FACTOR * best
-            best, since = jnp.where(better, p, best), jnp.where(better, 0, since + 1)
-            since = jnp.where(conv, 0, since)
             new_rho = jnp.where(balance & ~conv,
                                 jnp.clip(balanced_rho(rho, p, d, mu, tau, xp=jnp), rho_lo, rho_hi), rho)
             v = v * (rho / new_rho)
             hist = hist.at[:, k].set(jnp.stack([p, d, rho, iters.astype(float)]))
-            return (k + 1, X, U, r, v, new_rho, conv, oracle + 1 + iters, r, K, p, d, hist, best, since)
+            return (k + 1, X, U, r, v, new_rho, conv, oracle + 1 + iters, r, K, p, d, hist)
 
         return lax.while_loop(cond, body, init)
 
@@ -101,9 +97,8 @@ def solve_fused(problem: Problem, options, u_init=None):
               np.asarray(problem.R, float), np.asarray(problem.u_ref, float), float(options.rho), float(options.tol),
               np.int32(options.max_iters), np.int32(options.tracker_iters), float(options.tracker_tol),
               bool(options.balance_rho),
-              float(options.mu), float(options.tau), float(bounds[0]), float(options.rho_max),
-              np.int32(options.stall_iters))
-    k, X, U, _, v, rho, conv, oracle, r, K, p, d, hist, _, since = jax.device_get(out)
+              float(options.mu), float(options.tau), float(bounds[0]), float(options.rho_max))
+    k, X, U, _, v, rho, conv, oracle, r, K, p, d, hist = jax.device_get(out)
     k = int(k)
     hist = np.asarray(hist)[:, :k]
     return SolveResult(
@@ -113,8 +108,7 @@ def solve_fused(problem: Problem, options, u_init=None):
         wall_time_s=time.perf_counter() - start,
         history={"primal_residual": hist[0].tolist(), "dual_residual": hist[1].tolist(),
                  "rho": hist[2].tolist(), "tracker_iterations": hist[3].astype(int).tolist(),
-                 "stop_reason": "converged" if bool(conv) else (
-                     "stalled" if options.stall_iters and int(since) >= options.stall_iters else "max_iters")},
+                 "stop_reason": "converged" if bool(conv) else "max_iters"},
     )
 
 
