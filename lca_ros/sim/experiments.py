@@ -227,7 +227,8 @@ def table_notes(res: ExperimentResult) -> list[str]:
                          f"{100 * np.mean([e <= NOISE_SUCCESS_RADIUS for e in ol]):.0f} %.")
     if res.experiment.name == "cartpole":
         notes.append("cartpole is the authors' model (m_c = 10, force 5 tanh(u), Euler, N = 40); "
-                     "cartpole-rk4 integrates with RK4, N = 50, force limit 20 N.")
+                     f"cartpole-rk4 integrates with RK4, N = {_scenarios.CARTPOLE_RK4['horizon']}, "
+                     f"force limit {_scenarios.CARTPOLE_RK4['force_limit']:g} N.")
     return notes
 
 
