@@ -62,7 +62,6 @@ def test_killed_node_is_reported_and_the_rest_stopped(cli, pid_alive):
         m = _wait_stderr(graph, r"started (/lca/\w+) \(pid (\d+)\)", lines=lines)
         pids[m.group(1)] = int(m.group(2))
     _wait_stderr(graph, r"graph ready", lines=lines)
-    time.sleep(0.3)  # mid-solve (cartpole runs hundreds of iterations)
     os.kill(pids["/lca/tracker"], signal.SIGKILL)
     rc = graph.wait(timeout=60)
     err = "".join(lines) + graph.stderr.read()
@@ -86,3 +85,20 @@ def test_launch_json_like_solve(run_cli):
     assert s["admm_iterations"] == ref["admm_iterations"] and s["converged"] is True
     assert set(ref) - {"wall_time_s"} <= set(s) and "closed_loop" in s
     assert max(abs(a - b) for xa, xb in zip(s["x"], ref["x"]) for a, b in zip(xa, xb)) < 1e-9
+
+
+def test_silent_node_is_named_after_node_timeout(cli, pid_alive):
+    graph = cli("launch", "cartpole", "--set", "node_timeout=3")
+    lines: list[str] = []
+    pids = {}
+    for _ in range(4):
+        m = _wait_stderr(graph, r"started (/lca/\w+) \(pid (\d+)\)", lines=lines)
+        pids[m.group(1)] = int(m.group(2))
+    _wait_stderr(graph, r"graph ready", lines=lines)
+    os.kill(pids["/lca/tracker"], signal.SIGSTOP)  # alive but silent
+    rc = graph.wait(timeout=60)
+    err = "".join(lines) + graph.stderr.read()
+    assert rc == 1, err
+    assert "node /lca/tracker did not answer within 3 s" in err
+    time.sleep(0.5)
+    assert not [name for name, pid in pids.items() if pid_alive(pid)], "a node process was left running"
