@@ -38,15 +38,18 @@ def bench_scenario(name: str, ics: int, repeats: int) -> dict:
         oracle.append(res.oracle_calls)
         iters.append(res.iterations)
         success.append(api.summary(spec, res)["success"])
-    lay_specs = [api.resolve(name, ic=i, overrides={"fused": False}) for i in range(ics)]
-    api.solve(lay_specs[0])
-    for spec in lay_specs:
-        _, dt = _timed(lambda: api.solve(spec))
-        layered.append(dt)
+    from .core.fused import eligible
+
+    if eligible(specs[0].problem):
+        lay_specs = [api.resolve(name, ic=i, overrides={"fused": False}) for i in range(ics)]
+        api.solve(lay_specs[0])
+        for spec in lay_specs:
+            _, dt = _timed(lambda: api.solve(spec))
+            layered.append(dt)
     warm = statistics.median(fused)
     return {
         "scenario": name, "compile_s": max(first - warm, 0.0), "fused_ms": 1e3 * warm,
-        "layered_ms": 1e3 * statistics.median(layered), "oracle_calls": float(np.mean(oracle)),
+        "layered_ms": 1e3 * statistics.median(layered) if layered else None, "oracle_calls": float(np.mean(oracle)),
         "admm_iterations": float(np.mean(iters)), "success": float(np.mean(success)),
     }
 
@@ -74,16 +77,18 @@ def main(args) -> int:
     jax.config.update("jax_enable_compilation_cache", False)
     names = args.scenarios or list(DEFAULT_SCENARIOS)
     print(f"lca-ros bench: {args.ics} initial states x {args.repeats} repeats per scenario; medians after warm-up")
-    head = f"{'scenario':<34}{'compile s':>10}{'fused ms':>10}{'layered ms':>12}{'ratio':>7}{'oracle':>8}{'ADMM it':>9}{'success':>9}"
+    head = f"{'scenario':<34}{'compile s':>10}{'solve ms':>10}{'layered ms':>12}{'ratio':>7}{'oracle':>8}{'ADMM it':>9}{'success':>9}"
     print(head)
     print("-" * len(head))
     for name in names:
         r = bench_scenario(name, args.ics, args.repeats)
-        ratio = r["layered_ms"] / r["fused_ms"] if r["fused_ms"] > 0 else float("nan")
-        print(f"{name:<34}{r['compile_s']:>10.2f}{r['fused_ms']:>10.1f}{r['layered_ms']:>12.1f}{ratio:>7.2f}"
+        lay = r["layered_ms"]
+        lay_s, ratio = (f"{lay:>12.1f}", f"{lay / r['fused_ms']:>7.2f}") if lay else (f"{'(same)':>12}", f"{'-':>7}")
+        print(f"{name:<34}{r['compile_s']:>10.2f}{r['fused_ms']:>10.1f}{lay_s}{ratio}"
               f"{r['oracle_calls']:>8.1f}{r['admm_iterations']:>9.1f}{100 * r['success']:>8.0f}%", flush=True)
-    print("(fused = the whole ADMM loop in one jit where the planner has a closed form; elsewhere both columns"
-          " run the layered path)")
+    print("(solve = what `lca-ros solve` runs: the whole ADMM loop in one jit where the planner has a closed form"
+          " and the tracker is iLQR, else layer by layer; layered = layer by layer, as the node graph; ratio ="
+          " layered / solve)")
     print()
     lo, hi = TRAJAX_MS_PER_ITER
     print(f"{'iLQR per iteration':<34}{'ours ms':>10}{'trajax ms':>12}{'ratio':>8}")
