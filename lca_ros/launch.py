@@ -174,7 +174,9 @@ def _result(spec, col: _Collector, closed_loop: dict | None):
     hist = {"primal_residual": [m.primal_residual for m in duals[1:]],
             "dual_residual": [m.dual_residual for m in duals[1:]],
             "rho": [m.rho for m in duals[:-1]],
-            "tracker_iterations": [int(col.trajs[k].tracker_iterations) for k in sorted(col.trajs)]}
+            "tracker_iterations": [int(col.trajs[k].tracker_iterations) for k in sorted(col.trajs)],
+            "stop_reason": "converged" if d.converged else
+            ("max_iters" if K >= int(spec.options.max_iters) else "stalled")}
     return SolveResult(method="admm", x=x, u=u, r=r, a=a, v=v, w=w, converged=bool(d.converged), iterations=K,
                        oracle_calls=col.oracle.get(1, 0), primal_residual=d.primal_residual,
                        dual_residual=d.dual_residual, rho=d.rho, gains=gains,

@@ -2,19 +2,19 @@
 
 On ``SolveRequest(s)`` it builds the :class:`~lca_ros.core.dual.DualLayer` as
 :func:`~lca_ros.core.admm.solve_admm` does (``v^0 = w^0 = 0``, ``rho = options.rho``,
-``r^0 = C x^0``, ``a^0 = u^0``) and publishes ``Dual(s, 0)``. On ``Trajectory(s, k)`` and
-``Reference(s, k)`` (buffered by ``(solve_id, iteration)``)::
+``r^0 = C x^0``, ``a^0 = u^0``, the same rho bounds and stall rule) and publishes ``Dual(s, 0)``.
+On ``Trajectory(s, k)`` and ``Reference(s, k)`` (buffered by ``(solve_id, iteration)``)::
 
     (v, w, rho, residuals, converged) = dual.step(C x^k, r^k, u^k, a^k)  ->  Dual(s, k)
 
-with ``finished = (k == max_iters)``; the solve ends at a converged or finished Dual.
+with ``finished = (k == max_iters or stalled)``; the solve ends at a converged or finished Dual.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from ..core.admm import initial_guess
+from ..core.admm import initial_guess, stall_iters
 from ..core.dual import DualLayer
 from . import common as c
 
@@ -49,7 +49,8 @@ class DualNode:
         C = np.asarray(problem.C, dtype=float)
         self.layer = DualLayer(np.zeros((problem.N + 1, problem.q)), np.zeros_like(u) if use_a else None,
                                o.rho, x @ C.T, u if use_a else None, tol=o.tol, balance=o.balance_rho,
-                               mu=o.mu, tau=o.tau)
+                               mu=o.mu, tau=o.tau, rho_bounds=(DualLayer.DEFAULT_RHO_BOUNDS[0], o.rho_max),
+                               stall_iters=stall_iters(problem, o))
         self.current = int(msg.solve_id)
         self.solve = c.SolveState(self.current, problem, x0, x, u, k=1)
         c.drop_older(self.refs, self.current)
@@ -80,7 +81,7 @@ class DualNode:
             (r, a), (x, u) = self.refs.pop(key), self.trajs.pop(key)
             C = np.asarray(s.problem.C, dtype=float)
             upd = self.layer.step(x @ C.T, r, u, a)
-            finished = s.k >= int(self.spec.options.max_iters)
+            finished = s.k >= int(self.spec.options.max_iters) or upd.stalled
             self.pub_dual.publish(c.dual_msg(s.solve_id, s.k, upd.v, upd.w, upd.rho, upd.primal_residual,
                                              upd.dual_residual, upd.converged, finished))
             if upd.converged or finished:

@@ -74,6 +74,14 @@ def test_cartpole_matches_in_process():
     assert out["closed_loop"]["steps"] == 40
 
 
+def test_corridor_matches_in_process():
+    """The constrained (cvxpy) planner path: same iterations, same states."""
+    out = launch("unicycle-corridor", verbose=False)
+    ref = _reference("unicycle-corridor")
+    _same_answer(out, ref)
+    assert out["stop_reason"] == ref["stop_reason"]
+
+
 def test_malformed_message_is_logged_and_dropped(tmp_path):
     """A Reference with the wrong number of values is dropped (warn naming the field); the solve
     still completes with the in-process answer."""
