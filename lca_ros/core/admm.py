@@ -99,6 +99,18 @@ def stall_iters(problem: Problem, options: ADMMOptions) -> int | None:
     return None if problem.planner_is_closed_form or not options.stall_iters else int(options.stall_iters)
 
 
+def make_dual_layer(problem: Problem, options: ADMMOptions, x0_traj, u0) -> DualLayer:
+    """The dual layer at iteration 0: ``v^0 = w^0 = 0``, ``rho^0``, residuals measured from
+    ``r^0 = C x^0`` (and ``a^0 = u^0``), the options' balancing, rho bounds and stall rule."""
+    use_a = problem.has_input_reference
+    u0 = np.asarray(u0, dtype=float)
+    return DualLayer(np.zeros((problem.N + 1, problem.q)), np.zeros_like(u0) if use_a else None,
+                     options.rho, np.asarray(x0_traj) @ np.asarray(problem.C, dtype=float).T,
+                     u0 if use_a else None, tol=options.tol, balance=options.balance_rho, mu=options.mu,
+                     tau=options.tau, rho_bounds=(DualLayer.DEFAULT_RHO_BOUNDS[0], options.rho_max),
+                     stall_iters=stall_iters(problem, options))
+
+
 def make_tracker(problem: Problem, options: ADMMOptions):
     """The exact LQR tracker for linear systems, iLQR otherwise."""
     if problem.is_linear and problem.full_order:
@@ -137,11 +149,7 @@ def solve_admm(problem: Problem, options: ADMMOptions = ADMMOptions(), *, u_init
     tracker = tracker or make_tracker(problem, options)
     x, u = initial_guess(problem, u_init)
     use_a = problem.has_input_reference
-    dual = DualLayer(np.zeros((problem.N + 1, problem.q)), np.zeros_like(u) if use_a else None,
-                     options.rho, x @ C.T, u if use_a else None, tol=options.tol,
-                     balance=options.balance_rho, mu=options.mu, tau=options.tau,
-                     rho_bounds=(DualLayer.DEFAULT_RHO_BOUNDS[0], options.rho_max),
-                     stall_iters=stall_iters(problem, options))
+    dual = make_dual_layer(problem, options, x, u)
     hist = {"primal_residual": [], "dual_residual": [], "rho": [], "tracker_iterations": []}
     oracle_calls, converged, k = 0, False, 0
     plan = track = upd = None

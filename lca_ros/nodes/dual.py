@@ -1,8 +1,8 @@
 """``/lca/dual``: the coordination layer, paper eq. (6c), one ADMM iteration per Trajectory.
 
 On ``SolveRequest(s)`` it builds the :class:`~lca_ros.core.dual.DualLayer` as
-:func:`~lca_ros.core.admm.solve_admm` does (``v^0 = w^0 = 0``, ``rho = options.rho``,
-``r^0 = C x^0``, ``a^0 = u^0``, the same rho bounds and stall rule) and publishes ``Dual(s, 0)``.
+:func:`~lca_ros.core.admm.solve_admm` does (:func:`~lca_ros.core.admm.make_dual_layer`)
+and publishes ``Dual(s, 0)``.
 On ``Trajectory(s, k)`` and ``Reference(s, k)`` (buffered by ``(solve_id, iteration)``)::
 
     (v, w, rho, residuals, converged) = dual.step(C x^k, r^k, u^k, a^k)  ->  Dual(s, k)
@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..core.admm import initial_guess, stall_iters
+from ..core.admm import initial_guess, make_dual_layer
 from ..core.dual import DualLayer
 from . import common as c
 
@@ -45,12 +45,7 @@ class DualNode:
             return
         _, problem = self.cache.for_request(x0, goal)
         x, u = initial_guess(problem, u_init)
-        o, use_a = self.spec.options, problem.has_input_reference
-        C = np.asarray(problem.C, dtype=float)
-        self.layer = DualLayer(np.zeros((problem.N + 1, problem.q)), np.zeros_like(u) if use_a else None,
-                               o.rho, x @ C.T, u if use_a else None, tol=o.tol, balance=o.balance_rho,
-                               mu=o.mu, tau=o.tau, rho_bounds=(DualLayer.DEFAULT_RHO_BOUNDS[0], o.rho_max),
-                               stall_iters=stall_iters(problem, o))
+        self.layer = make_dual_layer(problem, self.spec.options, x, u)
         self.current = int(msg.solve_id)
         self.solve = c.SolveState(self.current, problem, x0, x, u, k=1)
         c.drop_older(self.refs, self.current)
