@@ -435,6 +435,7 @@ class Planner:
             if not self._obstacles and self.qp_solver != FALLBACK_QP_SOLVER and self._violates(r):
                 # an "optimal" first-order solution a hair outside a face: re-solve accurately
                 self.n_fallbacks += 1
+                self.qp_solver = FALLBACK_QP_SOLVER
                 status = self._solve(self.prob, FALLBACK_QP_SOLVER)
                 if status not in _OK:
                     raise InfeasiblePlanError(self.diagnose() or self._solver_failure(status))
@@ -468,7 +469,10 @@ class Planner:
             if getattr(info, "status_polish", 1) != 1:  # polish failed: not accurate enough
                 status = "unpolished"
         if status not in _OK and solver == "OSQP" and solver != FALLBACK_QP_SOLVER:
+            # stay on the fallback: cvxpy keeps the compiled problem of one solver only, so
+            # alternating would re-canonicalise the problem on every update
             self.n_fallbacks += 1
+            self.qp_solver = FALLBACK_QP_SOLVER
             return self._solve(prob, FALLBACK_QP_SOLVER)
         return status
 
