@@ -137,6 +137,17 @@ class Node(abc.ABC):
 
 
 # --------------------------------------------------------------------------- entities
+def _matched_count(get_matched, tries: int = 5) -> int:
+    """``len(get_matched())``, retried: the cyclonedds binding sizes its buffer in one call and
+    fills it in a second, and raises IndexError when a match arrives in between."""
+    for _ in range(tries - 1):
+        try:
+            return len(get_matched())
+        except IndexError:
+            time.sleep(0.001)
+    return len(get_matched())
+
+
 class Publisher:
     """Writes messages of one type on one topic (created by :meth:`DDSNode.create_publisher`)."""
 
@@ -160,7 +171,7 @@ class Publisher:
 
     def get_subscription_count(self) -> int:
         """Number of matched subscriptions (local and remote)."""
-        return len(self._writer.get_matched_subscriptions())
+        return _matched_count(self._writer.get_matched_subscriptions)
 
     def wait_for_subscribers(self, count: int = 1, timeout: float = 5.0) -> bool:
         """Block until at least ``count`` subscriptions are matched; False on timeout."""
@@ -194,7 +205,7 @@ class Subscription:
 
     def get_publisher_count(self) -> int:
         """Number of matched publications."""
-        return len(self._reader.get_matched_publications())
+        return _matched_count(self._reader.get_matched_publications)
 
 
 class Timer:
