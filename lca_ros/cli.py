@@ -81,8 +81,12 @@ def cmd_solve(args) -> int:
 
     spec = api.resolve(args.scenario, ic=args.ic, seed=args.seed, overrides=parse_set(args.set))
     result = api.solve(spec, args.method)
-    s = api.summary(spec, result)
-    if args.json:
+    return emit_summary(api.summary(spec, result), args.json)
+
+
+def emit_summary(s: dict, as_json: bool) -> int:
+    """Print a solve summary (JSON or readable) and return its exit code (0 or 3)."""
+    if as_json:
         print(json.dumps(s))
     else:
         _print_summary(s)

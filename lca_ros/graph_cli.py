@@ -5,7 +5,6 @@ Exit codes as ``lca-ros solve``: 0 converged, 3 not converged, 2 bad input, 1 a 
 
 from __future__ import annotations
 
-import json
 import sys
 
 
@@ -18,7 +17,7 @@ def cmd_run(args) -> int:
 
 
 def cmd_launch(args) -> int:
-    from .cli import EXIT_NOT_CONVERGED, EXIT_OK, _print_summary, parse_set
+    from .cli import emit_summary, parse_set
     from .launch import GraphError, launch
 
     try:
@@ -31,11 +30,7 @@ def cmd_launch(args) -> int:
     except KeyboardInterrupt:
         print("interrupted: graph stopped", file=sys.stderr)
         return 130
-    if args.json:
-        print(json.dumps(s))
-    else:
-        _print_summary(s)
-    return EXIT_OK if s["converged"] else EXIT_NOT_CONVERGED
+    return emit_summary(s, args.json)
 
 
 def cmd_topic(args) -> int:

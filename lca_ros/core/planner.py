@@ -46,7 +46,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .problem import AffineConstraint, Problem, Rectangle
+from .problem import Problem, Rectangle
 
 __all__ = ["InfeasiblePlanError", "Plan", "Planner", "closed_form_r", "big_m"]
 

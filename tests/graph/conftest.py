@@ -10,8 +10,6 @@ from __future__ import annotations
 
 import os
 import random
-import signal
-import subprocess
 import sys
 from pathlib import Path
 
@@ -38,28 +36,6 @@ def _child_env() -> dict[str, str]:
 
 
 @pytest.fixture
-def spawn():
-    """Start ``graph_proc.py <role> args...`` as a child process; all are killed at teardown."""
-    procs: list[subprocess.Popen] = []
-
-    def _spawn(*args: str) -> subprocess.Popen:
-        proc = subprocess.Popen(
-            [sys.executable, str(PROC), *args], env=_child_env(), stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE, text=True, start_new_session=True,
-        )
-        procs.append(proc)
-        return proc
-
-    yield _spawn
-    for proc in procs:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGTERM)
-    for proc in procs:
-        try:
-            proc.wait(timeout=5)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
-        for stream in (proc.stdout, proc.stderr):
-            if stream is not None:
-                stream.close()
+def spawn(processes):
+    """Start ``graph_proc.py <role> args...`` as a child process; all are stopped at teardown."""
+    return lambda *args: processes.start([sys.executable, str(PROC), *args], env=_child_env())

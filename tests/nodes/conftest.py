@@ -44,29 +44,10 @@ def alive(pid: int) -> bool:
 
 
 @pytest.fixture
-def cli():
-    """Start ``python -m lca_ros ARGS...`` in its own process group; all killed at teardown."""
-    procs: list[subprocess.Popen] = []
-
-    def _start(*args: str) -> subprocess.Popen:
-        proc = subprocess.Popen([sys.executable, "-m", "lca_ros", *args], env=child_env(), cwd=REPO,
-                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
-        procs.append(proc)
-        return proc
-
-    yield _start
-    for proc in procs:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGINT)
-    for proc in procs:
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
-        for stream in (proc.stdout, proc.stderr):
-            if stream is not None:
-                stream.close()
+def cli(processes):
+    """Start ``python -m lca_ros ARGS...`` in its own process group; all stopped (SIGINT) at teardown."""
+    return lambda *args: processes.start([sys.executable, "-m", "lca_ros", *args], env=child_env(), cwd=REPO,
+                                         stop_signal=signal.SIGINT)
 
 
 @pytest.fixture

@@ -36,7 +36,6 @@ when ``dynamics`` returns a 0-d array.
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass
 from typing import Callable, Sequence
 

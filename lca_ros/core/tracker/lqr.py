@@ -371,7 +371,7 @@ def rollout_2dof(
     A = np.asarray(A, dtype=float)
     B = np.asarray(B, dtype=float)
     r = np.asarray(r, dtype=float)
-    N, m, n = gains.nu.shape[0], gains.nu.shape[1], A.shape[0]
+    N, n = gains.nu.shape[0], A.shape[0]
     K_fb, nu = gains.K_fb, gains.nu
     # all feedforward terms K_ff[t] mu_t at once: mu_t = rpad[t n : t n + (N+1) n]
     rpad = np.concatenate([r.ravel(), np.zeros(N * n)])
