@@ -99,13 +99,35 @@ def stall_iters(problem: Problem, options: ADMMOptions) -> int | None:
     return None if problem.planner_is_closed_form or not options.stall_iters else int(options.stall_iters)
 
 
-def make_dual_layer(problem: Problem, options: ADMMOptions, x0_traj, u0) -> DualLayer:
-    """The dual layer at iteration 0: ``v^0 = w^0 = 0``, ``rho^0``, residuals measured from
-    ``r^0 = C x^0`` (and ``a^0 = u^0``), the options' balancing, rho bounds and stall rule."""
+def shift_plan(a, k: int) -> np.ndarray:
+    """A trajectory advanced by ``k`` steps: ``a[k:]`` padded with copies of its last row."""
+    a = np.asarray(a, dtype=float)
+    k = min(max(int(k), 0), a.shape[0])
+    return np.concatenate([a[k:], np.repeat(a[-1:], k, axis=0)])
+
+
+@dataclass(frozen=True)
+class DualStart:
+    """A warm start of the dual layer: scaled duals ``v: [N+1, q]``, ``w: [N, m]`` or None, rho."""
+
+    v: np.ndarray
+    w: np.ndarray | None
+    rho: float
+
+    def shifted(self, k: int) -> "DualStart":
+        return DualStart(shift_plan(self.v, k), None if self.w is None else shift_plan(self.w, k), self.rho)
+
+
+def make_dual_layer(problem: Problem, options: ADMMOptions, x0_traj, u0, start: DualStart | None = None) -> DualLayer:
+    """The dual layer at iteration 0: ``v^0 = w^0 = 0`` and ``rho^0 = options.rho`` (or the warm
+    ``start``), residuals measured from ``r^0 = C x^0`` (and ``a^0 = u^0``), the options'
+    balancing, rho bounds and stall rule."""
     use_a = problem.has_input_reference
     u0 = np.asarray(u0, dtype=float)
-    return DualLayer(np.zeros((problem.N + 1, problem.q)), np.zeros_like(u0) if use_a else None,
-                     options.rho, np.asarray(x0_traj) @ np.asarray(problem.C, dtype=float).T,
+    v0 = np.zeros((problem.N + 1, problem.q)) if start is None else start.v
+    w0 = (np.zeros_like(u0) if start is None or start.w is None else start.w) if use_a else None
+    return DualLayer(v0, w0, options.rho if start is None else start.rho,
+                     np.asarray(x0_traj) @ np.asarray(problem.C, dtype=float).T,
                      u0 if use_a else None, tol=options.tol, balance=options.balance_rho, mu=options.mu,
                      tau=options.tau, rho_bounds=(DualLayer.DEFAULT_RHO_BOUNDS[0], options.rho_max),
                      stall_iters=stall_iters(problem, options))
@@ -132,9 +154,11 @@ def initial_guess(problem: Problem, u_init=None) -> tuple[np.ndarray, np.ndarray
 
 
 def solve_admm(problem: Problem, options: ADMMOptions = ADMMOptions(), *, u_init=None,
-               planner: Planner | None = None, tracker=None, callback=None) -> SolveResult:
+               dual_start: DualStart | None = None, planner: Planner | None = None, tracker=None,
+               callback=None) -> SolveResult:
     """Solve ``problem`` by ADMM, layer by layer (eq. 6). ``callback(k, dual_update)`` per iteration.
 
+    ``u_init`` and ``dual_start`` warm-start the primal and dual iterates (receding horizon).
     ``planner`` / ``tracker`` may be passed in to reuse what they built (cvxpy problem, jit).
     With ``options.fused`` (default) and a closed-form planner with an iLQR tracker, the loop
     runs as one jit (:mod:`.fused`), unless layer objects or a callback are passed in.
@@ -142,14 +166,14 @@ def solve_admm(problem: Problem, options: ADMMOptions = ADMMOptions(), *, u_init
     from . import fused
 
     if options.fused and planner is None and tracker is None and callback is None and fused.eligible(problem):
-        return fused.solve_fused(problem, options, u_init=u_init)
+        return fused.solve_fused(problem, options, u_init=u_init, dual_start=dual_start)
     start = time.perf_counter()
     C = np.asarray(problem.C, dtype=float)
     planner = planner or Planner(problem)
     tracker = tracker or make_tracker(problem, options)
     x, u = initial_guess(problem, u_init)
     use_a = problem.has_input_reference
-    dual = make_dual_layer(problem, options, x, u)
+    dual = make_dual_layer(problem, options, x, u, dual_start)
     hist = {"primal_residual": [], "dual_residual": [], "rho": [], "tracker_iterations": []}
     oracle_calls, converged, k = 0, False, 0
     plan = track = upd = None

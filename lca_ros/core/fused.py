@@ -41,7 +41,7 @@ def _compiled(dynamics, C_bytes: bytes, q: int, n: int, m: int, N: int, cap: int
     C = np.frombuffer(C_bytes, dtype=float).reshape(q, n)
     Cj = jnp.asarray(C)
 
-    def run(x0, U0, Q, g, R, u_ref, rho0, tol, max_iters, tracker_iters, tracker_tol, balance, mu, tau, rho_lo, rho_hi):
+    def run(x0, U0, V0, Q, g, R, u_ref, rho0, tol, max_iters, tracker_iters, tracker_tol, balance, mu, tau, rho_lo, rho_hi):
         from .tracker.ilqr import rollout
 
         X0 = rollout(dynamics, x0, U0)
@@ -49,7 +49,7 @@ def _compiled(dynamics, C_bytes: bytes, q: int, n: int, m: int, N: int, cap: int
         W_unit = jnp.broadcast_to(0.5 * jnp.eye(q), (N + 1, q, q))
         c = jnp.broadcast_to(u_ref, (N, m))
         hist = jnp.full((4, cap), jnp.nan)
-        init = (jnp.int32(0), X0, U0, X0 @ Cj.T, jnp.zeros((N + 1, q)), rho0, jnp.asarray(False),
+        init = (jnp.int32(0), X0, U0, X0 @ Cj.T, V0, rho0, jnp.asarray(False),
                 jnp.int32(0), X0 @ Cj.T, jnp.zeros((N, m, n)), jnp.asarray(0.0), jnp.asarray(0.0), hist)
 
         def cond(s):
@@ -77,7 +77,7 @@ def _compiled(dynamics, C_bytes: bytes, q: int, n: int, m: int, N: int, cap: int
     return jax.jit(run)
 
 
-def solve_fused(problem: Problem, options, u_init=None):
+def solve_fused(problem: Problem, options, u_init=None, dual_start=None):
     """Run the fused loop; returns the same :class:`~.admm.SolveResult` as ``solve_admm``."""
     import time
 
@@ -93,8 +93,10 @@ def solve_fused(problem: Problem, options, u_init=None):
     cap = _capacity(options.max_iters)
     run = _compiled(problem.dynamics, C.tobytes(), problem.q, problem.n, problem.m, problem.N, cap)
     bounds = DualLayer.DEFAULT_RHO_BOUNDS
-    out = run(np.asarray(problem.x0, float), U0, np.asarray(problem.Q, float), np.asarray(problem.goal_ref, float),
-              np.asarray(problem.R, float), np.asarray(problem.u_ref, float), float(options.rho), float(options.tol),
+    V0 = np.zeros((problem.N + 1, problem.q)) if dual_start is None else np.asarray(dual_start.v, float)
+    rho0 = float(options.rho) if dual_start is None else float(dual_start.rho)
+    out = run(np.asarray(problem.x0, float), U0, V0, np.asarray(problem.Q, float), np.asarray(problem.goal_ref, float),
+              np.asarray(problem.R, float), np.asarray(problem.u_ref, float), rho0, float(options.tol),
               np.int32(options.max_iters), np.int32(options.tracker_iters), float(options.tracker_tol),
               bool(options.balance_rho),
               float(options.mu), float(options.tau), float(bounds[0]), float(options.rho_max))

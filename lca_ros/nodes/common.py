@@ -122,10 +122,12 @@ def parse_trajectory(msg, problem):
 
 
 # ---- arrays -> message -----------------------------------------------------------------------
-def request_msg(solve_id: int, x0, m: int, u_init=None, goal=None):
+def request_msg(solve_id: int, x0, m: int, u_init=None, goal=None, warm_shift: int | None = None):
+    """``warm_shift``: steps the previous plan advanced, to warm-start the duals (None: cold)."""
     x0 = np.asarray(x0, dtype=float)
     return SolveRequest(header=make_header(FRAME), solve_id=int(solve_id), state_dim=x0.size, x0=to_field(x0),
-                        input_dim=int(m), u_init=to_field(u_init), goal=to_field(goal))
+                        input_dim=int(m), u_init=to_field(u_init), goal=to_field(goal),
+                        warm_start=warm_shift is not None, shift=int(warm_shift or 0))
 
 
 def reference_msg(solve_id: int, k: int, r, a, rho: float):

@@ -2,7 +2,8 @@
 
 On ``SolveRequest(s)`` it builds the :class:`~lca_ros.core.dual.DualLayer` as
 :func:`~lca_ros.core.admm.solve_admm` does (:func:`~lca_ros.core.admm.make_dual_layer`)
-and publishes ``Dual(s, 0)``.
+and publishes ``Dual(s, 0)``; a ``warm_start`` request (receding horizon) starts from the previous
+solve's ``v``, ``w``, ``rho`` advanced by ``shift`` steps.
 On ``Trajectory(s, k)`` and ``Reference(s, k)`` (buffered by ``(solve_id, iteration)``)::
 
     (v, w, rho, residuals, converged) = dual.step(C x^k, r^k, u^k, a^k)  ->  Dual(s, k)
@@ -14,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..core.admm import initial_guess, make_dual_layer
+from ..core.admm import DualStart, initial_guess, make_dual_layer
 from ..core.dual import DualLayer
 from . import common as c
 
@@ -45,7 +46,10 @@ class DualNode:
             return
         _, problem = self.cache.for_request(x0, goal)
         x, u = initial_guess(problem, u_init)
-        self.layer = make_dual_layer(problem, self.spec.options, x, u)
+        start = None
+        if msg.warm_start and self.layer is not None and self.layer.v.shape == (problem.N + 1, problem.q):
+            start = DualStart(self.layer.v, self.layer.w, self.layer.rho).shifted(msg.shift)
+        self.layer = make_dual_layer(problem, self.spec.options, x, u, start)
         self.current = int(msg.solve_id)
         self.solve = c.SolveState(self.current, problem, x0, x, u, k=1)
         c.drop_older(self.refs, self.current)

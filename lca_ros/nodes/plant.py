@@ -29,6 +29,7 @@ import json
 
 import numpy as np
 
+from ..core.admm import shift_plan
 from ..core.tracker import LinearGains
 from ..core.tracker.lqr import apply_2dof
 from . import common as c
@@ -135,14 +136,13 @@ class PlantNode:
             self.request()
 
     def request(self) -> None:
-        u_init = None
-        if self.plan is not None:
-            u = self.plan["u"]
-            t = min(self.plan_t, u.shape[0])
-            u_init = np.concatenate([u[t:], np.repeat(u[-1:], t, axis=0)])
+        u_init = shift = None
+        if self.plan is not None:  # receding horizon: warm start from the plan, advanced
+            shift = min(self.plan_t, self.plan["u"].shape[0])
+            u_init = shift_plan(self.plan["u"], shift)
         self.solve_id += 1
         self.outstanding = (self.solve_id, self.t)
-        self.pub_req.publish(c.request_msg(self.solve_id, self.x, self.problem.m, u_init, self.goal))
+        self.pub_req.publish(c.request_msg(self.solve_id, self.x, self.problem.m, u_init, self.goal, shift))
 
     # ---- the solution ------------------------------------------------------------------------
     @c.guarded

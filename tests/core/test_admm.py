@@ -113,3 +113,20 @@ def test_fused_and_layered_agree_step_by_step_on_a_sensitive_problem():
     a, b = solve_admm(p, opts), solve_admm(p, replace(opts, fused=False))
     np.testing.assert_allclose(a.x, b.x, atol=1e-9)
     np.testing.assert_allclose(a.history["primal_residual"], b.history["primal_residual"], rtol=1e-9)
+
+
+@pytest.mark.parametrize("fused", [True, False])
+def test_warm_start_from_the_previous_solution_converges_at_once(fused):
+    """Receding horizon: (u, v, w, rho) of a converged solve restart it within a few iterations."""
+    from dataclasses import replace
+
+    from lca_ros.core.admm import DualStart, shift_plan
+
+    p = scenarios.get("unicycle").build(x0=scenarios.initial_state("unicycle", 2, 0))
+    opts = replace(ADMMOptions(), fused=fused)
+    cold = solve_admm(p, opts)
+    warm = solve_admm(p, opts, u_init=cold.u, dual_start=DualStart(cold.v, cold.w, cold.rho))
+    assert cold.converged and warm.converged
+    assert warm.iterations <= 3 < cold.iterations
+    np.testing.assert_allclose(warm.x, cold.x, atol=0.05)
+    np.testing.assert_array_equal(shift_plan(np.arange(4.0)[:, None], 1)[:, 0], [1.0, 2.0, 3.0, 3.0])

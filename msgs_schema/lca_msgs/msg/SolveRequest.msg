@@ -12,3 +12,7 @@ uint32 input_dim
 float64[] u_init
 # Goal state (empty = scenario default).
 float64[] goal
+# Warm start of the duals (receding horizon): reuse the previous solve's v, w and rho, shifted
+# by the steps its plan has advanced.
+bool warm_start
+uint32 shift
