@@ -102,10 +102,17 @@ def main(args) -> int:
 
         print()
         print(f"{'graph vs in-process':<34}{'graph ms/it':>12}{'in-proc ms/it':>15}{'added ms/it':>13}")
-        for name in ("linear2d", "unicycle"):
+        for name in ("linear2d", "unicycle", "cartpole"):
             g = bench_graph(name)
             print(f"{name:<34}{g['graph_ms_per_iter']:>12.2f}{g['inprocess_ms_per_iter']:>15.2f}"
-                  f"{g['graph_ms_per_iter'] - g['inprocess_ms_per_iter']:>13.2f}")
-            if "mpc_rate_hz" in g:
-                print(f"  MPC re-solve rate {g['mpc_rate_hz']:.1f} Hz")
+                  f"{g['graph_ms_per_iter'] - g['inprocess_ms_per_iter']:>13.2f}", flush=True)
+        print("(in-proc = the layered loop the graph reproduces, after warm-up)")
+        print()
+        print(f"{'MPC through the four nodes':<34}{'re-solves/s':>12}{'ms/re-solve':>13}{'ADMM it':>9}{'overruns':>10}")
+        for name, every in (("unicycle", 1), ("cartpole", 1)):
+            g = bench_graph(name, mpc=True, overrides={"mpc_every": every})
+            lat = g.get("mpc_mean_resolve_s")
+            print(f"{name + f' (every {every} step)':<34}{g['mpc_rate_hz']:>12.1f}"
+                  f"{(1e3 * lat if lat else float('nan')):>13.1f}{g.get('mpc_mean_resolve_iterations') or 0:>9.1f}"
+                  f"{g['mpc_overruns']:>10d}", flush=True)
     return 0

@@ -63,7 +63,9 @@ def _print_summary(s: dict, file=sys.stdout) -> None:
         lines.append(f"  {name}: worst violation {v:+.2e} ({'ok' if v <= 1e-6 else 'VIOLATED'})")
     if "closed_loop" in s:
         cl = s["closed_loop"]
-        lines.append("  closed loop: " + ", ".join(f"{k} {v}" for k, v in cl.items() if not isinstance(v, (list, dict))))
+        fmt = lambda v: f"{v:.4g}" if isinstance(v, float) else str(v)  # noqa: E731
+        lines.append("  closed loop: " + ", ".join(f"{k.replace('_', ' ')} {fmt(v)}" for k, v in cl.items()
+                                               if not isinstance(v, (list, dict))))
     print("\n".join(lines), file=file)
 
 

@@ -71,7 +71,7 @@ def _tail(path: Path, lines: int = 15) -> str:
 class _Collector:
     """The launcher's node: records what the graph says and when."""
 
-    def __init__(self, node) -> None:
+    def __init__(self, node, verbose: bool = True) -> None:
         self.node = node
         self.t0 = time.monotonic()
         self.last = self.t0
@@ -94,7 +94,8 @@ class _Collector:
             node.create_subscription(c.PlantState, c.T_STATE, self.on_state),
         ]
         self.pub_ready = node.create_publisher(c.String, c.T_READY, c.QOS_READY)
-        c.announce_ready(node, self.pub_ready, [lambda: all(s.get_publisher_count() >= 1 for s in self.subs)])
+        c.announce_ready(node, self.pub_ready, [lambda: all(s.get_publisher_count() >= 1 for s in self.subs)],
+                         log=verbose)
 
     def _progress(self, kind: str) -> None:
         self.last, self.last_kind = time.monotonic(), kind
@@ -234,7 +235,7 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
     try:
         node = DDSNode(c.LAUNCHER_NAME, context=get_context())
         log = node.get_logger()
-        col = _Collector(node)
+        col = _Collector(node, verbose)
         if record is not None:
             from .graph import BagRecorder
 

@@ -305,7 +305,7 @@ def holds(check) -> bool:
         return False
 
 
-def announce_ready(node, pub_ready, checks, period: float = 0.05) -> None:
+def announce_ready(node, pub_ready, checks, period: float = 0.05, log: bool = True) -> None:
     """Once every ``check()`` holds, log and publish ``String(node name)`` on :data:`T_READY` (latched)."""
     timer = None
 
@@ -313,7 +313,8 @@ def announce_ready(node, pub_ready, checks, period: float = 0.05) -> None:
         if all(holds(c) for c in checks):
             timer.cancel()
             pub_ready.publish(String(data=node.full_name))
-            node.get_logger().info("ready")
+            if log:
+                node.get_logger().info("ready")
 
     timer = node.create_timer(period, poll)
 
