@@ -109,10 +109,13 @@ def main(args) -> int:
         print("(in-proc = the layered loop the graph reproduces, after warm-up)")
         print()
         print(f"{'MPC through the four nodes':<34}{'re-solves/s':>12}{'ms/re-solve':>13}{'ADMM it':>9}{'overruns':>10}")
-        for name, every in (("unicycle", 1), ("cartpole", 1)):
-            g = bench_graph(name, mpc=True, overrides={"mpc_every": every})
+        # cartpole's model is Euler: against an RK4 plant its plan is wrong from step 1 and every
+        # re-solve starts far from the last one, so the loop is also shown on the model itself
+        for name, extra in (("unicycle", {}), ("cartpole", {"plant_integrator": "model"}), ("cartpole", {})):
+            g = bench_graph(name, mpc=True, overrides={"mpc_every": 1, **extra})
             lat = g.get("mpc_mean_resolve_s")
-            print(f"{name + f' (every {every} step)':<34}{g['mpc_rate_hz']:>12.1f}"
+            label = f"{name} ({'model' if extra else 'rk4'} plant)"
+            print(f"{label:<34}{g['mpc_rate_hz']:>12.1f}"
                   f"{(1e3 * lat if lat else float('nan')):>13.1f}{g.get('mpc_mean_resolve_iterations') or 0:>9.1f}"
                   f"{g['mpc_overruns']:>10d}", flush=True)
     return 0

@@ -115,7 +115,11 @@ class DualStart:
     rho: float
 
     def shifted(self, k: int) -> "DualStart":
-        return DualStart(shift_plan(self.v, k), None if self.w is None else shift_plan(self.w, k), self.rho)
+        """Advanced by ``k`` steps; the terminal multiplier ``v_N`` (the terminal cost's pull)
+        stays at the end, the stage ones move forward."""
+        v = np.asarray(self.v, dtype=float)
+        v = np.concatenate([shift_plan(v[:-1], k), v[-1:]])
+        return DualStart(v, None if self.w is None else shift_plan(self.w, k), self.rho)
 
 
 def make_dual_layer(problem: Problem, options: ADMMOptions, x0_traj, u0, start: DualStart | None = None) -> DualLayer:
