@@ -200,6 +200,45 @@ class SolveState:
     key: object = None  # goal key of the layer objects
 
 
+class SolverNode:
+    """What the planner, tracker and dual nodes share: the solve in progress, its message
+    buffers (named in ``buffers``, keyed by ``(solve_id, iteration)``) and the SolveRequest
+    handling, which starts every layer from the same initial guess as ``solve_admm``."""
+
+    buffers: tuple[str, ...] = ()
+    first_iteration = 0  # the iteration whose input the node waits for first
+
+    def __init__(self, spec, cache: "ProblemCache", node) -> None:
+        self.spec, self.cache, self.node = spec, cache, node
+        self.solve: SolveState | None = None
+        self.current = 0
+        for name in self.buffers:
+            setattr(self, name, {})
+
+    def begin(self, msg) -> "SolveState | None":
+        """Start the solve of a SolveRequest newer than the current one (None for a stale one)."""
+        from ..core.admm import initial_guess
+
+        x0, u_init, goal = parse_request(msg, self.spec.problem)
+        if msg.solve_id <= self.current:
+            return None
+        key, problem = self.cache.for_request(x0, goal)
+        x, u = initial_guess(problem, u_init)
+        self.current = int(msg.solve_id)
+        self.solve = SolveState(self.current, problem, x0, x, u, k=self.first_iteration, key=key)
+        for name in self.buffers:
+            drop_older(getattr(self, name), self.current)
+        return self.solve
+
+    def keep(self, buffer: str, msg, value) -> None:
+        """Buffer one message's arrays, then run whatever iterations are now complete."""
+        buffer_put(getattr(self, buffer), msg.solve_id, self.current, msg.iteration, value)
+        self.advance()
+
+    def advance(self) -> None:  # pragma: no cover - each node defines its layer's step
+        raise NotImplementedError
+
+
 class ProblemCache:
     """The node's problem for a SolveRequest: the spec's problem with ``x0`` replaced, and, when
     the request carries a goal, the scenario re-resolved with that goal (layer objects cached)."""

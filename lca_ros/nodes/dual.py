@@ -20,14 +20,13 @@ from ..core.dual import DualLayer
 from . import common as c
 
 
-class DualNode:
+class DualNode(c.SolverNode):
+    buffers = ("refs", "trajs")
+    first_iteration = 1
+
     def __init__(self, spec, cache: c.ProblemCache, node) -> None:
-        self.spec, self.cache, self.node = spec, cache, node
-        self.solve: c.SolveState | None = None
+        super().__init__(spec, cache, node)
         self.layer: DualLayer | None = None
-        self.current = 0
-        self.refs: dict = {}
-        self.trajs: dict = {}
         self.pub_dual = node.create_publisher(c.Dual, c.T_DUAL, c.QOS_PROTOCOL)
         self.pub_ready = node.create_publisher(c.String, c.T_READY, c.QOS_READY)
         self.sub_req = node.create_subscription(c.SolveRequest, c.T_REQUEST, self.on_request, c.QOS_PROTOCOL)
@@ -41,34 +40,26 @@ class DualNode:
 
     @c.guarded
     def on_request(self, msg) -> None:
-        x0, u_init, goal = c.parse_request(msg, self.spec.problem)
-        if msg.solve_id <= self.current:
+        prev = self.layer
+        s = self.begin(msg)
+        if s is None:
             return
-        _, problem = self.cache.for_request(x0, goal)
-        x, u = initial_guess(problem, u_init)
-        start = None
-        if msg.warm_start and self.layer is not None and self.layer.v.shape == (problem.N + 1, problem.q):
-            start = DualStart(self.layer.v, self.layer.w, self.layer.rho).shifted(msg.shift)
-        self.layer = make_dual_layer(problem, self.spec.options, x, u, start)
-        self.current = int(msg.solve_id)
-        self.solve = c.SolveState(self.current, problem, x0, x, u, k=1)
-        c.drop_older(self.refs, self.current)
-        c.drop_older(self.trajs, self.current)
-        L = self.layer
+        p, start = s.problem, None
+        if msg.warm_start and prev is not None and prev.v.shape == (p.N + 1, p.q):
+            start = DualStart(prev.v, prev.w, prev.rho).shifted(msg.shift)
+        self.layer = L = make_dual_layer(p, self.spec.options, s.x, s.u, start)
         self.pub_dual.publish(c.dual_msg(self.current, 0, L.v, L.w, L.rho))
         self.advance()
 
     @c.guarded
     def on_reference(self, msg) -> None:
         r, a, _ = c.parse_reference(msg, self.spec.problem)
-        c.buffer_put(self.refs, msg.solve_id, self.current, msg.iteration, (r, a))
-        self.advance()
+        self.keep("refs", msg, (r, a))
 
     @c.guarded
     def on_trajectory(self, msg) -> None:
         x, u, _ = c.parse_trajectory(msg, self.spec.problem)
-        c.buffer_put(self.trajs, msg.solve_id, self.current, msg.iteration, (x, u))
-        self.advance()
+        self.keep("trajs", msg, (x, u))
 
     def advance(self) -> None:
         """Dual-update every iteration whose reference and trajectory have arrived (eq. 6c)."""

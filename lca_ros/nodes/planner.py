@@ -18,14 +18,12 @@ from ..core.planner import Planner
 from . import common as c
 
 
-class PlannerNode:
+class PlannerNode(c.SolverNode):
+    buffers = ("duals", "trajs")
+
     def __init__(self, spec, cache: c.ProblemCache, node) -> None:
-        self.spec, self.cache, self.node = spec, cache, node
+        super().__init__(spec, cache, node)
         self._planners: dict = {}
-        self.solve: c.SolveState | None = None
-        self.current = 0
-        self.duals: dict = {}
-        self.trajs: dict = {}
         self.pub_ref = node.create_publisher(c.Reference, c.T_REFERENCE, c.QOS_PROTOCOL)
         self.pub_path = node.create_publisher(c.Path, c.T_REF_PATH)
         self.pub_ready = node.create_publisher(c.String, c.T_READY, c.QOS_READY)
@@ -46,28 +44,18 @@ class PlannerNode:
 
     @c.guarded
     def on_request(self, msg) -> None:
-        x0, u_init, goal = c.parse_request(msg, self.spec.problem)
-        if msg.solve_id <= self.current:
-            return
-        key, problem = self.cache.for_request(x0, goal)
-        x, u = initial_guess(problem, u_init)
-        self.current = int(msg.solve_id)
-        self.solve = c.SolveState(self.current, problem, x0, x, u, key=key)
-        c.drop_older(self.duals, self.current)
-        c.drop_older(self.trajs, self.current)
-        self.advance()
+        if self.begin(msg) is not None:
+            self.advance()
 
     @c.guarded
     def on_dual(self, msg) -> None:
         v, w = c.parse_dual(msg, self.spec.problem)
-        c.buffer_put(self.duals, msg.solve_id, self.current, msg.iteration, (v, w, msg))
-        self.advance()
+        self.keep("duals", msg, (v, w, msg))
 
     @c.guarded
     def on_trajectory(self, msg) -> None:
         x, u, _ = c.parse_trajectory(msg, self.spec.problem)
-        c.buffer_put(self.trajs, msg.solve_id, self.current, msg.iteration, (x, u))
-        self.advance()
+        self.keep("trajs", msg, (x, u))
 
     def advance(self) -> None:
         """Run every iteration whose inputs have arrived (eq. 6a)."""

@@ -16,14 +16,13 @@ from ..core.admm import initial_guess, make_tracker
 from . import common as c
 
 
-class TrackerNode:
+class TrackerNode(c.SolverNode):
+    buffers = ("refs", "duals")
+    first_iteration = 1
+
     def __init__(self, spec, cache: c.ProblemCache, node) -> None:
-        self.spec, self.cache, self.node = spec, cache, node
+        super().__init__(spec, cache, node)
         self._trackers: dict = {}
-        self.solve: c.SolveState | None = None
-        self.current = 0
-        self.refs: dict = {}
-        self.duals: dict = {}
         self.pub_traj = node.create_publisher(c.Trajectory, c.T_TRAJECTORY, c.QOS_PROTOCOL)
         self.pub_ready = node.create_publisher(c.String, c.T_READY, c.QOS_READY)
         self.sub_req = node.create_subscription(c.SolveRequest, c.T_REQUEST, self.on_request, c.QOS_PROTOCOL)
@@ -51,28 +50,17 @@ class TrackerNode:
 
     @c.guarded
     def on_request(self, msg) -> None:
-        x0, u_init, goal = c.parse_request(msg, self.spec.problem)
-        if msg.solve_id <= self.current:
-            return
-        key, problem = self.cache.for_request(x0, goal)
-        x, u = initial_guess(problem, u_init)
-        self.current = int(msg.solve_id)
-        self.solve = c.SolveState(self.current, problem, x0, x, u, k=1, key=key)
-        c.drop_older(self.refs, self.current)
-        c.drop_older(self.duals, self.current)
-        self.advance()
+        if self.begin(msg) is not None:
+            self.advance()
 
     @c.guarded
     def on_reference(self, msg) -> None:
-        r, a, rho = c.parse_reference(msg, self.spec.problem)
-        c.buffer_put(self.refs, msg.solve_id, self.current, msg.iteration, (r, a, rho))
-        self.advance()
+        self.keep("refs", msg, c.parse_reference(msg, self.spec.problem))
 
     @c.guarded
     def on_dual(self, msg) -> None:
         v, w = c.parse_dual(msg, self.spec.problem)
-        c.buffer_put(self.duals, msg.solve_id, self.current, msg.iteration, (v, w, msg.converged or msg.finished))
-        self.advance()
+        self.keep("duals", msg, (v, w, msg.converged or msg.finished))
 
     def advance(self) -> None:
         """Track every reference whose dual has arrived (eq. 6b); ``s.k`` is the next iteration."""
