@@ -11,11 +11,16 @@ until ``Dual(s, k).converged`` or ``.finished``. Also publishes ``r`` as a Path 
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 
 from ..core.admm import initial_guess
 from ..core.planner import Planner
 from . import common as c
+
+
+PATH_PERIOD_S = 0.1  # the reference Path for viewers: 10 Hz during a solve
 
 
 class PlannerNode(c.SolverNode):
@@ -24,6 +29,7 @@ class PlannerNode(c.SolverNode):
     def __init__(self, spec, cache: c.ProblemCache, node) -> None:
         super().__init__(spec, cache, node)
         self._planners: dict = {}
+        self.last_r, self.last_path_t = None, -np.inf
         self.pub_ref = node.create_publisher(c.Reference, c.T_REFERENCE, c.QOS_PROTOCOL)
         self.pub_path = node.create_publisher(c.Path, c.T_REF_PATH)
         self.pub_ready = node.create_publisher(c.String, c.T_READY, c.QOS_READY)
@@ -70,6 +76,7 @@ class PlannerNode(c.SolverNode):
             s.x, s.u = t
             if msg.converged or msg.finished:
                 s.active = False
+                self.publish_path(s, final=True)
                 return
             p = s.problem
             C = np.asarray(p.C, dtype=float)
@@ -77,4 +84,13 @@ class PlannerNode(c.SolverNode):
             plan = self.planner(s.key).update(s.x @ C.T + v, msg.rho, (s.u + w) if use_a else None, s.x0)
             s.k += 1
             self.pub_ref.publish(c.reference_msg(s.solve_id, s.k, plan.r, plan.a, msg.rho))
-            self.pub_path.publish(c.path_msg(c.positions(p, plan.r, reference=True)))
+            self.last_r = plan.r
+            self.publish_path(s)
+
+    def publish_path(self, s, final: bool = False) -> None:
+        """The planned reference as a Path, at most every PATH_PERIOD_S (its serialisation costs
+        more than the r-update itself) and always for the final plan."""
+        now = time.monotonic()
+        if self.last_r is not None and (final or now - self.last_path_t >= PATH_PERIOD_S):
+            self.pub_path.publish(c.path_msg(c.positions(s.problem, self.last_r, reference=True)))
+            self.last_path_t = now

@@ -122,6 +122,7 @@ class PlantNode:
         self.sub_goal = node.create_subscription(c.PoseStamped, c.T_GOAL, self.on_goal)
         self.start_timer = node.create_timer(0.05, self.try_start)
         self.timer = node.create_timer(1.0 / float(prm["plant_rate_hz"]), self.tick)
+        self.path_every = max(1, round(float(prm["plant_rate_hz"]) / 10.0))  # the executed Path at ~10 Hz
 
     # ---- start-up -----------------------------------------------------------------------------
     def on_ready(self, msg) -> None:
@@ -242,7 +243,8 @@ class PlantNode:
             header=c.make_header(c.FRAME), solve_id=self.solve_id - (self.outstanding is not None), step=self.t,
             time=self.t * float(p.dt), state_dim=p.n, input_dim=p.m, x=c.to_field(self.x), u=c.to_field(u),
             tracking_error=err, constraint_violated=bool(viol > 1e-6)))
-        self.pub_path.publish(c.path_msg(self.path))
+        if self.t % self.path_every == 0 or self.t >= self.total:
+            self.pub_path.publish(c.path_msg(self.path))
         if self.t >= self.total:
             self.finish()
 
