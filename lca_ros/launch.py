@@ -68,6 +68,9 @@ def _tail(path: Path, lines: int = 15) -> str:
         return ""
 
 
+SILENT_AFTER_S = 8 * c.HEARTBEAT_PERIOD_S  # a node whose heartbeat is older is stopped or stuck
+
+
 class _Collector:
     """The launcher's node: records what the graph says and when."""
 
@@ -84,7 +87,11 @@ class _Collector:
         self.oracle: dict[int, int] = {}
         self.summary = None
         self.steps = 0
-        node.create_subscription(c.String, c.T_READY, lambda m: self.ready.add(m.data), c.QOS_READY)
+        self.ready_at: dict[str, float] = {}
+        node.create_subscription(c.String, c.T_READY, self.on_ready, c.QOS_READY)
+        self.heartbeats: dict[str, float] = {}
+        node.create_subscription(c.String, c.T_HEARTBEAT,
+                                 lambda m: self.heartbeats.__setitem__(m.data, time.monotonic()))
         self.subs = [
             node.create_subscription(c.SolveRequest, c.T_REQUEST, self.on_request, c.QOS_PROTOCOL),
             node.create_subscription(c.Reference, c.T_REFERENCE, self.on_reference, c.QOS_PROTOCOL),
@@ -96,6 +103,10 @@ class _Collector:
         self.pub_ready = node.create_publisher(c.String, c.T_READY, c.QOS_READY)
         c.announce_ready(node, self.pub_ready, [lambda: all(s.get_publisher_count() >= 1 for s in self.subs)],
                          log=verbose)
+
+    def on_ready(self, m) -> None:
+        self.ready.add(m.data)
+        self.ready_at.setdefault(m.data, time.monotonic())
 
     def _progress(self, kind: str) -> None:
         self.last, self.last_kind = time.monotonic(), kind
@@ -132,7 +143,14 @@ class _Collector:
         self._progress("summary")
 
     def awaited(self) -> str:
-        """The node whose answer the graph is waiting for."""
+        """The node whose answer the graph is waiting for: one whose heartbeat stopped, else the
+        next in the protocol after the last message seen."""
+        now = time.monotonic()
+        # last sign of life: the latest heartbeat, or readiness for a node none has arrived from
+        seen = {n: self.heartbeats.get(n, self.ready_at.get(n)) for n in c.NODE_NAMES.values()}
+        silent = [n for n, t in seen.items() if t is not None and now - t > SILENT_AFTER_S]
+        if silent:
+            return min(silent, key=seen.get)
         return {"request": "/lca/dual", "dual": "/lca/planner", "reference": "/lca/tracker",
                 "trajectory": "/lca/dual", "final": "/lca/plant", "state": "/lca/plant",
                 None: "/lca/plant"}.get(self.last_kind, "/lca/plant")

@@ -46,7 +46,9 @@ def build_node(name: str, target: str, ic: int = 0, seed: int = 0, overrides: di
     spec = api.resolve(target, ic=ic, seed=seed, overrides=problem_overrides)
     dds = DDSNode(common.NODE_NAMES[name], parameter_overrides=graph_params, context=context)
     cache = common.ProblemCache(spec, target, ic, seed, problem_overrides, dds.get_logger())
-    return dds, cls(spec, cache, dds)
+    obj = cls(spec, cache, dds)
+    common.start_heartbeat(dds)
+    return dds, obj
 
 
 def run_node(name: str, target: str, ic: int = 0, seed: int = 0, overrides: dict | None = None,

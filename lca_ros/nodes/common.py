@@ -35,6 +35,8 @@ T_REF_PATH = "/lca/viz/reference_path"
 T_EXEC_PATH = "/lca/viz/executed_path"
 T_GOAL = "/lca/goal"
 T_READY = "/lca/ready"  # std_msgs/String "<node name>", latched: start-up handshake
+T_HEARTBEAT = "/lca/heartbeat"  # std_msgs/String "<node name>" every HEARTBEAT_PERIOD_S
+HEARTBEAT_PERIOD_S = 0.25
 FRAME = "map"
 
 #: Protocol topics keep every sample of a solve (a burst of iterations must not be dropped).
@@ -75,30 +77,29 @@ def parse_request(msg, problem) -> tuple[np.ndarray, np.ndarray | None, np.ndarr
     return x0, u_init, goal
 
 
-def parse_reference(msg, problem) -> tuple[np.ndarray, np.ndarray | None, float]:
-    """Reference -> ``(r [N+1, q], a [N, m] or None, rho)``."""
+def _reference_pair(msg, problem, ref_field: str, input_field: str):
+    """The ``[N+1, q]`` array ``ref_field`` and, with an input reference, the ``[N, m]`` array
+    ``input_field`` of a Reference or Dual, after the dimension and rho checks both share."""
     check_dims(msg)
     _expect(msg, "horizon", problem.N)
     _expect(msg, "ref_dim", problem.q)
     _expect(msg, "input_dim", problem.m if problem.has_input_reference else 0)
-    r = from_field(msg, "r", (problem.N + 1, problem.q))
-    a = from_field(msg, "a", (problem.N, problem.m)) if problem.has_input_reference else None
     if not msg.rho > 0:
-        raise ValueError(f"Reference.rho: must be > 0, got {msg.rho}")
+        raise ValueError(f"{type(msg).__ros_typename__.split('/')[-1]}.rho: must be > 0, got {msg.rho}")
+    ref = from_field(msg, ref_field, (problem.N + 1, problem.q))
+    inp = from_field(msg, input_field, (problem.N, problem.m)) if problem.has_input_reference else None
+    return ref, inp
+
+
+def parse_reference(msg, problem) -> tuple[np.ndarray, np.ndarray | None, float]:
+    """Reference -> ``(r [N+1, q], a [N, m] or None, rho)``."""
+    r, a = _reference_pair(msg, problem, "r", "a")
     return r, a, float(msg.rho)
 
 
 def parse_dual(msg, problem) -> tuple[np.ndarray, np.ndarray | None]:
     """Dual -> ``(v [N+1, q], w [N, m] or None)``."""
-    check_dims(msg)
-    _expect(msg, "horizon", problem.N)
-    _expect(msg, "ref_dim", problem.q)
-    _expect(msg, "input_dim", problem.m if problem.has_input_reference else 0)
-    v = from_field(msg, "v", (problem.N + 1, problem.q))
-    w = from_field(msg, "w", (problem.N, problem.m)) if problem.has_input_reference else None
-    if not msg.rho > 0:
-        raise ValueError(f"Dual.rho: must be > 0, got {msg.rho}")
-    return v, w
+    return _reference_pair(msg, problem, "v", "w")
 
 
 def parse_trajectory(msg, problem):
@@ -200,45 +201,6 @@ class SolveState:
     key: object = None  # goal key of the layer objects
 
 
-class SolverNode:
-    """What the planner, tracker and dual nodes share: the solve in progress, its message
-    buffers (named in ``buffers``, keyed by ``(solve_id, iteration)``) and the SolveRequest
-    handling, which starts every layer from the same initial guess as ``solve_admm``."""
-
-    buffers: tuple[str, ...] = ()
-    first_iteration = 0  # the iteration whose input the node waits for first
-
-    def __init__(self, spec, cache: "ProblemCache", node) -> None:
-        self.spec, self.cache, self.node = spec, cache, node
-        self.solve: SolveState | None = None
-        self.current = 0
-        for name in self.buffers:
-            setattr(self, name, {})
-
-    def begin(self, msg) -> "SolveState | None":
-        """Start the solve of a SolveRequest newer than the current one (None for a stale one)."""
-        from ..core.admm import initial_guess
-
-        x0, u_init, goal = parse_request(msg, self.spec.problem)
-        if msg.solve_id <= self.current:
-            return None
-        key, problem = self.cache.for_request(x0, goal)
-        x, u = initial_guess(problem, u_init)
-        self.current = int(msg.solve_id)
-        self.solve = SolveState(self.current, problem, x0, x, u, k=self.first_iteration, key=key)
-        for name in self.buffers:
-            drop_older(getattr(self, name), self.current)
-        return self.solve
-
-    def keep(self, buffer: str, msg, value) -> None:
-        """Buffer one message's arrays, then run whatever iterations are now complete."""
-        buffer_put(getattr(self, buffer), msg.solve_id, self.current, msg.iteration, value)
-        self.advance()
-
-    def advance(self) -> None:  # pragma: no cover - each node defines its layer's step
-        raise NotImplementedError
-
-
 class ProblemCache:
     """The node's problem for a SolveRequest: the spec's problem with ``x0`` replaced, and, when
     the request carries a goal, the scenario re-resolved with that goal (layer objects cached)."""
@@ -301,6 +263,51 @@ def drop_older(buf: dict, solve_id: int) -> None:
         del buf[key]
 
 
+class SolverNode:
+    """What the planner, tracker and dual nodes share: the solve in progress, its message
+    buffers (named in ``buffers``, keyed by ``(solve_id, iteration)``) and the SolveRequest
+    handling, which starts every layer from the same initial guess as ``solve_admm``."""
+
+    buffers: tuple[str, ...] = ()
+    first_iteration = 0  # the iteration whose input the node waits for first
+
+    def __init__(self, spec, cache: "ProblemCache", node) -> None:
+        self.spec, self.cache, self.node = spec, cache, node
+        self.solve: SolveState | None = None
+        self.current = 0
+        for name in self.buffers:
+            setattr(self, name, {})
+
+    def begin(self, msg) -> "SolveState | None":
+        """Start the solve of a SolveRequest newer than the current one (None for a stale one)."""
+        from ..core.admm import initial_guess
+
+        x0, u_init, goal = parse_request(msg, self.spec.problem)
+        if msg.solve_id <= self.current:
+            return None
+        key, problem = self.cache.for_request(x0, goal)
+        x, u = initial_guess(problem, u_init)
+        self.current = int(msg.solve_id)
+        self.solve = SolveState(self.current, problem, x0, x, u, k=self.first_iteration, key=key)
+        for name in self.buffers:
+            drop_older(getattr(self, name), self.current)
+        return self.solve
+
+    @guarded
+    def on_trajectory(self, msg) -> None:
+        """Trajectory(s, k) -> ``trajs[(s, k)] = (x, u)`` (the planner and the dual need both)."""
+        x, u, _ = parse_trajectory(msg, self.spec.problem)
+        self.keep("trajs", msg, (x, u))
+
+    def keep(self, buffer: str, msg, value) -> None:
+        """Buffer one message's arrays, then run whatever iterations are now complete."""
+        buffer_put(getattr(self, buffer), msg.solve_id, self.current, msg.iteration, value)
+        self.advance()
+
+    def advance(self) -> None:  # pragma: no cover - each node defines its layer's step
+        raise NotImplementedError
+
+
 # ---- process helpers ------------------------------------------------------------------------
 class StopFlag:
     """Set by SIGTERM/SIGINT (or the launcher's disappearance); the spin loop checks it, so
@@ -342,6 +349,13 @@ def holds(check) -> bool:
         return bool(check())
     except IndexError:
         return False
+
+
+def start_heartbeat(node) -> None:
+    """Publish the node's name every :data:`HEARTBEAT_PERIOD_S` from its own spin loop, so a node
+    that is stopped or stuck in a callback falls silent and the launcher can name it."""
+    pub = node.create_publisher(String, T_HEARTBEAT, QoSProfile(depth=1))
+    node.create_timer(HEARTBEAT_PERIOD_S, lambda: pub.publish(String(data=node.full_name)))
 
 
 def announce_ready(node, pub_ready, checks, period: float = 0.05, log: bool = True) -> None:

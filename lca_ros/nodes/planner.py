@@ -58,10 +58,6 @@ class PlannerNode(c.SolverNode):
         v, w = c.parse_dual(msg, self.spec.problem)
         self.keep("duals", msg, (v, w, msg))
 
-    @c.guarded
-    def on_trajectory(self, msg) -> None:
-        x, u, _ = c.parse_trajectory(msg, self.spec.problem)
-        self.keep("trajs", msg, (x, u))
 
     def advance(self) -> None:
         """Run every iteration whose inputs have arrived (eq. 6a)."""

@@ -54,14 +54,20 @@ def test_echo_hz_node_list_on_a_running_graph(cli, run_cli):
     assert graph.wait(timeout=30) == 130
 
 
-def test_killed_node_is_reported_and_the_rest_stopped(cli, pid_alive):
-    graph = cli("launch", "cartpole", "--set", "node_timeout=20")
+def _until_ready(graph):
+    """The stderr lines read so far and the node pids, once the launcher says the graph is ready."""
     lines: list[str] = []
     pids = {}
     for _ in range(4):
         m = _wait_stderr(graph, r"started (/lca/\w+) \(pid (\d+)\)", lines=lines)
         pids[m.group(1)] = int(m.group(2))
     _wait_stderr(graph, r"graph ready", lines=lines)
+    return lines, pids
+
+
+def test_killed_node_is_reported_and_the_rest_stopped(cli, pid_alive):
+    graph = cli("launch", "cartpole", "--set", "node_timeout=20")
+    lines, pids = _until_ready(graph)
     os.kill(pids["/lca/tracker"], signal.SIGKILL)
     rc = graph.wait(timeout=60)
     err = "".join(lines) + graph.stderr.read()
@@ -89,12 +95,7 @@ def test_launch_json_like_solve(run_cli):
 
 def test_silent_node_is_named_after_node_timeout(cli, pid_alive):
     graph = cli("launch", "cartpole", "--set", "node_timeout=3")
-    lines: list[str] = []
-    pids = {}
-    for _ in range(4):
-        m = _wait_stderr(graph, r"started (/lca/\w+) \(pid (\d+)\)", lines=lines)
-        pids[m.group(1)] = int(m.group(2))
-    _wait_stderr(graph, r"graph ready", lines=lines)
+    lines, pids = _until_ready(graph)
     os.kill(pids["/lca/tracker"], signal.SIGSTOP)  # alive but silent
     rc = graph.wait(timeout=60)
     err = "".join(lines) + graph.stderr.read()
