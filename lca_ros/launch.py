@@ -28,12 +28,17 @@ from pathlib import Path
 
 import numpy as np
 
+from .graph.schema import ros_type_name
 from .nodes import NODES, common as c
 
 DEFAULT_NODE_TIMEOUT = 30.0
 DEFAULT_STARTUP_TIMEOUT = 180.0
-RECORD_TOPICS = (c.T_REQUEST, c.T_REFERENCE, c.T_TRAJECTORY, c.T_DUAL, c.T_STATE, c.T_SUMMARY, c.T_REF_PATH,
-                 c.T_EXEC_PATH, c.T_READY, c.T_GOAL)
+RECORD_TOPICS = {topic: ros_type_name(msg.__idl_typename__) for topic, msg in (
+    (c.T_REQUEST, c.SolveRequest), (c.T_REFERENCE, c.Reference), (c.T_TRAJECTORY, c.Trajectory),
+    (c.T_DUAL, c.Dual), (c.T_STATE, c.PlantState), (c.T_SUMMARY, c.String), (c.T_REF_PATH, c.Path),
+    (c.T_EXEC_PATH, c.Path), (c.T_READY, c.String), (c.T_GOAL, c.PoseStamped))}
+# what the launcher waits to see a publisher of (with its recorder) before it says it is ready
+_AWAITED_TOPICS = (c.T_REQUEST, c.T_REFERENCE, c.T_TRAJECTORY, c.T_DUAL, c.T_SUMMARY, c.T_STATE)
 
 
 class GraphError(RuntimeError):
@@ -74,7 +79,7 @@ SILENT_AFTER_S = 8 * c.HEARTBEAT_PERIOD_S  # a node whose heartbeat is older is 
 class _Collector:
     """The launcher's node: records what the graph says and when."""
 
-    def __init__(self, node, verbose: bool = True) -> None:
+    def __init__(self, node, verbose: bool = True, recorder=None) -> None:
         self.node = node
         self.t0 = time.monotonic()
         self.last = self.t0
@@ -101,8 +106,10 @@ class _Collector:
             node.create_subscription(c.PlantState, c.T_STATE, self.on_state),
         ]
         self.pub_ready = node.create_publisher(c.String, c.T_READY, c.QOS_READY)
-        c.announce_ready(node, self.pub_ready, [lambda: all(s.get_publisher_count() >= 1 for s in self.subs)],
-                         log=verbose)
+        checks = [lambda: all(s.get_publisher_count() >= 1 for s in self.subs)]
+        if recorder is not None:  # the plant starts only once the bag too hears every publisher
+            checks.append(lambda: all(recorder.matched(t) >= 1 for t in _AWAITED_TOPICS))
+        c.announce_ready(node, self.pub_ready, checks, log=verbose)
 
     def on_ready(self, m) -> None:
         self.ready.add(m.data)
@@ -253,11 +260,11 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
     try:
         node = DDSNode(c.LAUNCHER_NAME, context=get_context())
         log = node.get_logger()
-        col = _Collector(node, verbose)
         if record is not None:
             from .graph import BagRecorder
 
-            recorder = BagRecorder(record, topics=list(RECORD_TOPICS)).start()
+            recorder = BagRecorder(record, topics=RECORD_TOPICS).start()
+        col = _Collector(node, verbose, recorder)
         for name in NODES:
             extra = {"wait_launcher": True} if name == "plant" else {}
             cmd = node_command(name, target, ic, seed, {**overrides, **extra}, mpc)

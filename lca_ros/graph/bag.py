@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import threading
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -22,6 +22,7 @@ from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 
 from .context import Context
 from .naming import dds_to_topic, topic_to_dds
+from .node import _matched_count
 from .qos import QoSProfile, to_dds_qos
 from .schema import get_type, msgdef, ros_type_name, type_hash
 
@@ -37,18 +38,22 @@ class BagRecorder:
     ----------
     path : str or Path
         Bag directory to create (must not exist).
-    topics : sequence of str, optional
-        ROS topics to record; None records every discovered topic whose type is an
-        ``lca_msgs`` type (found while recording, every ``discover_period`` s).
+    topics : mapping of str to str, or sequence of str, optional
+        ROS topics to record. A mapping ``topic -> ROS type name`` subscribes at :meth:`start`,
+        before any publisher exists, so nothing published after that is missed; a sequence of
+        names subscribes to each once a publisher of it is discovered (every ``discover_period``
+        s, so a publisher's first samples can be missed); None records every discovered topic
+        whose type is an ``lca_msgs`` type.
     context : Context, optional
         DDS context (default: a fresh one that does not announce a node).
 
     Use as a context manager or call :meth:`start` / :meth:`stop`; or :func:`record_bag`.
     """
 
-    def __init__(self, path: str | Path, topics: Sequence[str] | None = None,
+    def __init__(self, path: str | Path, topics: Mapping[str, str] | Sequence[str] | None = None,
                  context: Context | None = None, discover_period: float = 0.2) -> None:
         self.path = Path(path)
+        self.typed = dict(topics) if isinstance(topics, Mapping) else {}
         self.topics = list(topics) if topics is not None else None
         self.discover_period = discover_period
         self.ctx = context or Context(publish_discovery=False)
@@ -86,6 +91,11 @@ class BagRecorder:
         self._readers[topic] = (reader, conn)
         self.counts[topic] = 0
 
+    def matched(self, topic: str) -> int:
+        """Publishers matched by the reader of ``topic`` (0 if it has none yet)."""
+        entry = self._readers.get(topic)
+        return 0 if entry is None else _matched_count(entry[0].get_matched_publications)
+
     def poll(self) -> int:
         """Discover new topics and write pending samples; returns samples written."""
         self._discover()
@@ -116,6 +126,8 @@ class BagRecorder:
     def start(self) -> "BagRecorder":
         """Open the bag and record in a background thread."""
         self._writer.open()
+        for topic, tname in self.typed.items():
+            self._add(topic, tname)
         self._thread = threading.Thread(target=self._run, name="bag-recorder", daemon=True)
         self._thread.start()
         return self

@@ -55,7 +55,8 @@ def test_linear2d_matches_in_process(linear2d):
 
 
 def test_bag_has_every_topic(linear2d):
-    _, bag = linear2d
+    """The recorder subscribes before any node starts and the plant waits for it: nothing is lost."""
+    out, bag = linear2d
     topics = bag_topics(bag)
     expected = set(RECORD_TOPICS) - {c.T_GOAL}  # nobody publishes a goal in this run
     assert expected <= set(topics), sorted(expected - set(topics))
@@ -63,7 +64,9 @@ def test_bag_has_every_topic(linear2d):
     counts = {}
     for topic, _, _ in read_bag(bag):
         counts[topic] = counts.get(topic, 0) + 1
-    assert counts[c.T_REFERENCE] >= 8 and counts[c.T_TRAJECTORY] >= 8 and counts[c.T_DUAL] >= 9
+    k = out["admm_iterations"]
+    assert counts[c.T_REQUEST] == 1
+    assert counts[c.T_REFERENCE] == k and counts[c.T_TRAJECTORY] == k and counts[c.T_DUAL] == k + 1
     assert counts[c.T_STATE] == 20 and counts[c.T_SUMMARY] == 1
 
 
