@@ -2,9 +2,10 @@
 
 :func:`launch` starts ``python -m lca_ros run NODE ...`` four times (each in its own process
 group, logs in ``log_dir``), plus the launcher's own DDS node ``/lca/launcher``, which listens to
-the protocol topics and the plant summary. It returns the ``lca-ros solve`` summary
-(:func:`lca_ros.api.summary`) computed from the graph's final ``Reference``/``Trajectory``/``Dual``
-of the first solve, plus ``closed_loop`` (the plant's JSON) and ``graph`` (timings, per-solve
+the requests, every ``Dual``, the solutions (``/lca/solution/*``) and the plant summary; it does
+not read the per-iteration References and Trajectories, so it adds no reader to the ADMM loop's
+critical path. It returns the ``lca-ros solve`` summary (:func:`lca_ros.api.summary`) computed
+from the graph's solution and final ``Dual`` of the first solve, plus ``closed_loop`` (the plant's JSON) and ``graph`` (timings, per-solve
 statistics, log directory).
 
 Failure handling: start-up may take ``startup_timeout`` s (JIT; the JAX persistent cache makes
@@ -36,9 +37,11 @@ DEFAULT_STARTUP_TIMEOUT = 180.0
 RECORD_TOPICS = {topic: ros_type_name(msg.__idl_typename__) for topic, msg in (
     (c.T_REQUEST, c.SolveRequest), (c.T_REFERENCE, c.Reference), (c.T_TRAJECTORY, c.Trajectory),
     (c.T_DUAL, c.Dual), (c.T_STATE, c.PlantState), (c.T_SUMMARY, c.String), (c.T_REF_PATH, c.Path),
-    (c.T_EXEC_PATH, c.Path), (c.T_READY, c.String), (c.T_GOAL, c.PoseStamped))}
+    (c.T_EXEC_PATH, c.Path), (c.T_READY, c.String), (c.T_GOAL, c.PoseStamped),
+    (c.T_SOLUTION_REFERENCE, c.Reference), (c.T_SOLUTION_TRAJECTORY, c.Trajectory))}
 # what the launcher waits to see a publisher of (with its recorder) before it says it is ready
-_AWAITED_TOPICS = (c.T_REQUEST, c.T_REFERENCE, c.T_TRAJECTORY, c.T_DUAL, c.T_SUMMARY, c.T_STATE)
+_AWAITED_TOPICS = (c.T_REQUEST, c.T_REFERENCE, c.T_TRAJECTORY, c.T_DUAL, c.T_SUMMARY, c.T_STATE,
+                   c.T_SOLUTION_REFERENCE, c.T_SOLUTION_TRAJECTORY)
 
 
 class GraphError(RuntimeError):
@@ -99,8 +102,8 @@ class _Collector:
                                  lambda m: self.heartbeats.__setitem__(m.data, time.monotonic()))
         self.subs = [
             node.create_subscription(c.SolveRequest, c.T_REQUEST, self.on_request, c.QOS_PROTOCOL),
-            node.create_subscription(c.Reference, c.T_REFERENCE, self.on_reference, c.QOS_PROTOCOL),
-            node.create_subscription(c.Trajectory, c.T_TRAJECTORY, self.on_trajectory, c.QOS_PROTOCOL),
+            node.create_subscription(c.Reference, c.T_SOLUTION_REFERENCE, self.on_reference, c.QOS_SOLUTION),
+            node.create_subscription(c.Trajectory, c.T_SOLUTION_TRAJECTORY, self.on_trajectory, c.QOS_SOLUTION),
             node.create_subscription(c.Dual, c.T_DUAL, self.on_dual, c.QOS_PROTOCOL),
             node.create_subscription(c.String, c.T_SUMMARY, self.on_summary, c.QOS_SUMMARY),
             node.create_subscription(c.PlantState, c.T_STATE, self.on_state),
@@ -122,19 +125,17 @@ class _Collector:
         self.requests.setdefault(int(m.solve_id), time.monotonic())
         self._progress("request")
 
-    def on_reference(self, m) -> None:
+    def on_reference(self, m) -> None:  # a solution's
         if m.solve_id == 1:
             self.refs[int(m.iteration)] = m
-        self._progress("reference")
 
-    def on_trajectory(self, m) -> None:
+    def on_trajectory(self, m) -> None:  # a solution's
         if m.solve_id == 1:
             self.trajs[int(m.iteration)] = m
-        self.oracle[int(m.solve_id)] = self.oracle.get(int(m.solve_id), 0) + 1 + int(m.tracker_iterations)
-        self._progress("trajectory")
 
     def on_dual(self, m) -> None:
         self.duals.setdefault(int(m.solve_id), []).append(m)
+        self.oracle[int(m.solve_id)] = int(m.oracle_calls)
         if m.converged or m.finished:
             self.final.setdefault(int(m.solve_id), (int(m.iteration), time.monotonic()))
             self._progress("final")
@@ -200,7 +201,7 @@ def _result(spec, col: _Collector, closed_loop: dict | None):
     hist = {"primal_residual": [m.primal_residual for m in duals[1:]],
             "dual_residual": [m.dual_residual for m in duals[1:]],
             "rho": [m.rho for m in duals[:-1]],
-            "tracker_iterations": [int(col.trajs[k].tracker_iterations) for k in sorted(col.trajs)],
+            "tracker_iterations": [int(m.tracker_iterations) for m in duals[1:]],
             "stop_reason": "converged" if d.converged else
             ("max_iters" if K >= int(spec.options.max_iters) else "stalled")}
     return SolveResult(method="admm", x=x, u=u, r=r, a=a, v=v, w=w, converged=bool(d.converged), iterations=K,
@@ -307,6 +308,11 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
         t_done = time.monotonic()
         if 1 not in col.final:
             raise GraphError("the plant finished but the first solve's final Dual was not received")
+        deadline = t_done + 2.0  # the plant ran it, so it is on its way (another writer, no ordering)
+        while not (col.final[1][0] in col.refs and col.final[1][0] in col.trajs) and time.monotonic() < deadline:
+            node.spin_once(0.05)
+        if not (col.final[1][0] in col.refs and col.final[1][0] in col.trajs):
+            raise GraphError("the plant finished but the first solve's solution was not received", node="/lca/dual")
         res = _result(spec, col, col.summary)
         out = api.summary(spec, res)
         out["closed_loop"] = {k: v for k, v in col.summary.items() if k != "x_final"}

@@ -34,6 +34,8 @@ T_SUMMARY = "/lca/plant/summary"
 T_REF_PATH = "/lca/viz/reference_path"
 T_EXEC_PATH = "/lca/viz/executed_path"
 T_GOAL = "/lca/goal"
+T_SOLUTION_REFERENCE = "/lca/solution/reference"  # the final Reference of each solve, latched
+T_SOLUTION_TRAJECTORY = "/lca/solution/trajectory"  # the final Trajectory of each solve, latched
 T_READY = "/lca/ready"  # std_msgs/String "<node name>", latched: start-up handshake
 T_HEARTBEAT = "/lca/heartbeat"  # std_msgs/String "<node name>" every HEARTBEAT_PERIOD_S
 HEARTBEAT_PERIOD_S = 0.25
@@ -43,10 +45,14 @@ FRAME = "map"
 QOS_PROTOCOL = QoSProfile(depth=100)
 QOS_READY = QoSProfile(depth=32, transient_local=True)  # keyless: the reader keeps every writer's
 QOS_SUMMARY = QOS_LATCHED
+#: The solution topics: only the dual node, which sees every iteration, republishes the last one,
+#: so the plant and the launcher need not read the per-iteration protocol traffic. Latched, and
+#: deep enough that a fast MPC loop's next solution cannot replace one not yet acknowledged.
+QOS_SOLUTION = QoSProfile(depth=8, transient_local=True)
 
 #: ``--set`` keys that are node parameters, not problem/option overrides (see :func:`split_overrides`).
 GRAPH_KEYS = ("node_timeout", "plant_integrator", "plant_substeps", "mismatch", "noise", "noise_std",
-              "noise_seed", "mpc_every", "mpc_steps", "plant_rate_hz", "wait_launcher", "watch_parent")
+              "noise_seed", "mpc_every", "mpc_steps", "mpc_max_iters", "plant_rate_hz", "wait_launcher", "watch_parent")
 
 
 def split_overrides(overrides: dict | None) -> tuple[dict, dict]:
@@ -123,12 +129,15 @@ def parse_trajectory(msg, problem):
 
 
 # ---- arrays -> message -----------------------------------------------------------------------
-def request_msg(solve_id: int, x0, m: int, u_init=None, goal=None, warm_shift: int | None = None):
-    """``warm_shift``: steps the previous plan advanced, to warm-start the duals (None: cold)."""
+def request_msg(solve_id: int, x0, m: int, u_init=None, goal=None, warm_shift: int | None = None,
+                max_iterations: int = 0):
+    """``warm_shift``: steps the previous plan advanced, to warm-start the duals (None: cold);
+    ``max_iterations``: this solve's ADMM budget (0: the options' ``max_iters``)."""
     x0 = np.asarray(x0, dtype=float)
     return SolveRequest(header=make_header(FRAME), solve_id=int(solve_id), state_dim=x0.size, x0=to_field(x0),
                         input_dim=int(m), u_init=to_field(u_init), goal=to_field(goal),
-                        warm_start=warm_shift is not None, shift=int(warm_shift or 0))
+                        warm_start=warm_shift is not None, shift=int(warm_shift or 0),
+                        max_iterations=int(max_iterations))
 
 
 def reference_msg(solve_id: int, k: int, r, a, rho: float):
@@ -138,12 +147,14 @@ def reference_msg(solve_id: int, k: int, r, a, rho: float):
                      a=to_field(a), rho=float(rho))
 
 
-def dual_msg(solve_id: int, k: int, v, w, rho: float, primal=0.0, dual=0.0, converged=False, finished=False):
+def dual_msg(solve_id: int, k: int, v, w, rho: float, primal=0.0, dual=0.0, converged=False, finished=False,
+             tracker_iterations: int = 0, oracle_calls: int = 0):
     v = np.asarray(v, dtype=float)
     return Dual(header=make_header(FRAME), solve_id=int(solve_id), iteration=int(k), horizon=v.shape[0] - 1,
                 ref_dim=v.shape[1], v=to_field(v), input_dim=0 if w is None else np.shape(w)[1], w=to_field(w),
                 rho=float(rho), primal_residual=float(primal), dual_residual=float(dual),
-                converged=bool(converged), finished=bool(finished))
+                converged=bool(converged), finished=bool(finished), tracker_iterations=int(tracker_iterations),
+                oracle_calls=int(oracle_calls))
 
 
 def trajectory_msg(solve_id: int, k: int, track):

@@ -8,7 +8,12 @@ On ``Trajectory(s, k)`` and ``Reference(s, k)`` (buffered by ``(solve_id, iterat
 
     (v, w, rho, residuals, converged) = dual.step(C x^k, r^k, u^k, a^k)  ->  Dual(s, k)
 
-with ``finished = (k == max_iters or stalled)``; the solve ends at a converged or finished Dual.
+with ``finished = (k == max_iters or stalled)``, ``max_iters`` lowered to the request's
+``max_iterations`` where it sets one; the solve ends at a converged or finished Dual,
+after which the node republishes that iteration's Reference and Trajectory, unchanged, on the
+latched ``/lca/solution/reference`` and ``/lca/solution/trajectory``: the plant, the launcher and
+any user read the answer there instead of every iteration's messages. Each Dual also carries its
+Trajectory's ``tracker_iterations`` and the solve's ``oracle_calls`` so far.
 """
 
 from __future__ import annotations
@@ -27,13 +32,16 @@ class DualNode(c.SolverNode):
     def __init__(self, spec, cache: c.ProblemCache, node) -> None:
         super().__init__(spec, cache, node)
         self.layer: DualLayer | None = None
+        self.oracle_calls = 0
         self.pub_dual = node.create_publisher(c.Dual, c.T_DUAL, c.QOS_PROTOCOL)
+        self.pub_solution_ref = node.create_publisher(c.Reference, c.T_SOLUTION_REFERENCE, c.QOS_SOLUTION)
+        self.pub_solution_traj = node.create_publisher(c.Trajectory, c.T_SOLUTION_TRAJECTORY, c.QOS_SOLUTION)
         self.pub_ready = node.create_publisher(c.String, c.T_READY, c.QOS_READY)
         self.sub_req = node.create_subscription(c.SolveRequest, c.T_REQUEST, self.on_request, c.QOS_PROTOCOL)
         self.sub_ref = node.create_subscription(c.Reference, c.T_REFERENCE, self.on_reference, c.QOS_PROTOCOL)
         self.sub_traj = node.create_subscription(c.Trajectory, c.T_TRAJECTORY, self.on_trajectory, c.QOS_PROTOCOL)
         initial_guess(spec.problem)  # compile the rollout before announcing readiness
-        c.announce_ready(node, self.pub_ready, [lambda: self.pub_dual.get_subscription_count() >= 3,
+        c.announce_ready(node, self.pub_ready, [lambda: self.pub_dual.get_subscription_count() >= 2,
                                                 lambda: self.sub_ref.get_publisher_count() >= 1,
                                                 lambda: self.sub_traj.get_publisher_count() >= 1,
                                                 lambda: self.sub_req.get_publisher_count() >= 1])
@@ -48,14 +56,22 @@ class DualNode(c.SolverNode):
         if msg.warm_start and prev is not None and prev.v.shape == (p.N + 1, p.q):
             start = DualStart(prev.v, prev.w, prev.rho).shifted(msg.shift)
         self.layer = L = make_dual_layer(p, self.spec.options, s.x, s.u, start)
+        self.oracle_calls = 0
+        self.max_iters = int(self.spec.options.max_iters)
+        if msg.max_iterations:
+            self.max_iters = min(self.max_iters, int(msg.max_iterations))
         self.pub_dual.publish(c.dual_msg(self.current, 0, L.v, L.w, L.rho))
         self.advance()
 
     @c.guarded
     def on_reference(self, msg) -> None:
         r, a, _ = c.parse_reference(msg, self.spec.problem)
-        self.keep("refs", msg, (r, a))
+        self.keep("refs", msg, (r, a, msg))
 
+    @c.guarded
+    def on_trajectory(self, msg) -> None:
+        x, u, _ = c.parse_trajectory(msg, self.spec.problem)
+        self.keep("trajs", msg, (x, u, msg))
 
     def advance(self) -> None:
         """Dual-update every iteration whose reference and trajectory have arrived (eq. 6c)."""
@@ -64,12 +80,16 @@ class DualNode(c.SolverNode):
             key = (s.solve_id, s.k)
             if key not in self.refs or key not in self.trajs:
                 return
-            (r, a), (x, u) = self.refs.pop(key), self.trajs.pop(key)
+            (r, a, ref_msg), (x, u, traj_msg) = self.refs.pop(key), self.trajs.pop(key)
             C = np.asarray(s.problem.C, dtype=float)
             upd = self.layer.step(x @ C.T, r, u, a)
-            finished = s.k >= int(self.spec.options.max_iters) or upd.stalled
+            finished = s.k >= self.max_iters or upd.stalled
+            self.oracle_calls += 1 + int(traj_msg.tracker_iterations)
             self.pub_dual.publish(c.dual_msg(s.solve_id, s.k, upd.v, upd.w, upd.rho, upd.primal_residual,
-                                             upd.dual_residual, upd.converged, finished))
+                                             upd.dual_residual, upd.converged, finished,
+                                             traj_msg.tracker_iterations, self.oracle_calls))
             if upd.converged or finished:
                 s.active = False
+                self.pub_solution_ref.publish(ref_msg)
+                self.pub_solution_traj.publish(traj_msg)
             s.k += 1

@@ -38,7 +38,7 @@ class PlannerNode(c.SolverNode):
         self.sub_traj = node.create_subscription(c.Trajectory, c.T_TRAJECTORY, self.on_trajectory, c.QOS_PROTOCOL)
         self.planner(None)  # build the cvxpy problem before announcing readiness
         initial_guess(spec.problem)  # and compile the rollout the first request needs
-        c.announce_ready(node, self.pub_ready, [lambda: self.pub_ref.get_subscription_count() >= 3,
+        c.announce_ready(node, self.pub_ready, [lambda: self.pub_ref.get_subscription_count() >= 2,
                                                 lambda: self.sub_dual.get_publisher_count() >= 1,
                                                 lambda: self.sub_traj.get_publisher_count() >= 1,
                                                 lambda: self.sub_req.get_publisher_count() >= 1])

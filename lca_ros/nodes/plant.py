@@ -2,9 +2,9 @@
 
 Start-up: once ``/lca/planner``, ``/lca/tracker``, ``/lca/dual`` (and ``/lca/launcher`` with
 ``wait_launcher``) have announced readiness on ``/lca/ready`` and every protocol topic is
-matched, it publishes ``SolveRequest(1, x0)``. When ``Dual(s, k)`` arrives converged (or
-finished) with ``Trajectory(s, k)`` and ``Reference(s, k)``, it runs the law in closed loop,
-one step per timer tick (``plant_rate_hz``):
+matched, it publishes ``SolveRequest(1, x0)``. Once the solution of solve ``s`` (its final
+Reference and Trajectory, which the dual node republishes on ``/lca/solution/*``) has arrived, it
+runs the law in closed loop, one step per timer tick (``plant_rate_hz``):
 
 - linear: ``u_t = apply_2dof(gains, r, t, x)`` (eq. 14); with noise (``problem.H``) the 2DOF law
   runs on the noise-free nominal ``x^d = x*`` and the deviation is fed back once through
@@ -17,10 +17,16 @@ per ``dt``, parameters scaled by ``mismatch``) or by the model (``model``; linea
 state). Past the plan's end the last input and gain are held. Each step publishes PlantState and
 the executed Path; the end publishes the JSON summary on ``/lca/plant/summary``.
 
-``mpc``: every ``mpc_every`` steps a new ``SolveRequest(s+1, x, u_init = plan shifted)``; one
-solve outstanding at a time (a boundary reached while one is pending counts an overrun); a
-solution is adopted at the index offset of the steps elapsed since its request; ``mpc_steps``
-steps in all. A PoseStamped on ``/lca/goal`` starts a new solve to that goal from the current state.
+``mpc``: every ``mpc_every`` steps ``t`` a new ``SolveRequest(s+1)`` for the plan that starts at
+step ``t+d``, the first step it can be used at, ``d >= 1`` the steps the last re-solve took: from
+the model's prediction ``x^_{t+d}`` of where the current law takes the plant (``u_t`` applied now,
+then the law on the prediction; this compensates the solve's own delay, without which every plan
+would start from a state already left behind), with ``u_init`` the current plan shifted to
+``t+d``. One solve is outstanding at a time (a boundary reached while one is pending counts an
+overrun); a solution that arrives early waits for its first step, a late one is adopted at the
+offset of the steps elapsed since; ``mpc_steps`` steps in all. Re-solves run at most ``mpc_max_iters`` ADMM iterations (0: to convergence), a
+real-time iteration scheme: the warm start carries what is left into the next re-solve, and a
+re-solve that keeps up with the plant matters more than one that converges late. A PoseStamped on ``/lca/goal`` starts a new solve to that goal from the current state.
 """
 
 from __future__ import annotations
@@ -34,7 +40,8 @@ from ..core.tracker import LinearGains
 from ..core.tracker.lqr import apply_2dof
 from . import common as c
 
-DEFAULTS = dict(mpc=False, mpc_every=5, mpc_steps=None, plant_rate_hz=50.0, plant_integrator="rk4",
+DEFAULTS = dict(mpc=False, mpc_every=5, mpc_steps=None, mpc_max_iters=0, plant_rate_hz=50.0,
+                plant_integrator="rk4",
                 plant_substeps=10, mismatch={}, noise=False, noise_std=0.0, noise_seed=0, wait_launcher=False)
 
 
@@ -86,6 +93,7 @@ class PlantNode:
         prm = {k: node.declare_parameter(k, v) for k, v in DEFAULTS.items()}
         self.mpc = bool(prm["mpc"])
         self.every = int(prm["mpc_every"])
+        self.max_iters = int(prm["mpc_max_iters"])
         self.total = int(prm["mpc_steps"] or 2 * p.N) if self.mpc else p.N
         self.step_fn = make_step(p, prm["plant_integrator"], prm["plant_substeps"], prm["mismatch"])
         self.noise, self.noise_std = bool(prm["noise"]), float(prm["noise_std"])
@@ -95,15 +103,19 @@ class PlantNode:
             from ..core.stochastic import lqr_gain
 
             self.K_lqr = lqr_gain(p.A, p.B, p.Q[0], p.R)
-        self.step_fn(np.asarray(p.x0, dtype=float), np.asarray(p.u_ref, dtype=float))  # compile
+        self.predict = make_step(p, "model")  # the model the solvers plan with (no mismatch, no noise)
+        for f in (self.step_fn, self.predict):  # compile
+            f(np.asarray(p.x0, dtype=float), np.asarray(p.u_ref, dtype=float))
         self.x = np.asarray(p.x0, dtype=float)
         self.goal = None
         self.t = 0  # steps executed
         self.solve_id = 0
-        self.outstanding = None  # (solve_id, step of the request)
+        self.outstanding = None  # (solve_id, the step its plan starts at, the step it was requested at)
+        self.waiting = None  # (plan, its first step): a solution that arrived before its first step
+        self.ahead = 1  # steps between a re-solve's request and its first use (its last latency)
         self.plan = None  # dict(x, u, gains, r, problem); self.plan_t its index
         self.plan_t = 0
-        self.refs, self.trajs, self.finals = {}, {}, {}
+        self.refs, self.trajs = {}, {}  # the solutions' Reference / Trajectory arrays by solve id
         self.errors, self.violations, self.path = [], [], [c.positions(p, self.x)[0]]
         self.solves = self.overruns = 0
         self.done = False
@@ -116,9 +128,10 @@ class PlantNode:
         self.pub_path = node.create_publisher(c.Path, c.T_EXEC_PATH)
         self.pub_summary = node.create_publisher(c.String, c.T_SUMMARY, c.QOS_SUMMARY)
         self.sub_ready = node.create_subscription(c.String, c.T_READY, self.on_ready, c.QOS_READY)
-        self.sub_ref = node.create_subscription(c.Reference, c.T_REFERENCE, self.on_reference, c.QOS_PROTOCOL)
-        self.sub_traj = node.create_subscription(c.Trajectory, c.T_TRAJECTORY, self.on_trajectory, c.QOS_PROTOCOL)
-        self.sub_dual = node.create_subscription(c.Dual, c.T_DUAL, self.on_dual, c.QOS_PROTOCOL)
+        self.sub_ref = node.create_subscription(c.Reference, c.T_SOLUTION_REFERENCE, self.on_reference,
+                                                c.QOS_SOLUTION)
+        self.sub_traj = node.create_subscription(c.Trajectory, c.T_SOLUTION_TRAJECTORY, self.on_trajectory,
+                                                 c.QOS_SOLUTION)
         self.sub_goal = node.create_subscription(c.PoseStamped, c.T_GOAL, self.on_goal)
         self.start_timer = node.create_timer(0.05, self.try_start)
         self.timer = node.create_timer(1.0 / float(prm["plant_rate_hz"]), self.tick)
@@ -129,56 +142,60 @@ class PlantNode:
         self.ready.add(msg.data)
 
     def try_start(self) -> None:
-        subs = [self.sub_ref, self.sub_traj, self.sub_dual]
+        subs = [self.sub_ref, self.sub_traj]
         if self.need <= self.ready and c.holds(lambda: self.pub_req.get_subscription_count() >= 3) \
                 and all(c.holds(lambda s=s: s.get_publisher_count() >= 1) for s in subs):
             self.start_timer.cancel()
             self.node.get_logger().info("solver nodes ready: requesting the first solve")
             self.request()
 
-    def request(self) -> None:
+    def request(self, x0=None, ahead: int = 0, max_iterations: int = 0) -> None:
+        """SolveRequest for the plan that starts ``ahead`` steps from now at state ``x0`` (default:
+        now, at the current state), warm-started from the current plan advanced to that step, in
+        at most ``max_iterations`` ADMM iterations (0: to convergence)."""
         u_init = shift = None
         if self.plan is not None:  # receding horizon: warm start from the plan, advanced
-            shift = min(self.plan_t, self.plan["u"].shape[0])
+            shift = min(self.plan_t + ahead, self.plan["u"].shape[0])
             u_init = shift_plan(self.plan["u"], shift)
         self.solve_id += 1
-        self.outstanding = (self.solve_id, self.t)
-        self.pub_req.publish(c.request_msg(self.solve_id, self.x, self.problem.m, u_init, self.goal, shift))
+        self.outstanding = (self.solve_id, self.t + ahead, self.t)
+        x0 = self.x if x0 is None else x0
+        self.pub_req.publish(c.request_msg(self.solve_id, x0, self.problem.m, u_init, self.goal, shift,
+                                           max_iterations))
 
     # ---- the solution ------------------------------------------------------------------------
     @c.guarded
     def on_reference(self, msg) -> None:
         r, _, _ = c.parse_reference(msg, self.problem)
-        c.buffer_put(self.refs, msg.solve_id, self.solve_id, msg.iteration, r, limit=4)
+        self.refs[(int(msg.solve_id), int(msg.iteration))] = r
         self.try_adopt()
 
     @c.guarded
     def on_trajectory(self, msg) -> None:
-        c.buffer_put(self.trajs, msg.solve_id, self.solve_id, msg.iteration, c.parse_trajectory(msg, self.problem),
-                     limit=4)
+        self.trajs[(int(msg.solve_id), int(msg.iteration))] = c.parse_trajectory(msg, self.problem)
         self.try_adopt()
 
-    @c.guarded
-    def on_dual(self, msg) -> None:
-        c.parse_dual(msg, self.problem)
-        if msg.converged or msg.finished:
-            self.finals[msg.solve_id] = int(msg.iteration)
-            self.try_adopt()
-
     def try_adopt(self) -> None:
+        """Run the outstanding solve's solution once its Reference and Trajectory (same iteration)
+        are both here; older solutions are dropped."""
         if self.outstanding is None:
             return
-        s, t_req = self.outstanding
-        k = self.finals.get(s)
-        if k is None or (s, k) not in self.trajs or (s, k) not in self.refs:
+        s, t_start, t_asked = self.outstanding
+        c.drop_older(self.refs, s)
+        c.drop_older(self.trajs, s)
+        k = next((k for (sid, k) in self.trajs if sid == s and (sid, k) in self.refs), None)
+        if k is None:
             return
         x, u, gains = self.trajs.pop((s, k))
-        self.plan = dict(x=x, u=u, gains=gains, r=self.refs.pop((s, k)))
-        self.plan_t = self.t - t_req
+        plan = dict(x=x, u=u, gains=gains, r=self.refs.pop((s, k)))
         self.outstanding = None
         self.solves += 1
-        c.drop_older(self.refs, s + 1)
-        c.drop_older(self.trajs, s + 1)
+        if t_start > t_asked:  # a re-solve: the steps it took are the next one's look-ahead
+            self.ahead = min(max(1, self.t - t_asked), self.problem.N - 1)
+        if self.t < t_start:
+            self.waiting = (plan, t_start)
+            return
+        self.plan, self.plan_t = plan, self.t - t_start
         if self.done:  # a goal solve after the loop ended: run it again
             self.done, self.t, self.errors, self.violations = False, 0, [], []
 
@@ -193,8 +210,9 @@ class PlantNode:
             self.request()
 
     # ---- the closed loop -----------------------------------------------------------------------
-    def control(self, x) -> np.ndarray:
-        P, t = self.plan, self.plan_t
+    def control(self, x, ahead: int = 0) -> np.ndarray:
+        """The current plan's law at state ``x``, ``ahead`` steps from now."""
+        P, t = self.plan, self.plan_t + ahead
         xs, us, g, r = P["x"], P["u"], P["gains"], P["r"]
         N = us.shape[0]
         xd = xs[min(t, N)]
@@ -214,17 +232,29 @@ class PlantNode:
             u = np.clip(u, box.lower, box.upper)
         return np.asarray(u, dtype=float)
 
+    def predicted(self, u, steps: int) -> np.ndarray:
+        """The model's state ``steps`` steps from now: ``u`` applied now, then the plan's law."""
+        x = self.predict(self.x, u)
+        for j in range(1, steps):
+            x = self.predict(x, self.control(x, j))
+        return np.asarray(x, dtype=float)
+
     def tick(self) -> None:
         if self.plan is None or self.done:
             return
-        if self.mpc and self.t > 0 and self.t % self.every == 0 and self.t != getattr(self, "_last_boundary", -1):
-            self._last_boundary = self.t
-            if self.outstanding is not None:
-                self.overruns += 1
-            else:
-                self.request()
+        if self.waiting is not None and self.t >= self.waiting[1]:
+            (self.plan, start), self.waiting = self.waiting, None
+            self.plan_t = self.t - start
         p = self.problem
         u = self.control(self.x)
+        if self.mpc and 0 < self.t and self.t + self.ahead < self.total and self.t % self.every == 0 \
+                and self.t != getattr(self, "_last_boundary", -1):
+            self._last_boundary = self.t
+            if self.outstanding is not None or self.waiting is not None:
+                self.overruns += 1
+            else:  # the plan for step t+d, from where the model says the law takes the plant
+                d = self.ahead
+                self.request(self.predicted(u, d), ahead=d, max_iterations=self.max_iters)
         x = self.step_fn(self.x, u)
         if self.noise and p.H is not None:
             x = x + np.asarray(p.H) @ self.rng.standard_normal(np.shape(p.H)[1])
@@ -240,7 +270,7 @@ class PlantNode:
         self.violations.append(viol)
         self.path.append(c.positions(p, self.x)[0])
         self.pub_state.publish(c.PlantState(
-            header=c.make_header(c.FRAME), solve_id=self.solve_id - (self.outstanding is not None), step=self.t,
+            header=c.make_header(c.FRAME), solve_id=self.solve_id - (self.outstanding is not None or self.waiting is not None), step=self.t,
             time=self.t * float(p.dt), state_dim=p.n, input_dim=p.m, x=c.to_field(self.x), u=c.to_field(u),
             tracking_error=err, constraint_violated=bool(viol > 1e-6)))
         if self.t % self.path_every == 0 or self.t >= self.total:

@@ -29,7 +29,7 @@ class TrackerNode(c.SolverNode):
         self.sub_ref = node.create_subscription(c.Reference, c.T_REFERENCE, self.on_reference, c.QOS_PROTOCOL)
         self.sub_dual = node.create_subscription(c.Dual, c.T_DUAL, self.on_dual, c.QOS_PROTOCOL)
         self.warm_up()
-        c.announce_ready(node, self.pub_ready, [lambda: self.pub_traj.get_subscription_count() >= 3,
+        c.announce_ready(node, self.pub_ready, [lambda: self.pub_traj.get_subscription_count() >= 2,
                                                 lambda: self.sub_ref.get_publisher_count() >= 1,
                                                 lambda: self.sub_dual.get_publisher_count() >= 1,
                                                 lambda: self.sub_req.get_publisher_count() >= 1])

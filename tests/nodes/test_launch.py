@@ -68,6 +68,13 @@ def test_bag_has_every_topic(linear2d):
     assert counts[c.T_REQUEST] == 1
     assert counts[c.T_REFERENCE] == k and counts[c.T_TRAJECTORY] == k and counts[c.T_DUAL] == k + 1
     assert counts[c.T_STATE] == 20 and counts[c.T_SUMMARY] == 1
+    # the solution topics carry the final iteration's Reference and Trajectory, unchanged
+    assert counts[c.T_SOLUTION_REFERENCE] == 1 and counts[c.T_SOLUTION_TRAJECTORY] == 1
+    last = {t: m for t, _, m in read_bag(bag) if t in (c.T_REFERENCE, c.T_TRAJECTORY) and m.iteration == k}
+    sol = {t: m for t, _, m in read_bag(bag, [c.T_SOLUTION_REFERENCE, c.T_SOLUTION_TRAJECTORY])}
+    assert sol[c.T_SOLUTION_REFERENCE].serialize() == last[c.T_REFERENCE].serialize()
+    assert sol[c.T_SOLUTION_TRAJECTORY].serialize() == last[c.T_TRAJECTORY].serialize()
+    np.testing.assert_array_equal(sol[c.T_SOLUTION_TRAJECTORY].x, np.ravel(out["x"]))
 
 
 def test_cartpole_matches_in_process():
@@ -98,7 +105,7 @@ def test_malformed_message_is_logged_and_dropped(tmp_path):
         bad = c.Reference(header=c.make_header("map"), solve_id=1, iteration=1, horizon=p.N, ref_dim=p.q,
                           r=[0.0] * ((p.N + 1) * p.q - 1), input_dim=0, a=[], rho=1.0)
         while not stop.is_set():
-            if c.holds(lambda: pub.get_subscription_count() >= 3):
+            if c.holds(lambda: pub.get_subscription_count() >= 2):  # the tracker and the dual
                 pub.publish(bad)
             time.sleep(0.02)
         node.shutdown()
@@ -123,6 +130,29 @@ def test_mpc_unicycle_with_noise_reaches_goal():
     assert cl["mpc_solves"] - 1 + cl["mpc_overruns"] <= 40 // 5 - 1  # one request per 5-step boundary
     assert cl["success"], cl
     assert len(out["graph"]["solves"]) == cl["mpc_solves"]
+
+
+def test_mpc_plans_start_where_the_plant_will_be():
+    """Every re-solve starts from the model's prediction of the state at the step its plan is first
+    used, so on the model itself (no noise, a plant slow enough that no re-solve overruns) each
+    plan is retraced exactly, re-solve after re-solve."""
+    out = launch("unicycle", mpc=True, overrides={"mpc_every": 1, "plant_integrator": "model", "plant_rate_hz": 20},
+                 verbose=False)
+    cl = out["closed_loop"]
+    assert cl["mpc_overruns"] == 0 and cl["mpc_solves"] == cl["steps"] - 1 == 39
+    assert cl["rms_tracking_error"] < 1e-9, cl
+    assert cl["success"], cl
+
+
+def test_mpc_max_iters_caps_the_re_solves():
+    """``mpc_max_iters`` bounds each re-solve (real-time iteration); the first solve converges."""
+    out = launch("cartpole", mpc=True, overrides={"mpc_every": 4, "mpc_max_iters": 2, "plant_integrator": "model",
+                                                  "plant_rate_hz": 20, "mpc_steps": 24}, verbose=False)
+    solves = out["graph"]["solves"]
+    assert out["converged"] and solves[1]["iterations"] == out["admm_iterations"] > 2
+    later = [v["iterations"] for s, v in solves.items() if s > 1]
+    assert len(later) == out["closed_loop"]["mpc_solves"] - 1 >= 3
+    assert max(later) <= 2 and 2 in later
 
 
 def test_goal_message_starts_a_new_solve(tmp_path):

@@ -1,4 +1,4 @@
-# Dual (dual node -> planner/tracker): scaled ADMM dual variables, residuals and status.
+# Dual (dual node -> planner/tracker/launcher): scaled ADMM dual variables, residuals and status.
 
 # Stamp and frame of the message.
 std_msgs/Header header
@@ -20,3 +20,7 @@ float64 dual_residual
 # Convergence flag and end-of-solve flag.
 bool converged
 bool finished
+# Tracker iterations of this iteration's Trajectory, and the solve's oracle calls so far
+# (sum over iterations of 1 + tracker iterations, the paper's count).
+uint32 tracker_iterations
+uint64 oracle_calls

@@ -16,3 +16,7 @@ float64[] goal
 # by the steps its plan has advanced.
 bool warm_start
 uint32 shift
+# ADMM iteration budget of this solve, 0 = the solver's max_iters. A receding-horizon loop caps
+# its re-solves so that they keep up with the plant (real-time iteration: the warm start carries
+# the unfinished iterations into the next re-solve).
+uint32 max_iterations
