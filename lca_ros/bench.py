@@ -102,20 +102,26 @@ def main(args) -> int:
 
         print()
         print(f"{'graph vs in-process':<34}{'graph ms/it':>12}{'in-proc ms/it':>15}{'added ms/it':>13}")
-        for name in ("linear2d", "unicycle", "cartpole"):
-            g = bench_graph(name)
-            print(f"{name:<34}{g['graph_ms_per_iter']:>12.2f}{g['inprocess_ms_per_iter']:>15.2f}"
+        steady = {"tol": 1e-9, "max_iters": 150}  # no convergence test: 150 iterations in both
+        for name, extra in (("linear2d", {}), ("unicycle", {}), ("cartpole", {}), ("unicycle", steady),
+                            ("cartpole", steady)):
+            g = bench_graph(name, overrides=extra)
+            label = f"{name} ({g['admm_iterations']} it)"
+            print(f"{label:<34}{g['graph_ms_per_iter']:>12.2f}{g['inprocess_ms_per_iter']:>15.2f}"
                   f"{g['graph_ms_per_iter'] - g['inprocess_ms_per_iter']:>13.2f}", flush=True)
-        print("(in-proc = the layered loop the graph reproduces, after warm-up)")
+        print("(in-proc = the layered loop the graph reproduces, after warm-up; graph = the first solve of a launch,"
+              " SolveRequest to final Dual)")
         print()
-        print(f"{'MPC through the four nodes':<34}{'re-solves/s':>12}{'ms/re-solve':>13}{'ADMM it':>9}{'overruns':>10}")
-        # cartpole's model is Euler: against an RK4 plant its plan is wrong from step 1 and every
-        # re-solve starts far from the last one, so the loop is also shown on the model itself
-        for name, extra in (("unicycle", {}), ("cartpole", {"plant_integrator": "model"}), ("cartpole", {})):
+        print(f"{'MPC through the four nodes':<34}{'re-solves/s':>12}{'ms/re-solve':>13}{'ADMM it':>9}"
+              f"{'overruns':>10}{'success':>9}")
+        # every step at the plant's 50 Hz; the cart-pole swing-up on its own model (against a finer
+        # RK4 plant its receding-horizon re-solves postpone the swing-up: see the README)
+        for name, extra in (("unicycle", {}), ("cartpole", {"plant_integrator": "model"}),
+                            ("cartpole-rk4", {"plant_integrator": "model"})):
             g = bench_graph(name, mpc=True, overrides={"mpc_every": 1, **extra})
             lat = g.get("mpc_mean_resolve_s")
             label = f"{name} ({'model' if extra else 'rk4'} plant)"
             print(f"{label:<34}{g['mpc_rate_hz']:>12.1f}"
                   f"{(1e3 * lat if lat else float('nan')):>13.1f}{g.get('mpc_mean_resolve_iterations') or 0:>9.1f}"
-                  f"{g['mpc_overruns']:>10d}", flush=True)
+                  f"{g['mpc_overruns']:>10d}{'yes' if g['mpc_success'] else 'no':>9}", flush=True)
     return 0

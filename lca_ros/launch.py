@@ -241,12 +241,17 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
     spec = api.resolve(target, ic=ic, seed=seed, overrides=problem_overrides)
     node_timeout = float(graph_params.get("node_timeout", DEFAULT_NODE_TIMEOUT))
     try:  # the plant's parameters, checked before anything starts
-        from .nodes.plant import DEFAULTS, make_step
+        from .nodes.plant import DEFAULTS, check_mpc, make_step
 
         prm = {**DEFAULTS, **graph_params}
         make_step(spec.problem, prm["plant_integrator"], prm["plant_substeps"], prm["mismatch"])
     except (ValueError, TypeError, AttributeError) as e:
         raise api.InputError(f"bad node parameter: {e}") from None
+    if mpc:
+        try:
+            check_mpc(spec.problem)
+        except ValueError as e:
+            raise api.InputError(str(e)) from None
     log_dir = Path(log_dir or tempfile.mkdtemp(prefix="lca_ros_launch_"))
     log_dir.mkdir(parents=True, exist_ok=True)
     env = dict(os.environ, PYTHONUNBUFFERED="1", LCA_ROS_WATCH_PARENT="1")
@@ -379,6 +384,7 @@ def bench_graph(scenario: str, ic: int = 0, seed: int = 0, overrides: dict | Non
         out.update({
             "mpc_solves": g["closed_loop"]["mpc_solves"],
             "mpc_overruns": g["closed_loop"]["mpc_overruns"],
+            "mpc_success": bool(g["closed_loop"]["success"]),
             "mpc_steps": g["closed_loop"]["steps"],
             "mpc_rate_hz": len(later) / max(g["graph"]["closed_loop_time_s"], 1e-9),
             "mpc_mean_resolve_s": float(np.mean([v["solve_time_s"] for v in later.values()])) if later else None,

@@ -163,6 +163,20 @@ class Problem:
         """No constraint set on ``r`` or ``a``: the r-update is an unconstrained quadratic."""
         return not (self.state_constraints or self.obstacles or self.input_box is not None)
 
+    @property
+    def time_invariant(self) -> str | None:
+        """None when the stage cost ``Q_t, g_t`` and every state constraint are the same at every
+        step ``1..N-1`` (what a receding horizon may re-solve from any state at any time), else
+        what varies with time."""
+        N = self.N
+        Q, g = np.asarray(self.Q), np.asarray(self.goal_ref)
+        if N > 1 and not (np.allclose(Q[1:N], Q[1]) and np.allclose(g[1:N], g[1])):
+            return "its stage cost (Q_t, g_t) changes with t"
+        for con in self.state_constraints:
+            if not set(range(1, N)) <= set(con.steps):
+                return f"the constraint {con.name!r} holds at some steps only"
+        return None
+
     def replace(self, **changes) -> "Problem":
         """A copy with fields changed, validated again."""
         return dataclasses.replace(self, **changes)

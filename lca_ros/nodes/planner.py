@@ -36,12 +36,25 @@ class PlannerNode(c.SolverNode):
         self.sub_req = node.create_subscription(c.SolveRequest, c.T_REQUEST, self.on_request, c.QOS_PROTOCOL)
         self.sub_dual = node.create_subscription(c.Dual, c.T_DUAL, self.on_dual, c.QOS_PROTOCOL)
         self.sub_traj = node.create_subscription(c.Trajectory, c.T_TRAJECTORY, self.on_trajectory, c.QOS_PROTOCOL)
-        self.planner(None)  # build the cvxpy problem before announcing readiness
-        initial_guess(spec.problem)  # and compile the rollout the first request needs
+        self.warm_up()
         c.announce_ready(node, self.pub_ready, [lambda: self.pub_ref.get_subscription_count() >= 2,
                                                 lambda: self.sub_dual.get_publisher_count() >= 1,
                                                 lambda: self.sub_traj.get_publisher_count() >= 1,
                                                 lambda: self.sub_req.get_publisher_count() >= 1])
+
+    def warm_up(self) -> None:
+        """Build the cvxpy problem and run the r-update twice (JIT compiles and first-call costs
+        before the first request, not in its first iteration); the planner is pure."""
+        from ..core.planner import InfeasiblePlanError
+
+        p = self.spec.problem
+        x, u = initial_guess(p)
+        y = x @ np.asarray(p.C, dtype=float).T
+        try:
+            for shift in (0.0, 0.1):
+                self.planner(None).update(y + shift, self.spec.options.rho, u if p.has_input_reference else None)
+        except InfeasiblePlanError:
+            pass  # the first request reports it
 
     def planner(self, key):
         if key not in self._planners:

@@ -74,6 +74,15 @@ def make_step(problem, integrator: str = "rk4", substeps: int = 10, mismatch: di
     return lambda x, u: np.asarray(fj(np.asarray(x, dtype=float), np.asarray(u, dtype=float)))
 
 
+def check_mpc(problem) -> None:
+    """A receding horizon re-solves the same problem from later states: it needs a cost and
+    constraints that do not depend on the time step (ValueError otherwise)."""
+    varies = problem.time_invariant
+    if varies is not None:
+        raise ValueError(f"--mpc re-solves {problem.name} from later states with the same time-indexed "
+                         f"problem, but {varies}; run it without --mpc")
+
+
 def violation(problem, x, step: int) -> float:
     """Worst violation (> 0 violated) of the problem's state constraints/obstacles at ``C x``."""
     r = np.asarray(problem.C, dtype=float) @ np.asarray(x, dtype=float)
@@ -92,6 +101,8 @@ class PlantNode:
         p = self.problem = spec.problem
         prm = {k: node.declare_parameter(k, v) for k, v in DEFAULTS.items()}
         self.mpc = bool(prm["mpc"])
+        if self.mpc:
+            check_mpc(p)
         self.every = int(prm["mpc_every"])
         self.max_iters = int(prm["mpc_max_iters"])
         self.total = int(prm["mpc_steps"] or 2 * p.N) if self.mpc else p.N

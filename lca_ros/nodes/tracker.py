@@ -41,12 +41,17 @@ class TrackerNode(c.SolverNode):
         return self._trackers[key]
 
     def warm_up(self) -> None:
-        """Compile (JIT) before the first solve; the trackers are pure, so nothing changes."""
+        """Compile (JIT) before the first solve; the trackers are pure, so nothing changes. The
+        second call's reference is off the rollout, so iLQR iterates (its first iteration would
+        otherwise load kernels in the solve's first iteration)."""
         p = self.spec.problem
         x, u = initial_guess(p)
         use_a = p.has_input_reference
-        self.tracker(None).track(p.x0, x @ np.asarray(p.C).T, np.zeros((p.N + 1, p.q)), self.spec.options.rho,
-                                 u if use_a else None, np.zeros_like(u) if use_a else None, u_init=u)
+        r = x @ np.asarray(p.C, dtype=float).T
+        for shift in (0.0, 0.1):
+            self.tracker(None).track(np.asarray(p.x0, dtype=float), r + shift, np.zeros((p.N + 1, p.q)),
+                                     float(self.spec.options.rho), u if use_a else None,
+                                     np.zeros_like(u) if use_a else None, u_init=u)
 
     @c.guarded
     def on_request(self, msg) -> None:

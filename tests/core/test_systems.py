@@ -46,3 +46,19 @@ def test_quadrotor_hovers_at_the_hover_input():
 def test_unknown_integrator_is_rejected():
     with pytest.raises(ValueError, match="unknown integrator 'midpoint'"):
         discretize(unicycle.ode, 0.1, "midpoint")
+
+
+def test_time_invariance_of_the_scenarios():
+    """What a receding horizon may re-solve: the same stage cost and constraints at every step."""
+    from lca_ros import api
+
+    def varies(name):
+        return api.resolve(name, 0, 0).problem.time_invariant
+
+    assert varies("unicycle") is None and varies("cartpole") is None and varies("unicycle-obstacle") is None
+    assert "stage cost" in varies("linear2d")  # it tracks the circle s_t
+    assert "corridor" in varies("unicycle-corridor")  # the corridor turns half way
+    p = api.resolve("unicycle", 0, 0).problem
+    Q = np.array(p.Q)
+    Q[3] *= 2.0
+    assert "stage cost" in p.replace(Q=Q).time_invariant

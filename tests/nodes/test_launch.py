@@ -144,6 +144,15 @@ def test_mpc_plans_start_where_the_plant_will_be():
     assert cl["success"], cl
 
 
+def test_mpc_refuses_a_time_varying_problem():
+    """A receding horizon would re-solve linear2d's circle from its start at every step: refused
+    before anything starts, naming what varies."""
+    with pytest.raises(api.InputError, match="stage cost"):
+        launch("linear2d", mpc=True, verbose=False)
+    with pytest.raises(api.InputError, match="corridor"):
+        launch("unicycle-corridor", mpc=True, verbose=False)
+
+
 def test_mpc_max_iters_caps_the_re_solves():
     """``mpc_max_iters`` bounds each re-solve (real-time iteration); the first solve converges."""
     out = launch("cartpole", mpc=True, overrides={"mpc_every": 4, "mpc_max_iters": 2, "plant_integrator": "model",
