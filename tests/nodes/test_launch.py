@@ -194,3 +194,15 @@ def test_goal_message_starts_a_new_solve(tmp_path):
     assert "new goal [1.0, 3.0]" in (tmp_path / "plant.log").read_text()
     cl = out["closed_loop"]
     assert cl["success"], cl  # measured against the new goal
+
+
+def test_bench_graph_reports_both_sides_of_one_run():
+    """The benchmark's figures come from one launch and one in-process solve of the same problem."""
+    from lca_ros.launch import bench_graph
+
+    g = bench_graph("unicycle", mpc=True, overrides={"mpc_every": 5})
+    assert g["admm_iterations"] == g["inprocess_iterations"]
+    assert g["graph_ms_per_iter"] > 0 and g["inprocess_ms_per_iter"] > 0
+    assert g["graph_over_inprocess"] == pytest.approx(g["graph_ms_per_iter"] / g["inprocess_ms_per_iter"])
+    assert g["mpc_solves"] >= 2 and g["mpc_rate_hz"] > 0 and g["mpc_success"]
+    assert g["mpc_mean_resolve_iterations"] >= 1
