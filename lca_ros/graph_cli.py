@@ -65,14 +65,17 @@ def cmd_node(args) -> int:
 def add_commands(sub, add_problem_args) -> None:
     """Add ``run``, ``launch``, ``topic``, ``node`` to the ``lca-ros`` sub-parsers."""
     from .nodes import NODES
+    from .nodes.common import GRAPH_KEYS
 
-    p = sub.add_parser("run", help="run one node of the graph (planner, tracker, dual, plant)")
+    node_params = ("--set also takes the node parameters " + ", ".join(k for k in GRAPH_KEYS if k not in ("wait_launcher", "watch_parent"))
+                   + " (see the README)")
+    p = sub.add_parser("run", help="run one node of the graph (planner, tracker, dual, plant)", epilog=node_params)
     p.add_argument("node", choices=NODES)
     add_problem_args(p)
     p.add_argument("--mpc", action="store_true", help="plant: receding horizon")
     p.set_defaults(func=cmd_run)
 
-    p = sub.add_parser("launch", help="solve (and run the closed loop) on the node graph")
+    p = sub.add_parser("launch", help="solve (and run the closed loop) on the node graph", epilog=node_params)
     add_problem_args(p)
     p.add_argument("--mpc", action="store_true", help="receding horizon in the plant")
     p.add_argument("--record", metavar="FILE", help="record every /lca topic to this rosbag2 (MCAP) directory")
