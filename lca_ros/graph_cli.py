@@ -67,8 +67,9 @@ def add_commands(sub, add_problem_args) -> None:
     from .nodes import NODES
     from .nodes.common import GRAPH_KEYS
 
-    node_params = ("--set also takes the node parameters " + ", ".join(k for k in GRAPH_KEYS if k not in ("wait_launcher", "watch_parent"))
-                   + " (see the README)")
+    internal = ("wait_launcher", "watch_parent")
+    node_params = ("--set also takes the node parameters "
+                   + ", ".join(k for k in GRAPH_KEYS if k not in internal) + " (see the README)")
     p = sub.add_parser("run", help="run one node of the graph (planner, tracker, dual, plant)", epilog=node_params)
     p.add_argument("node", choices=NODES)
     add_problem_args(p)

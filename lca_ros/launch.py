@@ -2,11 +2,11 @@
 
 :func:`launch` starts ``python -m lca_ros run NODE ...`` four times (each in its own process
 group, logs in ``log_dir``), plus the launcher's own DDS node ``/lca/launcher``, which listens to
-the requests, every ``Dual``, the solutions (``/lca/solution/*``) and the plant summary; it does
-not read the per-iteration References and Trajectories, so it adds no reader to the ADMM loop's
-critical path. It returns the ``lca-ros solve`` summary (:func:`lca_ros.api.summary`) computed
-from the graph's solution and final ``Dual`` of the first solve, plus ``closed_loop`` (the plant's JSON) and ``graph`` (timings, per-solve
-statistics, log directory).
+the requests, every ``Dual`` (for the residual history), the solutions (``/lca/solution/*``) and
+the plant summary, but not the per-iteration References and Trajectories. It returns the
+``lca-ros solve`` summary (:func:`lca_ros.api.summary`) computed from the graph's solution and
+final ``Dual`` of the first solve, plus ``closed_loop`` (the plant's JSON) and ``graph``
+(timings, per-solve statistics, log directory).
 
 Failure handling: start-up may take ``startup_timeout`` s (JIT; the JAX persistent cache makes
 repeats fast); afterwards a node that dies, or that does not answer within ``node_timeout`` s

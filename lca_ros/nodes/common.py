@@ -52,7 +52,8 @@ QOS_SOLUTION = QoSProfile(depth=8, transient_local=True)
 
 #: ``--set`` keys that are node parameters, not problem/option overrides (see :func:`split_overrides`).
 GRAPH_KEYS = ("node_timeout", "plant_integrator", "plant_substeps", "mismatch", "noise", "noise_std",
-              "noise_seed", "mpc_every", "mpc_steps", "mpc_max_iters", "plant_rate_hz", "wait_launcher", "watch_parent")
+              "noise_seed", "mpc_every", "mpc_steps", "mpc_max_iters", "mpc_deadline", "plant_rate_hz",
+              "wait_launcher", "watch_parent")
 
 
 def split_overrides(overrides: dict | None) -> tuple[dict, dict]:
@@ -130,14 +131,15 @@ def parse_trajectory(msg, problem):
 
 # ---- arrays -> message -----------------------------------------------------------------------
 def request_msg(solve_id: int, x0, m: int, u_init=None, goal=None, warm_shift: int | None = None,
-                max_iterations: int = 0):
+                max_iterations: int = 0, deadline: float = 0.0):
     """``warm_shift``: steps the previous plan advanced, to warm-start the duals (None: cold);
-    ``max_iterations``: this solve's ADMM budget (0: the options' ``max_iters``)."""
+    ``max_iterations``: this solve's ADMM budget (0: the options' ``max_iters``); ``deadline``:
+    its time budget in seconds from the stamp (0: none)."""
     x0 = np.asarray(x0, dtype=float)
     return SolveRequest(header=make_header(FRAME), solve_id=int(solve_id), state_dim=x0.size, x0=to_field(x0),
                         input_dim=int(m), u_init=to_field(u_init), goal=to_field(goal),
                         warm_start=warm_shift is not None, shift=int(warm_shift or 0),
-                        max_iterations=int(max_iterations))
+                        max_iterations=int(max_iterations), deadline=float(deadline))
 
 
 def reference_msg(solve_id: int, k: int, r, a, rho: float):

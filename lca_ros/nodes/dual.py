@@ -9,7 +9,8 @@ On ``Trajectory(s, k)`` and ``Reference(s, k)`` (buffered by ``(solve_id, iterat
     (v, w, rho, residuals, converged) = dual.step(C x^k, r^k, u^k, a^k)  ->  Dual(s, k)
 
 with ``finished = (k == max_iters or stalled)``, ``max_iters`` lowered to the request's
-``max_iterations`` where it sets one; the solve ends at a converged or finished Dual,
+``max_iterations`` where it sets one, and with a request ``deadline`` also finished when another
+iteration as long as this one would end after it; the solve ends at a converged or finished Dual,
 after which the node republishes that iteration's Reference and Trajectory, unchanged, on the
 latched ``/lca/solution/reference`` and ``/lca/solution/trajectory``: the plant, the launcher and
 any user read the answer there instead of every iteration's messages. Each Dual also carries its
@@ -17,6 +18,8 @@ Trajectory's ``tracker_iterations`` and the solve's ``oracle_calls`` so far.
 """
 
 from __future__ import annotations
+
+import time
 
 import numpy as np
 
@@ -60,6 +63,9 @@ class DualNode(c.SolverNode):
         self.max_iters = int(self.spec.options.max_iters)
         if msg.max_iterations:
             self.max_iters = min(self.max_iters, int(msg.max_iterations))
+        stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec  # wall clock, as make_header
+        self.deadline = stamp + float(msg.deadline) if msg.deadline > 0 else None
+        self.t_iteration = time.time()
         self.pub_dual.publish(c.dual_msg(self.current, 0, L.v, L.w, L.rho))
         self.advance()
 
@@ -83,7 +89,10 @@ class DualNode(c.SolverNode):
             (r, a, ref_msg), (x, u, traj_msg) = self.refs.pop(key), self.trajs.pop(key)
             C = np.asarray(s.problem.C, dtype=float)
             upd = self.layer.step(x @ C.T, r, u, a)
-            finished = s.k >= self.max_iters or upd.stalled
+            now = time.time()
+            finished = s.k >= self.max_iters or upd.stalled or (
+                self.deadline is not None and now + (now - self.t_iteration) > self.deadline)
+            self.t_iteration = now
             self.oracle_calls += 1 + int(traj_msg.tracker_iterations)
             self.pub_dual.publish(c.dual_msg(s.solve_id, s.k, upd.v, upd.w, upd.rho, upd.primal_residual,
                                              upd.dual_residual, upd.converged, finished,

@@ -24,9 +24,14 @@ then the law on the prediction; this compensates the solve's own delay, without 
 would start from a state already left behind), with ``u_init`` the current plan shifted to
 ``t+d``. One solve is outstanding at a time (a boundary reached while one is pending counts an
 overrun); a solution that arrives early waits for its first step, a late one is adopted at the
-offset of the steps elapsed since; ``mpc_steps`` steps in all. Re-solves run at most ``mpc_max_iters`` ADMM iterations (0: to convergence), a
-real-time iteration scheme: the warm start carries what is left into the next re-solve, and a
-re-solve that keeps up with the plant matters more than one that converges late. A PoseStamped on ``/lca/goal`` starts a new solve to that goal from the current state.
+offset of the steps elapsed since; ``mpc_steps`` steps in all. Re-solves end by
+``mpc_deadline`` (a fraction of the time to the next boundary, 0.8; 0: no deadline) and after
+at most ``mpc_max_iters`` ADMM iterations (0: no cap): a real-time iteration scheme, where the
+warm start carries what is left into the next re-solve, since a re-solve that keeps up with the
+plant matters more than one that converges late (without the deadline, one slow re-solve makes
+the next start further ahead and slower still, until the swing-up of the cart-pole is lost).
+
+A PoseStamped on ``/lca/goal`` starts a new solve to that goal from the current state.
 """
 
 from __future__ import annotations
@@ -40,7 +45,8 @@ from ..core.tracker import LinearGains
 from ..core.tracker.lqr import apply_2dof
 from . import common as c
 
-DEFAULTS = dict(mpc=False, mpc_every=5, mpc_steps=None, mpc_max_iters=0, plant_rate_hz=50.0,
+DEFAULTS = dict(mpc=False, mpc_every=5, mpc_steps=None, mpc_max_iters=0, mpc_deadline=0.8,
+                plant_rate_hz=50.0,
                 plant_integrator="rk4",
                 plant_substeps=10, mismatch={}, noise=False, noise_std=0.0, noise_seed=0, wait_launcher=False)
 
@@ -105,6 +111,8 @@ class PlantNode:
             check_mpc(p)
         self.every = int(prm["mpc_every"])
         self.max_iters = int(prm["mpc_max_iters"])
+        # a re-solve's time budget: this fraction of the time to the next boundary (0: none)
+        self.deadline = float(prm["mpc_deadline"]) * self.every / float(prm["plant_rate_hz"])
         self.total = int(prm["mpc_steps"] or 2 * p.N) if self.mpc else p.N
         self.step_fn = make_step(p, prm["plant_integrator"], prm["plant_substeps"], prm["mismatch"])
         self.noise, self.noise_std = bool(prm["noise"]), float(prm["noise_std"])
@@ -160,10 +168,10 @@ class PlantNode:
             self.node.get_logger().info("solver nodes ready: requesting the first solve")
             self.request()
 
-    def request(self, x0=None, ahead: int = 0, max_iterations: int = 0) -> None:
+    def request(self, x0=None, ahead: int = 0, max_iterations: int = 0, deadline: float = 0.0) -> None:
         """SolveRequest for the plan that starts ``ahead`` steps from now at state ``x0`` (default:
         now, at the current state), warm-started from the current plan advanced to that step, in
-        at most ``max_iterations`` ADMM iterations (0: to convergence)."""
+        at most ``max_iterations`` ADMM iterations (0: to convergence) and ``deadline`` s (0: none)."""
         u_init = shift = None
         if self.plan is not None:  # receding horizon: warm start from the plan, advanced
             shift = min(self.plan_t + ahead, self.plan["u"].shape[0])
@@ -172,7 +180,7 @@ class PlantNode:
         self.outstanding = (self.solve_id, self.t + ahead, self.t)
         x0 = self.x if x0 is None else x0
         self.pub_req.publish(c.request_msg(self.solve_id, x0, self.problem.m, u_init, self.goal, shift,
-                                           max_iterations))
+                                           max_iterations, deadline))
 
     # ---- the solution ------------------------------------------------------------------------
     @c.guarded
@@ -258,14 +266,14 @@ class PlantNode:
             self.plan_t = self.t - start
         p = self.problem
         u = self.control(self.x)
-        if self.mpc and 0 < self.t and self.t + self.ahead < self.total and self.t % self.every == 0 \
+        if self.mpc and self.t + self.ahead < self.total and self.t % self.every == 0 \
                 and self.t != getattr(self, "_last_boundary", -1):
             self._last_boundary = self.t
             if self.outstanding is not None or self.waiting is not None:
                 self.overruns += 1
             else:  # the plan for step t+d, from where the model says the law takes the plant
                 d = self.ahead
-                self.request(self.predicted(u, d), ahead=d, max_iterations=self.max_iters)
+                self.request(self.predicted(u, d), ahead=d, max_iterations=self.max_iters, deadline=self.deadline)
         x = self.step_fn(self.x, u)
         if self.noise and p.H is not None:
             x = x + np.asarray(p.H) @ self.rng.standard_normal(np.shape(p.H)[1])
@@ -281,7 +289,8 @@ class PlantNode:
         self.violations.append(viol)
         self.path.append(c.positions(p, self.x)[0])
         self.pub_state.publish(c.PlantState(
-            header=c.make_header(c.FRAME), solve_id=self.solve_id - (self.outstanding is not None or self.waiting is not None), step=self.t,
+            header=c.make_header(c.FRAME), step=self.t,
+            solve_id=self.solve_id - (self.outstanding is not None or self.waiting is not None),
             time=self.t * float(p.dt), state_dim=p.n, input_dim=p.m, x=c.to_field(self.x), u=c.to_field(u),
             tracking_error=err, constraint_violated=bool(viol > 1e-6)))
         if self.t % self.path_every == 0 or self.t >= self.total:

@@ -127,7 +127,7 @@ def test_mpc_unicycle_with_noise_reaches_goal():
     cl = out["closed_loop"]
     assert cl["steps"] == 40
     assert cl["mpc_solves"] >= 2
-    assert cl["mpc_solves"] - 1 + cl["mpc_overruns"] <= 40 // 5 - 1  # one request per 5-step boundary
+    assert cl["mpc_solves"] - 1 + cl["mpc_overruns"] <= 40 // 5  # one request per 5-step boundary
     assert cl["success"], cl
     assert len(out["graph"]["solves"]) == cl["mpc_solves"]
 
@@ -139,7 +139,7 @@ def test_mpc_plans_start_where_the_plant_will_be():
     out = launch("unicycle", mpc=True, overrides={"mpc_every": 1, "plant_integrator": "model", "plant_rate_hz": 20},
                  verbose=False)
     cl = out["closed_loop"]
-    assert cl["mpc_overruns"] == 0 and cl["mpc_solves"] == cl["steps"] - 1 == 39
+    assert cl["mpc_overruns"] == 0 and cl["mpc_solves"] == cl["steps"] == 40  # the first + one per step but the last
     assert cl["rms_tracking_error"] < 1e-9, cl
     assert cl["success"], cl
 
@@ -153,15 +153,17 @@ def test_mpc_refuses_a_time_varying_problem():
         launch("unicycle-corridor", mpc=True, verbose=False)
 
 
-def test_mpc_max_iters_caps_the_re_solves():
-    """``mpc_max_iters`` bounds each re-solve (real-time iteration); the first solve converges."""
-    out = launch("cartpole", mpc=True, overrides={"mpc_every": 4, "mpc_max_iters": 2, "plant_integrator": "model",
-                                                  "plant_rate_hz": 20, "mpc_steps": 24}, verbose=False)
+@pytest.mark.parametrize("budget, most", [({"mpc_max_iters": 2}, 2), ({"mpc_deadline": 1e-6}, 1)])
+def test_mpc_re_solves_keep_to_their_budget(budget, most):
+    """``mpc_max_iters`` caps each re-solve, ``mpc_deadline`` ends it at the last iteration that
+    fits its time (here none fits: one iteration); the first solve converges."""
+    out = launch("cartpole", mpc=True, overrides={"mpc_every": 4, "plant_integrator": "model", "plant_rate_hz": 20,
+                                                  "mpc_steps": 24, "mpc_deadline": 0, **budget}, verbose=False)
     solves = out["graph"]["solves"]
     assert out["converged"] and solves[1]["iterations"] == out["admm_iterations"] > 2
     later = [v["iterations"] for s, v in solves.items() if s > 1]
     assert len(later) == out["closed_loop"]["mpc_solves"] - 1 >= 3
-    assert max(later) <= 2 and 2 in later
+    assert max(later) == most
 
 
 def test_goal_message_starts_a_new_solve(tmp_path):

@@ -20,3 +20,6 @@ uint32 shift
 # its re-solves so that they keep up with the plant (real-time iteration: the warm start carries
 # the unfinished iterations into the next re-solve).
 uint32 max_iterations
+# Time budget in seconds from header.stamp, 0 = none: the solve ends at the last ADMM iteration
+# that fits in it (a receding-horizon loop asks for its re-solves to land before they are needed).
+float64 deadline
