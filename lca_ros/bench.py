@@ -109,8 +109,13 @@ def main(args) -> int:
             label = f"{name} ({g['admm_iterations']} it)"
             print(f"{label:<34}{g['graph_ms_per_iter']:>12.2f}{g['inprocess_ms_per_iter']:>15.2f}"
                   f"{g['graph_ms_per_iter'] - g['inprocess_ms_per_iter']:>13.2f}", flush=True)
+        from .graph.ring import ring_hop_ms
+
+        hop = ring_hop_ms()
+        print(f"{'transport floor: 3 hops of a ring':<34}{3 * hop:>12.2f}{'-':>15}{3 * hop:>13.2f}")
         print("(in-proc = the layered loop the graph reproduces, after warm-up; graph = the first solve of a launch,"
-              " SolveRequest to final Dual)")
+              " SolveRequest to final Dual; transport floor = three processes passing a Dual-sized message"
+              f" around a ring, {hop:.2f} ms per hop, the part of an iteration's three hops no layer code is in)")
         print()
         print(f"{'MPC through the four nodes':<34}{'re-solves/s':>12}{'ms/re-solve':>13}{'ADMM it':>9}"
               f"{'overruns':>10}{'success':>9}")

@@ -171,3 +171,11 @@ def test_latency_loopback(spawn):
     one_way_us = statistics.median(rtts) / 2 / 1e3
     print(f"\nloopback pub->sub one-way latency (median of RTT/2, 200 msgs): {one_way_us:.0f} us")
     assert one_way_us < 5000
+
+
+def test_ring_measures_a_hop():
+    """The benchmark's transport floor: three real processes, a finite positive time per hop."""
+    from lca_ros.graph.ring import ring_hop_ms
+
+    hop = ring_hop_ms(rounds=50)
+    assert 0.0 < hop < 50.0

@@ -1,0 +1,79 @@
+"""The transport floor of the graph: three processes passing one message around a ring.
+
+Each member takes a ``lca_msgs/Dual`` from its topic and publishes a fresh one (built and
+serialized like a node's, the size of a unicycle iteration's) on the next member's topic, so one
+round is three hops of what an ADMM iteration does three times, minus the layer arithmetic.
+
+``python -m lca_ros.graph.ring ROLE ROUNDS`` runs one member; :func:`ring_hop_ms` starts all
+three and returns the median time per hop.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+__all__ = ["ring_hop_ms"]
+
+TOPICS = ("/lca_bench/ring/a", "/lca_bench/ring/b", "/lca_bench/ring/c")
+
+
+def _member(role: int, rounds: int, timeout: float = 60.0) -> None:
+    from ..nodes import common as c
+    from .node import DDSNode
+
+    node = DDSNode(f"/lca_bench/ring{role}")
+    pub = node.create_publisher(c.Dual, TOPICS[(role + 1) % 3], c.QOS_PROTOCOL)
+    v = np.zeros((21, 3))
+    arrivals: list[float] = []
+
+    def on_message(msg) -> None:
+        if role == 0:
+            arrivals.append(time.monotonic())
+            if len(arrivals) > rounds:
+                node.shutdown()
+                return
+        pub.publish(c.dual_msg(1, msg.iteration + 1, v, None, 1.0))
+
+    sub = node.create_subscription(c.Dual, TOPICS[role], on_message, c.QOS_PROTOCOL)
+    deadline = time.monotonic() + timeout
+    while not (c.holds(lambda: pub.get_subscription_count() >= 1) and c.holds(lambda: sub.get_publisher_count() >= 1)):
+        node.spin_once(0.01)
+        if time.monotonic() > deadline:
+            raise SystemExit(f"ring member {role}: neighbours not found within {timeout:g} s")
+    if role == 0:
+        time.sleep(0.5)  # the other members' matches too
+        pub.publish(c.dual_msg(1, 0, v, None, 1.0))
+    while not node.is_shutdown and time.monotonic() < deadline:
+        node.spin_once(0.1)
+    if role == 0:
+        rounds_s = np.diff(arrivals[5:])  # the first rounds warm the caches up
+        print(json.dumps({"rounds": len(rounds_s), "round_ms": 1e3 * float(np.median(rounds_s))}), flush=True)
+
+
+def ring_hop_ms(rounds: int = 500, timeout: float = 60.0) -> float:
+    """Median milliseconds per hop around a three-process ring (see the module docstring)."""
+    cmd = [sys.executable, "-m", "lca_ros.graph.ring"]
+    others = [subprocess.Popen([*cmd, str(r), str(rounds)], stdout=subprocess.DEVNULL) for r in (1, 2)]
+    try:
+        out = subprocess.run([*cmd, "0", str(rounds)], capture_output=True, text=True, timeout=timeout + 10)
+        if out.returncode != 0:
+            raise RuntimeError(f"ring member 0 failed: {out.stderr.strip()[-500:]}")
+        return json.loads(out.stdout.strip().splitlines()[-1])["round_ms"] / 3.0
+    finally:
+        for p in others:
+            p.terminate()
+        for p in others:
+            try:
+                p.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+
+
+if __name__ == "__main__":
+    _member(int(sys.argv[1]), int(sys.argv[2]))
