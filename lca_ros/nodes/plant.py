@@ -45,10 +45,9 @@ from ..core.tracker import LinearGains
 from ..core.tracker.lqr import apply_2dof
 from . import common as c
 
-DEFAULTS = dict(mpc=False, mpc_every=5, mpc_steps=None, mpc_max_iters=0, mpc_deadline=0.8,
-                plant_rate_hz=50.0,
-                plant_integrator="rk4",
-                plant_substeps=10, mismatch={}, noise=False, noise_std=0.0, noise_seed=0, wait_launcher=False)
+DEFAULTS = dict(mpc=False, mpc_every=5, mpc_steps=None, mpc_max_iters=0, mpc_deadline=0.8, plant_rate_hz=50.0,
+                plant_integrator="rk4", plant_substeps=10, mismatch={}, noise=False, noise_std=0.0, noise_seed=0,
+                wait_launcher=False)
 
 
 def make_step(problem, integrator: str = "rk4", substeps: int = 10, mismatch: dict | None = None):
@@ -269,9 +268,10 @@ class PlantNode:
         if self.mpc and self.t + self.ahead < self.total and self.t % self.every == 0 \
                 and self.t != getattr(self, "_last_boundary", -1):
             self._last_boundary = self.t
-            if self.outstanding is not None or self.waiting is not None:
+            if self.outstanding is not None:
                 self.overruns += 1
-            else:  # the plan for step t+d, from where the model says the law takes the plant
+            elif self.waiting is None:  # (a waiting plan is on time: no new request until it runs)
+                # the plan for step t+d, from where the model says the law takes the plant
                 d = self.ahead
                 self.request(self.predicted(u, d), ahead=d, max_iterations=self.max_iters, deadline=self.deadline)
         x = self.step_fn(self.x, u)
