@@ -102,8 +102,9 @@ class _Collector:
                                  lambda m: self.heartbeats.__setitem__(m.data, time.monotonic()))
         self.subs = [
             node.create_subscription(c.SolveRequest, c.T_REQUEST, self.on_request, c.QOS_PROTOCOL),
-            node.create_subscription(c.Reference, c.T_SOLUTION_REFERENCE, self.on_reference, c.QOS_SOLUTION),
-            node.create_subscription(c.Trajectory, c.T_SOLUTION_TRAJECTORY, self.on_trajectory, c.QOS_SOLUTION),
+            node.create_subscription(c.Reference, c.T_SOLUTION_REFERENCE, self.on_reference, c.QOS_SOLUTION_ALL),
+            node.create_subscription(c.Trajectory, c.T_SOLUTION_TRAJECTORY, self.on_trajectory,
+                                     c.QOS_SOLUTION_ALL),
             node.create_subscription(c.Dual, c.T_DUAL, self.on_dual, c.QOS_PROTOCOL),
             node.create_subscription(c.String, c.T_SUMMARY, self.on_summary, c.QOS_SUMMARY),
             node.create_subscription(c.PlantState, c.T_STATE, self.on_state),

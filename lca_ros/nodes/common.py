@@ -46,9 +46,12 @@ QOS_PROTOCOL = QoSProfile(depth=100)
 QOS_READY = QoSProfile(depth=32, transient_local=True)  # keyless: the reader keeps every writer's
 QOS_SUMMARY = QOS_LATCHED
 #: The solution topics: only the dual node, which sees every iteration, republishes the last one,
-#: so the plant and the launcher need not read the per-iteration protocol traffic. Latched, and
-#: deep enough that a fast MPC loop's next solution cannot replace one not yet acknowledged.
-QOS_SOLUTION = QoSProfile(depth=8, transient_local=True)
+#: so the plant and the launcher need not read the per-iteration protocol traffic. Latched: a late
+#: subscriber gets the latest solution.
+QOS_SOLUTION = QOS_LATCHED
+#: A reader that must see every solution (the launcher): a fast MPC loop's next solution may
+#: arrive before the reader has taken the last one.
+QOS_SOLUTION_ALL = QoSProfile(depth=64, transient_local=True)
 
 #: ``--set`` keys that are node parameters, not problem/option overrides (see :func:`split_overrides`).
 GRAPH_KEYS = ("node_timeout", "plant_integrator", "plant_substeps", "mismatch", "noise", "noise_std",
