@@ -46,7 +46,15 @@ def build_node(name: str, target: str, ic: int = 0, seed: int = 0, overrides: di
     spec = api.resolve(target, ic=ic, seed=seed, overrides=problem_overrides)
     dds = DDSNode(common.NODE_NAMES[name], parameter_overrides=graph_params, context=context)
     cache = common.ProblemCache(spec, target, ic, seed, problem_overrides, dds.get_logger())
-    obj = cls(spec, cache, dds)
+    try:
+        obj = cls(spec, cache, dds)
+    except (ValueError, TypeError) as e:  # the node's parameters are what the user gave
+        from ..core.planner import InfeasiblePlanError
+
+        dds.shutdown()
+        if isinstance(e, InfeasiblePlanError):
+            raise
+        raise api.InputError(f"{common.NODE_NAMES[name]}: {e}") from None
     common.start_heartbeat(dds)
     return dds, obj
 

@@ -82,6 +82,13 @@ def test_launch_bad_input_exit_2(run_cli):
     assert out.returncode == 2 and "unknown scenario" in out.stderr
 
 
+def test_mpc_on_a_time_varying_problem_exit_2(run_cli):
+    """Refused, naming what varies, by the launcher and by a plant run on its own."""
+    for cmd in (("launch", "linear2d", "--mpc", "--quiet"), ("run", "plant", "linear2d", "--mpc")):
+        out = run_cli(*cmd)
+        assert out.returncode == 2 and "stage cost (Q_t, g_t) changes with t" in out.stderr, out.stderr
+
+
 def test_launch_json_like_solve(run_cli):
     _run = run_cli
     out = _run("launch", "linear2d", "--json", "--quiet", timeout=200)
