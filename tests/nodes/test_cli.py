@@ -7,6 +7,7 @@ import os
 import re
 import select
 import signal
+import subprocess
 import time
 
 import pytest
@@ -51,7 +52,22 @@ def test_echo_hz_node_list_on_a_running_graph(cli, run_cli):
     assert {"/lca/solve_request", "/lca/reference", "/lca/trajectory", "/lca/dual", "/lca/plant/state",
             "/lca/plant/summary", "/lca/viz/reference_path", "/lca/viz/executed_path"} <= set(topics)
     graph.send_signal(signal.SIGINT)  # Ctrl-C: the launcher tears the graph down
-    assert graph.wait(timeout=30) == 130
+    assert _stop_or_explain(graph) == 130
+
+
+def _stop_or_explain(proc, timeout: float = 30.0) -> int:
+    """The exit code; a process still running after ``timeout`` fails the test with its stderr
+    and, through faulthandler, every thread's stack."""
+    try:
+        return proc.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.send_signal(signal.SIGABRT)
+        try:
+            _, err = proc.communicate(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            _, err = proc.communicate()
+        pytest.fail(f"still running {timeout:g} s after Ctrl-C; its stderr:\n{err[-6000:]}")
 
 
 def _until_ready(graph):
