@@ -259,11 +259,14 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
 
     procs: dict[str, subprocess.Popen] = {}
     node = recorder = None
-    old_term = None
+    old_term = old_int = None
     if threading.current_thread() is threading.main_thread():
         def _on_term(*_):
             raise KeyboardInterrupt("SIGTERM")
         old_term = signal.signal(signal.SIGTERM, _on_term)
+        # SIGINT stops the graph even where it was inherited ignored (a job a script started in the
+        # background): Python then installs no KeyboardInterrupt handler of its own
+        old_int = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         node = DDSNode(c.LAUNCHER_NAME, context=get_context())
         log = node.get_logger()
@@ -338,8 +341,9 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
             node.shutdown()
         if recorder is not None:
             recorder.stop()
-        if old_term is not None:
-            signal.signal(signal.SIGTERM, old_term)
+        for sig, old in ((signal.SIGTERM, old_term), (signal.SIGINT, old_int)):
+            if old is not None:  # None: not set from Python, nothing to restore
+                signal.signal(sig, old)
 
 
 def bench_graph(scenario: str, ic: int = 0, seed: int = 0, overrides: dict | None = None, mpc: bool = False,
