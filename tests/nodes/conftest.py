@@ -47,8 +47,8 @@ def alive(pid: int) -> bool:
 @pytest.fixture
 def cli(processes):
     """Start ``python -m lca_ros ARGS...`` in its own process group; all stopped (SIGINT) at teardown."""
-    return lambda *args: processes.start([sys.executable, "-m", "lca_ros", *args], env=child_env(), cwd=REPO,
-                                         stop_signal=signal.SIGINT)
+    return lambda *args, **popen_kwargs: processes.start([sys.executable, "-m", "lca_ros", *args], env=child_env(),
+                                                         cwd=REPO, stop_signal=signal.SIGINT, **popen_kwargs)
 
 
 @pytest.fixture

@@ -55,6 +55,15 @@ def test_echo_hz_node_list_on_a_running_graph(cli, run_cli):
     assert _stop_or_explain(graph) == 130
 
 
+def test_ctrl_c_stops_a_launch_that_inherited_it_ignored(cli):
+    """A job a script starts in the background inherits SIGINT ignored; `kill -INT` still stops it."""
+    graph = cli("launch", "unicycle", "--mpc", "--set", "mpc_steps=3000",
+                preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
+    _wait_stderr(graph, r"graph ready")
+    graph.send_signal(signal.SIGINT)
+    assert _stop_or_explain(graph) == 130
+
+
 def _stop_or_explain(proc, timeout: float = 30.0) -> int:
     """The exit code; a process still running after ``timeout`` fails the test with its stderr
     and, through faulthandler, every thread's stack."""
