@@ -17,9 +17,9 @@ class ProcessGroup:
     def __init__(self) -> None:
         self.procs: list[tuple[subprocess.Popen, int]] = []
 
-    def start(self, argv, env=None, cwd=None, stop_signal=signal.SIGTERM, **popen_kwargs) -> subprocess.Popen:
+    def start(self, argv, env=None, cwd=None, stop_signal=signal.SIGTERM) -> subprocess.Popen:
         proc = subprocess.Popen(argv, env=env, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                text=True, start_new_session=True, **popen_kwargs)
+                                text=True, start_new_session=True)
         self.procs.append((proc, stop_signal))
         return proc
 

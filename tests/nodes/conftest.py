@@ -47,8 +47,15 @@ def alive(pid: int) -> bool:
 @pytest.fixture
 def cli(processes):
     """Start ``python -m lca_ros ARGS...`` in its own process group; all stopped (SIGINT) at teardown."""
-    return lambda *args, **popen_kwargs: processes.start([sys.executable, "-m", "lca_ros", *args], env=child_env(),
-                                                         cwd=REPO, stop_signal=signal.SIGINT, **popen_kwargs)
+    def start(*args: str, sigint_ignored: bool = False):
+        # with sigint_ignored, as a background job of a script: SIGINT ignored across the exec
+        # (a small exec wrapper: preexec_fn would fork a process that runs JAX threads)
+        pre = ["-c", "import os, signal, sys; signal.signal(signal.SIGINT, signal.SIG_IGN); "
+                     "os.execv(sys.executable, [sys.executable, *sys.argv[1:]])"] if sigint_ignored else []
+        return processes.start([sys.executable, *pre, "-m", "lca_ros", *args], env=child_env(), cwd=REPO,
+                               stop_signal=signal.SIGINT)
+
+    return start
 
 
 @pytest.fixture

@@ -57,8 +57,7 @@ def test_echo_hz_node_list_on_a_running_graph(cli, run_cli):
 
 def test_ctrl_c_stops_a_launch_that_inherited_it_ignored(cli):
     """A job a script starts in the background inherits SIGINT ignored; `kill -INT` still stops it."""
-    graph = cli("launch", "unicycle", "--mpc", "--set", "mpc_steps=3000",
-                preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
+    graph = cli("launch", "unicycle", "--mpc", "--set", "mpc_steps=3000", sigint_ignored=True)
     _wait_stderr(graph, r"graph ready")
     graph.send_signal(signal.SIGINT)
     assert _stop_or_explain(graph) == 130
