@@ -317,10 +317,13 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
         t_done = time.monotonic()
         if 1 not in col.final:
             raise GraphError("the plant finished but the first solve's final Dual was not received")
+        def have_solution() -> bool:
+            return col.final[1][0] in col.refs and col.final[1][0] in col.trajs
+
         deadline = t_done + 2.0  # the plant ran it, so it is on its way (another writer, no ordering)
-        while not (col.final[1][0] in col.refs and col.final[1][0] in col.trajs) and time.monotonic() < deadline:
+        while not have_solution() and time.monotonic() < deadline:
             node.spin_once(0.05)
-        if not (col.final[1][0] in col.refs and col.final[1][0] in col.trajs):
+        if not have_solution():
             raise GraphError("the plant finished but the first solve's solution was not received", node="/lca/dual")
         res = _result(spec, col, col.summary)
         out = api.summary(spec, res)

@@ -311,9 +311,10 @@ class SolverNode:
 
     @guarded
     def on_trajectory(self, msg) -> None:
-        """Trajectory(s, k) -> ``trajs[(s, k)] = (x, u)`` (the planner and the dual need both)."""
+        """Trajectory(s, k) -> ``trajs[(s, k)] = (x, u, msg)`` (the planner and the dual need ``x, u``;
+        the dual republishes the final ``msg`` as the solution)."""
         x, u, _ = parse_trajectory(msg, self.spec.problem)
-        self.keep("trajs", msg, (x, u))
+        self.keep("trajs", msg, (x, u, msg))
 
     def keep(self, buffer: str, msg, value) -> None:
         """Buffer one message's arrays, then run whatever iterations are now complete."""

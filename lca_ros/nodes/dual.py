@@ -74,11 +74,6 @@ class DualNode(c.SolverNode):
         r, a, _ = c.parse_reference(msg, self.spec.problem)
         self.keep("refs", msg, (r, a, msg))
 
-    @c.guarded
-    def on_trajectory(self, msg) -> None:
-        x, u, _ = c.parse_trajectory(msg, self.spec.problem)
-        self.keep("trajs", msg, (x, u, msg))
-
     def advance(self) -> None:
         """Dual-update every iteration whose reference and trajectory have arrived (eq. 6c)."""
         s = self.solve

@@ -77,12 +77,12 @@ class PlannerNode(c.SolverNode):
         s = self.solve
         while s is not None and s.active:
             d = self.duals.get((s.solve_id, s.k))
-            t = self.trajs.get((s.solve_id, s.k)) if s.k > 0 else (s.x, s.u)
+            t = self.trajs.get((s.solve_id, s.k)) if s.k > 0 else (s.x, s.u, None)
             if d is None or t is None:
                 return
             v, w, msg = self.duals.pop((s.solve_id, s.k))
             self.trajs.pop((s.solve_id, s.k), None)
-            s.x, s.u = t
+            s.x, s.u, _ = t
             if msg.converged or msg.finished:
                 s.active = False
                 self.publish_path(s, final=True)
