@@ -135,8 +135,21 @@ def main(argv: list[str] | None = None) -> int:
     from .api import InputError
 
     parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
+    ros_args: list[str] = []
+    if "--ros-args" in argv:  # ROS arguments go to the node, as in `ros2 run`
+        i = argv.index("--ros-args")
+        argv, ros_args = argv[:i], argv[i + 1:]
     args = parser.parse_args(argv)
     try:
+        if ros_args:
+            from .graph.node import parse_ros_args
+
+            if args.command != "run":
+                raise CliError("--ros-args is for `lca-ros run NODE ...`")
+            args.ros_params = parse_ros_args(["--ros-args", *ros_args])
+        else:
+            args.ros_params = {}
         return int(args.func(args) or 0)
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)

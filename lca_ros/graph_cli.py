@@ -12,8 +12,11 @@ def cmd_run(args) -> int:
     from .cli import parse_set
     from .nodes import run_node
 
+    params = dict(args.ros_params or {})
+    if args.mpc:
+        params.setdefault("mpc", True)
     return run_node(args.node, args.scenario, ic=args.ic, seed=args.seed, overrides=parse_set(args.set),
-                    params={"mpc": True} if args.mpc else None)
+                    params=params, transport=args.transport)
 
 
 def cmd_launch(args) -> int:
@@ -23,7 +26,7 @@ def cmd_launch(args) -> int:
     try:
         s = launch(args.scenario, ic=args.ic, seed=args.seed, overrides=parse_set(args.set), mpc=args.mpc,
                    record=args.record, timeout=args.timeout, startup_timeout=args.startup_timeout,
-                   log_dir=args.log_dir, verbose=not args.quiet)
+                   log_dir=args.log_dir, verbose=not args.quiet, transport=args.transport)
     except GraphError as e:
         print(f"lca-ros: error: {e}", file=sys.stderr)
         return e.code
@@ -62,6 +65,14 @@ def cmd_node(args) -> int:
     return 0
 
 
+def add_transport_arg(p) -> None:
+    from .transport import DEFAULT, TRANSPORTS
+
+    p.add_argument("--transport", choices=TRANSPORTS, default=DEFAULT,
+                   help="rclpy (default: ROS 2 nodes, parameter services, /rosout) or cyclonedds (the project's "
+                        "own Cyclone DDS runtime, faster per message; no parameter services)")
+
+
 def add_commands(sub, add_problem_args) -> None:
     """Add ``run``, ``launch``, ``topic``, ``node`` to the ``lca-ros`` sub-parsers."""
     from .nodes import NODES
@@ -70,14 +81,17 @@ def add_commands(sub, add_problem_args) -> None:
     internal = ("wait_launcher", "watch_parent")
     node_params = ("--set also takes the node parameters "
                    + ", ".join(k for k in GRAPH_KEYS if k not in internal) + " (see the README)")
-    p = sub.add_parser("run", help="run one node of the graph (planner, tracker, dual, plant)", epilog=node_params)
+    p = sub.add_parser("run", help="run one node of the graph (planner, tracker, dual, plant)",
+                       epilog=node_params + "; ROS parameters as in ROS: --ros-args -p NAME:=VALUE (wins over --set)")
     p.add_argument("node", choices=NODES)
     add_problem_args(p)
+    add_transport_arg(p)
     p.add_argument("--mpc", action="store_true", help="plant: receding horizon")
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("launch", help="solve (and run the closed loop) on the node graph", epilog=node_params)
     add_problem_args(p)
+    add_transport_arg(p)
     p.add_argument("--mpc", action="store_true", help="receding horizon in the plant")
     p.add_argument("--record", metavar="FILE", help="record every /lca topic to this rosbag2 (MCAP) directory")
     p.add_argument("--timeout", type=float, default=None, help="overall limit in seconds after start-up")

@@ -29,16 +29,16 @@ from pathlib import Path
 
 import numpy as np
 
-from .graph.schema import ros_type_name
+from . import transport as transports
 from .nodes import NODES, common as c
 
 DEFAULT_NODE_TIMEOUT = 30.0
 DEFAULT_STARTUP_TIMEOUT = 180.0
-RECORD_TOPICS = {topic: ros_type_name(msg.__idl_typename__) for topic, msg in (
-    (c.T_REQUEST, c.SolveRequest), (c.T_REFERENCE, c.Reference), (c.T_TRAJECTORY, c.Trajectory),
-    (c.T_DUAL, c.Dual), (c.T_STATE, c.PlantState), (c.T_SUMMARY, c.String), (c.T_REF_PATH, c.Path),
-    (c.T_EXEC_PATH, c.Path), (c.T_READY, c.String), (c.T_GOAL, c.PoseStamped),
-    (c.T_SOLUTION_REFERENCE, c.Reference), (c.T_SOLUTION_TRAJECTORY, c.Trajectory))}
+RECORD_TOPICS = {topic: transports.TYPE_NAMES[kind] for topic, kind in (
+    (c.T_REQUEST, "SolveRequest"), (c.T_REFERENCE, "Reference"), (c.T_TRAJECTORY, "Trajectory"),
+    (c.T_DUAL, "Dual"), (c.T_STATE, "PlantState"), (c.T_SUMMARY, "String"), (c.T_REF_PATH, "Path"),
+    (c.T_EXEC_PATH, "Path"), (c.T_READY, "String"), (c.T_GOAL, "PoseStamped"),
+    (c.T_SOLUTION_REFERENCE, "Reference"), (c.T_SOLUTION_TRAJECTORY, "Trajectory"))}
 # what the launcher waits to see a publisher of (with its recorder) before it says it is ready
 _AWAITED_TOPICS = (c.T_REQUEST, c.T_REFERENCE, c.T_TRAJECTORY, c.T_DUAL, c.T_SUMMARY, c.T_STATE,
                    c.T_SOLUTION_REFERENCE, c.T_SOLUTION_TRAJECTORY)
@@ -60,9 +60,10 @@ def _set_args(overrides: dict) -> list[str]:
 
 
 def node_command(name: str, target: str, ic: int = 0, seed: int = 0, overrides: dict | None = None,
-                 mpc: bool = False) -> list[str]:
+                 mpc: bool = False, transport: str = transports.DEFAULT) -> list[str]:
     """The command line of node ``name`` (``python -m lca_ros run NAME TARGET ...``)."""
-    cmd = [sys.executable, "-m", "lca_ros", "run", name, target, "--ic", str(ic), "--seed", str(seed)]
+    cmd = [sys.executable, "-m", "lca_ros", "run", name, target, "--ic", str(ic), "--seed", str(seed),
+           "--transport", transport]
     cmd += _set_args(dict(overrides or {}))
     if name == "plant" and mpc:
         cmd.append("--mpc")
@@ -214,7 +215,8 @@ def _result(spec, col: _Collector, closed_loop: dict | None):
 def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = None, mpc: bool = False,
            record: str | os.PathLike | None = None, timeout: float | None = None,
            startup_timeout: float = DEFAULT_STARTUP_TIMEOUT, log_dir: str | os.PathLike | None = None,
-           verbose: bool = True, on_started=None) -> dict:
+           verbose: bool = True, on_started=None, transport: str = transports.DEFAULT,
+           node_transports: dict | None = None) -> dict:
     """Run the graph on ``target`` (as ``lca-ros solve``: ``ic``, ``seed``, ``overrides``) and return
     ``api.summary`` of its answer plus ``closed_loop`` and ``graph``.
 
@@ -228,6 +230,8 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
     startup_timeout : seconds for the nodes to start (JIT compile) and announce readiness.
     log_dir : where each node's log goes (default: a new temporary directory).
     on_started : ``callback({name: pid})`` once the processes run (tests use it).
+    transport : ``rclpy`` (default) or ``cyclonedds`` (:mod:`lca_ros.transport`), for the launcher
+        and every node but those ``node_transports`` (``{"tracker": "cyclonedds", ...}``) name.
 
     Raises
     ------
@@ -235,8 +239,12 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
     GraphError : a node died or never answered (names it); the others are stopped.
     """
     from . import api
-    from .graph import DDSNode, get_context
 
+    transports.check(transport)
+    node_transports = {k: transports.check(v) for k, v in (node_transports or {}).items()}
+    unknown = sorted(set(node_transports) - set(NODES))
+    if unknown:
+        raise api.InputError(f"node_transports: unknown node(s) {unknown}; expected {list(NODES)}")
     overrides = dict(overrides or {})
     problem_overrides, graph_params = c.split_overrides(overrides)
     spec = api.resolve(target, ic=ic, seed=seed, overrides=problem_overrides)
@@ -255,7 +263,12 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
             raise api.InputError(str(e)) from None
     log_dir = Path(log_dir or tempfile.mkdtemp(prefix="lca_ros_launch_"))
     log_dir.mkdir(parents=True, exist_ok=True)
-    env = dict(os.environ, PYTHONUNBUFFERED="1", LCA_ROS_WATCH_PARENT="1")
+    from .ros2.env import ros_environment
+
+    try:  # every node starts on loopback unless the user widened discovery (lca_ros.ros2.env)
+        env = dict(ros_environment(), PYTHONUNBUFFERED="1", LCA_ROS_WATCH_PARENT="1")
+    except ValueError as e:
+        raise api.InputError(str(e)) from None
 
     procs: dict[str, subprocess.Popen] = {}
     node = recorder = None
@@ -268,7 +281,8 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
         # background): Python then installs no KeyboardInterrupt handler of its own
         old_int = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
-        node = DDSNode(c.LAUNCHER_NAME, context=get_context())
+        c.use_transport(transport)
+        node = transports.make_node(transport, c.LAUNCHER_NAME)
         log = node.get_logger()
         if record is not None:
             from .graph import BagRecorder
@@ -277,7 +291,8 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
         col = _Collector(node, verbose, recorder)
         for name in NODES:
             extra = {"wait_launcher": True} if name == "plant" else {}
-            cmd = node_command(name, target, ic, seed, {**overrides, **extra}, mpc)
+            cmd = node_command(name, target, ic, seed, {**overrides, **extra}, mpc,
+                               node_transports.get(name, transport))
             with open(log_dir / f"{name}.log", "wb") as fh:
                 procs[name] = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=fh, stderr=subprocess.STDOUT,
                                                env=env, start_new_session=True)

@@ -9,20 +9,33 @@ the offending field, so a callback can log and drop a malformed message) and the
 
 from __future__ import annotations
 
+import array as array_t
 from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
 
-__all__ = ["to_field", "from_field", "check_dims", "expected_lengths"]
+__all__ = ["to_field", "from_field", "check_dims", "expected_lengths", "ros_type"]
+
+
+def ros_type(msg_or_type: Any) -> str:
+    """``pkg/msg/Name`` of a message (or class) of either transport: the Cyclone runtime's
+    classes carry ``__ros_typename__``; rosidl's generated ones live in ``pkg.msg._name``."""
+    cls = msg_or_type if isinstance(msg_or_type, type) else type(msg_or_type)
+    name = getattr(cls, "__ros_typename__", None)
+    if name is None:
+        pkg, sub = cls.__module__.split(".")[:2]
+        name = f"{pkg}/{sub}/{cls.__name__}"
+    return name
 
 
 def _type_name(msg: Any) -> str:
-    return getattr(type(msg), "__ros_typename__", type(msg).__name__).split("/")[-1]
+    return ros_type(msg).split("/")[-1]
 
 
-def to_field(array: Any, shape: Sequence[int] | None = None) -> list[float]:
-    """Flatten ``array`` row-major into a list of Python floats for a ``float64[]`` field.
+def to_field(array: Any, shape: Sequence[int] | None = None) -> array_t.array:
+    """Flatten ``array`` row-major into an ``array('d')`` for a ``float64[]`` field (both
+    transports take it; rclpy stores it without checking each element, as it does a list).
 
     Parameters
     ----------
@@ -32,11 +45,13 @@ def to_field(array: Any, shape: Sequence[int] | None = None) -> list[float]:
         Expected shape; ValueError if ``array`` does not have it.
     """
     if array is None:
-        return []
+        return array_t.array("d")
     arr = np.asarray(array, dtype=np.float64)
     if shape is not None and arr.shape != tuple(shape):
         raise ValueError(f"expected array of shape {tuple(shape)}, got {arr.shape}")
-    return arr.ravel().tolist()
+    out = array_t.array("d")
+    out.frombytes(np.ascontiguousarray(arr).tobytes())
+    return out
 
 
 def from_field(msg: Any, field: str, shape: Sequence[int]) -> np.ndarray:
@@ -113,7 +128,7 @@ _RULES: dict[str, Callable[[Any], dict[str, tuple[int, ...]]]] = {
 
 def expected_lengths(msg: Any) -> dict[str, tuple[int, ...]]:
     """Allowed lengths of each array field of an ``lca_msgs`` message, from its dims."""
-    rule = _RULES.get(getattr(type(msg), "__ros_typename__", ""))
+    rule = _RULES.get(ros_type(msg))
     if rule is None:
         raise TypeError(f"no dimension rules for {type(msg).__name__}")
     return rule(msg)

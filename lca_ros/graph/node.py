@@ -107,7 +107,8 @@ class Node(abc.ABC):
         with ``cancel()``."""
 
     @abc.abstractmethod
-    def declare_parameter(self, name: str, default: Any) -> Any:
+    def declare_parameter(self, name: str, default: Any, description: str = "",
+                          value_range: tuple | None = None, read_only: bool = False) -> Any:
         """Declare a parameter; returns its value (override if given, else default)."""
 
     @abc.abstractmethod
@@ -291,10 +292,15 @@ class DDSNode(Node):
         return topic if topic.startswith("/") else self.namespace.rstrip("/") + "/" + topic
 
     # ---------------------------------------------------------------- parameters
-    def declare_parameter(self, name: str, default: Any) -> Any:
+    def declare_parameter(self, name: str, default: Any, description: str = "",
+                          value_range: tuple | None = None, read_only: bool = False) -> Any:
+        """The value only: this transport has no parameter services (description and range unused)."""
         value = self._overrides.get(name, default)
         self._params[name] = value
         return value
+
+    def add_validator(self, check) -> None:
+        """No-op: parameters cannot be set from outside on this transport."""
 
     def get_parameter(self, name: str) -> Any:
         try:

@@ -35,47 +35,59 @@ def node_class(name: str):
 
 
 def build_node(name: str, target: str, ic: int = 0, seed: int = 0, overrides: dict | None = None,
-               params: dict | None = None, context=None):
-    """Resolve the spec and construct node ``name``; returns ``(DDSNode, node object)``."""
-    from .. import api
-    from ..graph import DDSNode
+               params: dict | None = None, context=None, transport: str = "rclpy"):
+    """Resolve the spec and construct node ``name`` on ``transport``; returns ``(node, node object)``.
 
+    ``params`` (``--ros-args -p``) win over the ``--set`` values in ``overrides``. ``context``: a
+    Cyclone context for a node of the ``cyclonedds`` transport (tests run several in one process).
+    """
+    from .. import api
+    from ..transport import make_node
+
+    common.use_transport(transport)
     cls = node_class(name)
     problem_overrides, graph_params = common.split_overrides(overrides)
     graph_params.update(params or {})
     spec = api.resolve(target, ic=ic, seed=seed, overrides=problem_overrides)
-    dds = DDSNode(common.NODE_NAMES[name], parameter_overrides=graph_params, context=context)
-    cache = common.ProblemCache(spec, target, ic, seed, problem_overrides, dds.get_logger())
+    if context is not None:
+        from ..graph import DDSNode
+
+        node = DDSNode(common.NODE_NAMES[name], parameter_overrides=graph_params, context=context)
+    else:
+        node = make_node(transport, common.NODE_NAMES[name], graph_params)
+    cache = common.ProblemCache(spec, target, ic, seed, problem_overrides, node.get_logger())
     try:
-        obj = cls(spec, cache, dds)
+        obj = cls(spec, cache, node)
     except (ValueError, TypeError) as e:  # the node's parameters are what the user gave
         from ..core.planner import InfeasiblePlanError
 
-        dds.shutdown()
+        node.shutdown()
         if isinstance(e, InfeasiblePlanError):
             raise
         raise api.InputError(f"{common.NODE_NAMES[name]}: {e}") from None
-    common.start_heartbeat(dds)
-    return dds, obj
+    common.start_heartbeat(node)
+    return node, obj
 
 
 def run_node(name: str, target: str, ic: int = 0, seed: int = 0, overrides: dict | None = None,
-             params: dict | None = None) -> int:
+             params: dict | None = None, transport: str = "rclpy") -> int:
     """Build node ``name`` and spin it until SIGTERM/SIGINT (or the launcher exits)."""
     import os
 
+    from .. import transport as transports
     from ..core.planner import InfeasiblePlanError
 
-    dds, _ = build_node(name, target, ic, seed, overrides, params)
-    flag = common.install_shutdown(dds, watch_parent=bool(os.environ.get("LCA_ROS_WATCH_PARENT")))
-    dds.get_logger().info(f"started ({target}, ic {ic}, seed {seed}, pid {os.getpid()})")
+    node, _ = build_node(name, target, ic, seed, overrides, params, transport=transport)
+    flag = common.install_shutdown(node, watch_parent=bool(os.environ.get("LCA_ROS_WATCH_PARENT")))
+    node.get_logger().info(f"started ({target}, ic {ic}, seed {seed}, pid {os.getpid()}, {transport})")
     try:
-        common.spin_until(dds, flag)
+        common.spin_until(node, flag)
     except InfeasiblePlanError as e:
-        dds.get_logger().error(f"infeasible planning problem: {e}")
+        node.get_logger().error(f"infeasible planning problem: {e}")
         return 2
     finally:
-        dds.shutdown()
+        node.shutdown()
+        transports.shutdown(transport)
     return 0
 
 

@@ -16,10 +16,39 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..graph import check_dims, from_field, make_header, to_field
-from ..graph.msgs import Dual, Path, PlantState, PoseStamped, Reference, SolveRequest, String, Trajectory
+from .. import transport as _transport
+from ..graph.arrays import check_dims, from_field, ros_type, to_field
 from ..graph.qos import QOS_LATCHED, QoSProfile
-from ..graph.schema import get_type
+
+# ---- the transport's message classes -------------------------------------------------------------
+Reference = Trajectory = Dual = PlantState = SolveRequest = String = Header = Time = None
+PoseStamped = Pose = Point = Quaternion = Path = None
+TRANSPORT: str | None = None
+
+
+def use_transport(name: str) -> None:
+    """Bind this module's message classes (``Dual``, ``String``, ``Path`` ...) to ``name``'s
+    (:mod:`lca_ros.transport`); a process runs on one transport, chosen before any node exists."""
+    global TRANSPORT
+    if name != TRANSPORT:
+        globals().update(vars(_transport.messages(name)))
+        TRANSPORT = name
+
+
+use_transport("cyclonedds")  # until a process picks its own (``run``/``launch``: rclpy by default)
+
+
+def stamp_now():
+    """``builtin_interfaces/Time`` of the current wall-clock time."""
+    import time
+
+    ns = time.time_ns()
+    return Time(sec=ns // 10**9, nanosec=ns % 10**9)
+
+
+def make_header(frame_id: str = ""):
+    """``std_msgs/Header`` stamped now."""
+    return Header(stamp=stamp_now(), frame_id=frame_id)
 
 # ---- names ---------------------------------------------------------------------------------
 NS = "/lca"
@@ -59,6 +88,93 @@ GRAPH_KEYS = ("node_timeout", "plant_integrator", "plant_substeps", "mismatch", 
               "wait_launcher", "watch_parent")
 
 
+# ---- ROS parameters ------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Param:
+    """A node parameter's description and range (a ROS ``ParameterDescriptor``)."""
+
+    description: str
+    value_range: tuple | None = None
+    read_only: bool = False
+
+
+#: What the dual node owns (ADMMOptions fields; defaults: the scenario's options with ``--set``).
+DUAL_PARAMS = {
+    "rho": Param("initial ADMM penalty rho^0 of each solve", (1e-9, 1e9)),
+    "tol": Param("convergence threshold on both squared residuals", (1e-15, 1e6)),
+    "max_iters": Param("ADMM iteration limit per solve", (1, 10**7)),
+    "balance_rho": Param("residual balancing of rho (Boyd et al. eq. 3.13)"),
+    "mu": Param("residual balancing: rescale rho when one residual exceeds mu times the other", (1.0, 1e6)),
+    "tau": Param("residual balancing: the factor rho is multiplied or divided by", (1.0, 1e3)),
+    "rho_max": Param("upper bound of rho under residual balancing", (1e-9, 1e12)),
+    "stall_iters": Param("iterations without progress of the primal residual that end a constrained solve "
+                         "as stalled (0: never)", (0, 10**7)),
+}
+#: What the tracker node owns.
+TRACKER_PARAMS = {
+    "tracker_iters": Param("warm-started iLQR iterations per (x, u)-update (eq. 6b)", (1, 10**4)),
+    "tracker_tol": Param("iLQR stopping tolerance on the cost decrease", (0.0, 1e6)),
+}
+#: What the plant owns: its configuration, fixed once it runs (read-only parameters).
+PLANT_PARAMS = {
+    "mpc": Param("receding horizon: re-solve every mpc_every steps", read_only=True),
+    "mpc_every": Param("re-solve every this many plant steps", (1, 10**6), True),
+    "mpc_steps": Param("closed-loop length in steps with mpc (0: twice the horizon)", (0, 10**8), True),
+    "mpc_max_iters": Param("ADMM iterations per re-solve (0: no cap)", (0, 10**7), True),
+    "mpc_deadline": Param("a re-solve's time budget, as a fraction of the time to the next boundary (0: none)",
+                          (0.0, 1.0), True),
+    "plant_rate_hz": Param("plant steps per second (wall clock)", (1e-3, 1e4), True),
+    "plant_integrator": Param("'rk4' (plant_substeps per step) or 'model' (the solver's discretisation)",
+                              read_only=True),
+    "plant_substeps": Param("RK4 substeps per plant step", (1, 10**4), True),
+    "mismatch": Param("system parameters scaled in the plant, YAML mapping, e.g. {m_p: 1.2}", read_only=True),
+    "noise": Param("process noise H w where the problem has H", read_only=True),
+    "noise_std": Param("std of Gaussian noise added to the state each step", (0.0, 1e6), True),
+    "noise_seed": Param("seed of the process noise", (0, 2**31 - 1), True),
+    "wait_launcher": Param("wait for /lca/launcher before the first request", read_only=True),
+}
+
+
+def _getter(obj):
+    return obj.get if isinstance(obj, dict) else lambda k: getattr(obj, k)
+
+
+def declare(node, params: dict, defaults, types) -> dict:
+    """Declare each of ``params`` on ``node`` with its default from ``defaults`` and the type of
+    its value in ``types`` (mappings or objects with those attributes: ``--set rho=25`` is still a
+    double); returns ``{name: value}`` (``--ros-args`` over ``--set`` over the scenario's)."""
+    value, like = _getter(defaults), _getter(types)
+    out = {}
+    for k, p in params.items():
+        v = value(k)
+        if isinstance(like(k), float) and isinstance(v, int) and not isinstance(v, bool):
+            v = float(v)
+        out[k] = node.declare_parameter(k, v, p.description, p.value_range, p.read_only)
+    return out
+
+
+def options_from_params(node, options, names) -> object:
+    """``options`` (ADMMOptions) with the node's current values of parameters ``names``."""
+    import dataclasses
+
+    return dataclasses.replace(options, **{k: node.get_parameter(k) for k in names})
+
+
+def options_validator(node, options, names):
+    """A set-parameters check: the reason ADMMOptions refuses the new values, or None."""
+    import dataclasses
+
+    def check(new: dict) -> str | None:
+        current = {k: node.get_parameter(k) for k in names}
+        try:
+            dataclasses.replace(options, **{**current, **{k: v for k, v in new.items() if k in names}})
+        except (TypeError, ValueError) as e:
+            return str(e)
+        return None
+
+    return check
+
+
 def split_overrides(overrides: dict | None) -> tuple[dict, dict]:
     """``--set`` pairs -> (problem/option overrides for :func:`lca_ros.api.resolve`, node parameters)."""
     overrides = dict(overrides or {})
@@ -70,7 +186,7 @@ def split_overrides(overrides: dict | None) -> tuple[dict, dict]:
 def _expect(msg, field: str, want: int) -> None:
     got = int(getattr(msg, field))
     if got != int(want):
-        name = type(msg).__ros_typename__.split("/")[-1]
+        name = ros_type(msg).split("/")[-1]
         raise ValueError(f"{name}.{field}: expected {want} for this problem, got {got}")
 
 
@@ -95,7 +211,7 @@ def _reference_pair(msg, problem, ref_field: str, input_field: str):
     _expect(msg, "ref_dim", problem.q)
     _expect(msg, "input_dim", problem.m if problem.has_input_reference else 0)
     if not msg.rho > 0:
-        raise ValueError(f"{type(msg).__ros_typename__.split('/')[-1]}.rho: must be > 0, got {msg.rho}")
+        raise ValueError(f"{ros_type(msg).split('/')[-1]}.rho: must be > 0, got {msg.rho}")
     ref = from_field(msg, ref_field, (problem.N + 1, problem.q))
     inp = from_field(msg, input_field, (problem.N, problem.m)) if problem.has_input_reference else None
     return ref, inp
@@ -177,11 +293,6 @@ def trajectory_msg(solve_id: int, k: int, track):
     return Trajectory(**common, gain_type="ilqr", k_fb=to_field(g.K), ff_dim=0, k_ff=[], nu=[])
 
 
-_Pose = get_type("geometry_msgs/msg/Pose")
-_Point = get_type("geometry_msgs/msg/Point")
-_Quat = get_type("geometry_msgs/msg/Quaternion")
-
-
 def positions(problem, states, reference: bool = False) -> np.ndarray:
     """``[T, 3]`` positions in the goal's coordinates (``goal_index``, zero-padded to 3) of
     states ``[T, n]`` (or of references ``[T, q]`` mapped back with ``pinv(C)``)."""
@@ -196,8 +307,8 @@ def positions(problem, states, reference: bool = False) -> np.ndarray:
 
 def path_msg(points) -> object:
     header = make_header(FRAME)
-    poses = [PoseStamped(header=header, pose=_Pose(position=_Point(x=float(p[0]), y=float(p[1]), z=float(p[2])),
-                                                   orientation=_Quat(x=0.0, y=0.0, z=0.0, w=1.0)))
+    poses = [PoseStamped(header=header, pose=Pose(position=Point(x=float(p[0]), y=float(p[1]), z=float(p[2])),
+                                                  orientation=Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)))
              for p in np.asarray(points)]
     return Path(header=header, poses=poses)
 
@@ -258,7 +369,7 @@ def guarded(method):
 
             if isinstance(e, InfeasiblePlanError):
                 raise
-            self.node.get_logger().warn(f"dropped {type(msg).__ros_typename__.split('/')[-1]} "
+            self.node.get_logger().warn(f"dropped {ros_type(msg).split('/')[-1]} "
                                         f"(solve {getattr(msg, 'solve_id', '?')}, iteration "
                                         f"{getattr(msg, 'iteration', '?')}): {e}")
     return wrapper

@@ -1,6 +1,7 @@
 """``/lca/dual``: the coordination layer, paper eq. (6c), one ADMM iteration per Trajectory.
 
-On ``SolveRequest(s)`` it builds the :class:`~lca_ros.core.dual.DualLayer` as
+Parameters (ROS, :data:`~lca_ros.nodes.common.DUAL_PARAMS`): ``rho``, ``tol``, ``max_iters`` and the
+residual-balancing settings; a change applies from the next solve. On ``SolveRequest(s)`` it builds the :class:`~lca_ros.core.dual.DualLayer` as
 :func:`~lca_ros.core.admm.solve_admm` does (:func:`~lca_ros.core.admm.make_dual_layer`)
 and publishes ``Dual(s, 0)``; a ``warm_start`` request (receding horizon) starts from the previous
 solve's ``v``, ``w``, ``rho`` advanced by ``shift`` steps.
@@ -23,7 +24,7 @@ import time
 
 import numpy as np
 
-from ..core.admm import DualStart, initial_guess, make_dual_layer
+from ..core.admm import ADMMOptions, DualStart, initial_guess, make_dual_layer
 from ..core.dual import DualLayer
 from . import common as c
 
@@ -36,6 +37,8 @@ class DualNode(c.SolverNode):
         super().__init__(spec, cache, node)
         self.layer: DualLayer | None = None
         self.oracle_calls = 0
+        c.declare(node, c.DUAL_PARAMS, spec.options, ADMMOptions())
+        node.add_validator(c.options_validator(node, spec.options, c.DUAL_PARAMS))
         self.pub_dual = node.create_publisher(c.Dual, c.T_DUAL, c.QOS_PROTOCOL)
         self.pub_solution_ref = node.create_publisher(c.Reference, c.T_SOLUTION_REFERENCE, c.QOS_SOLUTION)
         self.pub_solution_traj = node.create_publisher(c.Trajectory, c.T_SOLUTION_TRAJECTORY, c.QOS_SOLUTION)
@@ -58,9 +61,10 @@ class DualNode(c.SolverNode):
         p, start = s.problem, None
         if msg.warm_start and prev is not None and prev.v.shape == (p.N + 1, p.q):
             start = DualStart(prev.v, prev.w, prev.rho).shifted(msg.shift)
-        self.layer = L = make_dual_layer(p, self.spec.options, s.x, s.u, start)
+        options = c.options_from_params(self.node, self.spec.options, c.DUAL_PARAMS)  # as set now
+        self.layer = L = make_dual_layer(p, options, s.x, s.u, start)
         self.oracle_calls = 0
-        self.max_iters = int(self.spec.options.max_iters)
+        self.max_iters = int(options.max_iters)
         if msg.max_iterations:
             self.max_iters = min(self.max_iters, int(msg.max_iterations))
         stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec  # wall clock, as make_header

@@ -45,7 +45,7 @@ from ..core.tracker import LinearGains
 from ..core.tracker.lqr import apply_2dof
 from . import common as c
 
-DEFAULTS = dict(mpc=False, mpc_every=5, mpc_steps=None, mpc_max_iters=0, mpc_deadline=0.8, plant_rate_hz=50.0,
+DEFAULTS = dict(mpc=False, mpc_every=5, mpc_steps=0, mpc_max_iters=0, mpc_deadline=0.8, plant_rate_hz=50.0,
                 plant_integrator="rk4", plant_substeps=10, mismatch={}, noise=False, noise_std=0.0, noise_seed=0,
                 wait_launcher=False)
 
@@ -104,7 +104,7 @@ class PlantNode:
     def __init__(self, spec, cache: c.ProblemCache, node) -> None:
         self.spec, self.cache, self.node = spec, cache, node
         p = self.problem = spec.problem
-        prm = {k: node.declare_parameter(k, v) for k, v in DEFAULTS.items()}
+        prm = c.declare(node, c.PLANT_PARAMS, DEFAULTS, DEFAULTS)
         self.mpc = bool(prm["mpc"])
         if self.mpc:
             check_mpc(p)

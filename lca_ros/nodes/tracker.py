@@ -4,7 +4,8 @@ On ``Reference(s, k)`` once ``Dual(s, k-1)`` is also held (buffered by ``(solve_
 
     (x, u, gains) = tracker.track(x0, r^k, v^{k-1}, rho, a^k, w^{k-1}, u_init=u^{k-1})  ->  Trajectory(s, k)
 
-with ``u^0`` from ``initial_guess`` (computed on ``SolveRequest(s)``). The tracker is
+Parameters: ``tracker_iters``, ``tracker_tol`` (:data:`~lca_ros.nodes.common.TRACKER_PARAMS`), from
+the next solve on. With ``u^0`` from ``initial_guess`` (computed on ``SolveRequest(s)``). The tracker is
 :func:`lca_ros.core.admm.make_tracker`'s: exact LQR (gains ``lqr_2dof``) or iLQR (``ilqr``).
 """
 
@@ -12,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..core.admm import initial_guess, make_tracker
+from ..core.admm import ADMMOptions, initial_guess, make_tracker
 from . import common as c
 
 
@@ -23,6 +24,9 @@ class TrackerNode(c.SolverNode):
     def __init__(self, spec, cache: c.ProblemCache, node) -> None:
         super().__init__(spec, cache, node)
         self._trackers: dict = {}
+        c.declare(node, c.TRACKER_PARAMS, spec.options, ADMMOptions())
+        node.add_validator(c.options_validator(node, spec.options, c.TRACKER_PARAMS))
+        self.options = c.options_from_params(node, spec.options, c.TRACKER_PARAMS)
         self.pub_traj = node.create_publisher(c.Trajectory, c.T_TRAJECTORY, c.QOS_PROTOCOL)
         self.pub_ready = node.create_publisher(c.String, c.T_READY, c.QOS_READY)
         self.sub_req = node.create_subscription(c.SolveRequest, c.T_REQUEST, self.on_request, c.QOS_PROTOCOL)
@@ -35,10 +39,13 @@ class TrackerNode(c.SolverNode):
                                                 lambda: self.sub_req.get_publisher_count() >= 1])
 
     def tracker(self, key):
-        if key not in self._trackers:
-            self._trackers[key] = make_tracker(self.cache.base(None if key is None else np.asarray(key))[1],
-                                               self.spec.options)
-        return self._trackers[key]
+        """The tracker of goal ``key`` with the current ``tracker_iters`` / ``tracker_tol``."""
+        options = self.options
+        cache_key = (key, options.tracker_iters, options.tracker_tol)
+        if cache_key not in self._trackers:
+            self._trackers[cache_key] = make_tracker(self.cache.base(None if key is None else np.asarray(key))[1],
+                                                     options)
+        return self._trackers[cache_key]
 
     def warm_up(self) -> None:
         """Compile (JIT) before the first solve; the trackers are pure, so nothing changes. The
@@ -56,6 +63,7 @@ class TrackerNode(c.SolverNode):
     @c.guarded
     def on_request(self, msg) -> None:
         if self.begin(msg) is not None:
+            self.options = c.options_from_params(self.node, self.spec.options, c.TRACKER_PARAMS)  # as set now
             self.advance()
 
     @c.guarded

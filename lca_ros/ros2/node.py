@@ -1,0 +1,209 @@
+"""An ``rclpy.node.Node`` behind the node interface the layer nodes use (:class:`lca_ros.graph.node.Node`).
+
+:class:`RosNode` owns a real rclpy node (parameter services, ``/rosout``, type descriptions, any
+rmw) and a single-threaded executor; the layer nodes call the same few methods on it as on the
+Cyclone transport's ``DDSNode``: ``create_publisher``, ``create_subscription``, ``create_timer``,
+``declare_parameter`` (returns the value), ``get_parameter`` (the value), ``get_logger``,
+``spin_once``, ``shutdown``, ``full_name``. Topics, QoS and messages are those of rclpy: the
+message classes are the generated ``lca_msgs`` and common_interfaces ones.
+
+Parameters: :meth:`RosNode.declare_parameter` declares with a ``ParameterDescriptor`` (type,
+description, range, read-only). Its default is the node's ``--set`` value; an ``--ros-args -p``
+value wins (as in ROS); a dict-valued option is a YAML string parameter. A set request at run time
+is checked by rclpy (type, range, read-only) and then by the node's validator; a refusal carries
+the reason in the service's result and changes nothing.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+import rclpy
+import yaml
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType, SetParametersResult
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node as _RclpyNode
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile as _RclQoS, ReliabilityPolicy
+
+from . import env as ros_env
+
+__all__ = ["RosNode", "init", "shutdown", "qos_profile", "split_node_name"]
+
+_lock = threading.Lock()
+
+
+def init(args: Sequence[str] | None = None) -> None:
+    """``rclpy.init`` once per process, after the loopback rule of :mod:`.env` is applied."""
+    with _lock:
+        if not rclpy.ok():
+            ros_env.apply()
+            from rclpy.signals import SignalHandlerOptions
+
+            # the process's own SIGINT/SIGTERM handling decides when to stop (lca_ros.nodes.common)
+            rclpy.init(args=["lca_ros", *args] if args else None, signal_handler_options=SignalHandlerOptions.NO)
+
+
+def shutdown() -> None:
+    with _lock:
+        if rclpy.ok():
+            rclpy.shutdown()
+
+
+def split_node_name(full_name: str) -> tuple[str, str]:
+    """``/lca/planner`` -> ``("/lca", "planner")``."""
+    ns, _, name = full_name.rpartition("/")
+    return (ns or "/"), name
+
+
+def qos_profile(profile) -> _RclQoS:
+    """The rclpy QoS of a project :class:`~lca_ros.graph.qos.QoSProfile` (depth 0 = keep all)."""
+    return _RclQoS(
+        history=HistoryPolicy.KEEP_LAST if profile.depth > 0 else HistoryPolicy.KEEP_ALL,
+        depth=max(1, int(profile.depth)),
+        reliability=ReliabilityPolicy.RELIABLE if profile.reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if profile.transient_local else DurabilityPolicy.VOLATILE,
+    )
+
+
+class _Subscription:
+    """An rclpy subscription with ``get_publisher_count`` (matched by topic name)."""
+
+    def __init__(self, node: _RclpyNode, sub, topic: str) -> None:
+        self._node, self.sub, self.topic = node, sub, topic
+
+    def get_publisher_count(self) -> int:
+        return self._node.count_publishers(self.topic)
+
+
+def _descriptor(name: str, value: Any, description: str, value_range: tuple | None, read_only: bool):
+    kind = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
+            float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING}[type(value)]
+    d = ParameterDescriptor(name=name, type=kind, description=description, read_only=read_only)
+    if value_range is not None and kind == ParameterType.PARAMETER_DOUBLE:
+        d.floating_point_range = [FloatingPointRange(from_value=float(value_range[0]), to_value=float(value_range[1]))]
+    elif value_range is not None and kind == ParameterType.PARAMETER_INTEGER:
+        d.integer_range = [IntegerRange(from_value=int(value_range[0]), to_value=int(value_range[1]), step=1)]
+    return d
+
+
+def coerce(value: Any, like: Any, name: str) -> Any:
+    """``value`` as the type of ``like`` (an int where a float is declared: ``-p rho:=10``)."""
+    if isinstance(like, dict):
+        if isinstance(value, str):
+            value = yaml.safe_load(value) or {}
+        if not isinstance(value, dict):
+            raise ValueError(f"parameter {name!r}: expected a mapping (YAML), got {value!r}")
+        return value
+    if isinstance(like, bool):
+        if not isinstance(value, bool):
+            raise ValueError(f"parameter {name!r}: expected true or false, got {value!r}")
+        return value
+    if isinstance(like, float) and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    if isinstance(like, (int, float, str)) and type(value) is not type(like):
+        raise ValueError(f"parameter {name!r}: expected {type(like).__name__}, got {value!r}")
+    return value
+
+
+class RosNode:
+    """See the module docstring. ``parameter_overrides``: the node's ``--set`` / ``--ros-args`` values."""
+
+    def __init__(self, full_name: str, parameter_overrides: Mapping[str, Any] | None = None,
+                 context=None) -> None:
+        init()
+        ns, name = split_node_name(full_name)
+        self._node = _RclpyNode(name, namespace=ns)
+        self._executor = SingleThreadedExecutor()
+        self._executor.add_node(self._node)
+        self._overrides = dict(parameter_overrides or {})
+        self._declared: dict[str, Any] = {}  # name -> its default, for the type of dict options
+        self._validators: list[Callable[[dict], str | None]] = []
+        self._node.add_on_set_parameters_callback(self._on_set)
+        self._shutdown = False
+
+    # ---------------------------------------------------------------- entities
+    @property
+    def rclpy_node(self) -> _RclpyNode:
+        return self._node
+
+    @property
+    def full_name(self) -> str:
+        return self._node.get_fully_qualified_name()
+
+    def create_publisher(self, msg_type: type, topic: str, qos=None):
+        from ..graph.qos import QOS_DEFAULT
+
+        return self._node.create_publisher(msg_type, topic, qos_profile(qos or QOS_DEFAULT))
+
+    def create_subscription(self, msg_type: type, topic: str, callback: Callable[[Any], None], qos=None,
+                            raw: bool = False):
+        from ..graph.qos import QOS_DEFAULT
+
+        sub = self._node.create_subscription(msg_type, topic, callback, qos_profile(qos or QOS_DEFAULT), raw=raw)
+        return _Subscription(self._node, sub, sub.topic_name)
+
+    def create_timer(self, period_s: float, callback: Callable[[], None]):
+        if period_s <= 0:
+            raise ValueError(f"timer period must be > 0, got {period_s}")
+        return self._node.create_timer(period_s, callback)
+
+    # ---------------------------------------------------------------- parameters
+    def declare_parameter(self, name: str, default: Any, description: str = "",
+                          value_range: tuple | None = None, read_only: bool = False) -> Any:
+        """Declare ``name`` (default: the override given to the node, else ``default``); returns its value."""
+        value = coerce(self._overrides.get(name, default), default, name)
+        ros_value = yaml.safe_dump(value, default_flow_style=True).strip() if isinstance(default, dict) else value
+        like = "" if isinstance(default, dict) else default
+        self._node.declare_parameter(name, ros_value, _descriptor(name, like, description, value_range, read_only))
+        self._declared[name] = default
+        return self.get_parameter(name)
+
+    def get_parameter(self, name: str) -> Any:
+        value = self._node.get_parameter(name).value
+        return coerce(value, self._declared[name], name) if isinstance(self._declared.get(name), dict) else value
+
+    def add_validator(self, check: Callable[[dict], str | None]) -> None:
+        """``check({name: new value})`` returns the reason to refuse a set request, or None."""
+        self._validators.append(check)
+
+    def _on_set(self, params) -> SetParametersResult:
+        try:
+            values = {p.name: coerce(p.value, self._declared[p.name], p.name) if p.name in self._declared
+                      else p.value for p in params}
+        except ValueError as e:
+            return SetParametersResult(successful=False, reason=str(e))
+        for check in self._validators:
+            reason = check(values)
+            if reason:
+                return SetParametersResult(successful=False, reason=reason)
+        return SetParametersResult(successful=True)
+
+    def get_logger(self):
+        return self._node.get_logger()
+
+    # ---------------------------------------------------------------- executor
+    def spin_once(self, timeout: float | None = None) -> bool:
+        if self._shutdown:
+            return False
+        self._executor.spin_once(timeout_sec=timeout)
+        return True
+
+    def spin(self) -> None:
+        while not self._shutdown and rclpy.ok():
+            self.spin_once(0.1)
+
+    @property
+    def is_shutdown(self) -> bool:
+        return self._shutdown
+
+    def shutdown(self) -> None:
+        if self._shutdown:
+            return
+        self._shutdown = True
+        try:
+            self._executor.remove_node(self._node)
+            self._node.destroy_node()
+        except Exception:  # noqa: BLE001  (rclpy already shut down)
+            pass
