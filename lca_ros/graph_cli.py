@@ -1,4 +1,5 @@
-"""The graph commands of ``lca-ros``: ``run``, ``launch``, ``topic list|echo|hz``, ``node list``.
+"""The graph commands of ``lca-ros``: ``run``, ``launch``, ``topic list|echo|hz``, ``node list|info``,
+``param list|get|set``.
 
 Exit codes as ``lca-ros solve``: 0 converged, 3 not converged, 2 bad input, 1 a node failed.
 """
@@ -36,32 +37,80 @@ def cmd_launch(args) -> int:
     return emit_summary(s, args.json)
 
 
-def cmd_topic(args) -> int:
-    from .graph import topic_echo, topic_hz, topic_list
-
-    if args.topic_command == "list":
-        topic_list(wait=args.wait, show_types=args.show_types, file=sys.stdout)
-    elif args.topic_command == "echo":
-        try:
-            msgs = topic_echo(args.topic, once=args.once, count=args.count, timeout=args.timeout, file=sys.stdout)
-        except TimeoutError as e:
-            print(f"lca-ros: error: {e}", file=sys.stderr)
-            return 1
-        return 0 if msgs or not (args.once or args.count) else 1
+def _introspection(transport: str):
+    if transport == "rclpy":
+        from .ros2 import introspect
     else:
+        from .graph import introspect
+    return introspect
+
+
+def cmd_topic(args) -> int:
+    from .cli import CliError
+
+    tools = _introspection(args.transport)
+    if args.topic_command == "list":
+        tools.topic_list(wait=args.wait, show_types=args.show_types, file=sys.stdout)
+        return 0
+    if args.transport == "rclpy":
+        from .ros2.introspect import validate_topic
+
         try:
-            rate = topic_hz(args.topic, duration=args.duration, file=sys.stdout)
-        except TimeoutError as e:
-            print(f"lca-ros: error: {e}", file=sys.stderr)
-            return 1
+            validate_topic(args.topic)
+        except ValueError as e:
+            raise CliError(str(e)) from None
+    try:
+        if args.topic_command == "echo":
+            kw = {"no_arr": args.no_arr} if args.transport == "rclpy" else {}
+            msgs = tools.topic_echo(args.topic, once=args.once, count=args.count, timeout=args.timeout,
+                                    file=sys.stdout, **kw)
+            return 0 if msgs or not (args.once or args.count) else 1
+        rate = tools.topic_hz(args.topic, duration=args.duration, file=sys.stdout)
         return 0 if rate is not None else 1
-    return 0
+    except TimeoutError as e:
+        print(f"lca-ros: error: {e}", file=sys.stderr)
+        return 1
 
 
 def cmd_node(args) -> int:
-    from .graph import node_list
+    from .cli import CliError
 
-    node_list(wait=args.wait, file=sys.stdout)
+    tools = _introspection(args.transport)
+    if args.node_command == "list":
+        tools.node_list(wait=args.wait, file=sys.stdout)
+        return 0
+    if args.transport != "rclpy":
+        raise CliError("node info needs the rclpy transport's graph API (--transport rclpy)")
+    try:
+        tools.node_info(args.name, wait=args.wait, file=sys.stdout)
+    except ValueError as e:
+        print(f"lca-ros: error: {e}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def cmd_param(args) -> int:
+    from .cli import CliError
+
+    if args.transport != "rclpy":
+        raise CliError("the cyclonedds transport has no parameter services: parameters are set at start "
+                       "(--set, --ros-args -p); run the graph with --transport rclpy to change them")
+    from .ros2 import params
+
+    try:
+        if args.param_command == "list":
+            for name, d in params.param_list(args.node, timeout=args.timeout).items():
+                extra = (" (read-only)" if d["read_only"] else "") + (f" range {d['range']}" if d["range"] else "")
+                print(f"  {name}: {d['value']!r}{extra}  # {d['description']}" if d["description"]
+                      else f"  {name}: {d['value']!r}")
+        elif args.param_command == "get":
+            print(params.param_get(args.node, args.name, timeout=args.timeout))
+        else:
+            params.param_set(args.node, args.name, params.parse_value(args.value), timeout=args.timeout)
+            print("Set parameter successful")
+    except params.ParamError as e:
+        print(f"lca-ros: error: {e}", file=sys.stderr)
+        return e.code
     return 0
 
 
@@ -110,13 +159,37 @@ def add_commands(sub, add_problem_args) -> None:
     q.add_argument("--once", action="store_true")
     q.add_argument("--count", type=int, default=None)
     q.add_argument("--timeout", type=float, default=None)
+    q.add_argument("--no-arr", action="store_true", help="print sequences as their type and length")
     q = tsub.add_parser("hz", help="measure a topic's rate")
     q.add_argument("topic")
     q.add_argument("--duration", type=float, default=5.0)
+    for q in tsub.choices.values():
+        add_transport_arg(q)
     p.set_defaults(func=cmd_topic)
 
-    p = sub.add_parser("node", help="node introspection (list)")
+    p = sub.add_parser("node", help="node introspection (list, info)")
     nsub = p.add_subparsers(dest="node_command", required=True)
     q = nsub.add_parser("list", help="nodes in the graph")
     q.add_argument("--wait", type=float, default=1.0, help="discovery time (s)")
+    q = nsub.add_parser("info", help="a node's publishers, subscribers and services")
+    q.add_argument("name", help="full node name, e.g. /lca/dual")
+    q.add_argument("--wait", type=float, default=1.0, help="discovery time (s)")
+    for q in nsub.choices.values():
+        add_transport_arg(q)
     p.set_defaults(func=cmd_node)
+
+    p = sub.add_parser("param", help="a node's ROS parameters (list, get, set) through its parameter services")
+    psub = p.add_subparsers(dest="param_command", required=True)
+    q = psub.add_parser("list", help="every parameter with its value, range and description")
+    q.add_argument("node", help="full node name, e.g. /lca/dual")
+    q = psub.add_parser("get", help="one parameter's value")
+    q.add_argument("node")
+    q.add_argument("name")
+    q = psub.add_parser("set", help="set one parameter (the node may refuse it, with its reason)")
+    q.add_argument("node")
+    q.add_argument("name")
+    q.add_argument("value", help="YAML value: 10, 1e-3, true, rk4")
+    for q in psub.choices.values():
+        q.add_argument("--timeout", type=float, default=5.0, help="seconds to wait for the node's services")
+        add_transport_arg(q)
+    p.set_defaults(func=cmd_param)

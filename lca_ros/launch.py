@@ -285,8 +285,10 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
         node = transports.make_node(transport, c.LAUNCHER_NAME)
         log = node.get_logger()
         if record is not None:
-            from .graph import BagRecorder
-
+            if transport == "rclpy":
+                from .ros2.bag import RosBagRecorder as BagRecorder
+            else:
+                from .graph import BagRecorder
             recorder = BagRecorder(record, topics=RECORD_TOPICS).start()
         col = _Collector(node, verbose, recorder)
         for name in NODES:

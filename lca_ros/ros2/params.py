@@ -1,0 +1,120 @@
+"""``lca-ros param list|get|set NODE [NAME [VALUE]]`` through the node's rclpy parameter services.
+
+The same services ``ros2 param`` uses (``NODE/list_parameters``, ``describe_parameters``,
+``get_parameters``, ``set_parameters``), called with rclpy's ``AsyncParameterClient``. ``set``
+reports the service's result: a refused value gives the node's reason and a non-zero exit.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+__all__ = ["ParamError", "param_list", "param_get", "param_set", "parse_value"]
+
+
+class ParamError(RuntimeError):
+    """A parameter request that failed: ``code`` 2 for a bad request / refusal, 1 for no answer."""
+
+    def __init__(self, message: str, code: int = 2) -> None:
+        super().__init__(message)
+        self.code = code
+
+
+def parse_value(text: str) -> Any:
+    """A command-line value as ``ros2 param set`` reads it (YAML: ``10`` int, ``1e-3`` float, ``true``)."""
+    import yaml
+
+    value = yaml.safe_load(text)
+    if isinstance(value, str):
+        try:
+            return float(value)  # YAML 1.1 reads "1e-3" as a string
+        except ValueError:
+            return value
+    return value
+
+
+class _Client:
+    def __init__(self, node_name: str, timeout: float) -> None:
+        from rclpy.parameter_client import AsyncParameterClient
+
+        from .introspect import _tool_node
+
+        self.timeout = timeout
+        self.node = _tool_node()
+        self.name = node_name
+        self.client = AsyncParameterClient(self.node.rclpy_node, node_name)
+        if not self.client.wait_for_services(timeout_sec=timeout):
+            self.node.shutdown()
+            raise ParamError(f"node {node_name} has no parameter services (not running, or on the cyclonedds "
+                             f"transport, which has none) within {timeout:g} s", code=1)
+
+    def call(self, future):
+        deadline = time.monotonic() + self.timeout
+        while not future.done():
+            if time.monotonic() > deadline:
+                raise ParamError(f"node {self.name} did not answer within {self.timeout:g} s", code=1)
+            self.node.spin_once(0.05)
+        return future.result()
+
+    def close(self) -> None:
+        self.node.shutdown()
+
+
+def _value(pv) -> Any:
+    from rclpy.parameter import parameter_value_to_python
+
+    return parameter_value_to_python(pv)
+
+
+def param_list(node_name: str, timeout: float = 5.0) -> dict[str, dict]:
+    """``{name: {"value", "type", "description", "read_only", "range"}}`` of every parameter."""
+    c = _Client(node_name, timeout)
+    try:
+        names = sorted(c.call(c.client.list_parameters()).result.names)
+        descs = c.call(c.client.describe_parameters(names)).descriptors
+        values = c.call(c.client.get_parameters(names)).values
+    finally:
+        c.close()
+    out = {}
+    for name, d, v in zip(names, descs, values):
+        rng = (d.floating_point_range or d.integer_range)
+        out[name] = {"value": _value(v), "description": d.description, "read_only": bool(d.read_only),
+                     "range": [rng[0].from_value, rng[0].to_value] if rng else None}
+    return out
+
+
+def param_get(node_name: str, name: str, timeout: float = 5.0) -> Any:
+    from rcl_interfaces.msg import ParameterType
+
+    c = _Client(node_name, timeout)
+    try:
+        values = c.call(c.client.get_parameters([name])).values
+    finally:
+        c.close()
+    if not values or values[0].type == ParameterType.PARAMETER_NOT_SET:
+        raise ParamError(f"{node_name} has no parameter {name!r}")
+    return _value(values[0])
+
+
+def param_set(node_name: str, name: str, value: Any, timeout: float = 5.0) -> None:
+    """Set ``name``; ParamError with the node's reason when it refuses."""
+    from rclpy.parameter import Parameter
+
+    from rcl_interfaces.msg import ParameterType
+
+    c = _Client(node_name, timeout)
+    try:
+        current = c.call(c.client.get_parameters([name])).values
+        if current and current[0].type == ParameterType.PARAMETER_DOUBLE and isinstance(value, int) \
+                and not isinstance(value, bool):
+            value = float(value)  # `param set /lca/dual rho 10`, as a user means it
+        try:
+            param = Parameter(name, value=value)
+        except TypeError as e:
+            raise ParamError(f"{name}: unsupported value {value!r} ({e})") from None
+        result = c.call(c.client.set_parameters([param])).results[0]
+    finally:
+        c.close()
+    if not result.successful:
+        raise ParamError(f"{node_name}: setting {name} to {value!r} refused: {result.reason or 'no reason given'}")
