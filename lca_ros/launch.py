@@ -83,7 +83,8 @@ SILENT_AFTER_S = 8 * c.HEARTBEAT_PERIOD_S  # a node whose heartbeat is older is 
 class _Collector:
     """The launcher's node: records what the graph says and when."""
 
-    def __init__(self, node, verbose: bool = True, recorder=None) -> None:
+    def __init__(self, node, msgs, verbose: bool = True, recorder=None) -> None:
+        """``msgs``: the launcher's transport's message classes (:func:`lca_ros.transport.messages`)."""
         self.node = node
         self.t0 = time.monotonic()
         self.last = self.t0
@@ -97,20 +98,20 @@ class _Collector:
         self.summary = None
         self.steps = 0
         self.ready_at: dict[str, float] = {}
-        node.create_subscription(c.String, c.T_READY, self.on_ready, c.QOS_READY)
+        node.create_subscription(msgs.String, c.T_READY, self.on_ready, c.QOS_READY)
         self.heartbeats: dict[str, float] = {}
-        node.create_subscription(c.String, c.T_HEARTBEAT,
+        node.create_subscription(msgs.String, c.T_HEARTBEAT,
                                  lambda m: self.heartbeats.__setitem__(m.data, time.monotonic()))
         self.subs = [
-            node.create_subscription(c.SolveRequest, c.T_REQUEST, self.on_request, c.QOS_PROTOCOL),
-            node.create_subscription(c.Reference, c.T_SOLUTION_REFERENCE, self.on_reference, c.QOS_SOLUTION_ALL),
-            node.create_subscription(c.Trajectory, c.T_SOLUTION_TRAJECTORY, self.on_trajectory,
+            node.create_subscription(msgs.SolveRequest, c.T_REQUEST, self.on_request, c.QOS_PROTOCOL),
+            node.create_subscription(msgs.Reference, c.T_SOLUTION_REFERENCE, self.on_reference, c.QOS_SOLUTION_ALL),
+            node.create_subscription(msgs.Trajectory, c.T_SOLUTION_TRAJECTORY, self.on_trajectory,
                                      c.QOS_SOLUTION_ALL),
-            node.create_subscription(c.Dual, c.T_DUAL, self.on_dual, c.QOS_PROTOCOL),
-            node.create_subscription(c.String, c.T_SUMMARY, self.on_summary, c.QOS_SUMMARY),
-            node.create_subscription(c.PlantState, c.T_STATE, self.on_state),
+            node.create_subscription(msgs.Dual, c.T_DUAL, self.on_dual, c.QOS_PROTOCOL),
+            node.create_subscription(msgs.String, c.T_SUMMARY, self.on_summary, c.QOS_SUMMARY),
+            node.create_subscription(msgs.PlantState, c.T_STATE, self.on_state),
         ]
-        self.pub_ready = node.create_publisher(c.String, c.T_READY, c.QOS_READY)
+        self.pub_ready = node.create_publisher(msgs.String, c.T_READY, c.QOS_READY)
         checks = [lambda: all(s.get_publisher_count() >= 1 for s in self.subs)]
         if recorder is not None:  # the plant starts only once the bag too hears every publisher
             checks.append(lambda: all(recorder.matched(t) >= 1 for t in _AWAITED_TOPICS))
@@ -281,7 +282,6 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
         # background): Python then installs no KeyboardInterrupt handler of its own
         old_int = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
-        c.use_transport(transport)
         node = transports.make_node(transport, c.LAUNCHER_NAME)
         log = node.get_logger()
         if record is not None:
@@ -290,7 +290,7 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
             else:
                 from .graph import BagRecorder
             recorder = BagRecorder(record, topics=RECORD_TOPICS).start()
-        col = _Collector(node, verbose, recorder)
+        col = _Collector(node, transports.messages(transport), verbose, recorder)
         for name in NODES:
             extra = {"wait_launcher": True} if name == "plant" else {}
             cmd = node_command(name, target, ic, seed, {**overrides, **extra}, mpc,

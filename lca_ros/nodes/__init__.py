@@ -44,6 +44,8 @@ def build_node(name: str, target: str, ic: int = 0, seed: int = 0, overrides: di
     from .. import api
     from ..transport import make_node
 
+    if context is not None:
+        transport = "cyclonedds"
     common.use_transport(transport)
     cls = node_class(name)
     problem_overrides, graph_params = common.split_overrides(overrides)

@@ -483,7 +483,7 @@ def start_heartbeat(node) -> None:
     """Publish the node's name every :data:`HEARTBEAT_PERIOD_S` from its own spin loop, so a node
     that is stopped or stuck in a callback falls silent and the launcher can name it."""
     pub = node.create_publisher(String, T_HEARTBEAT, QoSProfile(depth=1))
-    node.create_timer(HEARTBEAT_PERIOD_S, lambda: pub.publish(String(data=node.full_name)))
+    node.create_timer(HEARTBEAT_PERIOD_S, lambda: pub.publish(pub.msg_type(data=node.full_name)))
 
 
 def announce_ready(node, pub_ready, checks, period: float = 0.05, log: bool = True) -> None:
@@ -493,7 +493,7 @@ def announce_ready(node, pub_ready, checks, period: float = 0.05, log: bool = Tr
     def poll():
         if all(holds(c) for c in checks):
             timer.cancel()
-            pub_ready.publish(String(data=node.full_name))
+            pub_ready.publish(pub_ready.msg_type(data=node.full_name))
             if log:
                 node.get_logger().info("ready")
 

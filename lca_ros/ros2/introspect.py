@@ -37,9 +37,11 @@ def validate_topic(topic: str) -> str:
     return topic
 
 
-def _discover(node, wait: float, settle: float = 1.0, extra: float = 4.0) -> dict[str, list[str]]:
+def _discover(node, wait: float, settle: float = 1.5, extra: float = 5.0) -> dict[str, list[str]]:
     """The graph's topics after at least ``wait`` s, and until the nodes and topics seen have not
-    changed for ``settle`` s (at most ``extra`` s more): a new participant learns a graph gradually."""
+    changed for ``settle`` s (at most ``extra`` s more): a new participant learns a graph gradually
+    (a node is known once its participant's latched ``ros_discovery_info`` arrives, which on a busy
+    machine can take a reliable writer's heartbeat period), and there is no ros2 daemon here."""
     start = time.monotonic()
     seen, since = None, start
     while True:

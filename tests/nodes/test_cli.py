@@ -46,7 +46,7 @@ def test_echo_hz_node_list_on_a_running_graph(cli, run_cli):
     rates = [float(v) for v in re.findall(r"average rate: ([0-9.]+)", hz.stdout)]
     assert hz.returncode == 0 and rates, hz.stdout + hz.stderr
     assert 10.0 < rates[-1] < 80.0  # plant_rate_hz = 50 on a loaded 2-core machine
-    nodes = _run("node", "list", "--wait", "1.5").stdout.split()
+    nodes = _run("node", "list", "--wait", "3").stdout.split()
     assert {"/lca/planner", "/lca/tracker", "/lca/dual", "/lca/plant", "/lca/launcher"} <= set(nodes)
     topics = _run("topic", "list").stdout.split()
     assert {"/lca/solve_request", "/lca/reference", "/lca/trajectory", "/lca/dual", "/lca/plant/state",
