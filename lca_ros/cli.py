@@ -147,7 +147,10 @@ def main(argv: list[str] | None = None) -> int:
 
             if args.command != "run":
                 raise CliError("--ros-args is for `lca-ros run NODE ...`")
-            args.ros_params = parse_ros_args(["--ros-args", *ros_args])
+            try:
+                args.ros_params = parse_ros_args(["--ros-args", *ros_args])
+            except ValueError as e:
+                raise CliError(f"--ros-args: {e}") from None
         else:
             args.ros_params = {}
         return int(args.func(args) or 0)
@@ -174,6 +177,27 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as e:  # noqa: BLE001 - the last resort: one line, exit 1
         print(f"lca-ros: error: {type(e).__name__}: {e}", file=sys.stderr)
         return EXIT_ERROR
+
+
+def _ros2_run(node: str) -> int:
+    """``ros2 run lca_ros NODE ARGS...`` (the entry points of ament/lca_ros/setup.py) = ``lca-ros run NODE ARGS...``."""
+    return main(["run", node, *sys.argv[1:]])
+
+
+def ros2_run_planner() -> int:
+    return _ros2_run("planner")
+
+
+def ros2_run_tracker() -> int:
+    return _ros2_run("tracker")
+
+
+def ros2_run_dual() -> int:
+    return _ros2_run("dual")
+
+
+def ros2_run_plant() -> int:
+    return _ros2_run("plant")
 
 
 if __name__ == "__main__":

@@ -4,8 +4,9 @@ Each member takes a ``lca_msgs/Dual`` from its topic and publishes a fresh one (
 serialized like a node's, the size of a unicycle iteration's) on the next member's topic, so one
 round is three hops of what an ADMM iteration does three times, minus the layer arithmetic.
 
-``python -m lca_ros.graph.ring ROLE ROUNDS`` runs one member; :func:`ring_hop_ms` starts all
-three and returns the median time per hop.
+``python -m lca_ros.graph.ring ROLE ROUNDS [TRANSPORT]`` runs one member; :func:`ring_hop_ms`
+starts all three on one transport (``cyclonedds``, this runtime, or ``rclpy``) and returns the
+median time per hop.
 """
 
 from __future__ import annotations
@@ -22,11 +23,12 @@ __all__ = ["ring_hop_ms"]
 TOPICS = ("/lca_bench/ring/a", "/lca_bench/ring/b", "/lca_bench/ring/c")
 
 
-def _member(role: int, rounds: int, timeout: float = 60.0) -> None:
+def _member(role: int, rounds: int, transport: str = "cyclonedds", timeout: float = 60.0) -> None:
     from ..nodes import common as c
-    from .node import DDSNode
+    from ..transport import make_node
 
-    node = DDSNode(f"/lca_bench/ring{role}")
+    c.use_transport(transport)
+    node = make_node(transport, f"/lca_bench/ring{role}")
     pub = node.create_publisher(c.Dual, TOPICS[(role + 1) % 3], c.QOS_PROTOCOL)
     v = np.zeros((21, 3))
     arrivals: list[float] = []
@@ -55,12 +57,17 @@ def _member(role: int, rounds: int, timeout: float = 60.0) -> None:
         print(json.dumps({"rounds": len(rounds_s), "round_ms": 1e3 * float(np.median(rounds_s))}), flush=True)
 
 
-def ring_hop_ms(rounds: int = 500, timeout: float = 60.0) -> float:
+def ring_hop_ms(rounds: int = 500, timeout: float = 60.0, transport: str = "cyclonedds") -> float:
     """Median milliseconds per hop around a three-process ring (see the module docstring)."""
+    from ..ros2.env import ros_environment
+
     cmd = [sys.executable, "-m", "lca_ros.graph.ring"]
-    others = [subprocess.Popen([*cmd, str(r), str(rounds)], stdout=subprocess.DEVNULL) for r in (1, 2)]
+    env = ros_environment()
+    others = [subprocess.Popen([*cmd, str(r), str(rounds), transport], stdout=subprocess.DEVNULL, env=env)
+              for r in (1, 2)]
     try:
-        out = subprocess.run([*cmd, "0", str(rounds)], capture_output=True, text=True, timeout=timeout + 10)
+        out = subprocess.run([*cmd, "0", str(rounds), transport], capture_output=True, text=True,
+                             timeout=timeout + 10, env=env)
         if out.returncode != 0:
             raise RuntimeError(f"ring member 0 failed: {out.stderr.strip()[-500:]}")
         return json.loads(out.stdout.strip().splitlines()[-1])["round_ms"] / 3.0
@@ -76,4 +83,4 @@ def ring_hop_ms(rounds: int = 500, timeout: float = 60.0) -> float:
 
 
 if __name__ == "__main__":
-    _member(int(sys.argv[1]), int(sys.argv[2]))
+    _member(int(sys.argv[1]), int(sys.argv[2]), *(sys.argv[3:4] or ["cyclonedds"]))

@@ -67,6 +67,22 @@ def qos_profile(profile) -> _RclQoS:
     )
 
 
+def _make_executor():
+    """rclpy's C++ EventsExecutor (Jazzy, ``rclpy.experimental``) where it loads, else the
+    SingleThreadedExecutor (``LCA_ROS_RCLPY_EXECUTOR=single`` picks it): the Python executor
+    rebuilds its wait set on every ``spin_once``, which costs more than a message hop."""
+    import os
+
+    if os.environ.get("LCA_ROS_RCLPY_EXECUTOR", "events") != "single":
+        try:
+            from rclpy.experimental import EventsExecutor
+
+            return EventsExecutor()
+        except (ImportError, AttributeError):
+            pass
+    return SingleThreadedExecutor()
+
+
 class _Subscription:
     """An rclpy subscription with ``get_publisher_count`` (matched by topic name)."""
 
@@ -115,7 +131,7 @@ class RosNode:
         init()
         ns, name = split_node_name(full_name)
         self._node = _RclpyNode(name, namespace=ns)
-        self._executor = SingleThreadedExecutor()
+        self._executor = _make_executor()
         self._executor.add_node(self._node)
         self._overrides = dict(parameter_overrides or {})
         self._declared: dict[str, Any] = {}  # name -> its default, for the type of dict options

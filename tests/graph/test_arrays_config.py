@@ -28,7 +28,7 @@ def test_roundtrip_row_major():
     msg = Reference(horizon=3, ref_dim=3, r=to_field(r))
     check_dims(msg)
     assert np.array_equal(from_field(msg, "r", (4, 3)), r)
-    assert msg.r[:3] == [0.0, 1.0, 2.0]
+    assert list(msg.r[:3]) == [0.0, 1.0, 2.0]
     with pytest.raises(ValueError, match="shape"):
         to_field(r, shape=(3, 4))
 

@@ -36,10 +36,13 @@ def _same_answer(graph: dict, ref: dict) -> None:
     assert graph["primal_residual"] == pytest.approx(ref["primal_residual"], rel=1e-6, abs=1e-12)
 
 
-@pytest.fixture(scope="module")
-def linear2d(tmp_path_factory):
+TRANSPORTS = ["rclpy", "cyclonedds"]
+
+
+@pytest.fixture(scope="module", params=TRANSPORTS)
+def linear2d(request, tmp_path_factory):
     bag = tmp_path_factory.mktemp("bag") / "linear2d"
-    return launch("linear2d", record=bag, verbose=False), bag
+    return launch("linear2d", record=bag, verbose=False, transport=request.param), bag
 
 
 def test_linear2d_matches_in_process(linear2d):
@@ -77,19 +80,30 @@ def test_bag_has_every_topic(linear2d):
     np.testing.assert_array_equal(sol[c.T_SOLUTION_TRAJECTORY].x, np.ravel(out["x"]))
 
 
-def test_cartpole_matches_in_process():
+@pytest.mark.parametrize("transport", TRANSPORTS)
+def test_cartpole_matches_in_process(transport):
     ov = {"max_iters": 20}
-    out = launch("cartpole", overrides=ov, verbose=False)
+    out = launch("cartpole", overrides=ov, verbose=False, transport=transport)
     _same_answer(out, _reference("cartpole", ov))
     assert out["closed_loop"]["steps"] == 40
 
 
-def test_corridor_matches_in_process():
+@pytest.mark.parametrize("transport", TRANSPORTS)
+def test_corridor_matches_in_process(transport):
     """The constrained (cvxpy) planner path: same iterations, same states."""
-    out = launch("unicycle-corridor", verbose=False)
+    out = launch("unicycle-corridor", verbose=False, transport=transport)
     ref = _reference("unicycle-corridor")
     _same_answer(out, ref)
     assert out["stop_reason"] == ref["stop_reason"]
+
+
+def test_a_mixed_graph_matches_in_process():
+    """Planner, dual and launcher on rclpy (Fast DDS), tracker and plant on the Cyclone runtime:
+    one graph, the same iterations and states."""
+    out = launch("unicycle", verbose=False, transport="rclpy",
+                 node_transports={"tracker": "cyclonedds", "plant": "cyclonedds"})
+    _same_answer(out, _reference("unicycle"))
+    assert out["closed_loop"]["success"]
 
 
 def test_malformed_message_is_logged_and_dropped(tmp_path):

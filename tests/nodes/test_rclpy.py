@@ -1,0 +1,212 @@
+"""The rclpy transport: the installed lca_msgs, the loopback environment, ROS parameters at run time.
+
+The parameter test runs the three solver nodes as real ``lca-ros run`` processes on rclpy and
+plays the plant itself (an rclpy node in the test), so it sees every Dual of two cold solves and
+can compare each with the in-process layered solve under the options the parameters set.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from lca_ros import api
+
+from .conftest import child_env
+
+pytestmark = [pytest.mark.graph, pytest.mark.timeout(300)]
+
+
+def test_lca_msgs_is_built_into_the_venv():
+    """``pip install`` built the interfaces with rosidl into this environment: the Python package
+    beside rclpy, the libraries in the venv's lib/, linked to find each other from there."""
+    import lca_msgs
+    import lca_msgs.msg
+
+    prefix = Path(sys.prefix).resolve()
+    assert Path(lca_msgs.__file__).resolve().is_relative_to(prefix)
+    libs = sorted((prefix / "lib").glob("liblca_msgs__rosidl_*.so"))
+    names = {p.name for p in libs}
+    for kind in ("generator_c", "typesupport_c", "typesupport_fastrtps_c", "typesupport_introspection_c",
+                 "generator_py"):
+        assert f"liblca_msgs__rosidl_{kind}.so" in names
+    assert (prefix / "share/ament_index/resource_index/packages/lca_msgs").exists()
+    assert (prefix / "share/lca_msgs/msg/Dual.msg").exists()
+    if shutil.which("readelf"):
+        ext = next(Path(lca_msgs.__file__).parent.glob("lca_msgs_s__rosidl_typesupport_c*.so"))
+        dyn = subprocess.run(["readelf", "-d", str(ext)], capture_output=True, text=True).stdout
+        assert "$ORIGIN/../../.." in dyn, dyn  # site-packages/lca_msgs -> lib/
+    assert lca_msgs.msg.Dual(rho=2.0).rho == 2.0
+
+
+def test_rclpy_and_the_cyclone_runtime_put_the_same_bytes_on_the_wire():
+    """A Dual serialized by rclpy (rosidl's type support) equals the Cyclone runtime's, so nodes of
+    the two transports form one graph."""
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    from lca_ros.transport import messages
+
+    fields = dict(solve_id=7, iteration=3, horizon=2, ref_dim=2, input_dim=0, rho=1.5, primal_residual=0.25,
+                  converged=True, tracker_iterations=2, oracle_calls=9)
+    v = np.arange(6.0)
+    R, C = messages("rclpy"), messages("cyclonedds")
+    from lca_ros.graph.arrays import to_field
+
+    ros = R.Dual(header=R.Header(stamp=R.Time(sec=1, nanosec=2), frame_id="map"), v=to_field(v), **fields)
+    cyc = C.Dual(header=C.Header(stamp=C.Time(sec=1, nanosec=2), frame_id="map"), v=to_field(v), w=to_field(None),
+                 **fields)
+    assert serialize_message(ros) == cyc.serialize(use_version_2=False)
+    back = deserialize_message(cyc.serialize(use_version_2=False), R.Dual)
+    assert list(back.v) == list(v) and back.oracle_calls == 9
+
+
+@pytest.mark.parametrize("given, expected", [(None, "LOCALHOST"), ("SYSTEM_DEFAULT", "LOCALHOST"),
+                                             ("OFF", "LOCALHOST"), ("localhost", "LOCALHOST"),
+                                             ("SUBNET", "SUBNET")])
+def test_discovery_range_is_loopback_unless_asked(given, expected):
+    from lca_ros.ros2.env import ros_environment
+
+    env = {} if given is None else {"ROS_AUTOMATIC_DISCOVERY_RANGE": given}
+    assert ros_environment(env)["ROS_AUTOMATIC_DISCOVERY_RANGE"] == expected
+
+
+@pytest.mark.parametrize("domain", ["999", "abc", "-1"])
+def test_bad_domain_id_is_refused(domain):
+    from lca_ros.ros2.env import ros_environment
+
+    with pytest.raises(ValueError, match="ROS_DOMAIN_ID"):
+        ros_environment({"ROS_DOMAIN_ID": domain})
+
+
+def test_every_node_process_starts_on_loopback(monkeypatch, tmp_path):
+    """Whatever range the shell had (here SYSTEM_DEFAULT), each node process's environment says LOCALHOST."""
+    from lca_ros.launch import launch
+
+    monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "SYSTEM_DEFAULT")
+    seen = {}
+
+    def on_started(pids):
+        for name, pid in pids.items():
+            raw = Path(f"/proc/{pid}/environ").read_bytes().split(b"\0")
+            seen[name] = dict(kv.decode().split("=", 1) for kv in raw if b"=" in kv)
+
+    out = launch("linear2d", verbose=False, on_started=on_started, log_dir=tmp_path)
+    assert out["converged"]
+    assert set(seen) == {"/lca/planner", "/lca/tracker", "/lca/dual", "/lca/plant"}
+    assert {env["ROS_AUTOMATIC_DISCOVERY_RANGE"] for env in seen.values()} == {"LOCALHOST"}
+    assert os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SYSTEM_DEFAULT"  # the launcher's own untouched
+
+
+class _Plant:
+    """The test's stand-in for /lca/plant: sends cold SolveRequests and keeps every Dual."""
+
+    def __init__(self, spec) -> None:
+        from lca_ros.nodes import common as c
+        from lca_ros.transport import make_node, messages
+
+        self.c, self.spec, self.M = c, spec, messages("rclpy")
+        self.node = make_node("rclpy", "/lca/test_plant")
+        self.duals: dict[int, list] = {}
+        self.ready: set[str] = set()
+        self.pub = self.node.create_publisher(self.M.SolveRequest, c.T_REQUEST, c.QOS_PROTOCOL)
+        self.node.create_subscription(self.M.Dual, c.T_DUAL, self._on_dual, c.QOS_PROTOCOL)
+        self.node.create_subscription(self.M.String, c.T_READY, lambda m: self.ready.add(m.data), c.QOS_READY)
+
+    def _on_dual(self, m) -> None:
+        self.duals.setdefault(int(m.solve_id), []).append(m)
+
+    def spin_until(self, cond, timeout: float, what: str) -> None:
+        deadline = time.monotonic() + timeout
+        while not cond():
+            if time.monotonic() > deadline:
+                pytest.fail(f"timed out waiting for {what}")
+            self.node.spin_once(0.05)
+
+    def solve(self, solve_id: int, timeout: float = 60.0) -> list:
+        c, p = self.c, self.spec.problem
+        before = c.TRANSPORT
+        c.use_transport("rclpy")  # request_msg builds the transport's SolveRequest
+        try:
+            self.pub.publish(c.request_msg(solve_id, p.x0, p.m))
+        finally:
+            c.use_transport(before)
+        self.spin_until(lambda: any(d.converged or d.finished for d in self.duals.get(solve_id, [])), timeout,
+                        f"the end of solve {solve_id}")
+        return sorted(self.duals[solve_id], key=lambda d: d.iteration)
+
+
+def _in_process(**options):
+    spec = api.resolve("unicycle", 0, 0, {**options, "fused": False})
+    return api.solve(spec)
+
+
+def test_parameters_are_read_and_set_through_the_parameter_services(processes):
+    """``--ros-args -p`` wins over ``--set`` at start; a set rho / tol / tracker_iters applies from
+    the next solve (each solve equals the in-process one under those options); a bad value is
+    refused with the reason and changes nothing; the plant's configuration is read-only."""
+    from lca_ros.nodes import common as c
+    from lca_ros.ros2 import params
+
+    base = [sys.executable, "-m", "lca_ros", "run"]
+    for name in ("planner", "tracker"):
+        processes.start([*base, name, "unicycle", "--set", "rho=5"], env=child_env())
+    processes.start([*base, "dual", "unicycle", "--set", "rho=5", "--ros-args", "-p", "rho:=10"], env=child_env())
+    plant = _Plant(api.resolve("unicycle", 0, 0))
+    try:
+        solvers = {c.NODE_NAMES[k] for k in ("planner", "tracker", "dual")}
+        plant.spin_until(lambda: solvers <= plant.ready, 180, "the solver nodes' readiness")
+        assert params.param_get("/lca/dual", "rho") == 10.0  # --ros-args over --set
+        assert params.param_get("/lca/tracker", "tracker_iters") == 2
+        described = params.param_list("/lca/dual")
+        assert described["tol"]["description"] and described["rho"]["range"][0] > 0
+
+        first = plant.solve(1)
+        ref = _in_process(rho=10.0)
+        assert first[0].rho == 10.0 and first[-1].iteration == ref.iterations
+
+        params.param_set("/lca/dual", "rho", 3)  # an int for a double, as a user types it
+        params.param_set("/lca/dual", "tol", 1e-4)
+        params.param_set("/lca/tracker", "tracker_iters", 3)
+        second = plant.solve(2)
+        ref = _in_process(rho=3.0, tol=1e-4, tracker_iters=3)
+        assert second[0].rho == 3.0 and second[-1].iteration == ref.iterations
+        assert second[-1].oracle_calls == ref.oracle_calls and second[-1].converged
+
+        with pytest.raises(params.ParamError, match="out of range"):
+            params.param_set("/lca/dual", "rho", -1.0)
+        with pytest.raises(params.ParamError, match="tracker_iters"):
+            params.param_set("/lca/tracker", "tracker_iters", 0)
+        with pytest.raises(params.ParamError, match="no parameter"):
+            params.param_get("/lca/dual", "no_such_parameter")
+        assert params.param_get("/lca/dual", "rho") == 3.0  # nothing changed
+
+        cli = subprocess.run([*base[:-1], "param", "set", "/lca/dual", "tol", "-5"], env=child_env(),
+                             capture_output=True, text=True, timeout=60)
+        assert cli.returncode == 2 and "refused" in cli.stderr and len(cli.stderr.strip().splitlines()) == 1
+    finally:
+        plant.node.shutdown()
+
+
+def test_param_on_the_cyclone_transport_says_it_has_none(run_cli):
+    out = run_cli("param", "list", "/lca/dual", "--transport", "cyclonedds")
+    assert out.returncode == 2 and "no parameter services" in out.stderr
+
+
+def test_plant_parameters_are_read_only_and_logs_reach_rosout(cli, run_cli):
+    graph = cli("launch", "unicycle", "--mpc", "--set", "mpc_steps=3000")
+    from .test_cli import _wait_stderr
+
+    _wait_stderr(graph, r"graph ready")
+    out = run_cli("param", "set", "/lca/plant", "mpc_every", "3")
+    assert out.returncode == 2 and "read-only" in out.stderr, out.stderr
+    log = run_cli("topic", "echo", "/rosout", "--once", "--timeout", "30")
+    assert log.returncode == 0 and "name: lca." in log.stdout, log.stdout + log.stderr
+    info = run_cli("node", "info", "/lca/dual", "--wait", "3")
+    assert info.returncode == 0 and "/lca/dual/set_parameters" in info.stdout, info.stdout + info.stderr
