@@ -241,6 +241,7 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
     """
     from . import api
 
+    t_enter = time.monotonic()
     transports.check(transport)
     node_transports = {k: transports.check(v) for k, v in (node_transports or {}).items()}
     unknown = sorted(set(node_transports) - set(NODES))
@@ -319,7 +320,7 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
                     started_at = now
                     col.last = now
                     if verbose:
-                        log.info(f"graph ready after {now - t_start:.1f} s; solving")
+                        log.info(f"graph ready after {now - t_enter:.1f} s; solving")
                 elif now - t_start > startup_timeout:
                     missing = sorted(set(c.NODE_NAMES.values()) - col.ready - {"/lca/plant"})
                     raise GraphError(f"start-up timed out after {startup_timeout:g} s; not ready: "
@@ -332,14 +333,17 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
             if timeout is not None and now - started_at > timeout:
                 raise GraphError(f"graph did not finish within {timeout:g} s", node=col.awaited())
         t_done = time.monotonic()
-        if 1 not in col.final:
-            raise GraphError("the plant finished but the first solve's final Dual was not received")
-        def have_solution() -> bool:
-            return col.final[1][0] in col.refs and col.final[1][0] in col.trajs
 
-        deadline = t_done + 2.0  # the plant ran it, so it is on its way (another writer, no ordering)
+        def have_solution() -> bool:
+            return 1 in col.final and col.final[1][0] in col.refs and col.final[1][0] in col.trajs
+
+        # the plant ran the solution, so its final Dual and solution messages are on their way (other
+        # writers, no ordering; a reliable writer's repair of a lost sample can take its heartbeat period)
+        deadline = t_done + min(node_timeout, 10.0)
         while not have_solution() and time.monotonic() < deadline:
             node.spin_once(0.05)
+        if 1 not in col.final:
+            raise GraphError("the plant finished but the first solve's final Dual was not received", node="/lca/dual")
         if not have_solution():
             raise GraphError("the plant finished but the first solve's solution was not received", node="/lca/dual")
         res = _result(spec, col, col.summary)
@@ -353,6 +357,17 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
             "closed_loop_time_s": t_done - col.final[1][1],
             "solves": solves,
             "log_dir": str(log_dir),
+            "transport": transport,
+            # where the command's time goes, in s from the call (each node's readiness: JIT compile or
+            # cache load, layer warm-up, discovery)
+            "timings": {
+                "processes_started_s": t_start - t_enter,
+                "nodes_ready_s": {n: t - t_enter for n, t in sorted(col.ready_at.items())},
+                "graph_ready_s": started_at - t_enter,
+                "first_solve_s": res.wall_time_s,
+                "closed_loop_s": t_done - col.final[1][1],
+                "total_s": time.monotonic() - t_enter,
+            },
         }
         return out
     finally:

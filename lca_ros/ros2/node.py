@@ -42,7 +42,9 @@ def init(args: Sequence[str] | None = None) -> None:
             from rclpy.signals import SignalHandlerOptions
 
             # the process's own SIGINT/SIGTERM handling decides when to stop (lca_ros.nodes.common)
-            rclpy.init(args=["lca_ros", *args] if args else None, signal_handler_options=SignalHandlerOptions.NO)
+            # never sys.argv: `--ros-args -p` values reach the nodes as declared defaults, typed
+            # (lca_ros.nodes.common.declare), so an int for a double parameter is not an error
+            rclpy.init(args=["lca_ros", *(args or [])], signal_handler_options=SignalHandlerOptions.NO)
 
 
 def shutdown() -> None:

@@ -9,9 +9,12 @@ from __future__ import annotations
 
 import os
 import random
+import re
+import select
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -72,3 +75,33 @@ def run_cli():
 @pytest.fixture
 def pid_alive():
     return alive
+
+
+def wait_stderr(proc, pattern: str, timeout: float = 180.0, lines: list | None = None) -> re.Match:
+    """The first line of ``proc``'s stderr matching ``pattern`` (AssertionError with what was read)."""
+    deadline = time.monotonic() + timeout
+    seen = lines if lines is not None else []
+    while time.monotonic() < deadline:
+        ready, _, _ = select.select([proc.stderr], [], [], 0.2)
+        if ready:
+            line = proc.stderr.readline()
+            if not line:
+                break
+            seen.append(line)
+            m = re.search(pattern, line)
+            if m:
+                return m
+        elif proc.poll() is not None:
+            break
+    raise AssertionError(f"no line matching {pattern!r}; stderr so far:\n{''.join(seen)}")
+
+
+@pytest.fixture(name="wait_stderr")
+def wait_stderr_fixture():
+    return wait_stderr
+
+
+@pytest.fixture
+def node_env():
+    """The environment a test's node process starts with (loopback, the private domain)."""
+    return child_env()

@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import os
 import re
-import select
 import signal
 import subprocess
 import time
@@ -15,28 +14,12 @@ import pytest
 pytestmark = [pytest.mark.graph, pytest.mark.timeout(300)]
 
 
-def _wait_stderr(proc, pattern: str, timeout: float = 180.0, lines: list | None = None) -> re.Match:
-    deadline = time.monotonic() + timeout
-    seen = lines if lines is not None else []
-    while time.monotonic() < deadline:
-        ready, _, _ = select.select([proc.stderr], [], [], 0.2)
-        if ready:
-            line = proc.stderr.readline()
-            if not line:
-                break
-            seen.append(line)
-            m = re.search(pattern, line)
-            if m:
-                return m
-        elif proc.poll() is not None:
-            break
-    raise AssertionError(f"no line matching {pattern!r}; stderr so far:\n{''.join(seen)}")
 
 
-def test_echo_hz_node_list_on_a_running_graph(cli, run_cli):
+def test_echo_hz_node_list_on_a_running_graph(cli, run_cli, wait_stderr):
     _run = run_cli
     graph = cli("launch", "unicycle", "--mpc", "--set", "mpc_steps=3000", "--json")
-    _wait_stderr(graph, r"graph ready")
+    wait_stderr(graph, r"graph ready")
     echo = _run("topic", "echo", "/lca/plant/state", "--once", "--timeout", "60")
     assert echo.returncode == 0, echo.stderr
     assert "state_dim: 3" in echo.stdout and echo.stdout.endswith("---\n")
@@ -55,10 +38,10 @@ def test_echo_hz_node_list_on_a_running_graph(cli, run_cli):
     assert _stop_or_explain(graph) == 130
 
 
-def test_ctrl_c_stops_a_launch_that_inherited_it_ignored(cli):
+def test_ctrl_c_stops_a_launch_that_inherited_it_ignored(cli, wait_stderr):
     """A job a script starts in the background inherits SIGINT ignored; `kill -INT` still stops it."""
     graph = cli("launch", "unicycle", "--mpc", "--set", "mpc_steps=3000", sigint_ignored=True)
-    _wait_stderr(graph, r"graph ready")
+    wait_stderr(graph, r"graph ready")
     graph.send_signal(signal.SIGINT)
     assert _stop_or_explain(graph) == 130
 
@@ -78,20 +61,20 @@ def _stop_or_explain(proc, timeout: float = 30.0) -> int:
         pytest.fail(f"still running {timeout:g} s after Ctrl-C; its stderr:\n{err[-6000:]}")
 
 
-def _until_ready(graph):
+def _until_ready(graph, wait_stderr):
     """The stderr lines read so far and the node pids, once the launcher says the graph is ready."""
     lines: list[str] = []
     pids = {}
     for _ in range(4):
-        m = _wait_stderr(graph, r"started (/lca/\w+) \(pid (\d+)\)", lines=lines)
+        m = wait_stderr(graph, r"started (/lca/\w+) \(pid (\d+)\)", lines=lines)
         pids[m.group(1)] = int(m.group(2))
-    _wait_stderr(graph, r"graph ready", lines=lines)
+    wait_stderr(graph, r"graph ready", lines=lines)
     return lines, pids
 
 
-def test_killed_node_is_reported_and_the_rest_stopped(cli, pid_alive):
+def test_killed_node_is_reported_and_the_rest_stopped(cli, pid_alive, wait_stderr):
     graph = cli("launch", "cartpole", "--set", "node_timeout=20")
-    lines, pids = _until_ready(graph)
+    lines, pids = _until_ready(graph, wait_stderr)
     os.kill(pids["/lca/tracker"], signal.SIGKILL)
     rc = graph.wait(timeout=60)
     err = "".join(lines) + graph.stderr.read()
@@ -124,9 +107,9 @@ def test_launch_json_like_solve(run_cli):
     assert max(abs(a - b) for xa, xb in zip(s["x"], ref["x"]) for a, b in zip(xa, xb)) < 1e-9
 
 
-def test_silent_node_is_named_after_node_timeout(cli, pid_alive):
+def test_silent_node_is_named_after_node_timeout(cli, pid_alive, wait_stderr):
     graph = cli("launch", "cartpole", "--set", "node_timeout=3")
-    lines, pids = _until_ready(graph)
+    lines, pids = _until_ready(graph, wait_stderr)
     os.kill(pids["/lca/tracker"], signal.SIGSTOP)  # alive but silent
     rc = graph.wait(timeout=60)
     err = "".join(lines) + graph.stderr.read()

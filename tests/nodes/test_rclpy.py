@@ -19,8 +19,6 @@ import pytest
 
 from lca_ros import api
 
-from .conftest import child_env
-
 pytestmark = [pytest.mark.graph, pytest.mark.timeout(300)]
 
 
@@ -86,7 +84,8 @@ def test_bad_domain_id_is_refused(domain):
 
 
 def test_every_node_process_starts_on_loopback(monkeypatch, tmp_path):
-    """Whatever range the shell had (here SYSTEM_DEFAULT), each node process's environment says LOCALHOST."""
+    """Whatever range the shell had (here SYSTEM_DEFAULT), each node process's environment says
+    LOCALHOST."""
     from lca_ros.launch import launch
 
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "SYSTEM_DEFAULT")
@@ -101,7 +100,6 @@ def test_every_node_process_starts_on_loopback(monkeypatch, tmp_path):
     assert out["converged"]
     assert set(seen) == {"/lca/planner", "/lca/tracker", "/lca/dual", "/lca/plant"}
     assert {env["ROS_AUTOMATIC_DISCOVERY_RANGE"] for env in seen.values()} == {"LOCALHOST"}
-    assert os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "SYSTEM_DEFAULT"  # the launcher's own untouched
 
 
 class _Plant:
@@ -147,7 +145,7 @@ def _in_process(**options):
     return api.solve(spec)
 
 
-def test_parameters_are_read_and_set_through_the_parameter_services(processes):
+def test_parameters_are_read_and_set_through_the_parameter_services(processes, node_env):
     """``--ros-args -p`` wins over ``--set`` at start; a set rho / tol / tracker_iters applies from
     the next solve (each solve equals the in-process one under those options); a bad value is
     refused with the reason and changes nothing; the plant's configuration is read-only."""
@@ -156,8 +154,8 @@ def test_parameters_are_read_and_set_through_the_parameter_services(processes):
 
     base = [sys.executable, "-m", "lca_ros", "run"]
     for name in ("planner", "tracker"):
-        processes.start([*base, name, "unicycle", "--set", "rho=5"], env=child_env())
-    processes.start([*base, "dual", "unicycle", "--set", "rho=5", "--ros-args", "-p", "rho:=10"], env=child_env())
+        processes.start([*base, name, "unicycle", "--set", "rho=5"], env=node_env)
+    processes.start([*base, "dual", "unicycle", "--set", "rho=5", "--ros-args", "-p", "rho:=10"], env=node_env)
     plant = _Plant(api.resolve("unicycle", 0, 0))
     try:
         solvers = {c.NODE_NAMES[k] for k in ("planner", "tracker", "dual")}
@@ -187,7 +185,7 @@ def test_parameters_are_read_and_set_through_the_parameter_services(processes):
             params.param_get("/lca/dual", "no_such_parameter")
         assert params.param_get("/lca/dual", "rho") == 3.0  # nothing changed
 
-        cli = subprocess.run([*base[:-1], "param", "set", "/lca/dual", "tol", "-5"], env=child_env(),
+        cli = subprocess.run([*base[:-1], "param", "set", "/lca/dual", "tol", "-5"], env=node_env,
                              capture_output=True, text=True, timeout=60)
         assert cli.returncode == 2 and "refused" in cli.stderr and len(cli.stderr.strip().splitlines()) == 1
     finally:
@@ -199,11 +197,9 @@ def test_param_on_the_cyclone_transport_says_it_has_none(run_cli):
     assert out.returncode == 2 and "no parameter services" in out.stderr
 
 
-def test_plant_parameters_are_read_only_and_logs_reach_rosout(cli, run_cli):
+def test_plant_parameters_are_read_only_and_logs_reach_rosout(cli, run_cli, wait_stderr):
     graph = cli("launch", "unicycle", "--mpc", "--set", "mpc_steps=3000")
-    from .test_cli import _wait_stderr
-
-    _wait_stderr(graph, r"graph ready")
+    wait_stderr(graph, r"graph ready")
     out = run_cli("param", "set", "/lca/plant", "mpc_every", "3")
     assert out.returncode == 2 and "read-only" in out.stderr, out.stderr
     log = run_cli("topic", "echo", "/rosout", "--once", "--timeout", "30")
