@@ -32,14 +32,19 @@ def _member(role: int, rounds: int, transport: str = "cyclonedds", timeout: floa
     pub = node.create_publisher(c.Dual, TOPICS[(role + 1) % 3], c.QOS_PROTOCOL)
     v = np.zeros((21, 3))
     arrivals: list[float] = []
+    token: list[int] = []  # member 0: the probe that made it round first; the others relay all
 
     def on_message(msg) -> None:
         if role == 0:
+            if not token:
+                token.append(int(msg.solve_id))
+            if msg.solve_id != token[0]:
+                return  # a later probe: dropped, one message circulates
             arrivals.append(time.monotonic())
             if len(arrivals) > rounds:
                 node.shutdown()
                 return
-        pub.publish(c.dual_msg(1, msg.iteration + 1, v, None, 1.0))
+        pub.publish(c.dual_msg(msg.solve_id, msg.iteration + 1, v, None, 1.0))
 
     sub = node.create_subscription(c.Dual, TOPICS[role], on_message, c.QOS_PROTOCOL)
     deadline = time.monotonic() + timeout
@@ -47,11 +52,15 @@ def _member(role: int, rounds: int, transport: str = "cyclonedds", timeout: floa
         node.spin_once(0.01)
         if time.monotonic() > deadline:
             raise SystemExit(f"ring member {role}: neighbours not found within {timeout:g} s")
-    if role == 0:
-        time.sleep(0.5)  # the other members' matches too
-        pub.publish(c.dual_msg(1, 0, v, None, 1.0))
+    probe, next_probe = 0, 0.0
     while not node.is_shutdown and time.monotonic() < deadline:
-        node.spin_once(0.1)
+        # member 0 sends a new probe every 0.25 s until one comes back: a member whose own writer
+        # was not matched yet when a message reached it cannot lose the ring's only message
+        if role == 0 and not token and time.monotonic() >= next_probe:
+            probe += 1
+            next_probe = time.monotonic() + 0.25
+            pub.publish(c.dual_msg(probe, 0, v, None, 1.0))
+        node.spin_once(0.05)
     if role == 0:
         rounds_s = np.diff(arrivals[5:])  # the first rounds warm the caches up
         print(json.dumps({"rounds": len(rounds_s), "round_ms": 1e3 * float(np.median(rounds_s))}), flush=True)

@@ -45,9 +45,10 @@ class RosBagRecorder:
 
         self._writer.open()
         self._node = RosNode("/_lca_recorder")
+        self._subs = {}
         for topic, tname in self.typed.items():
             conn = self._writer.add_connection(topic, tname, msgdef=msgdef(tname), rihs01=type_hash(tname))
-            self._node.create_subscription(message_class("rclpy", tname), topic,
+            self._subs[topic] = self._node.create_subscription(message_class("rclpy", tname), topic,
                                            lambda raw, t=topic, cn=conn: self._write(t, cn, raw),
                                            QoSProfile(depth=0), raw=True)
         self._thread = threading.Thread(target=self._run, name="bag-recorder", daemon=True)
@@ -65,8 +66,9 @@ class RosBagRecorder:
             self._node.spin_once(0.05)
 
     def matched(self, topic: str) -> int:
-        """Publishers of ``topic`` in the graph (0 before any)."""
-        return self._node.rclpy_node.count_publishers(topic) if self._node is not None else 0
+        """Publishers matched by the reader of ``topic`` (0 before any)."""
+        sub = getattr(self, "_subs", {}).get(topic)
+        return 0 if sub is None else sub.get_publisher_count()
 
     def stop(self, drain_s: float = 0.2) -> dict[str, int]:
         """Take what is still queued for up to ``drain_s`` s, then close the bag."""

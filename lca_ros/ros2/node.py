@@ -85,16 +85,6 @@ def _make_executor():
     return SingleThreadedExecutor()
 
 
-class _Subscription:
-    """An rclpy subscription with ``get_publisher_count`` (matched by topic name)."""
-
-    def __init__(self, node: _RclpyNode, sub, topic: str) -> None:
-        self._node, self.sub, self.topic = node, sub, topic
-
-    def get_publisher_count(self) -> int:
-        return self._node.count_publishers(self.topic)
-
-
 def _descriptor(name: str, value: Any, description: str, value_range: tuple | None, read_only: bool):
     kind = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
             float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING}[type(value)]
@@ -159,8 +149,9 @@ class RosNode:
                             raw: bool = False):
         from ..graph.qos import QOS_DEFAULT
 
-        sub = self._node.create_subscription(msg_type, topic, callback, qos_profile(qos or QOS_DEFAULT), raw=raw)
-        return _Subscription(self._node, sub, sub.topic_name)
+        # rclpy's Subscription.get_publisher_count is the matched count (as the Cyclone runtime's):
+        # a reader that counts a publisher receives what it writes from then on
+        return self._node.create_subscription(msg_type, topic, callback, qos_profile(qos or QOS_DEFAULT), raw=raw)
 
     def create_timer(self, period_s: float, callback: Callable[[], None]):
         if period_s <= 0:
@@ -205,7 +196,13 @@ class RosNode:
     def spin_once(self, timeout: float | None = None) -> bool:
         if self._shutdown:
             return False
-        self._executor.spin_once(timeout_sec=timeout)
+        self._in_spin = True
+        try:
+            self._executor.spin_once(timeout_sec=timeout)
+        finally:
+            self._in_spin = False
+            if self._shutdown:  # shut down from one of its callbacks: now that the executor is idle
+                self._destroy()
         return True
 
     def spin(self) -> None:
@@ -220,8 +217,16 @@ class RosNode:
         if self._shutdown:
             return
         self._shutdown = True
-        try:
-            self._executor.remove_node(self._node)
-            self._node.destroy_node()
-        except Exception:  # noqa: BLE001  (rclpy already shut down)
-            pass
+        if not getattr(self, "_in_spin", False):  # (an executor cannot be shut down from its own callback)
+            self._destroy()
+
+    def _destroy(self) -> None:
+        if getattr(self, "_destroyed", False):
+            return
+        self._destroyed = True
+        for step in (lambda: self._executor.remove_node(self._node), self._node.destroy_node,
+                     self._executor.shutdown):
+            try:
+                step()
+            except Exception:  # noqa: BLE001  (rclpy already shut down)
+                pass
