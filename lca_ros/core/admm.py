@@ -3,8 +3,13 @@
 One iteration ``k -> k+1``::
 
     (r, a)  = planner.update(C x^k + v^k, rho, u^k + w^k)        # trajectory generation (6a)
-    (x, u)  = tracker.track(x0, r, v^k, rho, a, w^k, u_init=u^k)  # feedback control     (6b)
+    (h, h_a) = (alpha r + (1 - alpha) C x^k, alpha a + (1 - alpha) u^k)   # over-relaxation
+    (x, u)  = tracker.track(x0, h, v^k, rho, h_a, w^k, u_init=u^k) # feedback control     (6b)
     (v, w)  = dual.step(C x, r, u, a)                              # coordination        (6c)
+
+with ``alpha = options.relax`` (Boyd et al. 2011, sec. 3.4.3; derivation in :mod:`.dual`; the
+dual layer forms the same ``h`` itself from the ``C x^k`` it saw last). ``alpha = 1`` is the
+paper's loop.
 
 Initialisation: ``u^0 = u_ref`` (or a warm start), ``x^0`` its rollout, ``v^0 = w^0 = 0``.
 
@@ -28,20 +33,33 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .dual import DualLayer
+from .dual import RHO_RULES, DualLayer, relaxed
 from .planner import Planner
 from .problem import Problem
 from .rollout import rollout
 from .tracker import TrackResult
 
 
+VARIANTS = {
+    "ours": {},
+    # the paper's algorithm: no relaxation, residual balancing, 10 iLQR iterations per (6b)
+    "paper": {"relax": 1.0, "rho_rule": "balance", "tracker_iters": 10},
+}
+
+
 @dataclass(frozen=True)
 class ADMMOptions:
-    """ADMM settings. ``rho0 = 25`` and residual balancing (mu = 10, tau = 2) as the paper.
+    """ADMM settings. ``rho0 = 25`` as the paper.
 
     ``tracker_iters`` caps the warm-started iLQR iterations per (x, u)-update: the paper uses
-    10; 2 reach the same success with fewer oracle calls (``--set tracker_iters=10`` for the
-    paper's setting). ``fused`` runs the whole loop as one jit where that is possible.
+    10; fewer reach the same success with fewer oracle calls. ``relax`` is the over-relaxation
+    ``alpha`` (1: none, the paper), ``rho_rule`` the penalty rule: ``"balance"`` (residual
+    balancing, mu = 10, tau = 2, the paper's) or ``"spectral"`` (Xu et al. 2017, every
+    ``spectral_every`` iterations, correlation threshold ``spectral_cor``); see :mod:`.dual`.
+    ``balance_rho = False`` keeps rho fixed under either rule.
+    ``variant="paper"`` is the paper's algorithm: it sets ``relax = 1``, ``rho_rule = "balance"``,
+    ``tracker_iters = 10`` whatever else says otherwise (``--set variant=paper``).
+    ``fused`` runs the whole loop as one jit where that is possible.
     """
 
     rho: float = 25.0
@@ -55,8 +73,23 @@ class ADMMOptions:
     rho_max: float = 1e4
     stall_iters: int = 150
     fused: bool = True
+    relax: float = 1.0
+    rho_rule: str = "balance"
+    spectral_every: int = 2
+    spectral_cor: float = 0.2
+    variant: str = "ours"
 
     def __post_init__(self):
+        if self.variant not in VARIANTS:
+            raise ValueError(f"variant must be one of {list(VARIANTS)}, got {self.variant!r}")
+        for key, value in VARIANTS[self.variant].items():
+            object.__setattr__(self, key, value)
+        if not 0.0 < float(self.relax) < 2.0:
+            raise ValueError(f"relax must be in (0, 2), got {self.relax}")
+        if self.rho_rule not in RHO_RULES:
+            raise ValueError(f"rho_rule must be one of {list(RHO_RULES)}, got {self.rho_rule!r}")
+        if int(self.spectral_every) < 1:
+            raise ValueError(f"spectral_every must be >= 1, got {self.spectral_every}")
         if self.rho <= 0:
             raise ValueError(f"rho must be positive, got {self.rho}")
         if self.tol <= 0:
@@ -125,7 +158,7 @@ class DualStart:
 def make_dual_layer(problem: Problem, options: ADMMOptions, x0_traj, u0, start: DualStart | None = None) -> DualLayer:
     """The dual layer at iteration 0: ``v^0 = w^0 = 0`` and ``rho^0 = options.rho`` (or the warm
     ``start``), residuals measured from ``r^0 = C x^0`` (and ``a^0 = u^0``), the options'
-    balancing, rho bounds and stall rule."""
+    rho rule, rho bounds, stall rule and relaxation."""
     use_a = problem.has_input_reference
     u0 = np.asarray(u0, dtype=float)
     v0 = np.zeros((problem.N + 1, problem.q)) if start is None else start.v
@@ -134,7 +167,9 @@ def make_dual_layer(problem: Problem, options: ADMMOptions, x0_traj, u0, start: 
                      np.asarray(x0_traj) @ np.asarray(problem.C, dtype=float).T,
                      u0 if use_a else None, tol=options.tol, balance=options.balance_rho, mu=options.mu,
                      tau=options.tau, rho_bounds=(DualLayer.DEFAULT_RHO_BOUNDS[0], options.rho_max),
-                     stall_iters=stall_iters(problem, options))
+                     stall_iters=stall_iters(problem, options), relax=float(options.relax),
+                     rho_rule=options.rho_rule, spectral_every=int(options.spectral_every),
+                     spectral_cor=float(options.spectral_cor))
 
 
 def make_tracker(problem: Problem, options: ADMMOptions):
@@ -146,6 +181,15 @@ def make_tracker(problem: Problem, options: ADMMOptions):
     from .tracker.ilqr import ILQRTracker
 
     return ILQRTracker(problem, max_iters=int(options.tracker_iters), tol=float(options.tracker_tol))
+
+
+def relaxed_target(alpha, r, a, Cx, u):
+    """The tracker's over-relaxed reference ``(h, h_a) = (alpha r + (1 - alpha) C x^k, alpha a +
+    (1 - alpha) u^k)`` from the plan ``(r, a)`` and the previous iterate (``h_a`` None without
+    ``a``); the same code in the layered loop and the tracker node, so the graph matches bit for bit."""
+    h = relaxed(float(alpha), np.asarray(r, dtype=float), np.asarray(Cx, dtype=float))
+    h_a = None if a is None else relaxed(float(alpha), np.asarray(a, dtype=float), np.asarray(u, dtype=float))
+    return h, h_a
 
 
 def initial_guess(problem: Problem, u_init=None) -> tuple[np.ndarray, np.ndarray]:
@@ -183,8 +227,10 @@ def solve_admm(problem: Problem, options: ADMMOptions = ADMMOptions(), *, u_init
     plan = track = upd = None
     for k in range(1, int(options.max_iters) + 1):
         rho = dual.rho
-        plan = planner.update(x @ C.T + dual.v, rho, (u + dual.w) if use_a else None)
-        track: TrackResult = tracker.track(problem.x0, plan.r, dual.v, rho, plan.a, dual.w, u_init=u)
+        Cx = x @ C.T
+        plan = planner.update(Cx + dual.v, rho, (u + dual.w) if use_a else None)
+        h, h_a = relaxed_target(options.relax, plan.r, plan.a, Cx, u)
+        track: TrackResult = tracker.track(problem.x0, h, dual.v, rho, h_a, dual.w, u_init=u)
         x, u = track.x, track.u
         upd = dual.step(x @ C.T, plan.r, u, plan.a)
         oracle_calls += 1 + int(track.iterations)

@@ -3,10 +3,10 @@
 When the r-update has the closed form of :func:`~.planner.closed_form_r` (no constraint set)
 and the tracker is iLQR, all three layers are pure array code, so the loop runs inside one
 ``lax.while_loop``: the same planner (eq. 6a), the same :func:`~.tracker.ilqr.ilqr_solve`
-(eq. 6b), the same dual update and residual balancing (eq. 6c), with no Python between
+(eq. 6b), the same over-relaxation, dual update and rho rule (eq. 6c), with no Python between
 iterations. (No stall rule: without constraint sets the r-update can always meet x.)
 It is compiled once per (dynamics, C, n, m, N, history capacity); ``x0``, the
-costs, ``rho``, ``tol``, ``max_iters`` and ``tracker_iters`` are traced, so a new initial
+costs, ``rho``, ``tol``, ``max_iters``, ``tracker_iters``, ``relax`` and the rho rule are traced, so a new initial
 state never recompiles. The layered path stays the reference (the node graph runs it); the
 tests hold the two to 1e-6.
 """
@@ -20,7 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
-from .dual import balanced_rho, dual_residual, primal_residual
+from .dual import balanced_rho, dual_residual, primal_residual, relaxed, spectral_rho
 from .planner import closed_form_r
 from .problem import Problem
 from .tracker.ilqr import ilqr_solve
@@ -41,7 +41,8 @@ def _compiled(dynamics, C_bytes: bytes, q: int, n: int, m: int, N: int, cap: int
     C = np.frombuffer(C_bytes, dtype=float).reshape(q, n)
     Cj = jnp.asarray(C)
 
-    def run(x0, U0, V0, Q, g, R, u_ref, rho0, tol, max_iters, tracker_iters, tracker_tol, balance, mu, tau, rho_lo, rho_hi):
+    def run(x0, U0, V0, Q, g, R, u_ref, rho0, tol, max_iters, tracker_iters, tracker_tol, balance, mu, tau, rho_lo, rho_hi,
+            relax, spectral, spectral_every, spectral_cor):
         from .tracker.ilqr import rollout
 
         X0 = rollout(dynamics, x0, U0)
@@ -49,28 +50,40 @@ def _compiled(dynamics, C_bytes: bytes, q: int, n: int, m: int, N: int, cap: int
         W_unit = jnp.broadcast_to(0.5 * jnp.eye(q), (N + 1, q, q))
         c = jnp.broadcast_to(u_ref, (N, m))
         hist = jnp.full((4, cap), jnp.nan)
+        # (r, lambda_hat, C x, lambda) at the spectral rule's last update (see .dual)
+        k0_state = (X0 @ Cj.T, rho0 * V0, X0 @ Cj.T, rho0 * V0)
         init = (jnp.int32(0), X0, U0, X0 @ Cj.T, V0, rho0, jnp.asarray(False),
-                jnp.int32(0), X0 @ Cj.T, jnp.zeros((N, m, n)), jnp.asarray(0.0), jnp.asarray(0.0), hist)
+                jnp.int32(0), X0 @ Cj.T, jnp.zeros((N, m, n)), jnp.asarray(0.0), jnp.asarray(0.0), hist, k0_state)
 
         def cond(s):
             k, conv = s[0], s[6]
             return (k < max_iters) & ~conv
 
         def body(s):
-            k, X, U, r_prev, v, rho, _, oracle, _, _, _, _, hist = s
-            r = closed_form_r(Q, g, X @ Cj.T + v, rho, r0, xp=jnp)                       # (6a)
-            X, U, K, iters, _ = ilqr_solve(dynamics, C, x0, U, rho * W_unit, r - v, R, c,  # (6b)
+            k, X, U, r_prev, v, rho, _, oracle, _, _, _, _, hist, k0_state = s
+            CXk = X @ Cj.T
+            r = closed_form_r(Q, g, CXk + v, rho, r0, xp=jnp)                            # (6a)
+            h = relaxed(relax, r, CXk)                                                     # over-relaxation
+            X, U, K, iters, _ = ilqr_solve(dynamics, C, x0, U, rho * W_unit, h - v, R, c,  # (6b)
                                            tracker_iters, tol=tracker_tol)
             CX = X @ Cj.T
-            v = v + CX - r                                                                 # (6c)
+            lam_hat = rho * (v + CXk - r)
+            v = v + CX - h                                                                 # (6c)
             p = primal_residual(CX, r)
             d = dual_residual(rho, r, r_prev)
             conv = (p <= tol) & (d <= tol)
-            new_rho = jnp.where(balance & ~conv,
-                                jnp.clip(balanced_rho(rho, p, d, mu, tau, xp=jnp), rho_lo, rho_hi), rho)
+            rk0, lh0, cx0, l0 = k0_state
+            spectral_now = spectral & ((k + 1) % spectral_every == 0)
+            bal = balanced_rho(rho, p, d, mu, tau, xp=jnp)
+            candidate = jnp.where(spectral, spectral_rho(rho, (r - rk0,), (lam_hat - lh0,), (cx0 - CX,),
+                                                         (rho * v - l0,), spectral_cor, bal, xp=jnp), bal)
+            apply = balance & ~conv & (~spectral | spectral_now)
+            new_rho = jnp.where(apply, jnp.clip(candidate, rho_lo, rho_hi), rho)
+            k0_state = jax.tree_util.tree_map(lambda new, old: jnp.where(apply & spectral, new, old),
+                                              (r, lam_hat, CX, rho * v), k0_state)
             v = v * (rho / new_rho)
             hist = hist.at[:, k].set(jnp.stack([p, d, rho, iters.astype(float)]))
-            return (k + 1, X, U, r, v, new_rho, conv, oracle + 1 + iters, r, K, p, d, hist)
+            return (k + 1, X, U, r, v, new_rho, conv, oracle + 1 + iters, r, K, p, d, hist, k0_state)
 
         return lax.while_loop(cond, body, init)
 
@@ -99,8 +112,10 @@ def solve_fused(problem: Problem, options, u_init=None, dual_start=None):
               np.asarray(problem.R, float), np.asarray(problem.u_ref, float), rho0, float(options.tol),
               np.int32(options.max_iters), np.int32(options.tracker_iters), float(options.tracker_tol),
               bool(options.balance_rho),
-              float(options.mu), float(options.tau), float(bounds[0]), float(options.rho_max))
-    k, X, U, _, v, rho, conv, oracle, r, K, p, d, hist = jax.device_get(out)
+              float(options.mu), float(options.tau), float(bounds[0]), float(options.rho_max),
+              float(options.relax), options.rho_rule == "spectral", np.int32(options.spectral_every),
+              float(options.spectral_cor))
+    k, X, U, _, v, rho, conv, oracle, r, K, p, d, hist, _ = jax.device_get(out)
     k = int(k)
     hist = np.asarray(hist)[:, :k]
     return SolveResult(

@@ -2,7 +2,8 @@
 
 On ``Reference(s, k)`` once ``Dual(s, k-1)`` is also held (buffered by ``(solve_id, iteration)``)::
 
-    (x, u, gains) = tracker.track(x0, r^k, v^{k-1}, rho, a^k, w^{k-1}, u_init=u^{k-1})  ->  Trajectory(s, k)
+    (h, h_a) = relaxed_target(relax, r^k, a^k, C x^{k-1}, u^{k-1})    # over-relaxation, as solve_admm
+    (x, u, gains) = tracker.track(x0, h, v^{k-1}, rho, h_a, w^{k-1}, u_init=u^{k-1})  ->  Trajectory(s, k)
 
 with ``u^0`` from ``initial_guess`` (computed on ``SolveRequest(s)``). The tracker is
 :func:`lca_ros.core.admm.make_tracker`'s: exact LQR (gains ``lqr_2dof``) or iLQR (``ilqr``).
@@ -12,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..core.admm import initial_guess, make_tracker
+from ..core.admm import initial_guess, make_tracker, relaxed_target
 from . import common as c
 
 
@@ -80,7 +81,8 @@ class TrackerNode(c.SolverNode):
                 return
             del self.refs[(s.solve_id, s.k)], self.duals[(s.solve_id, s.k - 1)]
             (r, a, rho), (v, w, _) = ref, dual
-            track = self.tracker(s.key).track(s.x0, r, v, rho, a, w, u_init=s.u)
+            h, h_a = relaxed_target(self.spec.options.relax, r, a, s.x @ np.asarray(s.problem.C, dtype=float).T, s.u)
+            track = self.tracker(s.key).track(s.x0, h, v, rho, h_a, w, u_init=s.u)
             s.x, s.u = np.asarray(track.x), np.asarray(track.u)
             self.pub_traj.publish(c.trajectory_msg(s.solve_id, s.k, track))
             s.k += 1

@@ -75,3 +75,60 @@ def test_stall_is_flagged_after_stall_iters_without_progress():
     layer = DualLayer(np.zeros((2, 1)), None, 1.0, np.zeros((2, 1)), balance=False, stall_iters=3)
     flags = [layer.step(Cx * 0.5**k, r).stalled for k in range(6)]  # halving: progress every step
     assert not any(flags)
+
+
+def test_over_relaxed_dual_update_matches_its_closed_form_by_hand():
+    """alpha = 1.6: v^{k+1} = v^k + C x^{k+1} - (1.6 r^{k+1} - 0.6 C x^k), the same for w with
+    (a, u); residuals are measured on the unrelaxed r (tol means the same)."""
+    Cx0 = np.array([[1.0], [2.0]])  # r^0 = C x^0
+    u0 = np.array([[0.5]])
+    layer = DualLayer(np.zeros((2, 1)), np.zeros((1, 1)), 1.0, Cx0, u0, balance=False, relax=1.6)
+    r1, Cx1 = np.array([[1.0], [3.0]]), np.array([[1.0], [2.5]])
+    a1, u1 = np.array([[1.5]]), np.array([[1.0]])
+    upd = layer.step(Cx1, r1, u1, a1)
+    # h = 1.6 (1, 3) - 0.6 (1, 2) = (1, 3.6); v = C x1 - h = (0, -1.1)
+    np.testing.assert_allclose(upd.v, [[0.0], [-1.1]], atol=1e-12)
+    # h_a = 1.6 * 1.5 - 0.6 * 0.5 = 2.1; w = 1.0 - 2.1 = -1.1
+    np.testing.assert_allclose(upd.w, [[-1.1]], atol=1e-12)
+    assert upd.primal_residual == pytest.approx(0.5**2 + 0.5**2)  # ||C x1 - r1||^2 + ||u1 - a1||^2
+    assert upd.dual_residual == pytest.approx(1.0**2 + 1.0**2)    # ||r1 - r0||^2 + ||a1 - a0||^2
+    # the next step relaxes against the C x^1, u^1 it saw: h = 1.6 (2, 2) - 0.6 (1, 2.5) = (2.6, 1.7)
+    upd2 = layer.step(np.array([[2.0], [2.0]]), np.array([[2.0], [2.0]]), np.array([[1.0]]), np.array([[1.0]]))
+    np.testing.assert_allclose(upd2.v, [[0.0 + 2.0 - 2.6], [-1.1 + 2.0 - 1.7]], atol=1e-12)
+    np.testing.assert_allclose(upd2.w, [[-1.1 + 1.0 - (1.6 - 0.6)]], atol=1e-12)
+    # alpha = 1 is the unrelaxed update exactly
+    plain = DualLayer(np.zeros((2, 1)), None, 1.0, Cx0, balance=False, relax=1.0)
+    np.testing.assert_array_equal(plain.step(Cx1, r1).v, Cx1 - r1)
+
+
+def test_spectral_rho_by_hand():
+    """Xu et al. 2017 on hand-made differences: both curvatures correlated -> sqrt(a b); one
+    uncorrelated -> the other; none -> unchanged."""
+    from lca_ros.core.dual import spectral_rho
+
+    dh, dlh = (np.array([1.0, 0.0]),), (np.array([2.0, 0.0]),)   # a_SD = a_MG = 2, corr 1
+    dg, dl = (np.array([0.0, 1.0]),), (np.array([0.0, 8.0]),)   # b_SD = b_MG = 8, corr 1
+    assert spectral_rho(5.0, dh, dlh, dg, dl) == pytest.approx(4.0)
+    ortho = (np.array([1.0, 0.0]),)  # <dg, dl> = 0: uncorrelated
+    assert spectral_rho(5.0, dh, dlh, (np.array([0.0, 1.0]),), ortho) == pytest.approx(2.0)
+    assert spectral_rho(5.0, (np.array([0.0, 1.0]),), ortho, dg, dl) == pytest.approx(8.0)
+    assert spectral_rho(5.0, (np.array([0.0, 1.0]),), ortho, (np.array([0.0, 1.0]),), ortho) == 5.0
+    # a_MG = 1, a_SD = 5 (2 a_MG <= a_SD): a = a_SD - a_MG / 2 = 4.5
+    dh2, dlh2 = (np.array([1.0, 0.0]),), (np.array([1.0, 2.0]),)
+    assert spectral_rho(5.0, dh2, dlh2, (np.array([0.0, 1.0]),), ortho) == pytest.approx(4.5)
+
+
+def test_spectral_layer_updates_every_t_f_iterations_and_rescales_the_duals():
+    layer = DualLayer(np.zeros((2, 1)), None, 8.0, np.zeros((2, 1)), tol=1e-12, rho_rule="spectral",
+                      spectral_every=2)
+    rhos = []
+    for k in range(1, 5):
+        upd = layer.step(np.full((2, 1), 1.0 / k), np.full((2, 1), 0.5 / k))
+        rhos.append(upd.rho)
+    assert rhos[0] == 8.0 and rhos[2] == rhos[1]  # odd iterations keep rho
+    assert layer.rho_bounds[0] <= rhos[-1] <= layer.rho_bounds[1]
+
+
+def test_bad_rho_rule_raises():
+    with pytest.raises(ValueError, match="rho_rule"):
+        DualLayer(np.zeros((2, 1)), None, 1.0, np.zeros((2, 1)), rho_rule="magic")
