@@ -18,7 +18,7 @@ from .core.rollout import rollout
 
 METHODS = ("admm", "ilqr")
 OPTION_KEYS = ("tol", "rho", "max_iters", "tracker_iters", "tracker_tol", "balance_rho", "mu", "tau", "rho_max", "stall_iters", "fused",
-               "relax", "rho_rule", "spectral_every", "spectral_cor", "variant")
+               "relax", "rho_rule", "spectral_every", "spectral_cor", "spectral_step", "variant")
 BUILD_KEYS = ("horizon", "x0", "cost_form", "goal")
 
 

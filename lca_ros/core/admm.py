@@ -42,27 +42,32 @@ from .tracker import TrackResult
 
 VARIANTS = {
     "ours": {},
-    # the paper's algorithm: no relaxation, residual balancing, 10 iLQR iterations per (6b)
-    "paper": {"relax": 1.0, "rho_rule": "balance", "tracker_iters": 10},
+    # the paper's algorithm: rho0 = 25, no relaxation, residual balancing, 10 iLQR iterations
+    # per (6b); the stall rule (not the paper's) keeps its former window of 150 iterations
+    "paper": {"relax": 1.0, "rho_rule": "balance", "tracker_iters": 10, "rho": 25.0, "stall_iters": 150},
 }
 
 
 @dataclass(frozen=True)
 class ADMMOptions:
-    """ADMM settings. ``rho0 = 25`` as the paper.
+    """ADMM settings; the defaults were chosen by measurement over the paper's table rows (README).
 
-    ``tracker_iters`` caps the warm-started iLQR iterations per (x, u)-update: the paper uses
-    10; fewer reach the same success with fewer oracle calls. ``relax`` is the over-relaxation
-    ``alpha`` (1: none, the paper), ``rho_rule`` the penalty rule: ``"balance"`` (residual
-    balancing, mu = 10, tau = 2, the paper's) or ``"spectral"`` (Xu et al. 2017, every
-    ``spectral_every`` iterations, correlation threshold ``spectral_cor``); see :mod:`.dual`.
+    ``rho`` is rho0 (the paper's 25; 0.5 here). ``tracker_iters`` caps the warm-started iLQR
+    iterations per (x, u)-update: the paper uses 10; 2 reach the same success with fewer oracle
+    calls. ``relax`` is the over-relaxation ``alpha`` (1: none, the paper's; 1.6 here),
+    ``rho_rule`` the penalty rule: ``"balance"`` (residual balancing, mu = 10, tau = 2, the
+    paper's) or ``"spectral"`` (the default: Xu et al. 2017, every
+    ``spectral_every`` iterations, correlation threshold ``spectral_cor``, at most a factor
+    ``spectral_step`` per update); see :mod:`.dual`.
     ``balance_rho = False`` keeps rho fixed under either rule.
+    ``stall_iters`` is the stall rule's window (constraint sets only; 150 before this rule set).
     ``variant="paper"`` is the paper's algorithm: it sets ``relax = 1``, ``rho_rule = "balance"``,
-    ``tracker_iters = 10`` whatever else says otherwise (``--set variant=paper``).
+    ``tracker_iters = 10``, ``rho = 25`` (and ``stall_iters = 150``) whatever else says
+    otherwise (``--set variant=paper``); see ``VARIANTS``.
     ``fused`` runs the whole loop as one jit where that is possible.
     """
 
-    rho: float = 25.0
+    rho: float = 0.5
     tol: float = 1e-2
     max_iters: int = 1000
     tracker_iters: int = 2
@@ -71,12 +76,13 @@ class ADMMOptions:
     mu: float = 10.0
     tau: float = 2.0
     rho_max: float = 1e4
-    stall_iters: int = 150
+    stall_iters: int = 50
     fused: bool = True
-    relax: float = 1.0
-    rho_rule: str = "balance"
-    spectral_every: int = 2
+    relax: float = 1.6
+    rho_rule: str = "spectral"
+    spectral_every: int = 10
     spectral_cor: float = 0.2
+    spectral_step: float = 2.0
     variant: str = "ours"
 
     def __post_init__(self):
@@ -88,6 +94,8 @@ class ADMMOptions:
             raise ValueError(f"relax must be in (0, 2), got {self.relax}")
         if self.rho_rule not in RHO_RULES:
             raise ValueError(f"rho_rule must be one of {list(RHO_RULES)}, got {self.rho_rule!r}")
+        if not float(self.spectral_step) > 1.0:
+            raise ValueError(f"spectral_step must be > 1, got {self.spectral_step}")
         if int(self.spectral_every) < 1:
             raise ValueError(f"spectral_every must be >= 1, got {self.spectral_every}")
         if self.rho <= 0:
@@ -169,7 +177,7 @@ def make_dual_layer(problem: Problem, options: ADMMOptions, x0_traj, u0, start: 
                      tau=options.tau, rho_bounds=(DualLayer.DEFAULT_RHO_BOUNDS[0], options.rho_max),
                      stall_iters=stall_iters(problem, options), relax=float(options.relax),
                      rho_rule=options.rho_rule, spectral_every=int(options.spectral_every),
-                     spectral_cor=float(options.spectral_cor))
+                     spectral_cor=float(options.spectral_cor), spectral_step=float(options.spectral_step))
 
 
 def make_tracker(problem: Problem, options: ADMMOptions):

@@ -44,6 +44,9 @@ Definitions used by every output and check of the project:
   keep rho where neither estimate is trusted; here residual balancing decides then (a safeguard:
   where the tracker stops moving, e.g. against an active corridor, ``Delta x = 0`` and the
   spectral rule alone would hold a rho too small to close the primal residual);
+- a spectral update changes rho by at most a factor ``spectral_step`` (a safeguard: on the
+  nonconvex low-order quadrotor one estimate jumped rho 40-fold, to where ``r`` just follows
+  ``x`` and the residuals close short of the goal);
 - either rule's rho is clipped to ``rho_bounds`` and the scaled duals are rescaled by
   ``rho_old / rho_new`` so the unscaled multiplier ``rho v`` is unchanged.
 
@@ -145,7 +148,7 @@ class DualLayer:
     stall_iters: iterations without progress of the primal residual that count as a stall
         (None: never).
     balance: rho adaptation on/off; ``rho_rule`` which one ("balance": ``mu``, ``tau``;
-        "spectral": ``spectral_every``, ``spectral_cor``); ``rho_bounds`` clip it.
+        "spectral": ``spectral_every``, ``spectral_cor``, ``spectral_step``); ``rho_bounds`` clip it.
     relax: the over-relaxation ``alpha`` (1: none).
     """
 
@@ -153,7 +156,7 @@ class DualLayer:
 
     def __init__(self, v0, w0, rho, r0, a0=None, *, tol=1e-2, balance=True, mu=10.0, tau=2.0,
                  rho_bounds=DEFAULT_RHO_BOUNDS, stall_iters=None, relax=1.0, rho_rule="balance",
-                 spectral_every=2, spectral_cor=0.2):
+                 spectral_every=2, spectral_cor=0.2, spectral_step=np.inf):
         if rho <= 0:
             raise ValueError(f"rho must be positive, got {rho}")
         if tol <= 0:
@@ -172,6 +175,7 @@ class DualLayer:
         self.best_primal, self.since_best = np.inf, 0
         self.relax, self.rho_rule = float(relax), rho_rule
         self.spectral_every, self.spectral_cor = int(spectral_every), float(spectral_cor)
+        self.spectral_step = float(spectral_step)
         self.k = 0
         lam0 = self._stack(self.v, self.w, self.rho)
         # (r, lambda_hat, C x, lambda) at the last spectral update k0 (iteration 0 at first)
@@ -211,10 +215,12 @@ class DualLayer:
             rh, lh0, cx0, l0 = self.k0_state
             rk, cxk = self._stack(r, a_), self._stack(Cx, u_)
             lam = self._stack(self.v, self.w, self.rho)
-            new_rho = float(np.clip(spectral_rho(
+            spec = spectral_rho(
                 self.rho, tuple(x - y for x, y in zip(rk, rh)), tuple(x - y for x, y in zip(lam_hat, lh0)),
                 tuple(y - x for x, y in zip(cxk, cx0)), tuple(x - y for x, y in zip(lam, l0)),
-                self.spectral_cor, balanced_rho(self.rho, p, d, self.mu, self.tau)), *self.rho_bounds))
+                self.spectral_cor, balanced_rho(self.rho, p, d, self.mu, self.tau))
+            spec = np.clip(spec, self.rho / self.spectral_step, self.rho * self.spectral_step)
+            new_rho = float(np.clip(spec, *self.rho_bounds))
             self.k0_state = (rk, lam_hat, cxk, lam)
         if new_rho != self.rho:
             scale = self.rho / new_rho

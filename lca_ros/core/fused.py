@@ -42,7 +42,7 @@ def _compiled(dynamics, C_bytes: bytes, q: int, n: int, m: int, N: int, cap: int
     Cj = jnp.asarray(C)
 
     def run(x0, U0, V0, Q, g, R, u_ref, rho0, tol, max_iters, tracker_iters, tracker_tol, balance, mu, tau, rho_lo, rho_hi,
-            relax, spectral, spectral_every, spectral_cor):
+            relax, spectral, spectral_every, spectral_cor, spectral_step):
         from .tracker.ilqr import rollout
 
         X0 = rollout(dynamics, x0, U0)
@@ -77,6 +77,7 @@ def _compiled(dynamics, C_bytes: bytes, q: int, n: int, m: int, N: int, cap: int
             bal = balanced_rho(rho, p, d, mu, tau, xp=jnp)
             candidate = jnp.where(spectral, spectral_rho(rho, (r - rk0,), (lam_hat - lh0,), (cx0 - CX,),
                                                          (rho * v - l0,), spectral_cor, bal, xp=jnp), bal)
+            candidate = jnp.where(spectral, jnp.clip(candidate, rho / spectral_step, rho * spectral_step), candidate)
             apply = balance & ~conv & (~spectral | spectral_now)
             new_rho = jnp.where(apply, jnp.clip(candidate, rho_lo, rho_hi), rho)
             k0_state = jax.tree_util.tree_map(lambda new, old: jnp.where(apply & spectral, new, old),
@@ -114,7 +115,7 @@ def solve_fused(problem: Problem, options, u_init=None, dual_start=None):
               bool(options.balance_rho),
               float(options.mu), float(options.tau), float(bounds[0]), float(options.rho_max),
               float(options.relax), options.rho_rule == "spectral", np.int32(options.spectral_every),
-              float(options.spectral_cor))
+              float(options.spectral_cor), float(options.spectral_step))
     k, X, U, _, v, rho, conv, oracle, r, K, p, d, hist, _ = jax.device_get(out)
     k = int(k)
     hist = np.asarray(hist)[:, :k]

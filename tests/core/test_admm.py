@@ -102,14 +102,19 @@ def test_dynamically_infeasible_constraints_stop_as_stalled_not_diverged():
     assert reachable < 0.0  # the corridor's x >= 0 really is out of reach at step 1
 
 
-def test_fused_and_layered_agree_step_by_step_on_a_sensitive_problem():
-    """quadrotor-loworder amplifies rounding (about 100x per iteration around k = 5): the two
-    paths agree to 1e-9 over the first iterations, which is what can be asked of them there."""
+@pytest.mark.parametrize("overrides, iters", [({"rho": 25.0, "relax": 1.0, "rho_rule": "balance"}, 3), ({}, 1)])
+def test_fused_and_layered_agree_step_by_step_on_a_sensitive_problem(overrides, iters):
+    """quadrotor-loworder amplifies rounding (about 100x per iteration around k = 5 with the
+    former defaults, rho0 = 25, balancing, 2 tracker iterations): the two paths agree to 1e-9
+    over the first iterations, which is what can be asked of them there. With our defaults
+    (rho0 = 0.5, alpha = 1.6), and with the paper's 10 tracker iterations, the amplification is
+    far stronger (measured: 1e-12 after the first iteration, 6e-3 after the second; 1e-3 after the
+    second with variant=paper), so there only the first iteration is held to it."""
     from dataclasses import replace
 
     sc = scenarios.get("quadrotor-loworder")
     p = sc.build(x0=scenarios.initial_state("quadrotor-loworder", 0, 0))
-    opts = replace(sc.options, max_iters=3)
+    opts = replace(sc.options, max_iters=iters, **overrides)
     a, b = solve_admm(p, opts), solve_admm(p, replace(opts, fused=False))
     np.testing.assert_allclose(a.x, b.x, atol=1e-9)
     np.testing.assert_allclose(a.history["primal_residual"], b.history["primal_residual"], rtol=1e-9)
@@ -128,5 +133,75 @@ def test_warm_start_from_the_previous_solution_converges_at_once(fused):
     warm = solve_admm(p, opts, u_init=cold.u, dual_start=DualStart(cold.v, cold.w, cold.rho))
     assert cold.converged and warm.converged
     assert warm.iterations <= 3 < cold.iterations
-    np.testing.assert_allclose(warm.x, cold.x, atol=0.05)
+    # within the stopping band: ||C x - r||^2 <= tol = 1e-2 lets a converged x sit up to 0.1 off r
+    # (measured here: 0.063 with our defaults, 0.032 with variant=paper)
+    np.testing.assert_allclose(warm.x, cold.x, atol=0.1)
     np.testing.assert_array_equal(shift_plan(np.arange(4.0)[:, None], 1)[:, 0], [1.0, 2.0, 3.0, 3.0])
+
+
+@pytest.mark.parametrize("overrides", [{"relax": 1.6, "rho_rule": "spectral"}, {"relax": 1.8, "rho_rule": "balance"},
+                                       {"relax": 1.6, "balance_rho": False}])
+def test_accelerated_admm_reaches_the_direct_qp_optimum(overrides):
+    """Over-relaxed ADMM with either rho rule (and with a fixed rho) on linear2d, with and without
+    a corridor: the same optimum as the QP solved directly."""
+    from dataclasses import replace
+
+    p0 = scenarios.get("linear2d").build()
+    band = AffineConstraint(G=np.array([[1.0, 0.0], [-1.0, 0.0]]), h=np.array([1.2, 1.2]),
+                            steps=tuple(range(1, p0.N + 1)), name="band |x1| <= 1.2")
+    for p, extra in ((p0, ()), (p0.replace(state_constraints=(band,)), (band,))):
+        res = solve_admm(p, replace(TIGHT, **overrides))
+        x, u, cost = direct_qp(p, extra)
+        assert res.converged
+        assert abs(p.cost(res.x, res.u) - cost) / cost <= 1e-4
+        np.testing.assert_allclose(res.x, x, atol=1e-3)
+        np.testing.assert_allclose(res.r, res.x, atol=1e-3)
+
+
+def test_over_relaxation_cuts_iterations_at_a_fixed_rho_on_linear2d():
+    """Boyd sec. 3.4.3: at the same fixed rho, alpha = 1.6 needs fewer iterations than alpha = 1."""
+    from dataclasses import replace
+
+    p = scenarios.get("linear2d").build()
+    base = replace(TIGHT, balance_rho=False)
+    plain, relaxed = solve_admm(p, replace(base, relax=1.0)), solve_admm(p, replace(base, relax=1.6))
+    assert plain.converged and relaxed.converged
+    assert relaxed.iterations < 0.8 * plain.iterations
+
+
+def test_variant_paper_is_relax_1_balance_tracker_iters_10():
+    from dataclasses import replace
+
+    from lca_ros.core.admm import VARIANTS
+
+    paper = ADMMOptions(variant="paper")
+    assert (paper.relax, paper.rho_rule, paper.tracker_iters, paper.rho) == (1.0, "balance", 10, 25.0)
+    spelled = ADMMOptions(**VARIANTS["paper"])
+    assert replace(paper, variant="ours") == spelled
+    # the preset wins over a conflicting setting; ours is the default
+    assert ADMMOptions(variant="paper", relax=1.6).relax == 1.0
+    assert ADMMOptions().variant == "ours" and ADMMOptions().relax != 1.0
+    with pytest.raises(ValueError, match="variant"):
+        ADMMOptions(variant="fast")
+    # and it solves as the spelled-out options do, on the fused and the layered path
+    sc = scenarios.get("unicycle")
+    p = sc.build(x0=scenarios.initial_state("unicycle", 0, 0))
+    for fused in (True, False):
+        a = solve_admm(p, replace(sc.options, variant="paper", fused=fused))
+        b = solve_admm(p, replace(sc.options, **VARIANTS["paper"], fused=fused))
+        assert a.oracle_calls == b.oracle_calls
+        np.testing.assert_array_equal(a.x, b.x)
+
+
+@pytest.mark.parametrize("name, ic", [("unicycle", 3), ("quadrotor", 1)])
+@pytest.mark.parametrize("overrides", [{"variant": "paper"}, {"relax": 1.6, "rho_rule": "balance"}])
+def test_fused_and_layered_agree_for_both_variants(name, ic, overrides):
+    from dataclasses import replace
+
+    sc = scenarios.get(name)
+    p = sc.build(x0=scenarios.initial_state(name, ic, 0))
+    opts = replace(sc.options, max_iters=400, **overrides)
+    fused, layered = solve_admm(p, opts), solve_admm(p, replace(opts, fused=False))
+    assert fused.iterations == layered.iterations and fused.oracle_calls == layered.oracle_calls
+    np.testing.assert_allclose(fused.x, layered.x, atol=1e-6)
+    np.testing.assert_allclose(fused.history["rho"], layered.history["rho"], rtol=1e-9)
