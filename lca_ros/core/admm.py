@@ -5,6 +5,7 @@ One iteration ``k -> k+1``::
     (r, a)  = planner.update(C x^k + v^k, rho, u^k + w^k)        # trajectory generation (6a)
     (h, h_a) = (alpha r + (1 - alpha) C x^k, alpha a + (1 - alpha) u^k)   # over-relaxation
     (x, u)  = tracker.track(x0, h, v^k, rho, h_a, w^k, u_init=u^k) # feedback control     (6b)
+                                                                   # (linear gains rebased to r)
     (v, w)  = dual.step(C x, r, u, a)                              # coordination        (6c)
 
 with ``alpha = options.relax`` (Boyd et al. 2011, sec. 3.4.3; derivation in :mod:`.dual`; the
@@ -37,7 +38,7 @@ from .dual import RHO_RULES, DualLayer, relaxed
 from .planner import Planner
 from .problem import Problem
 from .rollout import rollout
-from .tracker import TrackResult
+from .tracker import LinearGains, TrackResult
 
 
 VARIANTS = {
@@ -200,6 +201,22 @@ def relaxed_target(alpha, r, a, Cx, u):
     return h, h_a
 
 
+def relaxed_track(tracker, alpha, x0, r, a, v, w, rho, Cx, u) -> TrackResult:
+    """The (x, u)-update (6b) toward the over-relaxed reference (:func:`relaxed_target`), warm
+    from ``u = u^k``. A linear tracker's 2DOF gains are then rewritten for ``r`` (the reference
+    every consumer is given, :func:`~.tracker.lqr.rebase_2dof`): the same law, so the plant
+    still retraces ``x``. The layered loop and the tracker node both call this."""
+    h, h_a = relaxed_target(alpha, r, a, Cx, u)
+    track = tracker.track(x0, h, v, rho, h_a, w, u_init=u)
+    if float(alpha) != 1.0 and isinstance(track.gains, LinearGains):
+        from dataclasses import replace
+
+        from .tracker.lqr import rebase_2dof
+
+        track = replace(track, gains=rebase_2dof(track.gains, h, r))
+    return track
+
+
 def initial_guess(problem: Problem, u_init=None) -> tuple[np.ndarray, np.ndarray]:
     """``(x^0, u^0)``: the warm start (default ``u_ref`` at every step) and its rollout."""
     N, m = problem.N, problem.m
@@ -237,8 +254,7 @@ def solve_admm(problem: Problem, options: ADMMOptions = ADMMOptions(), *, u_init
         rho = dual.rho
         Cx = x @ C.T
         plan = planner.update(Cx + dual.v, rho, (u + dual.w) if use_a else None)
-        h, h_a = relaxed_target(options.relax, plan.r, plan.a, Cx, u)
-        track: TrackResult = tracker.track(problem.x0, h, dual.v, rho, h_a, dual.w, u_init=u)
+        track = relaxed_track(tracker, options.relax, problem.x0, plan.r, plan.a, dual.v, dual.w, rho, Cx, u)
         x, u = track.x, track.u
         upd = dual.step(x @ C.T, plan.r, u, plan.a)
         oracle_calls += 1 + int(track.iterations)

@@ -2,8 +2,11 @@
 
 On ``Reference(s, k)`` once ``Dual(s, k-1)`` is also held (buffered by ``(solve_id, iteration)``)::
 
-    (h, h_a) = relaxed_target(relax, r^k, a^k, C x^{k-1}, u^{k-1})    # over-relaxation, as solve_admm
-    (x, u, gains) = tracker.track(x0, h, v^{k-1}, rho, h_a, w^{k-1}, u_init=u^{k-1})  ->  Trajectory(s, k)
+    (x, u, gains) = relaxed_track(tracker, relax, x0, r^k, a^k, v^{k-1}, w^{k-1}, rho, C x^{k-1}, u^{k-1})
+                                                                    ->  Trajectory(s, k)
+
+(:func:`lca_ros.core.admm.relaxed_track`, as ``solve_admm``: the tracker's target is the
+over-relaxed ``h = relax r^k + (1 - relax) C x^{k-1}``; linear gains are rewritten for ``r^k``)
 
 with ``u^0`` from ``initial_guess`` (computed on ``SolveRequest(s)``). The tracker is
 :func:`lca_ros.core.admm.make_tracker`'s: exact LQR (gains ``lqr_2dof``) or iLQR (``ilqr``).
@@ -13,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..core.admm import initial_guess, make_tracker, relaxed_target
+from ..core.admm import initial_guess, make_tracker, relaxed_track
 from . import common as c
 
 
@@ -81,8 +84,8 @@ class TrackerNode(c.SolverNode):
                 return
             del self.refs[(s.solve_id, s.k)], self.duals[(s.solve_id, s.k - 1)]
             (r, a, rho), (v, w, _) = ref, dual
-            h, h_a = relaxed_target(self.spec.options.relax, r, a, s.x @ np.asarray(s.problem.C, dtype=float).T, s.u)
-            track = self.tracker(s.key).track(s.x0, h, v, rho, h_a, w, u_init=s.u)
+            track = relaxed_track(self.tracker(s.key), self.spec.options.relax, s.x0, r, a, v, w, rho,
+                                  s.x @ np.asarray(s.problem.C, dtype=float).T, s.u)
             s.x, s.u = np.asarray(track.x), np.asarray(track.u)
             self.pub_traj.publish(c.trajectory_msg(s.solve_id, s.k, track))
             s.k += 1

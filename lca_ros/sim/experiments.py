@@ -32,6 +32,7 @@ import numpy as np
 from .. import api
 from .. import scenarios as _scenarios
 from . import tables
+from .paper import VARIANT_SUFFIX
 
 NAMES = ("linear", "cartpole", "unicycle", "quadrotor", "obstacle")
 NOISE_SUCCESS_RADIUS = 0.5
@@ -40,12 +41,26 @@ FIGURE_ROLLOUTS = 5
 
 @dataclass(frozen=True)
 class Row:
-    """One table line: ``label`` solved on ``scenario`` by ``method`` ("admm" or "ilqr")."""
+    """One table line: ``label`` solved on ``scenario`` by ``method`` ("admm" or "ilqr") with the
+    ``--set`` ``overrides`` (pairs)."""
 
     label: str
     scenario: str
     method: str = "admm"
     noise: bool = False  # execute the ADMM nominal in closed loop on the noisy linear system
+    overrides: tuple = ()
+
+
+def with_paper_variant(rows) -> tuple[Row, ...]:
+    """Every ADMM row followed by the same row solved by the paper's algorithm
+    (``--set variant=paper``: rho0 = 25, no relaxation, residual balancing, 10 tracker
+    iterations), labelled ``"<label>, paper's ADMM"``."""
+    out = []
+    for row in rows:
+        out.append(row)
+        if row.method == "admm":
+            out.append(Row(row.label + VARIANT_SUFFIX, row.scenario, "admm", row.noise, (("variant", "paper"),)))
+    return tuple(out)
 
 
 @dataclass(frozen=True)
@@ -62,34 +77,34 @@ EXPERIMENTS: dict[str, Experiment] = {
     for e in [
         Experiment(
             "linear", "2-D linear system (eq. 19), with and without disturbance", "linear2d",
-            (Row("Ours (deterministic)", "linear2d"), Row("Ours (noise)", "linear2d-noise", noise=True)),
+            with_paper_variant((Row("Ours (deterministic)", "linear2d"), Row("Ours (noise)", "linear2d-noise", noise=True))),
             ("linear_deterministic.png", "linear_noise.png"),
         ),
         Experiment(
             "cartpole", "Table 1: cart-pole", "cartpole",
-            (Row("Ours", "cartpole"), Row("iLQR", "cartpole", "ilqr"),
-             Row("Ours (rk4)", "cartpole-rk4"), Row("iLQR (rk4)", "cartpole-rk4", "ilqr")),
+            with_paper_variant((Row("Ours", "cartpole"), Row("iLQR", "cartpole", "ilqr"),
+                                Row("Ours (rk4)", "cartpole-rk4"), Row("iLQR (rk4)", "cartpole-rk4", "ilqr"))),
             ("cartpole_traces.png", "cartpole_rk4_traces.png"),
         ),
         Experiment(
             "unicycle", "Table 2: unicycle", "unicycle",
-            (Row("Ours", "unicycle"), Row("Ours (corridor)", "unicycle-corridor"),
-             Row("Ours (low order)", "unicycle-loworder"),
-             Row("Ours (low order corr.)", "unicycle-loworder-corridor"),
-             Row("Ours (low order, corr., vel constr)", "unicycle-loworder-corridor-speed"),
-             Row("iLQR", "unicycle", "ilqr")),
+            with_paper_variant((Row("Ours", "unicycle"), Row("Ours (corridor)", "unicycle-corridor"),
+                                Row("Ours (low order)", "unicycle-loworder"),
+                                Row("Ours (low order corr.)", "unicycle-loworder-corridor"),
+                                Row("Ours (low order, corr., vel constr)", "unicycle-loworder-corridor-speed"),
+                                Row("iLQR", "unicycle", "ilqr"))),
             ("unicycle_trajectories.png", "unicycle_corridor.png", "unicycle_loworder_speed.png",
              "unicycle_convergence.png"),
         ),
         Experiment(
             "quadrotor", "Table 3: quadrotor", "quadrotor",
-            (Row("Ours", "quadrotor"), Row("Ours (low order)", "quadrotor-loworder"),
-             Row("iLQR", "quadrotor", "ilqr")),
+            with_paper_variant((Row("Ours", "quadrotor"), Row("Ours (low order)", "quadrotor-loworder"),
+                                Row("iLQR", "quadrotor", "ilqr"))),
             ("quadrotor_3d.png",),
         ),
         Experiment(
             "obstacle", "Unicycle with a rectangular obstacle (appendix, MIQP planner)", "unicycle",
-            (Row("Ours (obstacle)", "unicycle-obstacle"),),
+            with_paper_variant((Row("Ours (obstacle)", "unicycle-obstacle"),)),
             ("unicycle_obstacle.png",),
         ),
     ]
@@ -146,7 +161,7 @@ def solve_one(row: Row, ic: int, seed: int) -> Run:
     entry: dict = {"ic": ic}
     t0 = time.perf_counter()
     try:
-        spec = api.resolve(row.scenario, ic=ic, seed=seed)
+        spec = api.resolve(row.scenario, ic=ic, seed=seed, overrides=dict(row.overrides))
         result = api.solve(spec, row.method)
         s = api.summary(spec, result)
     except Exception as e:  # noqa: BLE001 - one bad initial state must not kill the study
@@ -216,7 +231,10 @@ def compute_rows(exp: Experiment, runs: dict[str, list[Run]]) -> list[dict]:
 
 
 def table_notes(res: ExperimentResult) -> list[str]:
-    notes = []
+    notes = [f"Rows ending in \"{VARIANT_SUFFIX.lstrip(', ')}\": the same problem solved by the paper's algorithm "
+             "(`--set variant=paper`: rho0 = 25, no over-relaxation, residual balancing, 10 iLQR iterations "
+             "per (x, u)-update); the others by our defaults (rho0 = 0.5, over-relaxation 1.6, spectral "
+             "penalty, 2 iLQR iterations). Same tol, same residuals."]
     if res.experiment.name == "linear":
         noisy = res.runs.get("Ours (noise)", [])
         ol = [r.entry["open_loop_terminal_error"] for r in noisy if r.ok]

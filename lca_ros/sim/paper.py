@@ -8,6 +8,10 @@ from __future__ import annotations
 
 PAPER_N_ICS = 20
 
+VARIANT_SUFFIX = ", paper's ADMM"
+"""The label suffix of a row solved by the paper's algorithm (``--set variant=paper``); such a
+row shows the paper's number of the row it repeats."""
+
 #: Table 1 (cart-pole), Table 2 (unicycle), Table 3 (quadrotor).
 PAPER: dict[str, dict[str, tuple[float, float, float]]] = {
     "cartpole": {
@@ -34,7 +38,7 @@ TABLE_NUMBER = {"cartpole": 1, "unicycle": 2, "quadrotor": 3}
 
 def paper_row(experiment: str, label: str) -> tuple[float, float, float] | None:
     """``(iterations mean, iterations std, success %)`` of the paper's row, or None."""
-    return PAPER.get(experiment, {}).get(label)
+    return PAPER.get(experiment, {}).get(label.removesuffix(VARIANT_SUFFIX))
 
 
 def format_paper(experiment: str, label: str) -> str:

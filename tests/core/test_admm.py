@@ -205,3 +205,16 @@ def test_fused_and_layered_agree_for_both_variants(name, ic, overrides):
     assert fused.iterations == layered.iterations and fused.oracle_calls == layered.oracle_calls
     np.testing.assert_allclose(fused.x, layered.x, atol=1e-6)
     np.testing.assert_allclose(fused.history["rho"], layered.history["rho"], rtol=1e-9)
+
+
+def test_relaxed_linear_gains_are_written_for_the_returned_reference():
+    """The LQR tracker tracks h = alpha r + (1 - alpha) C x^k; its 2DOF gains are rebased so that
+    the law applied with the returned r (what the plant is given) retraces x exactly."""
+    from lca_ros.core.tracker.lqr import rollout_2dof
+
+    p = scenarios.get("linear2d").build()
+    res = solve_admm(p, ADMMOptions(relax=1.6))
+    assert res.converged
+    x, u = rollout_2dof(p.A, p.B, res.gains, res.r, p.x0)
+    np.testing.assert_allclose(x, res.x, atol=1e-9)
+    np.testing.assert_allclose(u, res.u, atol=1e-9)

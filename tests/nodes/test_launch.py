@@ -77,17 +77,22 @@ def test_bag_has_every_topic(linear2d):
     np.testing.assert_array_equal(sol[c.T_SOLUTION_TRAJECTORY].x, np.ravel(out["x"]))
 
 
-def test_cartpole_matches_in_process():
-    ov = {"max_iters": 20}
+@pytest.mark.parametrize("variant", ["ours", "paper"])
+def test_cartpole_matches_in_process(variant):
+    """Both variants: over-relaxation and the spectral rule (two rho updates in 20 iterations)
+    in the tracker and dual nodes, and the paper's loop."""
+    ov = {"max_iters": 20, "variant": variant}
     out = launch("cartpole", overrides=ov, verbose=False)
     _same_answer(out, _reference("cartpole", ov))
     assert out["closed_loop"]["steps"] == 40
 
 
-def test_corridor_matches_in_process():
-    """The constrained (cvxpy) planner path: same iterations, same states."""
-    out = launch("unicycle-corridor", verbose=False)
-    ref = _reference("unicycle-corridor")
+@pytest.mark.parametrize("target", ["unicycle-corridor", "unicycle-loworder-corridor-speed"])
+def test_corridor_matches_in_process(target):
+    """The constrained (cvxpy) planner path, and the input reference a = u (relaxed as r is):
+    same iterations, same states."""
+    out = launch(target, verbose=False)
+    ref = _reference(target)
     _same_answer(out, ref)
     assert out["stop_reason"] == ref["stop_reason"]
 

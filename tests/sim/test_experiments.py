@@ -10,6 +10,7 @@ import pytest
 
 from lca_ros import scenarios
 from lca_ros.sim import experiments, tables
+from lca_ros.sim.paper import VARIANT_SUFFIX
 from lca_ros.sim_cli import main as sim_main
 
 N_ICS = 2
@@ -72,14 +73,15 @@ def test_admm_rows_converge_and_succeed(all_result, name, label):
     _code, out, _stdout, _stderr = all_result
     res = json.loads((out / name / "results.json").read_text())
     problems = []
+    base = label.removesuffix(VARIANT_SUFFIX)  # the paper's-variant row of a row shares its notes
     for e in res["entries"][label]:
         assert e["error"] is None, (label, e.get("error"))
         if not e["converged"]:
             problems.append(f"ic {e['ic']} not converged")
-        if (name, label) not in AUTHORS_MODEL and not e["success"]:
+        if (name, base) not in AUTHORS_MODEL and not e["success"]:
             problems.append(f"ic {e['ic']} failed (terminal error {e['terminal_error']:.3f})")
-    if problems and (name, label) in KNOWN:
-        pytest.xfail(f"{KNOWN[name, label]}: {'; '.join(problems)}")
+    if problems and (name, base) in KNOWN:
+        pytest.xfail(f"{KNOWN[name, base]}: {'; '.join(problems)}")
     assert not problems, problems
 
 
@@ -114,6 +116,18 @@ def test_same_initial_states_across_rows(all_result):
                 np.testing.assert_array_equal(e["x0"], x0s[e["ic"]])
 
 
+def test_every_admm_row_has_its_paper_variant_row():
+    from lca_ros.sim.paper import paper_row
+
+    for name, exp in experiments.EXPERIMENTS.items():
+        rows = {row.label: row for row in exp.rows}
+        for row in exp.rows:
+            if row.method == "admm" and not row.label.endswith(VARIANT_SUFFIX):
+                twin = rows[row.label + VARIANT_SUFFIX]
+                assert twin.scenario == row.scenario and dict(twin.overrides) == {"variant": "paper"}
+                assert paper_row(name, twin.label) == paper_row(name, row.label)
+
+
 def test_family_draws_agree():
     for exp in experiments.EXPERIMENTS.values():
         experiments.check_initial_states(exp, 5, 3)
@@ -135,8 +149,9 @@ def test_failed_solve_is_recorded(monkeypatch, tmp_path):
     e = res.runs["Ours (deterministic)"][0].entry
     assert not e["success"] and not e["converged"] and "no plan (test)" in e["error"]
     saved = json.loads((tmp_path / "results.json").read_text())
-    assert saved["rows"][0]["n_errors"] == 1 and saved["rows"][0]["success_rate"] == 0.0
-    assert saved["rows"][1]["success_rate"] == 1.0  # the other row still ran
+    rows = {r["method"]: r for r in saved["rows"]}
+    assert rows["Ours (deterministic)"]["n_errors"] == 1 and rows["Ours (deterministic)"]["success_rate"] == 0.0
+    assert rows["Ours (noise)"]["success_rate"] == 1.0  # the other row still ran
 
 
 def test_unknown_experiment_exit_2(capsys):

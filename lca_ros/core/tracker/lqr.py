@@ -361,6 +361,18 @@ def apply_2dof(gains: LinearGains, r: np.ndarray, t: int, x_t: np.ndarray) -> np
     return -gains.K_fb[t] @ e - _feedforward(gains.K_ff[t], r, t) - gains.nu[t]
 
 
+def rebase_2dof(gains: LinearGains, r_from: np.ndarray, r_to: np.ndarray) -> LinearGains:
+    """The same control law written for another reference: ``apply_2dof(rebased, r_to, t, x) ==
+    apply_2dof(gains, r_from, t, x)`` for every ``t`` and ``x`` (the law is affine in the
+    reference, so only ``nu`` changes: ``nu'_t = nu_t + K_fb[t] (r_to,t - r_from,t) +
+    K_ff[t] mu_t(r_from - r_to)``). Over-relaxed ADMM tracks ``h`` but publishes ``r``."""
+    r_from, r_to = np.asarray(r_from, dtype=float), np.asarray(r_to, dtype=float)
+    d = r_from - r_to
+    nu = np.stack([gains.nu[t] - gains.K_fb[t] @ d[t] + _feedforward(gains.K_ff[t], d, t)
+                   for t in range(gains.nu.shape[0])])
+    return LinearGains(K_fb=gains.K_fb, K_ff=gains.K_ff, nu=nu)
+
+
 def rollout_2dof(
     A: np.ndarray, B: np.ndarray, gains: LinearGains, r: np.ndarray, x0: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
