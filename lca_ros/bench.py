@@ -1,8 +1,10 @@
 """``lca-ros bench``: medians and ratios side by side, in one run.
 
-Per scenario: the one-time JIT compile (persistent cache off, so it is the real figure), the
+Per scenario (by default every ADMM row of the paper's tables, plus linear2d and cartpole-rk4)
+and per variant (ours: the defaults; paper: ``--set variant=paper``, the paper's algorithm),
+in one run: the one-time JIT compile (persistent cache off, so it is the real figure), the
 median wall time of a full solve after warm-up for the fused path and the layer-by-layer
-path (and their ratio), the median oracle calls and ADMM iterations, the success rate over
+path (and their ratio), the mean oracle calls and ADMM iterations, the success rate over
 the initial states; then iLQR's time per iteration against trajax's (measured on this kind of
 machine: 0.8-1.1 ms per iteration on cartpole, N = 40); with ``--graph``, the node graph's
 time per ADMM iteration next to the in-process solver's.
@@ -15,7 +17,9 @@ import time
 
 import numpy as np
 
-DEFAULT_SCENARIOS = ("linear2d", "unicycle", "unicycle-loworder-corridor-speed", "cartpole", "cartpole-rk4", "quadrotor")
+DEFAULT_SCENARIOS = ("linear2d", "cartpole", "cartpole-rk4", "unicycle", "unicycle-corridor", "unicycle-loworder",
+                     "unicycle-loworder-corridor", "unicycle-loworder-corridor-speed", "quadrotor", "quadrotor-loworder")
+VARIANTS = ("ours", "paper")
 TRAJAX_MS_PER_ITER = (0.8, 1.1)  # trajax iLQR on cartpole, N = 40, this 2-core machine (the team's measurement)
 
 
@@ -25,10 +29,11 @@ def _timed(fn):
     return out, time.perf_counter() - t
 
 
-def bench_scenario(name: str, ics: int, repeats: int) -> dict:
+def bench_scenario(name: str, ics: int, repeats: int, overrides: dict | None = None) -> dict:
     from . import api
 
-    specs = [api.resolve(name, ic=i) for i in range(ics)]
+    overrides = dict(overrides or {})
+    specs = [api.resolve(name, ic=i, overrides=overrides) for i in range(ics)]
     _, first = _timed(lambda: api.solve(specs[0]))  # compile (cache off) + one solve
     fused, layered, oracle, iters, success = [], [], [], [], []
     for spec in specs:
@@ -41,7 +46,7 @@ def bench_scenario(name: str, ics: int, repeats: int) -> dict:
     from .core.fused import eligible
 
     if eligible(specs[0].problem):
-        lay_specs = [api.resolve(name, ic=i, overrides={"fused": False}) for i in range(ics)]
+        lay_specs = [api.resolve(name, ic=i, overrides={**overrides, "fused": False}) for i in range(ics)]
         api.solve(lay_specs[0])
         for spec in lay_specs:
             _, dt = _timed(lambda: api.solve(spec))
@@ -77,18 +82,22 @@ def main(args) -> int:
     jax.config.update("jax_enable_compilation_cache", False)
     names = args.scenarios or list(DEFAULT_SCENARIOS)
     print(f"lca-ros bench: {args.ics} initial states x {args.repeats} repeats per scenario; medians after warm-up")
-    head = f"{'scenario':<34}{'compile s':>10}{'solve ms':>10}{'layered ms':>12}{'ratio':>7}{'oracle':>8}{'ADMM it':>9}{'success':>9}"
+    head = (f"{'scenario':<34}{'variant':>8}{'compile s':>10}{'solve ms':>10}{'layered ms':>12}{'ratio':>7}"
+            f"{'oracle':>8}{'ADMM it':>9}{'success':>9}")
     print(head)
     print("-" * len(head))
     for name in names:
-        r = bench_scenario(name, args.ics, args.repeats)
-        lay = r["layered_ms"]
-        lay_s, ratio = (f"{lay:>12.1f}", f"{lay / r['fused_ms']:>7.2f}") if lay else (f"{'(same)':>12}", f"{'-':>7}")
-        print(f"{name:<34}{r['compile_s']:>10.2f}{r['fused_ms']:>10.1f}{lay_s}{ratio}"
-              f"{r['oracle_calls']:>8.1f}{r['admm_iterations']:>9.1f}{100 * r['success']:>8.0f}%", flush=True)
-    print("(solve = what `lca-ros solve` runs: the whole ADMM loop in one jit where the planner has a closed form"
-          " and the tracker is iLQR, else layer by layer; layered = layer by layer, as the node graph; ratio ="
-          " layered / solve)")
+        for variant in VARIANTS:
+            r = bench_scenario(name, args.ics, args.repeats, {"variant": variant})
+            lay = r["layered_ms"]
+            lay_s, ratio = (f"{lay:>12.1f}", f"{lay / r['fused_ms']:>7.2f}") if lay else (f"{'(same)':>12}", f"{'-':>7}")
+            print(f"{name if variant == VARIANTS[0] else '':<34}{variant:>8}{r['compile_s']:>10.2f}{r['fused_ms']:>10.1f}"
+                  f"{lay_s}{ratio}{r['oracle_calls']:>8.1f}{r['admm_iterations']:>9.1f}{100 * r['success']:>8.0f}%",
+                  flush=True)
+    print("(variant: ours = the defaults, paper = --set variant=paper, the paper's algorithm; solve = what"
+          " `lca-ros solve` runs: the whole ADMM loop in one jit where the planner has a closed form and the"
+          " tracker is iLQR, else layer by layer; layered = layer by layer, as the node graph; ratio ="
+          " layered / solve; oracle = mean oracle calls)")
     print()
     lo, hi = TRAJAX_MS_PER_ITER
     print(f"{'iLQR per iteration':<34}{'ours ms':>10}{'trajax ms':>12}{'ratio':>8}")
