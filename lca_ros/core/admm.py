@@ -8,9 +8,9 @@ One iteration ``k -> k+1``::
                                                                    # (linear gains rebased to r)
     (v, w)  = dual.step(C x, r, u, a)                              # coordination        (6c)
 
-with ``alpha = options.relax`` (Boyd et al. 2011, sec. 3.4.3; derivation in :mod:`.dual`; the
-dual layer forms the same ``h`` itself from the ``C x^k`` it saw last). ``alpha = 1`` is the
-paper's loop.
+with ``alpha = options.relax`` from the second iteration on (``alpha = 1`` in the first:
+:func:`~.dual.relax_at`; Boyd et al. 2011, sec. 3.4.3; derivation in :mod:`.dual`; the dual
+layer forms the same ``h`` itself from the ``C x^k`` it saw last). ``alpha = 1`` is the paper's loop.
 
 Initialisation: ``u^0 = u_ref`` (or a warm start), ``x^0`` its rollout, ``v^0 = w^0 = 0``.
 
@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .dual import RHO_RULES, DualLayer, relaxed
+from .dual import RHO_RULES, DualLayer, relax_at, relaxed
 from .planner import Planner
 from .problem import Problem
 from .rollout import rollout
@@ -254,7 +254,7 @@ def solve_admm(problem: Problem, options: ADMMOptions = ADMMOptions(), *, u_init
         rho = dual.rho
         Cx = x @ C.T
         plan = planner.update(Cx + dual.v, rho, (u + dual.w) if use_a else None)
-        track = relaxed_track(tracker, options.relax, problem.x0, plan.r, plan.a, dual.v, dual.w, rho, Cx, u)
+        track = relaxed_track(tracker, relax_at(options.relax, k), problem.x0, plan.r, plan.a, dual.v, dual.w, rho, Cx, u)
         x, u = track.x, track.u
         upd = dual.step(x @ C.T, plan.r, u, plan.a)
         oracle_calls += 1 + int(track.iterations)

@@ -14,7 +14,8 @@ quantity is the planner's *output*: ``h^{k+1} = alpha r^{k+1} + (1 - alpha) C x^
 reference mixed with the *previous* tracker output), and it replaces ``r^{k+1}`` in the
 tracker's target (6b: ``C x -> h^{k+1} - v^k``) and in the dual update (6c) above. The planner's
 input (6a: ``C x^k + v^k``) and the reference ``r`` itself (constraint sets, residuals, the
-returned answer) are unchanged. ``alpha = 1`` is the paper's ADMM exactly (bit for bit).
+returned answer) are unchanged. ``alpha = 1`` is the paper's ADMM exactly (bit for bit). The
+first iteration of a solve is not relaxed (:func:`relax_at`).
 
 Definitions used by every output and check of the project:
 
@@ -79,6 +80,14 @@ def dual_residual(rho, r_new, r_old, a_new=None, a_old=None):
     if a_new is not None:
         change = change + ((a_new - a_old) ** 2).sum()
     return rho**2 * change
+
+
+def relax_at(alpha, k):
+    """The relaxation of iteration ``k`` (1-based): none at ``k = 1``, ``alpha`` after. The first
+    ``C x^0`` is the initial guess, not a tracker's answer; relaxing toward it kicks a warm
+    start (a receding-horizon re-solve from the shifted plan) off an iterate that would converge
+    at once (measured: cart-pole MPC re-solves 1.5 -> 5.2 iterations, and overruns)."""
+    return 1.0 if k <= 1 else alpha
 
 
 def relaxed(alpha, new, prev):
@@ -195,9 +204,10 @@ class DualLayer:
         a_ = np.asarray(a, dtype=float) if use_a else None
         self.k += 1
         lam_hat = self._stack(self.v + self.cx_prev - r, (self.w + self.u_prev - a_) if use_a else None, self.rho)
-        self.v = self.v + Cx - relaxed(self.relax, r, self.cx_prev)
+        alpha = relax_at(self.relax, self.k)
+        self.v = self.v + Cx - relaxed(alpha, r, self.cx_prev)
         if use_a:
-            self.w = self.w + u_ - relaxed(self.relax, a_, self.u_prev)
+            self.w = self.w + u_ - relaxed(alpha, a_, self.u_prev)
         p = float(primal_residual(Cx, r, u_, a_))
         d = float(dual_residual(self.rho, r, self.r_prev, a_, self.a_prev))
         converged = p <= self.tol and d <= self.tol

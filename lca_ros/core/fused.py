@@ -63,7 +63,7 @@ def _compiled(dynamics, C_bytes: bytes, q: int, n: int, m: int, N: int, cap: int
             k, X, U, r_prev, v, rho, _, oracle, _, _, _, _, hist, k0_state = s
             CXk = X @ Cj.T
             r = closed_form_r(Q, g, CXk + v, rho, r0, xp=jnp)                            # (6a)
-            h = relaxed(relax, r, CXk)                                                     # over-relaxation
+            h = relaxed(jnp.where(k == 0, 1.0, relax), r, CXk)                            # over-relaxation (k >= 2)
             X, U, K, iters, _ = ilqr_solve(dynamics, C, x0, U, rho * W_unit, h - v, R, c,  # (6b)
                                            tracker_iters, tol=tracker_tol)
             CX = X @ Cj.T

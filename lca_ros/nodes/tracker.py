@@ -2,11 +2,11 @@
 
 On ``Reference(s, k)`` once ``Dual(s, k-1)`` is also held (buffered by ``(solve_id, iteration)``)::
 
-    (x, u, gains) = relaxed_track(tracker, relax, x0, r^k, a^k, v^{k-1}, w^{k-1}, rho, C x^{k-1}, u^{k-1})
+    (x, u, gains) = relaxed_track(tracker, relax_at(relax, k), x0, r^k, a^k, v^{k-1}, w^{k-1}, rho, C x^{k-1}, u^{k-1})
                                                                     ->  Trajectory(s, k)
 
 (:func:`lca_ros.core.admm.relaxed_track`, as ``solve_admm``: the tracker's target is the
-over-relaxed ``h = relax r^k + (1 - relax) C x^{k-1}``; linear gains are rewritten for ``r^k``)
+over-relaxed ``h = relax r^k + (1 - relax) C x^{k-1}`` from ``k = 2`` on; linear gains are rewritten for ``r^k``)
 
 with ``u^0`` from ``initial_guess`` (computed on ``SolveRequest(s)``). The tracker is
 :func:`lca_ros.core.admm.make_tracker`'s: exact LQR (gains ``lqr_2dof``) or iLQR (``ilqr``).
@@ -17,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..core.admm import initial_guess, make_tracker, relaxed_track
+from ..core.dual import relax_at
 from . import common as c
 
 
@@ -84,7 +85,7 @@ class TrackerNode(c.SolverNode):
                 return
             del self.refs[(s.solve_id, s.k)], self.duals[(s.solve_id, s.k - 1)]
             (r, a, rho), (v, w, _) = ref, dual
-            track = relaxed_track(self.tracker(s.key), self.spec.options.relax, s.x0, r, a, v, w, rho,
+            track = relaxed_track(self.tracker(s.key), relax_at(self.spec.options.relax, s.k), s.x0, r, a, v, w, rho,
                                   s.x @ np.asarray(s.problem.C, dtype=float).T, s.u)
             s.x, s.u = np.asarray(track.x), np.asarray(track.u)
             self.pub_traj.publish(c.trajectory_msg(s.solve_id, s.k, track))

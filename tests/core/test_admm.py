@@ -143,14 +143,16 @@ def test_warm_start_from_the_previous_solution_converges_at_once(fused):
                                        {"relax": 1.6, "balance_rho": False}])
 def test_accelerated_admm_reaches_the_direct_qp_optimum(overrides):
     """Over-relaxed ADMM with either rho rule (and with a fixed rho) on linear2d, with and without
-    a corridor: the same optimum as the QP solved directly."""
+    a corridor: the same optimum as the QP solved directly. (At tol = 1e-8 and a fixed rho the
+    corridor case's primal residual plateaus for more than the default 50-iteration stall
+    window before it converges, so the window is widened here.)"""
     from dataclasses import replace
 
     p0 = scenarios.get("linear2d").build()
     band = AffineConstraint(G=np.array([[1.0, 0.0], [-1.0, 0.0]]), h=np.array([1.2, 1.2]),
                             steps=tuple(range(1, p0.N + 1)), name="band |x1| <= 1.2")
     for p, extra in ((p0, ()), (p0.replace(state_constraints=(band,)), (band,))):
-        res = solve_admm(p, replace(TIGHT, **overrides))
+        res = solve_admm(p, replace(TIGHT, stall_iters=1000, **overrides))
         x, u, cost = direct_qp(p, extra)
         assert res.converged
         assert abs(p.cost(res.x, res.u) - cost) / cost <= 1e-4

@@ -79,26 +79,29 @@ def test_stall_is_flagged_after_stall_iters_without_progress():
 
 def test_over_relaxed_dual_update_matches_its_closed_form_by_hand():
     """alpha = 1.6: v^{k+1} = v^k + C x^{k+1} - (1.6 r^{k+1} - 0.6 C x^k), the same for w with
-    (a, u); residuals are measured on the unrelaxed r (tol means the same)."""
+    (a, u), from the second iteration on (the first relaxes nothing toward the initial guess);
+    residuals are measured on the unrelaxed r (tol means the same)."""
     Cx0 = np.array([[1.0], [2.0]])  # r^0 = C x^0
     u0 = np.array([[0.5]])
     layer = DualLayer(np.zeros((2, 1)), np.zeros((1, 1)), 1.0, Cx0, u0, balance=False, relax=1.6)
     r1, Cx1 = np.array([[1.0], [3.0]]), np.array([[1.0], [2.5]])
     a1, u1 = np.array([[1.5]]), np.array([[1.0]])
     upd = layer.step(Cx1, r1, u1, a1)
-    # h = 1.6 (1, 3) - 0.6 (1, 2) = (1, 3.6); v = C x1 - h = (0, -1.1)
-    np.testing.assert_allclose(upd.v, [[0.0], [-1.1]], atol=1e-12)
-    # h_a = 1.6 * 1.5 - 0.6 * 0.5 = 2.1; w = 1.0 - 2.1 = -1.1
-    np.testing.assert_allclose(upd.w, [[-1.1]], atol=1e-12)
+    np.testing.assert_array_equal(upd.v, Cx1 - r1)  # iteration 1: not relaxed
+    np.testing.assert_array_equal(upd.w, u1 - a1)
     assert upd.primal_residual == pytest.approx(0.5**2 + 0.5**2)  # ||C x1 - r1||^2 + ||u1 - a1||^2
     assert upd.dual_residual == pytest.approx(1.0**2 + 1.0**2)    # ||r1 - r0||^2 + ||a1 - a0||^2
-    # the next step relaxes against the C x^1, u^1 it saw: h = 1.6 (2, 2) - 0.6 (1, 2.5) = (2.6, 1.7)
-    upd2 = layer.step(np.array([[2.0], [2.0]]), np.array([[2.0], [2.0]]), np.array([[1.0]]), np.array([[1.0]]))
-    np.testing.assert_allclose(upd2.v, [[0.0 + 2.0 - 2.6], [-1.1 + 2.0 - 1.7]], atol=1e-12)
-    np.testing.assert_allclose(upd2.w, [[-1.1 + 1.0 - (1.6 - 0.6)]], atol=1e-12)
+    # iteration 2 relaxes against the C x^1, u^1 it saw: h = 1.6 (2, 4) - 0.6 (1, 2.5) = (2.6, 4.9)
+    Cx2, r2, u2, a2 = np.array([[2.0], [4.5]]), np.array([[2.0], [4.0]]), np.array([[2.0]]), np.array([[3.0]])
+    upd2 = layer.step(Cx2, r2, u2, a2)
+    np.testing.assert_allclose(upd2.v, [[0.0 + 2.0 - 2.6], [-0.5 + 4.5 - 4.9]], atol=1e-12)
+    # h_a = 1.6 * 3 - 0.6 * 1 = 4.2; w = -0.5 + 2 - 4.2
+    np.testing.assert_allclose(upd2.w, [[-0.5 + 2.0 - 4.2]], atol=1e-12)
+    assert upd2.primal_residual == pytest.approx(0.5**2 + 1.0**2)  # unrelaxed r, a
     # alpha = 1 is the unrelaxed update exactly
     plain = DualLayer(np.zeros((2, 1)), None, 1.0, Cx0, balance=False, relax=1.0)
-    np.testing.assert_array_equal(plain.step(Cx1, r1).v, Cx1 - r1)
+    plain.step(Cx1, r1)
+    np.testing.assert_array_equal(plain.step(Cx2, r2).v, (Cx1 - r1) + Cx2 - r2)
 
 
 def test_spectral_rho_by_hand():
