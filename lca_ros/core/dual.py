@@ -5,7 +5,7 @@ Scaled duals ``v: [N+1, q]`` for ``r = C x`` and ``w: [N, m]`` for ``a = u`` (eq
     v^{k+1} = v^k + C x^{k+1} - h^{k+1}          h^{k+1} = alpha r^{k+1} + (1 - alpha) C x^k
     w^{k+1} = w^k + u^{k+1} - h_a^{k+1}        h_a^{k+1} = alpha a^{k+1} + (1 - alpha) u^k
 
-Over-relaxation (Boyd et al. 2011, sec. 3.4.3, eq. 3.19 with ``alpha = relax``). Boyd writes
+Over-relaxation (Boyd et al. 2011, sec. 3.4.3, with ``alpha = relax``). Boyd writes
 ADMM for ``f(x) + g(z)``, ``A x + B z = c`` with x first and relaxes the *first* block:
 ``A x^{k+1} -> alpha A x^{k+1} - (1 - alpha)(B z^k - c)`` in the z- and dual updates. Here the
 first block is the planner's ``r`` (6a), the second the tracker's ``x`` (6b), the constraint
@@ -28,7 +28,7 @@ Definitions used by every output and check of the project:
   this initial state (the duals grow without bound, as ADMM's do on an infeasible problem);
 - residual balancing (``rho_rule="balance"``, Boyd et al. sec. 3.4.1, eq. 3.13) on the unsquared
   norms: ``rho *= tau`` when ``||r_p|| > mu ||s||``, ``rho /= tau`` when ``||s|| > mu ||r_p||``;
-- the spectral rule (``rho_rule="spectral"``, Xu, Figueiredo & Goldstein 2017, AADMM, eqs. 27-30
+- the spectral rule (``rho_rule="spectral"``, Xu, Figueiredo & Goldstein 2017, AADMM,
   there) in the notation above (``A = I``, ``B = -C``; unscaled multipliers ``lambda = rho v``):
   every ``T_f = spectral_every`` iterations, with ``Delta`` the change since the last update
   (iteration ``k0``), the intermediate multiplier ``lambda_hat^{k+1} = rho (v^k + C x^k - r^{k+1})``
