@@ -28,7 +28,7 @@ Definitions used by every output and check of the project:
   this initial state (the duals grow without bound, as ADMM's do on an infeasible problem);
 - residual balancing (``rho_rule="balance"``, Boyd et al. sec. 3.4.1, eq. 3.13) on the unsquared
   norms: ``rho *= tau`` when ``||r_p|| > mu ||s||``, ``rho /= tau`` when ``||s|| > mu ||r_p||``;
-- the spectral rule (``rho_rule="spectral"``, Xu, Figueiredo & Goldstein 2017, AADMM,
+- the spectral rule (``rho_rule="spectral"``, Xu, Figueiredo & Goldstein 2017, AADMM)
   in the notation above (``A = I``, ``B = -C``; unscaled multipliers ``lambda = rho v``):
   every ``T_f = spectral_every`` iterations, with ``Delta`` the change since the last update
   (iteration ``k0``), the intermediate multiplier ``lambda_hat^{k+1} = rho (v^k + C x^k - r^{k+1})``
