@@ -107,6 +107,7 @@ DUAL_PARAMS = {
     "mu": Param("residual balancing: rescale rho when one residual exceeds mu times the other", (1.0, 1e6)),
     "tau": Param("residual balancing: the factor rho is multiplied or divided by", (1.0, 1e3)),
     "rho_max": Param("upper bound of rho under residual balancing", (1e-9, 1e12)),
+    "rho_rule": Param("penalty rule: 'spectral' (Xu et al. 2017, balancing as its fallback) or 'balance'"),
     "stall_iters": Param("iterations without progress of the primal residual that end a constrained solve "
                          "as stalled (0: never)", (0, 10**7)),
 }
