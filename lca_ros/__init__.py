@@ -2,7 +2,7 @@
 
 The math lives in :mod:`lca_ros.core` (no middleware); the systems in
 :mod:`lca_ros.systems`; the paper's scenarios in :mod:`lca_ros.scenarios`; the node
-runtime over Cyclone DDS in :mod:`lca_ros.graph` and the four nodes in
+ROS 2 side (rclpy: nodes, messages, introspection, bags) in :mod:`lca_ros.graph` and the four nodes in
 :mod:`lca_ros.nodes`.
 """
 

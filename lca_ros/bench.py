@@ -107,24 +107,33 @@ def main(args) -> int:
         ratio = f"{r['ms_per_iter'] / mid:.2f}" if r["scenario"] == "cartpole" else "-"
         print(f"{r['scenario']:<34}{r['ms_per_iter']:>10.3f}{trajax:>12}{ratio:>8}")
     if args.graph:
-        from .launch import bench_graph
+        from .launch import bench_graph, launch
 
+        from .graph.ring import ring_hop_ms
+
+        hop, hop_single = ring_hop_ms(), ring_hop_ms(executor="single")
+        goal = 3 * hop + 0.5
         print()
-        print(f"{'graph vs in-process':<34}{'graph ms/it':>12}{'in-proc ms/it':>15}{'added ms/it':>13}")
+        print(f"{'graph vs in-process':<34}{'graph ms/it':>12}{'in-proc ms/it':>15}{'added ms/it':>13}"
+              f"{'goal ms/it':>12}")
         steady = {"tol": 1e-9, "max_iters": 150}  # no convergence test: 150 iterations in both
         for name, extra in (("linear2d", {}), ("unicycle", {}), ("cartpole", {}), ("unicycle", steady),
                             ("cartpole", steady)):
             g = bench_graph(name, overrides=extra)
             label = f"{name} ({g['admm_iterations']} it)"
             print(f"{label:<34}{g['graph_ms_per_iter']:>12.2f}{g['inprocess_ms_per_iter']:>15.2f}"
-                  f"{g['graph_ms_per_iter'] - g['inprocess_ms_per_iter']:>13.2f}", flush=True)
-        from .graph.ring import ring_hop_ms
-
-        hop = ring_hop_ms()
-        print(f"{'transport floor: 3 hops of a ring':<34}{3 * hop:>12.2f}{'-':>15}{3 * hop:>13.2f}")
+                  f"{g['graph_ms_per_iter'] - g['inprocess_ms_per_iter']:>13.2f}{goal:>12.2f}", flush=True)
+        print(f"{'ring hop (EventsExecutor)':<34}{hop:>12.3f}")
+        print(f"{'ring hop (SingleThreadedExecutor)':<34}{hop_single:>12.3f}")
         print("(in-proc = the layered loop the graph reproduces, after warm-up; graph = the first solve of a launch,"
-              " SolveRequest to final Dual; transport floor = three processes passing a Dual-sized message"
-              f" around a ring, {hop:.2f} ms per hop, the part of an iteration's three hops no layer code is in)")
+              " SolveRequest to final Dual; ring hop = three rclpy processes passing a Dual-sized message around a"
+              " ring, ms per hop: the part of an iteration's three hops no layer code is in; goal = 3 hops + 0.5 ms)")
+        print()
+        print(f"{'start-up, warm compile cache':<34}{'ready s':>12}{'total s':>15}{'solve s':>13}")
+        for _ in range(2):
+            t = launch("unicycle", verbose=False)["graph"]["timings"]
+            print(f"{'lca-ros launch unicycle':<34}{t['graph_ready_s']:>12.2f}{t['total_s']:>15.2f}"
+                  f"{t['first_solve_s']:>13.3f}", flush=True)
         print()
         print(f"{'MPC through the four nodes':<34}{'re-solves/s':>12}{'ms/re-solve':>13}{'ADMM it':>9}"
               f"{'overruns':>10}{'success':>9}")

@@ -17,7 +17,7 @@ def cmd_run(args) -> int:
     if args.mpc:
         params.setdefault("mpc", True)
     return run_node(args.node, args.scenario, ic=args.ic, seed=args.seed, overrides=parse_set(args.set),
-                    params=params, transport=args.transport)
+                    params=params)
 
 
 def cmd_launch(args) -> int:
@@ -27,7 +27,7 @@ def cmd_launch(args) -> int:
     try:
         s = launch(args.scenario, ic=args.ic, seed=args.seed, overrides=parse_set(args.set), mpc=args.mpc,
                    record=args.record, timeout=args.timeout, startup_timeout=args.startup_timeout,
-                   log_dir=args.log_dir, verbose=not args.quiet, transport=args.transport)
+                   log_dir=args.log_dir, verbose=not args.quiet)
     except GraphError as e:
         print(f"lca-ros: error: {e}", file=sys.stderr)
         return e.code
@@ -37,33 +37,21 @@ def cmd_launch(args) -> int:
     return emit_summary(s, args.json)
 
 
-def _introspection(transport: str):
-    if transport == "rclpy":
-        from .ros2 import introspect
-    else:
-        from .graph import introspect
-    return introspect
-
-
 def cmd_topic(args) -> int:
     from .cli import CliError
+    from .graph import introspect as tools
 
-    tools = _introspection(args.transport)
     if args.topic_command == "list":
         tools.topic_list(wait=args.wait, show_types=args.show_types, file=sys.stdout)
         return 0
-    if args.transport == "rclpy":
-        from .ros2.introspect import validate_topic
-
-        try:
-            validate_topic(args.topic)
-        except ValueError as e:
-            raise CliError(str(e)) from None
+    try:
+        tools.validate_topic(args.topic)
+    except ValueError as e:
+        raise CliError(str(e)) from None
     try:
         if args.topic_command == "echo":
-            kw = {"no_arr": args.no_arr} if args.transport == "rclpy" else {}
             msgs = tools.topic_echo(args.topic, once=args.once, count=args.count, timeout=args.timeout,
-                                    file=sys.stdout, **kw)
+                                    file=sys.stdout, no_arr=args.no_arr)
             return 0 if msgs or not (args.once or args.count) else 1
         rate = tools.topic_hz(args.topic, duration=args.duration, file=sys.stdout)
         return 0 if rate is not None else 1
@@ -73,14 +61,11 @@ def cmd_topic(args) -> int:
 
 
 def cmd_node(args) -> int:
-    from .cli import CliError
+    from .graph import introspect as tools
 
-    tools = _introspection(args.transport)
     if args.node_command == "list":
         tools.node_list(wait=args.wait, file=sys.stdout)
         return 0
-    if args.transport != "rclpy":
-        raise CliError("node info needs the rclpy transport's graph API (--transport rclpy)")
     try:
         tools.node_info(args.name, wait=args.wait, file=sys.stdout)
     except ValueError as e:
@@ -90,12 +75,7 @@ def cmd_node(args) -> int:
 
 
 def cmd_param(args) -> int:
-    from .cli import CliError
-
-    if args.transport != "rclpy":
-        raise CliError("the cyclonedds transport has no parameter services: parameters are set at start "
-                       "(--set, --ros-args -p); run the graph with --transport rclpy to change them")
-    from .ros2 import params
+    from .graph import params
 
     try:
         if args.param_command == "list":
@@ -114,14 +94,6 @@ def cmd_param(args) -> int:
     return 0
 
 
-def add_transport_arg(p) -> None:
-    from .transport import DEFAULT, TRANSPORTS
-
-    p.add_argument("--transport", choices=TRANSPORTS, default=DEFAULT,
-                   help="rclpy (default: ROS 2 nodes, parameter services, /rosout) or cyclonedds (the project's "
-                        "own Cyclone DDS runtime, faster per message; no parameter services)")
-
-
 def add_commands(sub, add_problem_args) -> None:
     """Add ``run``, ``launch``, ``topic``, ``node`` to the ``lca-ros`` sub-parsers."""
     from .nodes import NODES
@@ -134,13 +106,11 @@ def add_commands(sub, add_problem_args) -> None:
                        epilog=node_params + "; ROS parameters as in ROS: --ros-args -p NAME:=VALUE (wins over --set)")
     p.add_argument("node", choices=NODES)
     add_problem_args(p)
-    add_transport_arg(p)
     p.add_argument("--mpc", action="store_true", help="plant: receding horizon")
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("launch", help="solve (and run the closed loop) on the node graph", epilog=node_params)
     add_problem_args(p)
-    add_transport_arg(p)
     p.add_argument("--mpc", action="store_true", help="receding horizon in the plant")
     p.add_argument("--record", metavar="FILE", help="record every /lca topic to this rosbag2 (MCAP) directory")
     p.add_argument("--timeout", type=float, default=None, help="overall limit in seconds after start-up")
@@ -153,7 +123,7 @@ def add_commands(sub, add_problem_args) -> None:
     tsub = p.add_subparsers(dest="topic_command", required=True)
     q = tsub.add_parser("list", help="topics in the graph")
     q.add_argument("-t", "--show-types", action="store_true")
-    q.add_argument("--wait", type=float, default=1.0, help="discovery time (s)")
+    q.add_argument("--wait", type=float, default=2.0, help="discovery time (s), at least")
     q = tsub.add_parser("echo", help="print a topic's messages as YAML")
     q.add_argument("topic")
     q.add_argument("--once", action="store_true")
@@ -163,19 +133,15 @@ def add_commands(sub, add_problem_args) -> None:
     q = tsub.add_parser("hz", help="measure a topic's rate")
     q.add_argument("topic")
     q.add_argument("--duration", type=float, default=5.0)
-    for q in tsub.choices.values():
-        add_transport_arg(q)
     p.set_defaults(func=cmd_topic)
 
     p = sub.add_parser("node", help="node introspection (list, info)")
     nsub = p.add_subparsers(dest="node_command", required=True)
     q = nsub.add_parser("list", help="nodes in the graph")
-    q.add_argument("--wait", type=float, default=1.0, help="discovery time (s)")
+    q.add_argument("--wait", type=float, default=2.0, help="discovery time (s), at least")
     q = nsub.add_parser("info", help="a node's publishers, subscribers and services")
     q.add_argument("name", help="full node name, e.g. /lca/dual")
-    q.add_argument("--wait", type=float, default=1.0, help="discovery time (s)")
-    for q in nsub.choices.values():
-        add_transport_arg(q)
+    q.add_argument("--wait", type=float, default=2.0, help="discovery time (s), at least")
     p.set_defaults(func=cmd_node)
 
     p = sub.add_parser("param", help="a node's ROS parameters (list, get, set) through its parameter services")
@@ -191,5 +157,4 @@ def add_commands(sub, add_problem_args) -> None:
     q.add_argument("value", help="YAML value: 10, 1e-3, true, rk4")
     for q in psub.choices.values():
         q.add_argument("--timeout", type=float, default=5.0, help="seconds to wait for the node's services")
-        add_transport_arg(q)
     p.set_defaults(func=cmd_param)

@@ -29,12 +29,12 @@ from pathlib import Path
 
 import numpy as np
 
-from . import transport as transports
+from .graph.msgs import TYPE_NAMES
 from .nodes import NODES, common as c
 
 DEFAULT_NODE_TIMEOUT = 30.0
 DEFAULT_STARTUP_TIMEOUT = 180.0
-RECORD_TOPICS = {topic: transports.TYPE_NAMES[kind] for topic, kind in (
+RECORD_TOPICS = {topic: TYPE_NAMES[kind] for topic, kind in (
     (c.T_REQUEST, "SolveRequest"), (c.T_REFERENCE, "Reference"), (c.T_TRAJECTORY, "Trajectory"),
     (c.T_DUAL, "Dual"), (c.T_STATE, "PlantState"), (c.T_SUMMARY, "String"), (c.T_REF_PATH, "Path"),
     (c.T_EXEC_PATH, "Path"), (c.T_READY, "String"), (c.T_GOAL, "PoseStamped"),
@@ -60,10 +60,9 @@ def _set_args(overrides: dict) -> list[str]:
 
 
 def node_command(name: str, target: str, ic: int = 0, seed: int = 0, overrides: dict | None = None,
-                 mpc: bool = False, transport: str = transports.DEFAULT) -> list[str]:
+                 mpc: bool = False) -> list[str]:
     """The command line of node ``name`` (``python -m lca_ros run NAME TARGET ...``)."""
-    cmd = [sys.executable, "-m", "lca_ros", "run", name, target, "--ic", str(ic), "--seed", str(seed),
-           "--transport", transport]
+    cmd = [sys.executable, "-m", "lca_ros", "run", name, target, "--ic", str(ic), "--seed", str(seed)]
     cmd += _set_args(dict(overrides or {}))
     if name == "plant" and mpc:
         cmd.append("--mpc")
@@ -83,8 +82,7 @@ SILENT_AFTER_S = 8 * c.HEARTBEAT_PERIOD_S  # a node whose heartbeat is older is 
 class _Collector:
     """The launcher's node: records what the graph says and when."""
 
-    def __init__(self, node, msgs, verbose: bool = True, recorder=None) -> None:
-        """``msgs``: the launcher's transport's message classes (:func:`lca_ros.transport.messages`)."""
+    def __init__(self, node, verbose: bool = True, recorder=None) -> None:
         self.node = node
         self.t0 = time.monotonic()
         self.last = self.t0
@@ -98,20 +96,20 @@ class _Collector:
         self.summary = None
         self.steps = 0
         self.ready_at: dict[str, float] = {}
-        node.create_subscription(msgs.String, c.T_READY, self.on_ready, c.QOS_READY)
+        node.create_subscription(c.String, c.T_READY, self.on_ready, c.QOS_READY)
         self.heartbeats: dict[str, float] = {}
-        node.create_subscription(msgs.String, c.T_HEARTBEAT,
+        node.create_subscription(c.String, c.T_HEARTBEAT,
                                  lambda m: self.heartbeats.__setitem__(m.data, time.monotonic()))
         self.subs = [
-            node.create_subscription(msgs.SolveRequest, c.T_REQUEST, self.on_request, c.QOS_PROTOCOL),
-            node.create_subscription(msgs.Reference, c.T_SOLUTION_REFERENCE, self.on_reference, c.QOS_SOLUTION_ALL),
-            node.create_subscription(msgs.Trajectory, c.T_SOLUTION_TRAJECTORY, self.on_trajectory,
+            node.create_subscription(c.SolveRequest, c.T_REQUEST, self.on_request, c.QOS_PROTOCOL),
+            node.create_subscription(c.Reference, c.T_SOLUTION_REFERENCE, self.on_reference, c.QOS_SOLUTION_ALL),
+            node.create_subscription(c.Trajectory, c.T_SOLUTION_TRAJECTORY, self.on_trajectory,
                                      c.QOS_SOLUTION_ALL),
-            node.create_subscription(msgs.Dual, c.T_DUAL, self.on_dual, c.QOS_PROTOCOL),
-            node.create_subscription(msgs.String, c.T_SUMMARY, self.on_summary, c.QOS_SUMMARY),
-            node.create_subscription(msgs.PlantState, c.T_STATE, self.on_state),
+            node.create_subscription(c.Dual, c.T_DUAL, self.on_dual, c.QOS_PROTOCOL),
+            node.create_subscription(c.String, c.T_SUMMARY, self.on_summary, c.QOS_SUMMARY),
+            node.create_subscription(c.PlantState, c.T_STATE, self.on_state),
         ]
-        self.pub_ready = node.create_publisher(msgs.String, c.T_READY, c.QOS_READY)
+        self.pub_ready = node.create_publisher(c.String, c.T_READY, c.QOS_READY)
         checks = [lambda: all(s.get_publisher_count() >= 1 for s in self.subs)]
         if recorder is not None:  # the plant starts only once the bag too hears every publisher
             checks.append(lambda: all(recorder.matched(t) >= 1 for t in _AWAITED_TOPICS))
@@ -216,8 +214,7 @@ def _result(spec, col: _Collector, closed_loop: dict | None):
 def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = None, mpc: bool = False,
            record: str | os.PathLike | None = None, timeout: float | None = None,
            startup_timeout: float = DEFAULT_STARTUP_TIMEOUT, log_dir: str | os.PathLike | None = None,
-           verbose: bool = True, on_started=None, transport: str = transports.DEFAULT,
-           node_transports: dict | None = None) -> dict:
+           verbose: bool = True, on_started=None) -> dict:
     """Run the graph on ``target`` (as ``lca-ros solve``: ``ic``, ``seed``, ``overrides``) and return
     ``api.summary`` of its answer plus ``closed_loop`` and ``graph``.
 
@@ -231,8 +228,6 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
     startup_timeout : seconds for the nodes to start (JIT compile) and announce readiness.
     log_dir : where each node's log goes (default: a new temporary directory).
     on_started : ``callback({name: pid})`` once the processes run (tests use it).
-    transport : ``rclpy`` (default) or ``cyclonedds`` (:mod:`lca_ros.transport`), for the launcher
-        and every node but those ``node_transports`` (``{"tracker": "cyclonedds", ...}``) name.
 
     Raises
     ------
@@ -242,11 +237,6 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
     from . import api
 
     t_enter = time.monotonic()
-    transports.check(transport)
-    node_transports = {k: transports.check(v) for k, v in (node_transports or {}).items()}
-    unknown = sorted(set(node_transports) - set(NODES))
-    if unknown:
-        raise api.InputError(f"node_transports: unknown node(s) {unknown}; expected {list(NODES)}")
     overrides = dict(overrides or {})
     problem_overrides, graph_params = c.split_overrides(overrides)
     spec = api.resolve(target, ic=ic, seed=seed, overrides=problem_overrides)
@@ -265,9 +255,9 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
             raise api.InputError(str(e)) from None
     log_dir = Path(log_dir or tempfile.mkdtemp(prefix="lca_ros_launch_"))
     log_dir.mkdir(parents=True, exist_ok=True)
-    from .ros2.env import ros_environment
+    from .graph.env import ros_environment
 
-    try:  # every node starts on loopback unless the user widened discovery (lca_ros.ros2.env)
+    try:  # every node starts on loopback unless the user widened discovery (lca_ros.graph.env)
         env = dict(ros_environment(), PYTHONUNBUFFERED="1", LCA_ROS_WATCH_PARENT="1")
     except ValueError as e:
         raise api.InputError(str(e)) from None
@@ -283,19 +273,18 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
         # background): Python then installs no KeyboardInterrupt handler of its own
         old_int = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
-        node = transports.make_node(transport, c.LAUNCHER_NAME)
+        from .graph.node import RosNode
+
+        node = RosNode(c.LAUNCHER_NAME)
         log = node.get_logger()
         if record is not None:
-            if transport == "rclpy":
-                from .ros2.bag import RosBagRecorder as BagRecorder
-            else:
-                from .graph import BagRecorder
+            from .graph.bag import BagRecorder
+
             recorder = BagRecorder(record, topics=RECORD_TOPICS).start()
-        col = _Collector(node, transports.messages(transport), verbose, recorder)
+        col = _Collector(node, verbose, recorder)
         for name in NODES:
             extra = {"wait_launcher": True} if name == "plant" else {}
-            cmd = node_command(name, target, ic, seed, {**overrides, **extra}, mpc,
-                               node_transports.get(name, transport))
+            cmd = node_command(name, target, ic, seed, {**overrides, **extra}, mpc)
             with open(log_dir / f"{name}.log", "wb") as fh:
                 procs[name] = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=fh, stderr=subprocess.STDOUT,
                                                env=env, start_new_session=True)
@@ -357,7 +346,6 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
             "closed_loop_time_s": t_done - col.final[1][1],
             "solves": solves,
             "log_dir": str(log_dir),
-            "transport": transport,
             # where the command's time goes, in s from the call (each node's readiness: JIT compile or
             # cache load, layer warm-up, discovery)
             "timings": {

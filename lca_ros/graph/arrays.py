@@ -19,14 +19,10 @@ __all__ = ["to_field", "from_field", "check_dims", "expected_lengths", "ros_type
 
 
 def ros_type(msg_or_type: Any) -> str:
-    """``pkg/msg/Name`` of a message (or class) of either transport: the Cyclone runtime's
-    classes carry ``__ros_typename__``; rosidl's generated ones live in ``pkg.msg._name``."""
+    """``pkg/msg/Name`` of a generated message (or class): rosidl puts ``Name`` in ``pkg.msg._name``."""
     cls = msg_or_type if isinstance(msg_or_type, type) else type(msg_or_type)
-    name = getattr(cls, "__ros_typename__", None)
-    if name is None:
-        pkg, sub = cls.__module__.split(".")[:2]
-        name = f"{pkg}/{sub}/{cls.__name__}"
-    return name
+    pkg, sub = cls.__module__.split(".")[:2]
+    return f"{pkg}/{sub}/{cls.__name__}"
 
 
 def _type_name(msg: Any) -> str:
@@ -34,8 +30,8 @@ def _type_name(msg: Any) -> str:
 
 
 def to_field(array: Any, shape: Sequence[int] | None = None) -> array_t.array:
-    """Flatten ``array`` row-major into an ``array('d')`` for a ``float64[]`` field (both
-    transports take it; rclpy stores it without checking each element, as it does a list).
+    """Flatten ``array`` row-major into an ``array('d')`` for a ``float64[]`` field (rclpy stores
+    it as it is, where a list would be checked element by element).
 
     Parameters
     ----------

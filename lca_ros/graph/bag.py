@@ -1,168 +1,119 @@
 """rosbag2 (MCAP) recording and reading of graph topics, through :mod:`rosbags`.
 
-The recorder subscribes to the requested topics (or to every discovered topic of an
-``lca_msgs`` type), and writes each sample's CDR bytes (as Cyclone DDS serializes them,
-XCDR1 little endian with the 4-byte encapsulation header, which is what rosbag2 stores)
-with the receive time. Connections carry the ``.msg`` based message definition and the
-RIHS01 hash, so ``ros2 bag info/play`` on Jazzy can use the file.
+:class:`BagRecorder` subscribes with ``raw=True`` (the CDR bytes rmw hands over, with their 4-byte
+encapsulation header: what rosbag2 stores) to a ``topic -> type`` mapping when it starts, before
+any publisher exists, and writes each message with its receive time from a thread of its own (a
+hidden node ``/_lca_recorder`` with its own executor). Each connection carries the message
+definition rosbag2 writes (the ``.msg`` text and its dependencies, from rosbags' Jazzy typestore
+with the installed ``lca_msgs`` ``.msg`` files added) and the RIHS01 type hash, so rosbags and
+``ros2 bag`` read the bag. :func:`read_bag` decodes with the generated classes.
 """
 
 from __future__ import annotations
 
+import json
 import threading
 import time
 from collections.abc import Iterator, Mapping, Sequence
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
-from cyclonedds.builtin import BuiltinDataReader, BuiltinTopicDcpsPublication
-from cyclonedds.core import InstanceState, ReadCondition, SampleState, ViewState
-from cyclonedds.sub import DataReader
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 
-from .context import Context
-from .naming import dds_to_topic, topic_to_dds
-from .node import _matched_count
-from .qos import QoSProfile, to_dds_qos
-from .schema import get_type, msgdef, ros_type_name, type_hash
+__all__ = ["BagRecorder", "read_bag", "bag_topics", "typestore", "type_hash"]
 
-__all__ = ["BagRecorder", "record_bag", "read_bag", "bag_topics"]
 
-_ALIVE = SampleState.Any | ViewState.Any | InstanceState.Alive
+def _share(pkg: str) -> Path:
+    """``<prefix>/share/<pkg>`` of an installed interface package."""
+    import sys
+
+    for root in (Path(sys.prefix), *[Path(p) for p in __import__("os").environ.get("AMENT_PREFIX_PATH", "").split(":") if p]):
+        if (root / "share" / pkg).is_dir():
+            return root / "share" / pkg
+    raise ValueError(f"interface package {pkg!r} is not installed")
+
+
+@lru_cache(maxsize=1)
+def typestore():
+    """rosbags' ROS 2 Jazzy typestore with ``lca_msgs`` registered from its installed ``.msg`` files."""
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    types: dict = {}
+    for f in sorted((_share("lca_msgs") / "msg").glob("*.msg")):
+        types.update(get_types_from_msg(f.read_text(), f"lca_msgs/msg/{f.stem}"))
+    store.register(types)
+    return store
+
+
+def type_hash(type_name: str) -> str:
+    """The RIHS01 hash of ``pkg/msg/Name``, from the type description rosidl installed."""
+    pkg, sub, name = type_name.split("/")
+    data = json.loads((_share(pkg) / sub / f"{name}.json").read_text())
+    return next(h["hash_string"] for h in data["type_hashes"] if h["type_name"] == type_name)
 
 
 class BagRecorder:
-    """Record topics into a new rosbag2 MCAP bag directory.
+    """Record ``topics`` (``topic -> pkg/msg/Name``) into a new bag directory ``path`` (must not exist):
+    :meth:`start`, :meth:`matched`, :meth:`stop` (returns messages written per topic)."""
 
-    Parameters
-    ----------
-    path : str or Path
-        Bag directory to create (must not exist).
-    topics : mapping of str to str, or sequence of str, optional
-        ROS topics to record. A mapping ``topic -> ROS type name`` subscribes at :meth:`start`,
-        before any publisher exists, so nothing published after that is missed; a sequence of
-        names subscribes to each once a publisher of it is discovered (every ``discover_period``
-        s, so a publisher's first samples can be missed); None records every discovered topic
-        whose type is an ``lca_msgs`` type.
-    context : Context, optional
-        DDS context (default: a fresh one that does not announce a node).
-
-    Use as a context manager or call :meth:`start` / :meth:`stop`; or :func:`record_bag`.
-    """
-
-    def __init__(self, path: str | Path, topics: Mapping[str, str] | Sequence[str] | None = None,
-                 context: Context | None = None, discover_period: float = 0.2) -> None:
+    def __init__(self, path: str | Path, topics: Mapping[str, str]) -> None:
         self.path = Path(path)
-        self.typed = dict(topics) if isinstance(topics, Mapping) else {}
-        self.topics = list(topics) if topics is not None else None
-        self.discover_period = discover_period
-        self.ctx = context or Context(publish_discovery=False)
-        self.counts: dict[str, int] = {}
+        self.typed = dict(topics)
+        self.counts = {t: 0 for t in self.typed}
         self._writer = Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
-        self._readers: dict[str, tuple[DataReader, Any]] = {}
-        self._pubs = BuiltinDataReader(self.ctx.participant, BuiltinTopicDcpsPublication)
-        self._pubs_cond = ReadCondition(self._pubs, _ALIVE)
+        self._lock = threading.Lock()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
+        self._node = None
+        self._subs: dict = {}
 
-    # ---------------------------------------------------------------- internals
-    def _discover(self) -> None:
-        for ep in self._pubs.read(N=10_000, condition=self._pubs_cond):
-            if not ep.sample_info.valid_data:
-                continue
-            topic = dds_to_topic(ep.topic_name)
-            if topic is None or topic in self._readers:
-                continue
-            try:
-                tname = ros_type_name(ep.type_name)
-            except ValueError:
-                continue
-            wanted = (topic in self.topics) if self.topics is not None \
-                else tname.startswith("lca_msgs/")
-            if wanted:
-                self._add(topic, tname)
-
-    def _add(self, topic: str, tname: str) -> None:
-        msg_type = get_type(tname)
-        reader = DataReader(self.ctx.participant, self.ctx.topic(topic_to_dds(topic), msg_type),
-                            qos=to_dds_qos(QoSProfile(depth=0), type_hash(msg_type)))
-        conn = self._writer.add_connection(topic, tname, msgdef=msgdef(tname),
-                                           rihs01=type_hash(tname))
-        self._readers[topic] = (reader, conn)
-        self.counts[topic] = 0
-
-    def matched(self, topic: str) -> int:
-        """Publishers matched by the reader of ``topic`` (0 if it has none yet)."""
-        entry = self._readers.get(topic)
-        return 0 if entry is None else _matched_count(entry[0].get_matched_publications)
-
-    def poll(self) -> int:
-        """Discover new topics and write pending samples; returns samples written."""
-        self._discover()
-        return self._write_pending()
-
-    def _write_pending(self) -> int:
-        written = 0
-        for topic, (reader, conn) in self._readers.items():
-            for msg in reader.take(N=1024):
-                if not msg.sample_info.valid_data:
-                    continue
-                self._writer.write(conn, time.time_ns(), msg.serialize(use_version_2=False))
-                self.counts[topic] += 1
-                written += 1
-        return written
-
-    def _run(self) -> None:
-        last = 0.0
-        while not self._stop.is_set():
-            now = time.monotonic()
-            if now - last >= self.discover_period:
-                self._discover()
-                last = now
-            if not self._write_pending():
-                time.sleep(0.002)
-
-    # ---------------------------------------------------------------- control
     def start(self) -> "BagRecorder":
-        """Open the bag and record in a background thread."""
+        from .msgs import message_class
+        from .node import RosNode
+        from .qos import QoSProfile
+
+        store = typestore()
         self._writer.open()
+        self._node = RosNode("/_lca_recorder")
         for topic, tname in self.typed.items():
-            self._add(topic, tname)
+            msgdef, _ = store.generate_msgdef(tname, ros_version=2)
+            conn = self._writer.add_connection(topic, tname, msgdef=msgdef, rihs01=type_hash(tname))
+            self._subs[topic] = self._node.create_subscription(
+                message_class(tname), topic, lambda raw, t=topic, cn=conn: self._write(t, cn, raw),
+                QoSProfile(depth=0), raw=True)
         self._thread = threading.Thread(target=self._run, name="bag-recorder", daemon=True)
         self._thread.start()
         return self
 
-    def stop(self) -> dict[str, int]:
-        """Stop recording, close the bag; returns messages written per topic."""
-        self._stop.set()
+    def _write(self, topic: str, conn, raw: bytes) -> None:
+        with self._lock:
+            if not self._stop.is_set():
+                self._writer.write(conn, time.time_ns(), bytes(raw))
+                self.counts[topic] += 1
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            self._node.spin_once(0.05)
+
+    def matched(self, topic: str) -> int:
+        """Publishers matched by the reader of ``topic`` (0 before any)."""
+        sub = self._subs.get(topic)
+        return 0 if sub is None else sub.get_publisher_count()
+
+    def stop(self, drain_s: float = 0.2) -> dict[str, int]:
+        """Take what is still queued for up to ``drain_s`` s, then close the bag (readable after
+        any fault of the graph: the launcher stops the recorder in its ``finally``)."""
         if self._thread is not None:
+            time.sleep(drain_s)
+            self._stop.set()
             self._thread.join()
             self._thread = None
-            self.poll()
-            self._writer.close()
+            self._node.shutdown()
+            with self._lock:
+                self._writer.close()
         return dict(self.counts)
-
-    def __enter__(self) -> "BagRecorder":
-        return self.start()
-
-    def __exit__(self, *exc: object) -> None:
-        self.stop()
-
-
-def record_bag(path: str | Path, topics: Sequence[str] | None = None,
-               duration: float | None = None, context: Context | None = None) -> dict[str, int]:
-    """Record ``topics`` (None: all lca topics) for ``duration`` s (None: until Ctrl-C).
-
-    Returns the number of messages written per topic.
-    """
-    rec = BagRecorder(path, topics, context).start()
-    try:
-        deadline = None if duration is None else time.monotonic() + duration
-        while deadline is None or time.monotonic() < deadline:
-            time.sleep(0.05)
-    except KeyboardInterrupt:
-        pass
-    return rec.stop()
 
 
 def bag_topics(path: str | Path) -> dict[str, str]:
@@ -171,13 +122,15 @@ def bag_topics(path: str | Path) -> dict[str, str]:
         return {c.topic: c.msgtype for c in reader.connections}
 
 
-def read_bag(path: str | Path, topics: Sequence[str] | None = None
+def read_bag(path: str | Path, topics: Sequence[str] | None = None, raw: bool = False
              ) -> Iterator[tuple[str, int, Any]]:
-    """Yield ``(topic, timestamp_ns, message)`` from a bag, in time order.
+    """Yield ``(topic, timestamp_ns, message)`` from a bag in time order, decoded with the
+    generated classes (``raw``: the CDR bytes as stored)."""
+    from rclpy.serialization import deserialize_message
 
-    Messages are decoded with the graph's own types (lca_msgs and common_interfaces).
-    """
+    from .msgs import message_class
+
     with Reader(path) as reader:
         conns = [c for c in reader.connections if topics is None or c.topic in topics]
-        for conn, stamp, raw in reader.messages(connections=conns):
-            yield conn.topic, stamp, get_type(conn.msgtype).deserialize(bytes(raw))
+        for conn, stamp, data in reader.messages(connections=conns):
+            yield conn.topic, stamp, bytes(data) if raw else deserialize_message(bytes(data), message_class(conn.msgtype))

@@ -1,259 +1,196 @@
-"""Graph introspection like the ``ros2`` CLI: topic list / echo / hz and node list.
+"""``lca-ros topic list|echo|hz`` and ``node list|info`` on rclpy's graph API (ros2cli is not on PyPI).
 
-Topics are discovered from the DDS builtin topics (DCPSPublication / DCPSSubscription),
-nodes from ``ros_discovery_info`` (``rmw_dds_common/msg/ParticipantEntitiesInfo``),
-filtered to participants that are still alive (DCPSParticipant). Message types are
-resolved by name among the known schemas (lca_msgs and ROS 2 common_interfaces).
+``echo`` decodes any topic whose interface package is installed (the class is imported from the
+publisher's type name, ``pkg/msg/Name`` -> ``pkg.msg.Name``) and prints ROS 2 YAML like
+``ros2 topic echo`` (a small writer of our own, :func:`msg_to_yaml`: rosidl_runtime_py is not on
+PyPI), ``---`` between messages; ``--no-arr`` prints ``'<sequence type: double, length: 21>'``
+in place of each sequence, as ros2 does. The reader's QoS follows the publisher's (a latched
+topic is read transient-local). Topic names are validated as ROS names first.
 """
 
 from __future__ import annotations
 
+import array
 import math
-import statistics
 import sys
 import time
 from collections import deque
 from typing import Any, TextIO
 
-import yaml
-from cyclonedds.builtin import (
-    BuiltinDataReader,
-    BuiltinTopicDcpsParticipant,
-    BuiltinTopicDcpsPublication,
-    BuiltinTopicDcpsSubscription,
-)
-from cyclonedds.core import InstanceState, Policy, ReadCondition, SampleState, ViewState
-from cyclonedds.sub import DataReader
-
-from .context import DISCOVERY_TOPIC, Context
-from .naming import dds_to_topic, topic_to_dds
-from .qos import QOS_DISCOVERY_INFO, QoSProfile, to_dds_qos
-from .schema import get_type, ros_type_name, type_hash
-
-__all__ = ["topic_list", "topic_types", "topic_echo", "topic_hz", "node_list", "msg_to_dict",
-           "msg_to_yaml"]
-
-_ALIVE = SampleState.Any | ViewState.Any | InstanceState.Alive
+__all__ = ["topic_list", "topic_echo", "topic_hz", "node_list", "node_info", "msg_to_dict", "msg_to_yaml",
+           "validate_topic"]
 
 
-def _tool_context(context: Context | None) -> Context:
-    return context or Context(publish_discovery=False)
+def _tool_node():
+    from .node import RosNode
+
+    return RosNode(f"/_lca_cli_{int(time.time() * 1e3) % 10**9}")
 
 
-def _endpoints(ctx: Context, wait: float, publications_only: bool = False) -> list[Any]:
-    """Alive remote endpoints seen within ``wait`` seconds."""
-    topics = [BuiltinTopicDcpsPublication]
-    if not publications_only:
-        topics.append(BuiltinTopicDcpsSubscription)
-    readers = [BuiltinDataReader(ctx.participant, t) for t in topics]
-    time.sleep(wait)
-    found = []
-    for reader in readers:
-        found += [s for s in reader.read(N=10_000, condition=ReadCondition(reader, _ALIVE))
-                  if s.sample_info.valid_data]
-    return found
+def validate_topic(topic: str) -> str:
+    """``topic`` if it is a valid absolute or relative ROS topic name, else ValueError with the reason."""
+    from rclpy.validate_full_topic_name import validate_full_topic_name
+
+    try:
+        validate_full_topic_name(topic if topic.startswith("/") else "/" + topic)
+    except Exception as e:  # noqa: BLE001  (rclpy raises InvalidTopicNameException)
+        raise ValueError(f"invalid topic name {topic!r}: {str(e).splitlines()[0]}") from None
+    return topic
 
 
-def topic_types(wait: float = 1.0, context: Context | None = None) -> dict[str, list[str]]:
-    """ROS topics currently in the graph -> their ROS type names.
-
-    Parameters
-    ----------
-    wait : float
-        Discovery time in seconds.
-    """
-    ctx = _tool_context(context)
-    out: dict[str, set[str]] = {}
-    for ep in _endpoints(ctx, wait):
-        topic = dds_to_topic(ep.topic_name)
-        if topic is None:
-            continue
-        try:
-            tname = ros_type_name(ep.type_name)
-        except ValueError:
-            tname = ep.type_name
-        out.setdefault(topic, set()).add(tname)
-    return {k: sorted(v) for k, v in sorted(out.items())}
+def _discover(node, wait: float, settle: float = 1.5, extra: float = 5.0) -> dict[str, list[str]]:
+    """The graph's topics after at least ``wait`` s, and until the nodes and topics seen have not
+    changed for ``settle`` s (at most ``extra`` s more): a new participant learns a graph gradually
+    (a node is known once its participant's latched ``ros_discovery_info`` arrives, which on a busy
+    machine can take a reliable writer's heartbeat period), and there is no ros2 daemon here."""
+    start = time.monotonic()
+    seen, since = None, start
+    while True:
+        node.spin_once(0.05)
+        g = node.rclpy_node
+        now_seen = (frozenset(map(tuple, g.get_node_names_and_namespaces())),
+                    frozenset(n for n, _ in g.get_topic_names_and_types()))
+        now = time.monotonic()
+        if now_seen != seen:
+            seen, since = now_seen, now
+        if now - start >= wait and (now - since >= settle or now - start >= wait + extra):
+            return dict(g.get_topic_names_and_types())
 
 
-def topic_list(wait: float = 1.0, show_types: bool = False, file: TextIO | None = None,
-               context: Context | None = None) -> list[str]:
-    """Print and return the ROS topics in the graph, like ``ros2 topic list [-t]``."""
-    types = topic_types(wait, context)
-    lines = [f"{t} [{', '.join(ts)}]" if show_types else t for t, ts in types.items()]
-    if file is not None:
-        for line in lines:
-            print(line, file=file)
-    return list(types)
+def topic_list(wait: float = 1.0, show_types: bool = False, file: TextIO | None = None) -> list[str]:
+    node = _tool_node()
+    try:
+        topics = _discover(node, wait)
+    finally:
+        node.shutdown()
+    for name in sorted(topics):
+        if file is not None:
+            print(f"{name} [{', '.join(topics[name])}]" if show_types else name, file=file)
+    return sorted(topics)
 
 
 # --------------------------------------------------------------------------- YAML
-def msg_to_dict(msg: Any) -> Any:
-    """Message -> plain dict/list/scalars in field order (for YAML/JSON)."""
-    if hasattr(msg, "__dataclass_fields__"):
-        return {name: msg_to_dict(getattr(msg, name)) for name in msg.__dataclass_fields__}
-    if isinstance(msg, (list, tuple)):
-        return [msg_to_dict(v) for v in msg]
+def _is_msg(value: Any) -> bool:
+    return hasattr(value, "get_fields_and_field_types")
+
+
+def msg_to_dict(msg: Any, no_arr: bool = False, field_type: str = "") -> Any:
+    """A generated message -> dicts, lists and scalars in field order (for YAML)."""
+    if _is_msg(msg):
+        return {name: msg_to_dict(getattr(msg, name), no_arr, ftype)
+                for name, ftype in msg.get_fields_and_field_types().items()}
+    if isinstance(msg, (list, tuple, array.array)) or type(msg).__name__ == "ndarray":
+        if no_arr:
+            inner = field_type.split("<", 1)[-1].rstrip(">").split(",")[0] if "<" in field_type else field_type
+            return f"<sequence type: {inner.rstrip('[]') or 'unknown'}, length: {len(msg)}>"
+        return [msg_to_dict(v, no_arr) for v in msg]
     if isinstance(msg, (bytes, bytearray)):
         return list(msg)
+    if hasattr(msg, "item"):  # numpy scalar
+        return msg.item()
     return msg
 
 
-class _Dumper(yaml.SafeDumper):
-    pass
+def _dumper():
+    import yaml
+
+    class Dumper(yaml.SafeDumper):
+        pass
+
+    def float_repr(dumper, value: float):
+        text = ".nan" if math.isnan(value) else (".inf" if value > 0 else "-.inf") if math.isinf(value) else repr(value)
+        return dumper.represent_scalar("tag:yaml.org,2002:float", text)
+
+    Dumper.add_representer(float, float_repr)
+    return Dumper
 
 
-def _float_repr(dumper: yaml.SafeDumper, value: float) -> Any:
-    if math.isnan(value):
-        text = ".nan"
-    elif math.isinf(value):
-        text = ".inf" if value > 0 else "-.inf"
-    else:
-        text = repr(value)
-    return dumper.represent_scalar("tag:yaml.org,2002:float", text)
+def msg_to_yaml(msg: Any, no_arr: bool = False) -> str:
+    """YAML text of a message, as ``ros2 topic echo`` prints it (without the ``---``)."""
+    import yaml
 
-
-_Dumper.add_representer(float, _float_repr)
-
-
-def msg_to_yaml(msg: Any) -> str:
-    """YAML text of a message, as ``ros2 topic echo`` prints it (no ``---``)."""
-    return yaml.dump(msg_to_dict(msg), Dumper=_Dumper, sort_keys=False,
-                     default_flow_style=False, allow_unicode=True)
+    return yaml.dump(msg_to_dict(msg, no_arr), Dumper=_dumper(), sort_keys=False, default_flow_style=False,
+                     allow_unicode=True)
 
 
 # --------------------------------------------------------------------------- echo / hz
-def _find_publication(ctx: Context, topic: str, timeout: float | None) -> Any:
-    dds_name = topic_to_dds(topic)
-    reader = BuiltinDataReader(ctx.participant, BuiltinTopicDcpsPublication)
-    cond = ReadCondition(reader, _ALIVE)
+def _subscribe(node, topic: str, callback, timeout: float | None):
+    """A subscription to ``topic`` with the publisher's type and a QoS that matches it."""
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+    from .msgs import message_class
+
+    validate_topic(topic)
     deadline = None if timeout is None else time.monotonic() + timeout
     while True:
-        for ep in reader.read(N=10_000, condition=cond):
-            if ep.sample_info.valid_data and ep.topic_name == dds_name:
-                return ep
+        infos = node.rclpy_node.get_publishers_info_by_topic(topic)
+        if infos:
+            break
         if deadline is not None and time.monotonic() > deadline:
-            raise TimeoutError(f"no publisher on {topic} found within {timeout} s")
-        time.sleep(0.05)
+            raise TimeoutError(f"no publisher on {topic} found within {timeout:g} s")
+        node.spin_once(0.05)
+    msg_type = message_class(infos[0].topic_type)
+    qos = QoSProfile(depth=10)
+    if all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in infos):
+        qos.durability = DurabilityPolicy.TRANSIENT_LOCAL
+    if any(i.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT for i in infos):
+        qos.reliability = ReliabilityPolicy.BEST_EFFORT
+    return node.rclpy_node.create_subscription(msg_type, topic, callback, qos)
 
 
-def _reader_for(ctx: Context, topic: str, timeout: float | None,
-                msg_type: type | None = None) -> DataReader:
-    ep = _find_publication(ctx, topic, timeout)
-    if msg_type is None:
-        msg_type = get_type(ros_type_name(ep.type_name))
-    # adapt durability/reliability to the publisher, as ros2 topic echo does
-    reliability = ep.qos[Policy.Reliability.Reliable] if ep.qos is not None else None
-    durability = ep.qos[Policy.Durability.Volatile] if ep.qos is not None else None
-    profile = QoSProfile(
-        depth=10,
-        reliable=reliability != Policy.Reliability.BestEffort,
-        transient_local=durability == Policy.Durability.TransientLocal,
-    )
-    dds_topic = ctx.topic(topic_to_dds(topic), msg_type)
-    return DataReader(ctx.participant, dds_topic, qos=to_dds_qos(profile, type_hash(msg_type)))
-
-
-def _take_loop(reader: DataReader, deadline: float | None):
-    while deadline is None or time.monotonic() < deadline:
-        samples = reader.take(N=256)
-        if not samples:
-            time.sleep(0.001)
-            continue
-        for s in samples:
-            if s.sample_info.valid_data:
-                yield s
-
-
-def topic_echo(topic: str, once: bool = False, count: int | None = None,
-               timeout: float | None = None, file: TextIO | None = sys.stdout,
-               msg_type: type | None = None, context: Context | None = None) -> list[Any]:
-    """Print messages of ``topic`` as YAML documents separated by ``---``.
-
-    Parameters
-    ----------
-    topic : str
-        ROS topic name, e.g. ``/lca/reference``.
-    once : bool
-        Stop after the first message (same as ``count=1``).
-    count : int, optional
-        Stop after this many messages.
-    timeout : float, optional
-        Give up after this many seconds (discovery included); None waits forever.
-    file : text stream or None
-        Where to print (None: print nothing).
-    msg_type : type, optional
-        Message class; default: resolved from the publisher's DDS type name.
-
-    Returns
-    -------
-    list
-        The messages received.
-    """
-    if once:
-        count = 1
-    ctx = _tool_context(context)
-    deadline = None if timeout is None else time.monotonic() + timeout
-    reader = _reader_for(ctx, topic, timeout, msg_type)
+def topic_echo(topic: str, once: bool = False, count: int | None = None, timeout: float | None = None,
+               file: TextIO | None = sys.stdout, no_arr: bool = False) -> list[Any]:
+    """Print ``topic``'s messages as YAML documents separated by ``---``; returns them."""
+    count = 1 if once else count
     received: list[Any] = []
+
+    def on_msg(msg) -> None:
+        if count is not None and len(received) >= count:
+            return
+        received.append(msg)
+        if file is not None:
+            file.write(msg_to_yaml(msg, no_arr) + "---\n")
+            file.flush()
+
+    node = _tool_node()
     try:
-        for msg in _take_loop(reader, deadline):
-            received.append(msg)
-            if file is not None:
-                file.write(msg_to_yaml(msg) + "---\n")
-                file.flush()
-            if count is not None and len(received) >= count:
-                break
+        deadline = None if timeout is None else time.monotonic() + timeout
+        _subscribe(node, topic, on_msg, timeout)
+        while (count is None or len(received) < count) and (deadline is None or time.monotonic() < deadline):
+            node.spin_once(0.05)
     except KeyboardInterrupt:
         pass
+    finally:
+        node.shutdown()
     return received
 
 
-def topic_hz(topic: str, window: int = 10_000, duration: float | None = 5.0,
-             file: TextIO | None = sys.stdout, print_period: float = 1.0,
-             context: Context | None = None) -> float | None:
-    """Measure and print the publishing rate of ``topic`` like ``ros2 topic hz``.
-
-    Every ``print_period`` seconds prints::
-
-        average rate: 10.001
-        	min: 0.100s max: 0.100s std dev: 0.00012s window: 21
-
-    Parameters
-    ----------
-    window : int
-        Number of most recent inter-arrival intervals used.
-    duration : float or None
-        Measurement time in seconds after discovery (None: until Ctrl-C).
-
-    Returns
-    -------
-    float or None
-        Final average rate in Hz (None if fewer than two messages arrived).
-    """
-    ctx = _tool_context(context)
-    reader = _reader_for(ctx, topic, timeout=duration if duration else None)
+def topic_hz(topic: str, window: int = 10_000, duration: float | None = 5.0, file: TextIO | None = sys.stdout,
+             print_period: float = 1.0) -> float | None:
+    """Print the rate of ``topic`` every ``print_period`` s like ``ros2 topic hz``; the final rate."""
     stamps: deque[float] = deque(maxlen=window + 1)
-    start = time.monotonic()
-    next_print = start + print_period
-    deadline = None if duration is None else start + duration
+    node = _tool_node()
     rate = None
     try:
-        while deadline is None or time.monotonic() < deadline:
-            for s in reader.take(N=256):
-                if s.sample_info.valid_data:
-                    stamps.append(time.monotonic())
-            now = time.monotonic()
-            if now >= next_print:
+        _subscribe(node, topic, lambda _m: stamps.append(time.monotonic()), duration if duration else None)
+        start = time.monotonic()
+        next_print = start + print_period
+        while duration is None or time.monotonic() < start + duration:
+            node.spin_once(0.02)
+            if time.monotonic() >= next_print:
                 next_print += print_period
                 rate = _print_rate(stamps, file)
-            time.sleep(0.0005)
     except KeyboardInterrupt:
         pass
+    finally:
+        node.shutdown()
     return _print_rate(stamps, None) if len(stamps) > 1 else rate
 
 
 def _print_rate(stamps: deque[float], file: TextIO | None) -> float | None:
+    """Print ``average rate`` and the interval statistics as ``ros2 topic hz`` does; the rate."""
+    import statistics
+
     if len(stamps) < 2:
         if file is not None:
             print("no new messages", file=file)
@@ -263,47 +200,53 @@ def _print_rate(stamps: deque[float], file: TextIO | None) -> float | None:
     mean = statistics.fmean(deltas)
     rate = 1.0 / mean if mean > 0 else float("inf")
     if file is not None:
-        std = statistics.pstdev(deltas)
         print(f"average rate: {rate:.3f}\n\tmin: {min(deltas):.3f}s max: {max(deltas):.3f}s "
-              f"std dev: {std:.5f}s window: {len(deltas)}", file=file, flush=True)
+              f"std dev: {statistics.pstdev(deltas):.5f}s window: {len(deltas)}", file=file, flush=True)
     return rate
 
 
 # --------------------------------------------------------------------------- nodes
-def node_list(wait: float = 1.0, file: TextIO | None = None,
-              context: Context | None = None) -> list[str]:
-    """Full names of the ROS nodes in the graph (from ``ros_discovery_info``).
+def _visible(ns: str, name: str) -> str | None:
+    return None if name.startswith("_") else f"{ns.rstrip('/')}/{name}"
 
-    Parameters
-    ----------
-    wait : float
-        Discovery time in seconds.
-    file : text stream, optional
-        Also print one name per line, like ``ros2 node list``.
-    """
-    ctx = _tool_context(context)
-    pei = get_type("rmw_dds_common/msg/ParticipantEntitiesInfo")
-    topic = ctx.topic(DISCOVERY_TOPIC, pei)
-    info_qos = to_dds_qos(QoSProfile(depth=0, transient_local=QOS_DISCOVERY_INFO.transient_local),
-                          type_hash(pei))
-    reader = DataReader(ctx.participant, topic, qos=info_qos)
-    parts = BuiltinDataReader(ctx.participant, BuiltinTopicDcpsParticipant)
-    time.sleep(wait)
-    alive = {p.key.bytes for p in parts.read(N=10_000, condition=ReadCondition(parts, _ALIVE))
-             if p.sample_info.valid_data}
-    latest: dict[bytes, Any] = {}
-    for s in reader.take(N=10_000):
-        if s.sample_info.valid_data:
-            latest[bytes(s.gid.data)] = s
-    names = set()
-    for gid, info in latest.items():
-        if gid not in alive and gid != ctx.gid:
-            continue
-        for n in info.node_entities_info_seq:
-            ns = n.node_namespace.rstrip("/")
-            names.add(f"{ns}/{n.node_name}")
-    out = sorted(names)
+
+def node_list(wait: float = 1.0, file: TextIO | None = None) -> list[str]:
+    """Full names of the nodes in the graph (hidden ``_`` nodes left out, as ``ros2 node list``)."""
+    node = _tool_node()
+    try:
+        _discover(node, wait)
+        names = sorted({n for name, ns in node.rclpy_node.get_node_names_and_namespaces()
+                        if (n := _visible(ns, name))})
+    finally:
+        node.shutdown()
     if file is not None:
-        for name in out:
-            print(name, file=file)
-    return out
+        for n in names:
+            print(n, file=file)
+    return names
+
+
+def node_info(full_name: str, wait: float = 1.0, file: TextIO | None = None) -> dict[str, dict[str, list[str]]]:
+    """Publishers, subscribers and services of node ``full_name``, as ``ros2 node info`` prints them."""
+    from .node import split_node_name
+
+    ns, name = split_node_name(full_name)
+    node = _tool_node()
+    try:
+        _discover(node, wait)
+        known = {f"{n_ns.rstrip('/')}/{n}" for n, n_ns in node.rclpy_node.get_node_names_and_namespaces()}
+        if full_name not in known:
+            raise ValueError(f"node {full_name!r} not found (nodes: {', '.join(sorted(known)) or 'none'})")
+        g = node.rclpy_node
+        info = {"Subscribers": dict(g.get_subscriber_names_and_types_by_node(name, ns)),
+                "Publishers": dict(g.get_publisher_names_and_types_by_node(name, ns)),
+                "Service Servers": dict(g.get_service_names_and_types_by_node(name, ns)),
+                "Service Clients": dict(g.get_client_names_and_types_by_node(name, ns))}
+    finally:
+        node.shutdown()
+    if file is not None:
+        print(full_name, file=file)
+        for section, entries in info.items():
+            print(f"  {section}:", file=file)
+            for topic in sorted(entries):
+                print(f"    {topic}: {', '.join(entries[topic])}", file=file)
+    return info

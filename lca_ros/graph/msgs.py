@@ -1,46 +1,36 @@
-"""Message classes used on the lca graph (Cyclone DDS types derived from the schemas).
+"""The message classes of the graph: the rosidl-generated ``lca_msgs`` and common_interfaces ones.
 
-``Reference``, ``Trajectory``, ``Dual``, ``PlantState`` and ``SolveRequest`` come from
-the ``lca_msgs`` ``.msg`` files; the standard types from ros2_pyterfaces' copies of
-ROS 2 ``common_interfaces``. Any other known type: :func:`get_msg_type`.
+``lca_msgs`` is built from ``msgs_schema/lca_msgs`` by ``pip install`` (see
+``msgs_schema/build_backend.py``); std/geometry/nav msgs come from the ``ros-jazzy-*`` wheels.
+:func:`message_class` imports any installed type by its ROS name (``pkg/msg/Name``).
 """
 
 from __future__ import annotations
 
-import time as _time
+import importlib
+from types import SimpleNamespace
 
-from .schema import get_type as get_msg_type
+__all__ = ["TYPE_NAMES", "message_class", "messages"]
 
-__all__ = [
-    "get_msg_type", "stamp_now", "make_header",
-    "Reference", "Trajectory", "Dual", "PlantState", "SolveRequest",
-    "Header", "Time", "String", "PoseStamped", "Path", "ParticipantEntitiesInfo",
-    "LCA_TYPES",
-]
-
-Reference = get_msg_type("lca_msgs/msg/Reference")
-Trajectory = get_msg_type("lca_msgs/msg/Trajectory")
-Dual = get_msg_type("lca_msgs/msg/Dual")
-PlantState = get_msg_type("lca_msgs/msg/PlantState")
-SolveRequest = get_msg_type("lca_msgs/msg/SolveRequest")
-
-Header = get_msg_type("std_msgs/msg/Header")
-Time = get_msg_type("builtin_interfaces/msg/Time")
-String = get_msg_type("std_msgs/msg/String")
-PoseStamped = get_msg_type("geometry_msgs/msg/PoseStamped")
-Path = get_msg_type("nav_msgs/msg/Path")
-ParticipantEntitiesInfo = get_msg_type("rmw_dds_common/msg/ParticipantEntitiesInfo")
-
-#: lca_msgs type names, as ``pkg/msg/Name``.
-LCA_TYPES = tuple(t.__ros_typename__ for t in (Reference, Trajectory, Dual, PlantState, SolveRequest))
+#: The message classes the graph uses, by the name the node code knows them by.
+TYPE_NAMES = {
+    "Reference": "lca_msgs/msg/Reference", "Trajectory": "lca_msgs/msg/Trajectory", "Dual": "lca_msgs/msg/Dual",
+    "PlantState": "lca_msgs/msg/PlantState", "SolveRequest": "lca_msgs/msg/SolveRequest",
+    "String": "std_msgs/msg/String", "Header": "std_msgs/msg/Header", "Time": "builtin_interfaces/msg/Time",
+    "PoseStamped": "geometry_msgs/msg/PoseStamped", "Pose": "geometry_msgs/msg/Pose",
+    "Point": "geometry_msgs/msg/Point", "Quaternion": "geometry_msgs/msg/Quaternion", "Path": "nav_msgs/msg/Path",
+}
 
 
-def stamp_now():
-    """``builtin_interfaces/Time`` of the current wall-clock time."""
-    ns = _time.time_ns()
-    return Time(sec=ns // 10**9, nanosec=ns % 10**9)
+def message_class(type_name: str) -> type:
+    """The generated class of ROS type ``pkg/msg/Name`` (ValueError if its package is not installed)."""
+    try:
+        pkg, sub, name = type_name.split("/")
+        return getattr(importlib.import_module(f"{pkg}.{sub}"), name)
+    except (ValueError, ImportError, AttributeError):
+        raise ValueError(f"message type {type_name!r} is not installed (or not a pkg/msg/Name)") from None
 
 
-def make_header(frame_id: str = ""):
-    """``std_msgs/Header`` stamped now."""
-    return Header(stamp=stamp_now(), frame_id=frame_id)
+def messages() -> SimpleNamespace:
+    """The graph's message classes as attributes named as in :data:`TYPE_NAMES`."""
+    return SimpleNamespace(**{k: message_class(t) for k, t in TYPE_NAMES.items()})

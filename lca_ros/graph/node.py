@@ -1,404 +1,225 @@
-"""Node interface and its Cyclone DDS implementation (rclpy-like, single-threaded).
+"""The nodes' handle on ROS 2: an ``rclpy.node.Node`` with its executor, and ``--ros-args`` parsing.
 
-:class:`Node` is the small interface the solver nodes are written against; an rclpy
-adapter can implement it later as a thin class. :class:`DDSNode` implements it directly
-on Cyclone DDS with rmw_cyclonedds wire conventions:
+:class:`RosNode` owns a real rclpy node (parameter services, ``/rosout``, type descriptions, any
+rmw) and an executor of its own; the layer nodes use a few methods on it: ``create_publisher``,
+``create_subscription``, ``create_timer`` (rclpy's, with the project's QoS profiles),
+``declare_parameter`` (returns the value), ``get_parameter`` (the value), ``add_validator``,
+``get_logger``, ``spin_once``, ``shutdown``, ``full_name``.
 
-* topic ``/foo`` is DDS topic ``rt/foo``, type ``pkg/msg/Name`` is ``pkg::msg::dds_::Name_``;
-* every reader/writer carries ``typehash=RIHS01_...;`` in USER_DATA, XCDR1 encoding;
-* the node and its endpoints are announced on ``ros_discovery_info``.
-
-Callbacks (subscriptions and timers) only run inside :meth:`DDSNode.spin_once` /
-:meth:`DDSNode.spin`, in the calling thread (single-threaded executor semantics). The
-executor blocks in a Cyclone DDS WaitSet (GIL released) on one ReadCondition per
-subscription plus a GuardCondition used to wake it up, with the timeout set by the next
-timer deadline.
-
-Example
--------
->>> node = DDSNode("/lca/talker")                                # doctest: +SKIP
->>> pub = node.create_publisher(String, "/chatter")              # doctest: +SKIP
->>> node.create_timer(0.1, lambda: pub.publish(String(data="hi")))  # doctest: +SKIP
->>> node.spin()                                                  # doctest: +SKIP
+Parameters: :meth:`RosNode.declare_parameter` declares with a ``ParameterDescriptor`` (type,
+description, range, read-only). Its default is the node's ``--set`` value; an ``--ros-args -p``
+value wins (as in ROS); a dict-valued option is a YAML string parameter. A set request at run time
+is checked by rclpy (type, range, read-only) and then by the node's validator; a refusal carries
+the reason in the service's result and changes nothing.
 """
 
 from __future__ import annotations
 
-import abc
-import sys
-import time
-import traceback
+import threading
 from collections.abc import Callable, Mapping, Sequence
-from typing import Any, TextIO
+from typing import Any
 
+import rclpy
 import yaml
-from cyclonedds.core import GuardCondition, ReadCondition, SampleState, ViewState, InstanceState, WaitSet
-from cyclonedds.pub import DataWriter
-from cyclonedds.sub import DataReader
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType, SetParametersResult
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node as _RclpyNode
 
-from .context import Context, delete_entity, get_context, gid_of
-from .naming import logger_name, split_node_name, topic_to_dds
-from .qos import QOS_DEFAULT, QoSProfile, to_dds_qos
-from .schema import type_hash
+from . import env as ros_env
+from .qos import QOS_DEFAULT, to_rclpy
 
-__all__ = [
-    "Node", "DDSNode", "Publisher", "Subscription", "Timer", "Logger",
-    "parse_ros_args", "spin_nodes",
-]
+__all__ = ["RosNode", "init", "shutdown", "split_node_name", "parse_ros_args"]
+
+_lock = threading.Lock()
 
 
-# --------------------------------------------------------------------------- logging
-class Logger:
-    """ROS-style logger: ``[INFO] [<sec>.<nsec>] [lca.planner]: message`` on stderr."""
+def init(args: Sequence[str] | None = None) -> None:
+    """``rclpy.init`` once per process, after the loopback rule of :mod:`.env` is applied."""
+    with _lock:
+        if not rclpy.ok():
+            ros_env.apply()
+            from rclpy.signals import SignalHandlerOptions
 
-    LEVELS = {"DEBUG": 10, "INFO": 20, "WARN": 30, "ERROR": 40, "FATAL": 50}
-
-    def __init__(self, name: str, level: str = "INFO", stream: TextIO | None = None) -> None:
-        self.name = name
-        self.level = self.LEVELS[level.upper()]
-        self._stream = stream
-
-    def _log(self, level: str, msg: str) -> None:
-        if self.LEVELS[level] < self.level:
-            return
-        ns = time.time_ns()
-        stream = self._stream or sys.stderr
-        stream.write(f"[{level}] [{ns // 10**9}.{ns % 10**9:09d}] [{self.name}]: {msg}\n")
-        stream.flush()
-
-    def debug(self, msg: str) -> None:
-        self._log("DEBUG", msg)
-
-    def info(self, msg: str) -> None:
-        self._log("INFO", msg)
-
-    def warn(self, msg: str) -> None:
-        self._log("WARN", msg)
-
-    warning = warn
-
-    def error(self, msg: str) -> None:
-        self._log("ERROR", msg)
-
-    def fatal(self, msg: str) -> None:
-        self._log("FATAL", msg)
+            # the process's own SIGINT/SIGTERM handling decides when to stop (lca_ros.nodes.common)
+            # never sys.argv: `--ros-args -p` values reach the nodes as declared defaults, typed
+            # (lca_ros.nodes.common.declare), so an int for a double parameter is not an error
+            rclpy.init(args=["lca_ros", *(args or [])], signal_handler_options=SignalHandlerOptions.NO)
 
 
-# --------------------------------------------------------------------------- interface
-class Node(abc.ABC):
-    """What a node of the lca graph may use (rclpy-like, deliberately small).
-
-    Names are full ROS names: a node ``/lca/planner`` has namespace ``/lca`` and name
-    ``planner``; relative topic names resolve against the node's namespace.
-    """
-
-    @abc.abstractmethod
-    def create_publisher(self, msg_type: type, topic: str, qos: QoSProfile | None = None):
-        """Create a publisher; returns an object with ``publish(msg)``."""
-
-    @abc.abstractmethod
-    def create_subscription(self, msg_type: type, topic: str,
-                            callback: Callable[[Any], None], qos: QoSProfile | None = None):
-        """Subscribe; ``callback(msg)`` runs in the spinning thread."""
-
-    @abc.abstractmethod
-    def create_timer(self, period_s: float, callback: Callable[[], None]):
-        """Call ``callback()`` every ``period_s`` seconds while spinning; returns a timer
-        with ``cancel()``."""
-
-    @abc.abstractmethod
-    def declare_parameter(self, name: str, default: Any, description: str = "",
-                          value_range: tuple | None = None, read_only: bool = False) -> Any:
-        """Declare a parameter; returns its value (override if given, else default)."""
-
-    @abc.abstractmethod
-    def get_parameter(self, name: str) -> Any:
-        """Value of a declared parameter."""
-
-    @abc.abstractmethod
-    def get_logger(self) -> Logger:
-        """The node's logger (``info``/``warn``/``error``)."""
-
-    @abc.abstractmethod
-    def spin_once(self, timeout: float | None = None) -> bool:
-        """Run ready callbacks, waiting up to ``timeout`` s; True if any ran."""
-
-    @abc.abstractmethod
-    def spin(self) -> None:
-        """Run callbacks until :meth:`shutdown` is called."""
-
-    @abc.abstractmethod
-    def shutdown(self) -> None:
-        """Stop spinning and destroy the node's entities (idempotent)."""
-
-    @property
-    @abc.abstractmethod
-    def full_name(self) -> str:
-        """``/namespace/name``."""
+def shutdown() -> None:
+    with _lock:
+        if rclpy.ok():
+            rclpy.shutdown()
 
 
-# --------------------------------------------------------------------------- entities
-def _matched_count(get_matched, tries: int = 5) -> int:
-    """``len(get_matched())``, retried: the cyclonedds binding sizes its buffer in one call and
-    fills it in a second, and raises IndexError when a match arrives in between."""
-    for _ in range(tries - 1):
+def split_node_name(full_name: str) -> tuple[str, str]:
+    """``/lca/planner`` -> ``("/lca", "planner")``."""
+    ns, _, name = full_name.rpartition("/")
+    return (ns or "/"), name
+
+
+def _make_executor():
+    """rclpy's C++ EventsExecutor (Jazzy, ``rclpy.experimental``) where it loads, else the
+    SingleThreadedExecutor (``LCA_ROS_RCLPY_EXECUTOR=single`` picks it): the Python executor
+    rebuilds its wait set on every ``spin_once``, which costs more than a message hop."""
+    import os
+
+    if os.environ.get("LCA_ROS_RCLPY_EXECUTOR", "events") != "single":
         try:
-            return len(get_matched())
-        except IndexError:
-            time.sleep(0.001)
-    return len(get_matched())
+            from rclpy.experimental import EventsExecutor
+
+            return EventsExecutor()
+        except (ImportError, AttributeError):
+            pass
+    return SingleThreadedExecutor()
 
 
-class Publisher:
-    """Writes messages of one type on one topic (created by :meth:`DDSNode.create_publisher`)."""
-
-    def __init__(self, node: "DDSNode", msg_type: type, topic: str, qos: QoSProfile) -> None:
-        self.msg_type = msg_type
-        self.topic = topic
-        self.qos = qos
-        dds_topic = node.context.topic(topic_to_dds(topic), msg_type)
-        self._writer = DataWriter(node.context.participant, dds_topic,
-                                  qos=to_dds_qos(qos, type_hash(msg_type)))
-        self.gid = gid_of(self._writer)
-
-    def publish(self, msg: Any) -> None:
-        """Publish ``msg`` (must be an instance of ``msg_type``)."""
-        if type(msg) is not self.msg_type:
-            raise TypeError(
-                f"publisher on {self.topic} expects {self.msg_type.__ros_typename__}, "
-                f"got {type(msg).__name__}"
-            )
-        self._writer.write(msg)
-
-    def get_subscription_count(self) -> int:
-        """Number of matched subscriptions (local and remote)."""
-        return _matched_count(self._writer.get_matched_subscriptions)
-
-    def wait_for_subscribers(self, count: int = 1, timeout: float = 5.0) -> bool:
-        """Block until at least ``count`` subscriptions are matched; False on timeout."""
-        deadline = time.monotonic() + timeout
-        while self.get_subscription_count() < count:
-            if time.monotonic() > deadline:
-                return False
-            time.sleep(0.01)
-        return True
+def _descriptor(name: str, value: Any, description: str, value_range: tuple | None, read_only: bool):
+    kind = {bool: ParameterType.PARAMETER_BOOL, int: ParameterType.PARAMETER_INTEGER,
+            float: ParameterType.PARAMETER_DOUBLE, str: ParameterType.PARAMETER_STRING}[type(value)]
+    d = ParameterDescriptor(name=name, type=kind, description=description, read_only=read_only)
+    if value_range is not None and kind == ParameterType.PARAMETER_DOUBLE:
+        d.floating_point_range = [FloatingPointRange(from_value=float(value_range[0]), to_value=float(value_range[1]))]
+    elif value_range is not None and kind == ParameterType.PARAMETER_INTEGER:
+        d.integer_range = [IntegerRange(from_value=int(value_range[0]), to_value=int(value_range[1]), step=1)]
+    return d
 
 
-class Subscription:
-    """Delivers messages of one topic to a callback (see :meth:`DDSNode.create_subscription`)."""
-
-    def __init__(self, node: "DDSNode", msg_type: type, topic: str,
-                 callback: Callable[[Any], None], qos: QoSProfile) -> None:
-        self.msg_type = msg_type
-        self.topic = topic
-        self.callback = callback
-        dds_topic = node.context.topic(topic_to_dds(topic), msg_type)
-        self._reader = DataReader(node.context.participant, dds_topic,
-                                  qos=to_dds_qos(qos, type_hash(msg_type)))
-        self._condition = ReadCondition(
-            self._reader, SampleState.NotRead | ViewState.Any | InstanceState.Any)
-        self.gid = gid_of(self._reader)
-
-    def take(self, max_samples: int = 64) -> list[Any]:
-        """Take pending valid samples (non-blocking)."""
-        samples = self._reader.take(N=max_samples, condition=self._condition)
-        return [s for s in samples if s.sample_info.valid_data]
-
-    def get_publisher_count(self) -> int:
-        """Number of matched publications."""
-        return _matched_count(self._reader.get_matched_publications)
+def coerce(value: Any, like: Any, name: str) -> Any:
+    """``value`` as the type of ``like`` (an int where a float is declared: ``-p rho:=10``)."""
+    if isinstance(like, dict):
+        if isinstance(value, str):
+            value = yaml.safe_load(value) or {}
+        if not isinstance(value, dict):
+            raise ValueError(f"parameter {name!r}: expected a mapping (YAML), got {value!r}")
+        return value
+    if isinstance(like, bool):
+        if not isinstance(value, bool):
+            raise ValueError(f"parameter {name!r}: expected true or false, got {value!r}")
+        return value
+    if isinstance(like, float) and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    if isinstance(like, (int, float, str)) and type(value) is not type(like):
+        raise ValueError(f"parameter {name!r}: expected {type(like).__name__}, got {value!r}")
+    return value
 
 
-class Timer:
-    """Periodic callback driven by the node's executor."""
-
-    def __init__(self, period_s: float, callback: Callable[[], None]) -> None:
-        if period_s <= 0:
-            raise ValueError(f"timer period must be > 0, got {period_s}")
-        self.period = float(period_s)
-        self.callback = callback
-        self.next_call = time.monotonic() + self.period
-        self.cancelled = False
-
-    def cancel(self) -> None:
-        self.cancelled = True
-
-    def _fire_if_due(self, now: float) -> bool:
-        if self.cancelled or now < self.next_call:
-            return False
-        self.next_call += self.period
-        if self.next_call < now:  # fell behind by more than one period: skip ahead
-            self.next_call = now + self.period
-        self.callback()
-        return True
-
-
-# --------------------------------------------------------------------------- node
-class DDSNode(Node):
-    """A ROS 2 node on Cyclone DDS (see module docstring).
-
-    Parameters
-    ----------
-    full_name : str
-        ``/namespace/name``, e.g. ``/lca/planner`` (a bare name goes in ``/``).
-    parameter_overrides : Mapping, optional
-        Values that override the defaults given to :meth:`declare_parameter`.
-    context : Context, optional
-        DDS context (default: the process-wide one).
-    """
+class RosNode:
+    """See the module docstring. ``parameter_overrides``: the node's ``--set`` / ``--ros-args`` values."""
 
     def __init__(self, full_name: str, parameter_overrides: Mapping[str, Any] | None = None,
-                 context: Context | None = None) -> None:
-        self.namespace, self.name = split_node_name(full_name)
-        self.context = context or get_context()
-        self._logger = Logger(logger_name(self.full_name))
+                 context=None) -> None:
+        init()
+        ns, name = split_node_name(full_name)
+        self._node = _RclpyNode(name, namespace=ns)
+        self._executor = _make_executor()
+        self._executor.add_node(self._node)
         self._overrides = dict(parameter_overrides or {})
-        self._params: dict[str, Any] = {}
-        self._subs: list[Subscription] = []
-        self._pubs: list[Publisher] = []
-        self._timers: list[Timer] = []
-        self._waitset = WaitSet(self.context.participant)
-        self._guard = GuardCondition(self.context.participant)
-        self._waitset.attach(self._guard)
+        self._declared: dict[str, Any] = {}  # name -> its default, for the type of dict options
+        self._validators: list[Callable[[dict], str | None]] = []
+        self._node.add_on_set_parameters_callback(self._on_set)
         self._shutdown = False
-        self.context.add_node(id(self), self.namespace, self.name)
+
+    # ---------------------------------------------------------------- entities
+    @property
+    def rclpy_node(self) -> _RclpyNode:
+        return self._node
 
     @property
     def full_name(self) -> str:
-        return (self.namespace.rstrip("/") + "/" + self.name)
+        return self._node.get_fully_qualified_name()
 
-    # ---------------------------------------------------------------- entities
-    def create_publisher(self, msg_type: type, topic: str, qos: QoSProfile | None = None) -> Publisher:
-        pub = Publisher(self, msg_type, self._resolve(topic), qos or QOS_DEFAULT)
-        self._pubs.append(pub)
-        self.context.add_endpoint(id(self), pub.gid, is_writer=True)
-        return pub
+    def create_publisher(self, msg_type: type, topic: str, qos=None):
+        return self._node.create_publisher(msg_type, topic, to_rclpy(qos or QOS_DEFAULT))
 
-    def create_subscription(self, msg_type: type, topic: str, callback: Callable[[Any], None],
-                            qos: QoSProfile | None = None) -> Subscription:
-        sub = Subscription(self, msg_type, self._resolve(topic), callback, qos or QOS_DEFAULT)
-        self._subs.append(sub)
-        self._waitset.attach(sub._condition)
-        self.context.add_endpoint(id(self), sub.gid, is_writer=False)
-        return sub
+    def create_subscription(self, msg_type: type, topic: str, callback: Callable[[Any], None], qos=None,
+                            raw: bool = False):
+        # rclpy's Subscription.get_publisher_count is the matched count:
+        # a reader that counts a publisher receives what it writes from then on
+        return self._node.create_subscription(msg_type, topic, callback, to_rclpy(qos or QOS_DEFAULT), raw=raw)
 
-    def create_timer(self, period_s: float, callback: Callable[[], None]) -> Timer:
-        timer = Timer(period_s, callback)
-        self._timers.append(timer)
-        self._guard.set(True)  # let a blocked spin_once recompute its timeout
-        return timer
-
-    def _resolve(self, topic: str) -> str:
-        return topic if topic.startswith("/") else self.namespace.rstrip("/") + "/" + topic
+    def create_timer(self, period_s: float, callback: Callable[[], None]):
+        if period_s <= 0:
+            raise ValueError(f"timer period must be > 0, got {period_s}")
+        return self._node.create_timer(period_s, callback)
 
     # ---------------------------------------------------------------- parameters
     def declare_parameter(self, name: str, default: Any, description: str = "",
                           value_range: tuple | None = None, read_only: bool = False) -> Any:
-        """The value only: this transport has no parameter services (description and range unused)."""
-        value = self._overrides.get(name, default)
-        self._params[name] = value
-        return value
-
-    def add_validator(self, check) -> None:
-        """No-op: parameters cannot be set from outside on this transport."""
+        """Declare ``name`` (default: the override given to the node, else ``default``); returns its value."""
+        value = coerce(self._overrides.get(name, default), default, name)
+        ros_value = yaml.safe_dump(value, default_flow_style=True).strip() if isinstance(default, dict) else value
+        like = "" if isinstance(default, dict) else default
+        self._node.declare_parameter(name, ros_value, _descriptor(name, like, description, value_range, read_only))
+        self._declared[name] = default
+        return self.get_parameter(name)
 
     def get_parameter(self, name: str) -> Any:
+        value = self._node.get_parameter(name).value
+        return coerce(value, self._declared[name], name) if isinstance(self._declared.get(name), dict) else value
+
+    def add_validator(self, check: Callable[[dict], str | None]) -> None:
+        """``check({name: new value})`` returns the reason to refuse a set request, or None."""
+        self._validators.append(check)
+
+    def _on_set(self, params) -> SetParametersResult:
         try:
-            return self._params[name]
-        except KeyError:
-            raise KeyError(f"{self.full_name}: parameter {name!r} was not declared") from None
+            values = {p.name: coerce(p.value, self._declared[p.name], p.name) if p.name in self._declared
+                      else p.value for p in params}
+        except ValueError as e:
+            return SetParametersResult(successful=False, reason=str(e))
+        for check in self._validators:
+            reason = check(values)
+            if reason:
+                return SetParametersResult(successful=False, reason=reason)
+        return SetParametersResult(successful=True)
 
-    def set_parameter(self, name: str, value: Any) -> None:
-        """Change a declared parameter's value."""
-        self.get_parameter(name)
-        self._params[name] = value
-
-    def get_logger(self) -> Logger:
-        return self._logger
+    def get_logger(self):
+        return self._node.get_logger()
 
     # ---------------------------------------------------------------- executor
-    def _wait_timeout(self, timeout: float | None) -> float | None:
-        timers = [t.next_call for t in self._timers if not t.cancelled]
-        if timers:
-            until = max(0.0, min(timers) - time.monotonic())
-            timeout = until if timeout is None else min(timeout, until)
-        return timeout
-
     def spin_once(self, timeout: float | None = None) -> bool:
-        """Wait up to ``timeout`` s (None: until something happens) and run ready callbacks.
-
-        Returns True if at least one callback ran. Exceptions raised by callbacks are
-        logged and propagated (as rclpy does).
-        """
         if self._shutdown:
             return False
-        wait = self._wait_timeout(timeout)
-        wait_ns = 2**62 if wait is None else int(wait * 1e9)
-        if wait_ns > 0:
-            self._waitset.wait(wait_ns)
-        if self._guard.read():
-            self._guard.take()
-        ran = False
+        self._in_spin = True
         try:
-            for sub in list(self._subs):
-                for msg in sub.take():
-                    sub.callback(msg)
-                    ran = True
-            now = time.monotonic()
-            for timer in list(self._timers):
-                ran |= timer._fire_if_due(now)
-        except Exception:
-            self._logger.error(f"callback raised:\n{traceback.format_exc()}")
-            raise
-        self._timers = [t for t in self._timers if not t.cancelled]
-        return ran
+            self._executor.spin_once(timeout_sec=timeout)
+        finally:
+            self._in_spin = False
+            if self._shutdown:  # shut down from one of its callbacks: now that the executor is idle
+                self._destroy()
+        return True
 
     def spin(self) -> None:
-        """Spin until :meth:`shutdown` (from a callback, another thread or a signal)."""
-        try:
-            while not self._shutdown:
-                self.spin_once(None)
-        except KeyboardInterrupt:
-            pass
-
-    def shutdown(self) -> None:
-        """Stop spinning and remove the node from the graph."""
-        if self._shutdown:
-            return
-        self._shutdown = True
-        self._guard.set(True)
-        for t in self._timers:
-            t.cancel()
-        self.context.remove_node(id(self))
-        if self.context.closed:
-            return
-        for sub in self._subs:
-            self._waitset.detach(sub._condition)
-            delete_entity(sub._condition)
-            delete_entity(sub._reader)
-        for pub in self._pubs:
-            delete_entity(pub._writer)
+        while not self._shutdown and rclpy.ok():
+            self.spin_once(0.1)
 
     @property
     def is_shutdown(self) -> bool:
         return self._shutdown
 
-
-def spin_nodes(nodes: Sequence[DDSNode], timeout: float | None = None) -> None:
-    """Spin several nodes of one process in turn until all are shut down or ``timeout``."""
-    deadline = None if timeout is None else time.monotonic() + timeout
-    while any(not n.is_shutdown for n in nodes):
-        if deadline is not None and time.monotonic() > deadline:
+    def shutdown(self) -> None:
+        if self._shutdown:
             return
-        for n in nodes:
-            n.spin_once(0.001)
+        self._shutdown = True
+        if not getattr(self, "_in_spin", False):  # (an executor cannot be shut down from its own callback)
+            self._destroy()
+
+    def _destroy(self) -> None:
+        if getattr(self, "_destroyed", False):
+            return
+        self._destroyed = True
+        for step in (lambda: self._executor.remove_node(self._node), self._node.destroy_node,
+                     self._executor.shutdown):
+            try:
+                step()
+            except Exception:  # noqa: BLE001  (rclpy already shut down)
+                pass
 
 
 def parse_ros_args(argv: Sequence[str]) -> dict[str, Any]:
-    """Parameters from ROS-style arguments ``--ros-args -p name:=value ...``.
-
-    Values are parsed as YAML (``-p n:=3`` gives int 3, ``-p flag:=true`` gives True).
-    """
+    """Parameters from ROS-style arguments ``--ros-args -p name:=value ...`` (values read as YAML:
+    ``-p n:=3`` gives 3, ``-p flag:=true`` True); other ROS arguments are ignored."""
     params: dict[str, Any] = {}
     args = list(argv)
     if "--ros-args" not in args:
@@ -408,9 +229,12 @@ def parse_ros_args(argv: Sequence[str]) -> dict[str, Any]:
     while i < len(args):
         if args[i] in ("-p", "--param") and i + 1 < len(args):
             name, sep, value = args[i + 1].partition(":=")
-            if not sep:
+            if not sep or not name:
                 raise ValueError(f"expected -p name:=value, got {args[i + 1]!r}")
-            params[name] = yaml.safe_load(value)
+            try:
+                params[name] = yaml.safe_load(value)
+            except yaml.YAMLError:
+                raise ValueError(f"-p {name}: cannot parse value {value!r}") from None
             i += 2
         elif args[i] == "--":
             break

@@ -5,8 +5,7 @@ serialized like a node's, the size of a unicycle iteration's) on the next member
 round is three hops of what an ADMM iteration does three times, minus the layer arithmetic.
 
 ``python -m lca_ros.graph.ring ROLE ROUNDS [TRANSPORT]`` runs one member; :func:`ring_hop_ms`
-starts all three on one transport (``cyclonedds``, this runtime, or ``rclpy``) and returns the
-median time per hop.
+starts all three and returns the median time per hop.
 """
 
 from __future__ import annotations
@@ -23,12 +22,11 @@ __all__ = ["ring_hop_ms"]
 TOPICS = ("/lca_bench/ring/a", "/lca_bench/ring/b", "/lca_bench/ring/c")
 
 
-def _member(role: int, rounds: int, transport: str = "cyclonedds", timeout: float = 60.0) -> None:
+def _member(role: int, rounds: int, timeout: float = 60.0) -> None:
     from ..nodes import common as c
-    from ..transport import make_node
+    from .node import RosNode
 
-    c.use_transport(transport)
-    node = make_node(transport, f"/lca_bench/ring{role}")
+    node = RosNode(f"/lca_bench/ring{role}")
     pub = node.create_publisher(c.Dual, TOPICS[(role + 1) % 3], c.QOS_PROTOCOL)
     v = np.zeros((21, 3))
     arrivals: list[float] = []
@@ -48,7 +46,7 @@ def _member(role: int, rounds: int, transport: str = "cyclonedds", timeout: floa
 
     sub = node.create_subscription(c.Dual, TOPICS[role], on_message, c.QOS_PROTOCOL)
     deadline = time.monotonic() + timeout
-    while not (c.holds(lambda: pub.get_subscription_count() >= 1) and c.holds(lambda: sub.get_publisher_count() >= 1)):
+    while not (pub.get_subscription_count() >= 1 and sub.get_publisher_count() >= 1):
         node.spin_once(0.01)
         if time.monotonic() > deadline:
             raise SystemExit(f"ring member {role}: neighbours not found within {timeout:g} s")
@@ -66,16 +64,17 @@ def _member(role: int, rounds: int, transport: str = "cyclonedds", timeout: floa
         print(json.dumps({"rounds": len(rounds_s), "round_ms": 1e3 * float(np.median(rounds_s))}), flush=True)
 
 
-def ring_hop_ms(rounds: int = 500, timeout: float = 60.0, transport: str = "cyclonedds") -> float:
-    """Median milliseconds per hop around a three-process ring (see the module docstring)."""
-    from ..ros2.env import ros_environment
+def ring_hop_ms(rounds: int = 500, timeout: float = 60.0, executor: str = "events") -> float:
+    """Median milliseconds per hop around a three-process ring (see the module docstring); ``executor``
+    ``events`` (rclpy's C++ EventsExecutor, the nodes' default) or ``single`` (SingleThreadedExecutor)."""
+    from .env import ros_environment
 
     cmd = [sys.executable, "-m", "lca_ros.graph.ring"]
-    env = ros_environment()
-    others = [subprocess.Popen([*cmd, str(r), str(rounds), transport], stdout=subprocess.DEVNULL, env=env)
+    env = dict(ros_environment(), LCA_ROS_RCLPY_EXECUTOR=executor)
+    others = [subprocess.Popen([*cmd, str(r), str(rounds)], stdout=subprocess.DEVNULL, env=env)
               for r in (1, 2)]
     try:
-        out = subprocess.run([*cmd, "0", str(rounds), transport], capture_output=True, text=True,
+        out = subprocess.run([*cmd, "0", str(rounds)], capture_output=True, text=True,
                              timeout=timeout + 10, env=env)
         if out.returncode != 0:
             raise RuntimeError(f"ring member 0 failed: {out.stderr.strip()[-500:]}")
@@ -92,4 +91,4 @@ def ring_hop_ms(rounds: int = 500, timeout: float = 60.0, transport: str = "cycl
 
 
 if __name__ == "__main__":
-    _member(int(sys.argv[1]), int(sys.argv[2]), *(sys.argv[3:4] or ["cyclonedds"]))
+    _member(int(sys.argv[1]), int(sys.argv[2]))

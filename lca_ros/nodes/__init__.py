@@ -35,28 +35,19 @@ def node_class(name: str):
 
 
 def build_node(name: str, target: str, ic: int = 0, seed: int = 0, overrides: dict | None = None,
-               params: dict | None = None, context=None, transport: str = "rclpy"):
-    """Resolve the spec and construct node ``name`` on ``transport``; returns ``(node, node object)``.
+               params: dict | None = None):
+    """Resolve the spec and construct node ``name``; returns ``(RosNode, node object)``.
 
-    ``params`` (``--ros-args -p``) win over the ``--set`` values in ``overrides``. ``context``: a
-    Cyclone context for a node of the ``cyclonedds`` transport (tests run several in one process).
+    ``params`` (``--ros-args -p``) win over the ``--set`` values in ``overrides``.
     """
     from .. import api
-    from ..transport import make_node
+    from ..graph.node import RosNode
 
-    if context is not None:
-        transport = "cyclonedds"
-    common.use_transport(transport)
     cls = node_class(name)
     problem_overrides, graph_params = common.split_overrides(overrides)
     graph_params.update(params or {})
     spec = api.resolve(target, ic=ic, seed=seed, overrides=problem_overrides)
-    if context is not None:
-        from ..graph import DDSNode
-
-        node = DDSNode(common.NODE_NAMES[name], parameter_overrides=graph_params, context=context)
-    else:
-        node = make_node(transport, common.NODE_NAMES[name], graph_params)
+    node = RosNode(common.NODE_NAMES[name], parameter_overrides=graph_params)
     cache = common.ProblemCache(spec, target, ic, seed, problem_overrides, node.get_logger())
     try:
         obj = cls(spec, cache, node)
@@ -72,16 +63,16 @@ def build_node(name: str, target: str, ic: int = 0, seed: int = 0, overrides: di
 
 
 def run_node(name: str, target: str, ic: int = 0, seed: int = 0, overrides: dict | None = None,
-             params: dict | None = None, transport: str = "rclpy") -> int:
+             params: dict | None = None) -> int:
     """Build node ``name`` and spin it until SIGTERM/SIGINT (or the launcher exits)."""
     import os
 
-    from .. import transport as transports
     from ..core.planner import InfeasiblePlanError
+    from ..graph.node import shutdown as rclpy_shutdown
 
-    node, _ = build_node(name, target, ic, seed, overrides, params, transport=transport)
+    node, _ = build_node(name, target, ic, seed, overrides, params)
     flag = common.install_shutdown(node, watch_parent=bool(os.environ.get("LCA_ROS_WATCH_PARENT")))
-    node.get_logger().info(f"started ({target}, ic {ic}, seed {seed}, pid {os.getpid()}, {transport})")
+    node.get_logger().info(f"started ({target}, ic {ic}, seed {seed}, pid {os.getpid()})")
     try:
         common.spin_until(node, flag)
     except InfeasiblePlanError as e:
@@ -89,7 +80,7 @@ def run_node(name: str, target: str, ic: int = 0, seed: int = 0, overrides: dict
         return 2
     finally:
         node.shutdown()
-        transports.shutdown(transport)
+        rclpy_shutdown()
     return 0
 
 

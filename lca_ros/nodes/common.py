@@ -16,26 +16,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import transport as _transport
 from ..graph.arrays import check_dims, from_field, ros_type, to_field
+from ..graph.msgs import messages as _messages
 from ..graph.qos import QOS_LATCHED, QoSProfile
 
-# ---- the transport's message classes -------------------------------------------------------------
-Reference = Trajectory = Dual = PlantState = SolveRequest = String = Header = Time = None
-PoseStamped = Pose = Point = Quaternion = Path = None
-TRANSPORT: str | None = None
-
-
-def use_transport(name: str) -> None:
-    """Bind this module's message classes (``Dual``, ``String``, ``Path`` ...) to ``name``'s
-    (:mod:`lca_ros.transport`); a process runs on one transport, chosen before any node exists."""
-    global TRANSPORT
-    if name != TRANSPORT:
-        globals().update(vars(_transport.messages(name)))
-        TRANSPORT = name
-
-
-use_transport("cyclonedds")  # until a process picks its own (``run``/``launch``: rclpy by default)
+# ---- the message classes (rosidl-generated: lca_msgs, std/geometry/nav msgs) -----------------------
+_m = _messages()
+Reference, Trajectory, Dual, PlantState, SolveRequest = _m.Reference, _m.Trajectory, _m.Dual, _m.PlantState, _m.SolveRequest
+String, Header, Time = _m.String, _m.Header, _m.Time
+PoseStamped, Pose, Point, Quaternion, Path = _m.PoseStamped, _m.Pose, _m.Point, _m.Quaternion, _m.Path
 
 
 def stamp_now():
@@ -471,15 +460,6 @@ def spin_until(node, flag: StopFlag, period: float = 0.1) -> None:
         node.spin_once(period)
 
 
-def holds(check) -> bool:
-    """``check()``, False when a matched-endpoint count races with discovery: the cyclonedds
-    binding's ``get_matched_*`` raises IndexError when a match arrives between its two calls."""
-    try:
-        return bool(check())
-    except IndexError:
-        return False
-
-
 def start_heartbeat(node) -> None:
     """Publish the node's name every :data:`HEARTBEAT_PERIOD_S` from its own spin loop, so a node
     that is stopped or stuck in a callback falls silent and the launcher can name it."""
@@ -492,7 +472,7 @@ def announce_ready(node, pub_ready, checks, period: float = 0.05, log: bool = Tr
     timer = None
 
     def poll():
-        if all(holds(c) for c in checks):
+        if all(c() for c in checks):
             timer.cancel()
             pub_ready.publish(pub_ready.msg_type(data=node.full_name))
             if log:

@@ -161,8 +161,8 @@ class PlantNode:
 
     def try_start(self) -> None:
         subs = [self.sub_ref, self.sub_traj]
-        if self.need <= self.ready and c.holds(lambda: self.pub_req.get_subscription_count() >= 3) \
-                and all(c.holds(lambda s=s: s.get_publisher_count() >= 1) for s in subs):
+        if self.need <= self.ready and self.pub_req.get_subscription_count() >= 3 \
+                and all(s.get_publisher_count() >= 1 for s in subs):
             self.start_timer.cancel()
             self.node.get_logger().info("solver nodes ready: requesting the first solve")
             self.request()

@@ -1,4 +1,4 @@
-"""Fixtures for the node-graph tests: real processes, real DDS, loopback only, a private domain.
+"""Fixtures for the node-graph tests: real rclpy processes, loopback only, a private domain.
 
 Every participant stays on loopback (discovery range forced to LOCALHOST, no static peers) and
 a session-private ROS_DOMAIN_ID keeps concurrent test runs apart. Processes started by a test
@@ -25,9 +25,6 @@ os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.pop("ROS_STATIC_PEERS", None)
 os.environ.pop("ROS_LOCALHOST_ONLY", None)
 os.environ["ROS_DOMAIN_ID"] = str(random.Random(os.getpid() * 7919).randint(100, 230))
-from lca_ros.graph.config import participant_config_xml  # noqa: E402
-
-os.environ["CYCLONEDDS_URI"] = participant_config_xml()
 
 
 def child_env() -> dict[str, str]:

@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 
 from lca_ros import api
-from lca_ros.graph import DDSNode, bag_topics, read_bag
+from lca_ros.graph.bag import bag_topics, read_bag
+from lca_ros.graph.node import RosNode
 from lca_ros.launch import RECORD_TOPICS, launch
 from lca_ros.nodes import common as c
 
@@ -36,13 +37,10 @@ def _same_answer(graph: dict, ref: dict) -> None:
     assert graph["primal_residual"] == pytest.approx(ref["primal_residual"], rel=1e-6, abs=1e-12)
 
 
-TRANSPORTS = ["rclpy", "cyclonedds"]
-
-
-@pytest.fixture(scope="module", params=TRANSPORTS)
-def linear2d(request, tmp_path_factory):
+@pytest.fixture(scope="module")
+def linear2d(tmp_path_factory):
     bag = tmp_path_factory.mktemp("bag") / "linear2d"
-    return launch("linear2d", record=bag, verbose=False, transport=request.param), bag
+    return launch("linear2d", record=bag, verbose=False), bag
 
 
 def test_linear2d_matches_in_process(linear2d):
@@ -75,8 +73,8 @@ def test_bag_has_every_topic(linear2d):
     assert counts[c.T_SOLUTION_REFERENCE] == 1 and counts[c.T_SOLUTION_TRAJECTORY] == 1
     last = {t: m for t, _, m in read_bag(bag) if t in (c.T_REFERENCE, c.T_TRAJECTORY) and m.iteration == k}
     sol = {t: m for t, _, m in read_bag(bag, [c.T_SOLUTION_REFERENCE, c.T_SOLUTION_TRAJECTORY])}
-    assert sol[c.T_SOLUTION_REFERENCE].serialize() == last[c.T_REFERENCE].serialize()
-    assert sol[c.T_SOLUTION_TRAJECTORY].serialize() == last[c.T_TRAJECTORY].serialize()
+    assert sol[c.T_SOLUTION_REFERENCE] == last[c.T_REFERENCE]  # generated messages compare field by field
+    assert sol[c.T_SOLUTION_TRAJECTORY] == last[c.T_TRAJECTORY]
     np.testing.assert_array_equal(sol[c.T_SOLUTION_TRAJECTORY].x, np.ravel(out["x"]))
 
 
@@ -100,15 +98,6 @@ def test_corridor_matches_in_process(target):
     assert out["stop_reason"] == ref["stop_reason"]
 
 
-def test_a_mixed_graph_matches_in_process():
-    """Planner, dual and launcher on rclpy (Fast DDS), tracker and plant on the Cyclone runtime:
-    one graph, the same iterations and states."""
-    out = launch("unicycle", verbose=False, transport="rclpy",
-                 node_transports={"tracker": "cyclonedds", "plant": "cyclonedds"})
-    _same_answer(out, _reference("unicycle"))
-    assert out["closed_loop"]["success"]
-
-
 def test_malformed_message_is_logged_and_dropped(tmp_path):
     """A Reference with the wrong number of values is dropped (warn naming the field); the solve
     still completes with the in-process answer."""
@@ -117,12 +106,12 @@ def test_malformed_message_is_logged_and_dropped(tmp_path):
     stop = threading.Event()
 
     def inject():
-        node = DDSNode("/lca/test_injector")
+        node = RosNode("/lca/test_injector")
         pub = node.create_publisher(c.Reference, c.T_REFERENCE, c.QOS_PROTOCOL)
         bad = c.Reference(header=c.make_header("map"), solve_id=1, iteration=1, horizon=p.N, ref_dim=p.q,
                           r=[0.0] * ((p.N + 1) * p.q - 1), input_dim=0, a=[], rho=1.0)
         while not stop.is_set():
-            if c.holds(lambda: pub.get_subscription_count() >= 2):  # the tracker and the dual
+            if pub.get_subscription_count() >= 2:  # the tracker and the dual
                 pub.publish(bad)
             time.sleep(0.02)
         node.shutdown()
@@ -185,13 +174,11 @@ def test_mpc_re_solves_keep_to_their_budget(budget, most):
 
 def test_goal_message_starts_a_new_solve(tmp_path):
     """A PoseStamped on /lca/goal re-plans from the plant's current state; the run ends at it."""
-    from lca_ros.graph.schema import get_type
-
-    Pose, Point, Quat = (get_type(f"geometry_msgs/msg/{n}") for n in ("Pose", "Point", "Quaternion"))
+    Pose, Point, Quat = c.Pose, c.Point, c.Quaternion
     stop, sent = threading.Event(), threading.Event()
 
     def send_goal():
-        node = DDSNode("/lca/test_goal")
+        node = RosNode("/lca/test_goal")
         pub = node.create_publisher(c.PoseStamped, c.T_GOAL)
         node.create_subscription(c.PlantState, c.T_STATE, lambda m: sent.set() if m.step >= 10 else None)
         while not stop.is_set() and not sent.is_set():

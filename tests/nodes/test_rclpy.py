@@ -1,4 +1,4 @@
-"""The rclpy transport: the installed lca_msgs, the loopback environment, ROS parameters at run time.
+"""The graph on rclpy: the installed lca_msgs, the loopback environment, ROS parameters at run time.
 
 The parameter test runs the three solver nodes as real ``lca-ros run`` processes on rclpy and
 plays the plant itself (an rclpy node in the test), so it sees every Dual of two cold solves and
@@ -44,32 +44,11 @@ def test_lca_msgs_is_built_into_the_venv():
     assert lca_msgs.msg.Dual(rho=2.0).rho == 2.0
 
 
-def test_rclpy_and_the_cyclone_runtime_put_the_same_bytes_on_the_wire():
-    """A Dual serialized by rclpy (rosidl's type support) equals the Cyclone runtime's, so nodes of
-    the two transports form one graph."""
-    from rclpy.serialization import deserialize_message, serialize_message
-
-    from lca_ros.transport import messages
-
-    fields = dict(solve_id=7, iteration=3, horizon=2, ref_dim=2, input_dim=0, rho=1.5, primal_residual=0.25,
-                  converged=True, tracker_iterations=2, oracle_calls=9)
-    v = np.arange(6.0)
-    R, C = messages("rclpy"), messages("cyclonedds")
-    from lca_ros.graph.arrays import to_field
-
-    ros = R.Dual(header=R.Header(stamp=R.Time(sec=1, nanosec=2), frame_id="map"), v=to_field(v), **fields)
-    cyc = C.Dual(header=C.Header(stamp=C.Time(sec=1, nanosec=2), frame_id="map"), v=to_field(v), w=to_field(None),
-                 **fields)
-    assert serialize_message(ros) == cyc.serialize(use_version_2=False)
-    back = deserialize_message(cyc.serialize(use_version_2=False), R.Dual)
-    assert list(back.v) == list(v) and back.oracle_calls == 9
-
-
 @pytest.mark.parametrize("given, expected", [(None, "LOCALHOST"), ("SYSTEM_DEFAULT", "LOCALHOST"),
                                              ("OFF", "LOCALHOST"), ("localhost", "LOCALHOST"),
                                              ("SUBNET", "SUBNET")])
 def test_discovery_range_is_loopback_unless_asked(given, expected):
-    from lca_ros.ros2.env import ros_environment
+    from lca_ros.graph.env import ros_environment
 
     env = {} if given is None else {"ROS_AUTOMATIC_DISCOVERY_RANGE": given}
     assert ros_environment(env)["ROS_AUTOMATIC_DISCOVERY_RANGE"] == expected
@@ -77,7 +56,7 @@ def test_discovery_range_is_loopback_unless_asked(given, expected):
 
 @pytest.mark.parametrize("domain", ["999", "abc", "-1"])
 def test_bad_domain_id_is_refused(domain):
-    from lca_ros.ros2.env import ros_environment
+    from lca_ros.graph.env import ros_environment
 
     with pytest.raises(ValueError, match="ROS_DOMAIN_ID"):
         ros_environment({"ROS_DOMAIN_ID": domain})
@@ -106,11 +85,11 @@ class _Plant:
     """The test's stand-in for /lca/plant: sends cold SolveRequests and keeps every Dual."""
 
     def __init__(self, spec) -> None:
+        from lca_ros.graph.node import RosNode
         from lca_ros.nodes import common as c
-        from lca_ros.transport import make_node, messages
 
-        self.c, self.spec, self.M = c, spec, messages("rclpy")
-        self.node = make_node("rclpy", "/lca/test_plant")
+        self.c, self.spec, self.M = c, spec, c
+        self.node = RosNode("/lca/test_plant")
         self.duals: dict[int, list] = {}
         self.ready: set[str] = set()
         self.pub = self.node.create_publisher(self.M.SolveRequest, c.T_REQUEST, c.QOS_PROTOCOL)
@@ -128,13 +107,8 @@ class _Plant:
             self.node.spin_once(0.05)
 
     def solve(self, solve_id: int, timeout: float = 60.0) -> list:
-        c, p = self.c, self.spec.problem
-        before = c.TRANSPORT
-        c.use_transport("rclpy")  # request_msg builds the transport's SolveRequest
-        try:
-            self.pub.publish(c.request_msg(solve_id, p.x0, p.m))
-        finally:
-            c.use_transport(before)
+        p = self.spec.problem
+        self.pub.publish(self.c.request_msg(solve_id, p.x0, p.m))
         self.spin_until(lambda: any(d.converged or d.finished for d in self.duals.get(solve_id, [])), timeout,
                         f"the end of solve {solve_id}")
         return sorted(self.duals[solve_id], key=lambda d: d.iteration)
@@ -150,7 +124,7 @@ def test_parameters_are_read_and_set_through_the_parameter_services(processes, n
     the next solve (each solve equals the in-process one under those options); a bad value is
     refused with the reason and changes nothing; the plant's configuration is read-only."""
     from lca_ros.nodes import common as c
-    from lca_ros.ros2 import params
+    from lca_ros.graph import params
 
     base = [sys.executable, "-m", "lca_ros", "run"]
     for name in ("planner", "tracker"):
@@ -190,11 +164,6 @@ def test_parameters_are_read_and_set_through_the_parameter_services(processes, n
         assert cli.returncode == 2 and "refused" in cli.stderr and len(cli.stderr.strip().splitlines()) == 1
     finally:
         plant.node.shutdown()
-
-
-def test_param_on_the_cyclone_transport_says_it_has_none(run_cli):
-    out = run_cli("param", "list", "/lca/dual", "--transport", "cyclonedds")
-    assert out.returncode == 2 and "no parameter services" in out.stderr
 
 
 def test_plant_parameters_are_read_only_and_logs_reach_rosout(cli, run_cli, wait_stderr):

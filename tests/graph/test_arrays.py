@@ -1,17 +1,12 @@
-"""numpy field helpers, dimension checks and the generated participant configuration."""
+"""numpy field helpers and the dimension checks, on the generated lca_msgs classes."""
 
 from __future__ import annotations
-
-import xml.etree.ElementTree as ET
 
 import numpy as np
 import pytest
 
-from lca_ros.graph import Dual, PlantState, Reference, SolveRequest, Trajectory
+from lca_msgs.msg import Dual, PlantState, Reference, SolveRequest, Trajectory
 from lca_ros.graph.arrays import check_dims, from_field, to_field
-from lca_ros.graph.config import participant_config_xml
-
-NS = {"c": "https://cdds.io/config"}
 
 
 def _traj(**kw):
@@ -67,46 +62,3 @@ def test_non_finite_rejected():
 def test_from_field_error_names_field():
     with pytest.raises(ValueError, match=r"Dual\.w: expected 6 values"):
         from_field(Dual(w=[1.0]), "w", (3, 2))
-
-
-def _parse(env):
-    return ET.fromstring(participant_config_xml(env))
-
-
-def test_default_config_is_loopback_only():
-    root = _parse({})
-    dom = root.find("c:Domain", NS)
-    assert dom.get("id") == "0"
-    ifs = dom.findall("c:General/c:Interfaces/c:NetworkInterface", NS)
-    assert [i.get("name") for i in ifs] == ["lo"]
-    assert dom.find("c:General/c:AllowMulticast", NS).text == "false"
-    assert dom.find("c:Discovery/c:ParticipantIndex", NS).text == "auto"
-    assert dom.find("c:Discovery/c:MaxAutoParticipantIndex", NS).text == "32"
-    peers = dom.findall("c:Discovery/c:Peers/c:Peer", NS)
-    assert [p.get("address") for p in peers] == ["localhost"]
-
-
-@pytest.mark.parametrize("rng", ["LOCALHOST", "OFF", "SYSTEM_DEFAULT", "subnetx", ""])
-def test_other_ranges_stay_on_loopback(rng):
-    root = _parse({"ROS_AUTOMATIC_DISCOVERY_RANGE": rng, "ROS_DOMAIN_ID": "42"})
-    assert root.find("c:Domain", NS).get("id") == "42"
-    assert root.find(".//c:NetworkInterface", NS).get("name") == "lo"
-    assert root.find(".//c:AllowMulticast", NS).text == "false"
-
-
-def test_subnet_only_when_asked():
-    root = _parse({"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET", "ROS_STATIC_PEERS": "10.0.0.2;hostb"})
-    assert root.find(".//c:NetworkInterface", NS) is None
-    assert root.find(".//c:AllowMulticast", NS) is None
-    assert [p.get("address") for p in root.findall(".//c:Peer", NS)] == ["10.0.0.2", "hostb"]
-
-
-def test_static_peers_without_subnet_keep_multicast_off():
-    root = _parse({"ROS_STATIC_PEERS": "10.0.0.2"})
-    assert root.find(".//c:AllowMulticast", NS).text == "false"
-    assert [p.get("address") for p in root.findall(".//c:Peer", NS)] == ["localhost", "10.0.0.2"]
-
-
-def test_bad_domain_id():
-    with pytest.raises(ValueError, match="ROS_DOMAIN_ID"):
-        participant_config_xml({"ROS_DOMAIN_ID": "300"})

@@ -46,8 +46,8 @@ class _Client:
         self.client = AsyncParameterClient(self.node.rclpy_node, node_name)
         if not self.client.wait_for_services(timeout_sec=timeout):
             self.node.shutdown()
-            raise ParamError(f"node {node_name} has no parameter services (not running, or on the cyclonedds "
-                             f"transport, which has none) within {timeout:g} s", code=1)
+            raise ParamError(f"node {node_name} offers no parameter services within {timeout:g} s "
+                             f"(is it running? `lca-ros node list`)", code=1)
 
     def call(self, future):
         deadline = time.monotonic() + self.timeout

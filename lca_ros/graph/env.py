@@ -1,10 +1,9 @@
 """The environment an rclpy process of lca_ros starts with: loopback only unless asked otherwise.
 
-The same rule as the Cyclone transport (:mod:`lca_ros.graph.config`): an unset,
-``SYSTEM_DEFAULT`` or ``OFF`` (or any unknown) ``ROS_AUTOMATIC_DISCOVERY_RANGE`` becomes
-``LOCALHOST``, so rmw (Fast DDS) discovers and sends on loopback only; ``SUBNET`` or
-``ROS_STATIC_PEERS`` widen it only when the user sets them. ``ROS_DOMAIN_ID`` is checked
-(0..232) before any participant exists.
+An unset, ``SYSTEM_DEFAULT`` or ``OFF`` (or any unknown) ``ROS_AUTOMATIC_DISCOVERY_RANGE``
+becomes ``LOCALHOST``, so rmw (Fast DDS) discovers and sends on loopback only; ``SUBNET`` or
+``ROS_STATIC_PEERS`` widen it only when the user sets them. ``ROS_DOMAIN_ID`` is checked (0..232)
+before any participant exists.
 """
 
 from __future__ import annotations
@@ -12,7 +11,22 @@ from __future__ import annotations
 import os
 from collections.abc import Mapping, MutableMapping
 
-__all__ = ["ros_environment", "apply"]
+__all__ = ["ros_environment", "apply", "domain_id"]
+
+
+def domain_id(env: Mapping[str, str] | None = None) -> int:
+    """The DDS domain id from ``ROS_DOMAIN_ID`` (default 0); ValueError unless an integer in 0..232."""
+    env = os.environ if env is None else env
+    raw = env.get("ROS_DOMAIN_ID", "").strip()
+    if not raw:
+        return 0
+    try:
+        value = int(raw)
+    except ValueError:
+        raise ValueError(f"ROS_DOMAIN_ID must be an integer, got {raw!r}") from None
+    if not 0 <= value <= 232:
+        raise ValueError(f"ROS_DOMAIN_ID must be in 0..232, got {value}")
+    return value
 
 
 def ros_environment(env: Mapping[str, str] | None = None) -> dict[str, str]:
@@ -20,8 +34,6 @@ def ros_environment(env: Mapping[str, str] | None = None) -> dict[str, str]:
 
     Raises ValueError on a ``ROS_DOMAIN_ID`` that is not an integer in 0..232.
     """
-    from ..graph.config import domain_id
-
     out = dict(os.environ if env is None else env)
     domain_id(out)  # raises with the reason
     wanted = out.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "").strip().upper()
