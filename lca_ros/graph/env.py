@@ -3,7 +3,8 @@
 An unset, ``SYSTEM_DEFAULT`` or ``OFF`` (or any unknown) ``ROS_AUTOMATIC_DISCOVERY_RANGE``
 becomes ``LOCALHOST``, so rmw (Fast DDS) discovers and sends on loopback only; ``SUBNET`` or
 ``ROS_STATIC_PEERS`` widen it only when the user sets them. ``ROS_DOMAIN_ID`` is checked (0..232)
-before any participant exists.
+before any participant exists. Fast DDS runs on UDP only (``FASTDDS_BUILTIN_TRANSPORTS=UDPv4``
+unless set): its shared-memory transport let a stopped reader block the writers of other nodes.
 """
 
 from __future__ import annotations
@@ -38,6 +39,9 @@ def ros_environment(env: Mapping[str, str] | None = None) -> dict[str, str]:
     domain_id(out)  # raises with the reason
     wanted = out.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "").strip().upper()
     out["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SUBNET" if wanted == "SUBNET" else "LOCALHOST"
+    # Fast DDS's shared-memory transport: a stopped (SIGSTOP) reader's full segment blocked its
+    # writers' publish, so one frozen node froze the others; UDP on loopback is as fast here
+    out.setdefault("FASTDDS_BUILTIN_TRANSPORTS", "UDPv4")
     return out
 
 

@@ -29,9 +29,9 @@ def test_echo_hz_node_list_on_a_running_graph(cli, run_cli, wait_stderr):
     rates = [float(v) for v in re.findall(r"average rate: ([0-9.]+)", hz.stdout)]
     assert hz.returncode == 0 and rates, hz.stdout + hz.stderr
     assert 10.0 < rates[-1] < 80.0  # plant_rate_hz = 50 on a loaded 2-core machine
-    nodes = _run("node", "list", "--wait", "3").stdout.split()
+    nodes = _run("node", "list", "--wait", "4").stdout.split()
     assert {"/lca/planner", "/lca/tracker", "/lca/dual", "/lca/plant", "/lca/launcher"} <= set(nodes)
-    topics = _run("topic", "list").stdout.split()
+    topics = _run("topic", "list", "--wait", "4").stdout.split()
     assert {"/lca/solve_request", "/lca/reference", "/lca/trajectory", "/lca/dual", "/lca/plant/state",
             "/lca/plant/summary", "/lca/viz/reference_path", "/lca/viz/executed_path"} <= set(topics)
     graph.send_signal(signal.SIGINT)  # Ctrl-C: the launcher tears the graph down
