@@ -1,18 +1,30 @@
 """The fused fast path: the whole ADMM loop of :mod:`.admm` as one ``jax.jit``.
 
-When the r-update has the closed form of :func:`~.planner.closed_form_r` (no constraint set)
-and the tracker is iLQR, all three layers are pure array code, so the loop runs inside one
-``lax.while_loop``: the same planner (eq. 6a), the same :func:`~.tracker.ilqr.ilqr_solve`
-(eq. 6b), the same dual update and residual balancing (eq. 6c), with no Python between
-iterations. (No stall rule: without constraint sets the r-update can always meet x.)
-It is compiled once per (dynamics, C, n, m, N, history capacity); ``x0``, the
-costs, ``rho``, ``tol``, ``max_iters`` and ``tracker_iters`` are traced, so a new initial
-state never recompiles. The layered path stays the reference (the node graph runs it); the
-tests hold the two to 1e-6.
+When the r-update has a closed form and the tracker is iLQR, all three layers are pure array
+code, so the loop runs inside one ``lax.while_loop``: the same planner (eq. 6a), the same
+:func:`~.tracker.ilqr.ilqr_solve` (eq. 6b), the same dual update and residual balancing
+(eq. 6c), with no Python between iterations. The closed forms covered:
+
+- no constraint set: :func:`~.planner.closed_form_r`;
+- axis-aligned state bounds with diagonal ``Q_t`` (the corridors): the same closed form
+  clipped to the per-step bounds, exact (as :class:`~.planner.Planner` does without a solver);
+- an input box (``a = u``, eq. 22): ``a = clip(u + w)``, the exact projection, with the dual
+  ``w`` and the ``a``-terms of the residuals and of the tracker's cost.
+
+With constraint sets the stall rule of :mod:`.dual` runs inside the loop as in the layered one.
+Obstacles (the cvxpy QP) and the exact LQR tracker (linear2d) stay layered.
+
+It is compiled once per (dynamics, C, n, m, N, history capacity, input reference or not);
+``x0``, the costs, the bounds, ``rho``, ``tol``, ``max_iters`` and ``tracker_iters`` are traced,
+so a new initial state never recompiles. :func:`solve_fused_batch` runs the same loop under
+``jax.vmap`` over initial states; the loop body is masked (a no-op for a start that has
+stopped), so each start's iterates are those of its single solve. The layered path stays the
+reference (the node graph runs it); the tests hold the two to 1e-6.
 """
 
 from __future__ import annotations
 
+import time
 from functools import lru_cache
 
 import jax
@@ -20,15 +32,37 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
-from .dual import balanced_rho, dual_residual, primal_residual
-from .planner import closed_form_r
+from .dual import STALL_FACTOR, balanced_rho, dual_residual, primal_residual
+from .planner import _step_boxes, closed_form_r
 from .problem import Problem
 from .tracker.ilqr import ilqr_solve
 
+NO_STALL = 2**30
+"""``stall_iters`` passed to the loop where the stall rule is off (no constraint set)."""
+
+
+def planner_bounds(problem: Problem):
+    """``(lo, hi)``, each ``[N, q]`` for steps ``1..N``, of the clipped closed-form r-update
+    (``+-inf`` where unbounded), or None where the r-update needs a solver: obstacles, a
+    constraint row that is not an axis bound, a non-diagonal ``Q_t``, or crossing bounds (the
+    layered planner then names the infeasible sets)."""
+    N, q = problem.N, problem.q
+    if problem.obstacles:
+        return None
+    cons = [(c, tuple(sorted(s for s in set(c.steps) if s >= 1))) for c in problem.state_constraints]
+    cons = [(c, s) for c, s in cons if s]
+    if not cons:
+        return np.full((N, q), -np.inf), np.full((N, q), np.inf)
+    box = _step_boxes(cons, np.asarray(problem.Q, dtype=float), N=N, q=q)
+    if box is None or not np.all(box[0] <= box[1]):
+        return None
+    return box
+
 
 def eligible(problem: Problem) -> bool:
-    """Closed-form planner and an iLQR tracker (a nonlinear or low-order problem)."""
-    return problem.planner_is_closed_form and not (problem.is_linear and problem.full_order)
+    """A closed-form (or clipped closed-form) planner and an iLQR tracker (a nonlinear or
+    low-order problem)."""
+    return planner_bounds(problem) is not None and not (problem.is_linear and problem.full_order)
 
 
 def _capacity(max_iters: int) -> int:
@@ -37,11 +71,13 @@ def _capacity(max_iters: int) -> int:
 
 
 @lru_cache(maxsize=32)
-def _compiled(dynamics, C_bytes: bytes, q: int, n: int, m: int, N: int, cap: int):
+def _loop(dynamics, C_bytes: bytes, q: int, n: int, m: int, N: int, cap: int, use_a: bool):
+    """The un-jitted loop ``run(x0, *shared) -> final state``; jit it, or vmap then jit it."""
     C = np.frombuffer(C_bytes, dtype=float).reshape(q, n)
     Cj = jnp.asarray(C)
 
-    def run(x0, U0, V0, Q, g, R, u_ref, rho0, tol, max_iters, tracker_iters, tracker_tol, balance, mu, tau, rho_lo, rho_hi):
+    def run(x0, U0, V0, W0, Q, g, R, u_ref, r_lo, r_hi, a_lo, a_hi, rho0, tol, max_iters, tracker_iters,
+            tracker_tol, balance, mu, tau, rho_lo, rho_hi, stall_iters):
         from .tracker.ilqr import rollout
 
         X0 = rollout(dynamics, x0, U0)
@@ -49,69 +85,140 @@ def _compiled(dynamics, C_bytes: bytes, q: int, n: int, m: int, N: int, cap: int
         W_unit = jnp.broadcast_to(0.5 * jnp.eye(q), (N + 1, q, q))
         c = jnp.broadcast_to(u_ref, (N, m))
         hist = jnp.full((4, cap), jnp.nan)
+        # state: the loop's original 13 entries, then the input reference's a (= a_prev), w,
+        # and the stall rule's best primal residual, iterations since, stalled
         init = (jnp.int32(0), X0, U0, X0 @ Cj.T, V0, rho0, jnp.asarray(False),
-                jnp.int32(0), X0 @ Cj.T, jnp.zeros((N, m, n)), jnp.asarray(0.0), jnp.asarray(0.0), hist)
+                jnp.int32(0), X0 @ Cj.T, jnp.zeros((N, m, n)), jnp.asarray(0.0), jnp.asarray(0.0), hist,
+                U0, W0, jnp.asarray(jnp.inf), jnp.int32(0), jnp.asarray(False))
 
         def cond(s):
-            k, conv = s[0], s[6]
-            return (k < max_iters) & ~conv
+            k, conv, stalled = s[0], s[6], s[17]
+            return (k < max_iters) & ~conv & ~stalled
+
+        def input_reference(U, w, rho):
+            """``a = clip(u + w)`` (the exact a-update) and the tracker's ``S``, ``c`` with it."""
+            a = jnp.clip(U + w, a_lo, a_hi)
+            S = R + 0.5 * rho * jnp.eye(m)
+            c_a = jnp.linalg.solve(S, (R @ u_ref + 0.5 * rho * (a - w)).T).T
+            return a, S, c_a
 
         def body(s):
-            k, X, U, r_prev, v, rho, _, oracle, _, _, _, _, hist = s
+            k, X, U, r_prev, v, rho, _, oracle, _, _, _, _, hist, a_prev, w, best, since, _ = s
             r = closed_form_r(Q, g, X @ Cj.T + v, rho, r0, xp=jnp)                       # (6a)
-            X, U, K, iters, _ = ilqr_solve(dynamics, C, x0, U, rho * W_unit, r - v, R, c,  # (6b)
+            r = jnp.concatenate([r[:1], jnp.clip(r[1:], r_lo, r_hi)])                      # axis bounds
+            a, S, c_u = input_reference(U, w, rho) if use_a else (None, R, c)
+            X, U, K, iters, _ = ilqr_solve(dynamics, C, x0, U, rho * W_unit, r - v, S, c_u,  # (6b)
                                            tracker_iters, tol=tracker_tol)
             CX = X @ Cj.T
             v = v + CX - r                                                                 # (6c)
-            p = primal_residual(CX, r)
-            d = dual_residual(rho, r, r_prev)
+            if use_a:
+                w = w + U - a
+            p = primal_residual(CX, r, U, a)
+            d = dual_residual(rho, r, r_prev, a, a_prev if use_a else None)
             conv = (p <= tol) & (d <= tol)
+            progress = p < STALL_FACTOR * best
+            best, since = jnp.where(progress, p, best), jnp.where(progress, 0, since + 1)
+            stalled = ~conv & (since >= stall_iters)
             new_rho = jnp.where(balance & ~conv,
                                 jnp.clip(balanced_rho(rho, p, d, mu, tau, xp=jnp), rho_lo, rho_hi), rho)
             v = v * (rho / new_rho)
+            w = w * (rho / new_rho)
             hist = hist.at[:, k].set(jnp.stack([p, d, rho, iters.astype(float)]))
-            return (k + 1, X, U, r, v, new_rho, conv, oracle + 1 + iters, r, K, p, d, hist)
+            return (k + 1, X, U, r, v, new_rho, conv, oracle + 1 + iters, r, K, p, d, hist,
+                    a if use_a else a_prev, w, best, since, stalled)
 
-        return lax.while_loop(cond, body, init)
+        def masked_body(s):
+            """``body`` for a start still running, the identity for one that stopped: under
+            ``vmap`` the loop runs until every start stops, and each keeps its own answer."""
+            live = cond(s)
+            return jax.tree_util.tree_map(lambda new, old: jnp.where(live, new, old), body(s), s)
 
-    return jax.jit(run)
+        return lax.while_loop(cond, masked_body, init)
+
+    return run
+
+
+@lru_cache(maxsize=32)
+def _compiled(key):
+    return jax.jit(_loop(*key))
+
+
+@lru_cache(maxsize=32)
+def _compiled_batch(key):
+    return jax.jit(jax.vmap(_loop(*key), in_axes=(0,) + (None,) * 22))
+
+
+def _setup(problem: Problem, options, u_init=None, dual_start=None):
+    """The compile key and the loop's arguments after ``x0``."""
+    from .admm import initial_guess, stall_iters
+    from .dual import DualLayer
+
+    if not eligible(problem):
+        raise ValueError(f"{problem.name}: the fused path needs a closed-form planner and an iLQR tracker")
+    _, U0 = initial_guess(problem, u_init)
+    use_a = problem.has_input_reference
+    C = np.ascontiguousarray(problem.C, dtype=float)
+    key = (problem.dynamics, C.tobytes(), problem.q, problem.n, problem.m, problem.N,
+           _capacity(options.max_iters), bool(use_a))
+    lo, hi = planner_bounds(problem)
+    box = problem.input_box
+    a_lo = np.full(problem.m, -np.inf) if box is None else np.asarray(box.lower, float)
+    a_hi = np.full(problem.m, np.inf) if box is None else np.asarray(box.upper, float)
+    bounds = DualLayer.DEFAULT_RHO_BOUNDS
+    V0 = np.zeros((problem.N + 1, problem.q)) if dual_start is None else np.asarray(dual_start.v, float)
+    W0 = (np.zeros_like(U0) if dual_start is None or dual_start.w is None or not use_a
+          else np.asarray(dual_start.w, float))
+    rho0 = float(options.rho) if dual_start is None else float(dual_start.rho)
+    stall = stall_iters(problem, options)
+    args = (U0, V0, W0, np.asarray(problem.Q, float), np.asarray(problem.goal_ref, float),
+            np.asarray(problem.R, float), np.asarray(problem.u_ref, float), lo, hi, a_lo, a_hi, rho0,
+            float(options.tol), np.int32(options.max_iters), np.int32(options.tracker_iters),
+            float(options.tracker_tol), bool(options.balance_rho), float(options.mu), float(options.tau),
+            float(bounds[0]), float(options.rho_max), np.int32(NO_STALL if stall is None else stall))
+    return key, args
+
+
+def _result(problem: Problem, out, wall_time_s: float):
+    from .admm import SolveResult
+    from .tracker import ILQRGains
+
+    k, X, U, _, v, rho, conv, oracle, r, K, p, d, hist, a, w, _, _, stalled = out
+    k = int(k)
+    hist = np.asarray(hist)[:, :k]
+    use_a = problem.has_input_reference
+    reason = "converged" if bool(conv) else ("stalled" if bool(stalled) else "max_iters")
+    return SolveResult(
+        method="admm", x=np.asarray(X), u=np.asarray(U), r=np.asarray(r), a=np.asarray(a) if use_a else None,
+        v=np.asarray(v), w=np.asarray(w) if use_a else None,
+        converged=bool(conv), iterations=k, oracle_calls=int(oracle), primal_residual=float(p),
+        dual_residual=float(d), rho=float(rho), gains=ILQRGains(K=np.asarray(K)),
+        wall_time_s=wall_time_s,
+        history={"primal_residual": hist[0].tolist(), "dual_residual": hist[1].tolist(),
+                 "rho": hist[2].tolist(), "tracker_iterations": hist[3].astype(int).tolist(),
+                 "stop_reason": reason},
+    )
 
 
 def solve_fused(problem: Problem, options, u_init=None, dual_start=None):
     """Run the fused loop; returns the same :class:`~.admm.SolveResult` as ``solve_admm``."""
-    import time
-
-    from .admm import SolveResult, initial_guess
-    from .dual import DualLayer
-    from .tracker import ILQRGains
-
-    if not eligible(problem):
-        raise ValueError(f"{problem.name}: the fused path needs a closed-form planner and an iLQR tracker")
     start = time.perf_counter()
-    _, U0 = initial_guess(problem, u_init)
-    C = np.ascontiguousarray(problem.C, dtype=float)
-    cap = _capacity(options.max_iters)
-    run = _compiled(problem.dynamics, C.tobytes(), problem.q, problem.n, problem.m, problem.N, cap)
-    bounds = DualLayer.DEFAULT_RHO_BOUNDS
-    V0 = np.zeros((problem.N + 1, problem.q)) if dual_start is None else np.asarray(dual_start.v, float)
-    rho0 = float(options.rho) if dual_start is None else float(dual_start.rho)
-    out = run(np.asarray(problem.x0, float), U0, V0, np.asarray(problem.Q, float), np.asarray(problem.goal_ref, float),
-              np.asarray(problem.R, float), np.asarray(problem.u_ref, float), rho0, float(options.tol),
-              np.int32(options.max_iters), np.int32(options.tracker_iters), float(options.tracker_tol),
-              bool(options.balance_rho),
-              float(options.mu), float(options.tau), float(bounds[0]), float(options.rho_max))
-    k, X, U, _, v, rho, conv, oracle, r, K, p, d, hist = jax.device_get(out)
-    k = int(k)
-    hist = np.asarray(hist)[:, :k]
-    return SolveResult(
-        method="admm", x=np.asarray(X), u=np.asarray(U), r=np.asarray(r), a=None, v=np.asarray(v), w=None,
-        converged=bool(conv), iterations=k, oracle_calls=int(oracle), primal_residual=float(p),
-        dual_residual=float(d), rho=float(rho), gains=ILQRGains(K=np.asarray(K)),
-        wall_time_s=time.perf_counter() - start,
-        history={"primal_residual": hist[0].tolist(), "dual_residual": hist[1].tolist(),
-                 "rho": hist[2].tolist(), "tracker_iterations": hist[3].astype(int).tolist(),
-                 "stop_reason": "converged" if bool(conv) else "max_iters"},
-    )
+    key, args = _setup(problem, options, u_init, dual_start)
+    out = jax.device_get(_compiled(key)(np.asarray(problem.x0, float), *args))
+    return _result(problem, out, time.perf_counter() - start)
 
 
-__all__ = ["eligible", "solve_fused"]
+def solve_fused_batch(problem: Problem, options, x0s, u_init=None, dual_start=None) -> list:
+    """The fused loop under ``vmap`` over the initial states ``x0s: [B, n]`` (everything else
+    from ``problem``): one :class:`~.admm.SolveResult` per start, each equal to its single
+    solve's; ``wall_time_s`` is the batch's wall time over ``B``. Compiled once per ``B``."""
+    start = time.perf_counter()
+    x0s = np.asarray(x0s, dtype=float)
+    if x0s.ndim != 2 or x0s.shape[1] != problem.n or x0s.shape[0] < 1:
+        raise ValueError(f"x0s has shape {x0s.shape}, expected (B, {problem.n}) with B >= 1")
+    key, args = _setup(problem, options, u_init, dual_start)
+    out = jax.device_get(_compiled_batch(key)(x0s, *args))
+    wall = (time.perf_counter() - start) / x0s.shape[0]
+    return [_result(problem, [o[i] for o in out], wall) for i in range(x0s.shape[0])]
+
+
+__all__ = ["eligible", "planner_bounds", "solve_fused", "solve_fused_batch"]

@@ -62,6 +62,7 @@ __all__ = [
     "get_ilqr",
     "ILQRTracker",
     "solve_ilqr_baseline",
+    "solve_ilqr_baseline_batch",
 ]
 
 DEFAULTS: dict = {
@@ -497,6 +498,9 @@ class ILQR:
             return ilqr_solve(dynamics, C, x0, U0, W, y, S, c, max_iters, return_status=True, **opts)
 
         self._solve = jax.jit(solve_fn)
+        # many initial states in one call (the cost and the initial guess shared); each start
+        # stops on its own: vmap of a while_loop keeps a stopped start's carry unchanged
+        self._solve_batch = jax.jit(jax.vmap(solve_fn, in_axes=(0,) + (None,) * 6))
 
     def _inputs(self, x0, cost: TrackingCost, u_init):
         n, m, N, q = self.n, self.m, self.N, self.q
@@ -531,6 +535,23 @@ class ILQR:
             x=np.asarray(X), u=np.asarray(U), K=np.asarray(K), iterations=int(it), cost=float(J),
             converged=status == "converged", status=status,
         )
+
+
+    def solve_batch(self, x0s, cost: TrackingCost, u_init=None, max_iters: int = 200) -> list[ILQRResult]:
+        """:meth:`solve` from each of ``x0s: [B, n]`` in one compiled call (one compile per ``B``);
+        one :class:`ILQRResult` per start, equal to its single solve's."""
+        _check_max_iters(max_iters)
+        x0s = np.asarray(x0s, dtype=float)
+        if x0s.ndim != 2 or x0s.shape[1] != self.n or x0s.shape[0] < 1:
+            raise _shape_error("x0s", ("B", self.n), x0s.shape)
+        _, *args = self._inputs(x0s[0], cost, u_init)
+        out = jax.device_get(self._solve_batch(x0s, *args, np.int32(max_iters)))
+        results = []
+        for X, U, K, it, J, st in zip(*out):
+            status = STATUS[int(st)]
+            results.append(ILQRResult(x=np.asarray(X), u=np.asarray(U), K=np.asarray(K), iterations=int(it),
+                                      cost=float(J), converged=status == "converged", status=status))
+        return results
 
 
 _ILQR_CACHE: dict = {}
@@ -596,3 +617,10 @@ def solve_ilqr_baseline(problem: Problem, max_iters: int = 200, u_init=None, **o
     """
     solver = get_ilqr(problem.dynamics, problem.C, problem.n, problem.m, problem.N, **options)
     return solver.solve(problem.x0, objective_cost(problem), _u_guess(problem, u_init), max_iters)
+
+
+def solve_ilqr_baseline_batch(problem: Problem, x0s, max_iters: int = 200, u_init=None,
+                              **options) -> list[ILQRResult]:
+    """:func:`solve_ilqr_baseline` from each of ``x0s: [B, n]`` in one compiled call."""
+    solver = get_ilqr(problem.dynamics, problem.C, problem.n, problem.m, problem.N, **options)
+    return solver.solve_batch(x0s, objective_cost(problem), _u_guess(problem, u_init), max_iters)
