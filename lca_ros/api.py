@@ -84,6 +84,44 @@ def solve(spec: Spec, method: str = "admm", **kwargs) -> SolveResult:
     return solve_admm(spec.problem, spec.options, **kwargs)
 
 
+def with_x0(spec: Spec, x0) -> Spec:
+    """``spec`` started from ``x0`` instead (what ``resolve`` gives for that initial state)."""
+    return dataclasses.replace(spec, problem=spec.problem.replace(x0=np.asarray(x0, dtype=float)))
+
+
+def sequential_reason(spec: Spec, method: str = "admm") -> str | None:
+    """None when :func:`solve_batch` runs ``spec``'s starts in one batched call; else why not."""
+    from .core.batch import sequential_reason as reason
+
+    return reason(spec.problem, spec.options, method)
+
+
+def solve_batch(spec: Spec, x0s, method: str = "admm", note=None) -> list[SolveResult]:
+    """Solve ``spec`` from each start of ``x0s: [B, n]`` (everything else shared): one
+    :class:`SolveResult` per start, equal to :func:`solve` of ``with_x0(spec, x0)``.
+
+    ADMM where the fused loop applies and the iLQR baseline run all starts in one compiled
+    call (:mod:`lca_ros.core.batch`); other problems (linear2d's LQR tracker, obstacles) are
+    solved one by one, said once through ``note(message)`` (default: a ``UserWarning``).
+    Summarise start ``i`` with ``summary(with_x0(spec, x0s[i]), results[i])``.
+    """
+    from .core import batch
+
+    if method not in METHODS:
+        raise InputError(f"unknown method {method!r}; expected one of {list(METHODS)}")
+    try:
+        x0s = batch.check_starts(spec.problem, x0s)
+    except ValueError as e:
+        raise InputError(str(e)) from None
+    if method == "ilqr":
+        return batch.solve_ilqr_batch(spec.problem, x0s, max_iters=spec.baseline_iters)
+    if note is None:
+        import warnings
+
+        note = lambda msg: warnings.warn(msg, stacklevel=3)  # noqa: E731
+    return batch.solve_admm_batch(spec.problem, spec.options, x0s, note=note)
+
+
 def executed_terminal_error(problem: Problem, u: np.ndarray) -> float:
     """Terminal error of the executed (noise-free, model) rollout of the returned inputs."""
     x = rollout(problem.dynamics, problem.x0, u)

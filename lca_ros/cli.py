@@ -41,9 +41,59 @@ def parse_set(pairs: list[str] | None) -> dict:
     return out
 
 
-def _add_problem_args(p: argparse.ArgumentParser) -> None:
+def parse_ic(text: str) -> int | range:
+    """``"K"`` -> ``K``; ``"A:B"`` -> ``range(A, B)`` (non-empty, ``A < B``); CliError otherwise."""
+    start, sep, stop = str(text).partition(":")
+    try:
+        if not sep:
+            return int(start)
+        a, b = int(start), int(stop)
+    except ValueError:
+        raise CliError(f"--ic expects K or A:B (integers), got {text!r}") from None
+    if a < 0:
+        raise CliError(f"--ic {text}: the range must start at 0 or later")
+    if b <= a:
+        raise CliError(f"--ic {text}: the range is {'empty' if a == b else 'reversed'} (A:B takes starts A..B-1, A < B)")
+    return range(a, b)
+
+
+def load_starts(path: str, n: int, what: str):
+    """The starts ``[B, n]`` of a ``.npy`` or ``.csv`` file (one start per row); CliError naming
+    the problem (missing file, wrong dimension, not numbers) otherwise."""
+    import numpy as np
+
+    try:
+        if path.endswith(".npy"):
+            x = np.load(path, allow_pickle=False)
+        elif path.endswith(".csv"):
+            x = np.loadtxt(path, delimiter=",", ndmin=2, comments="#")
+        else:
+            raise CliError(f"--x0-file {path}: expected a .npy or .csv file")
+        x = np.asarray(x, dtype=float)
+    except CliError:
+        raise
+    except (OSError, ValueError, TypeError) as e:
+        msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise CliError(f"--x0-file {path}: cannot read the starts: {msg}") from None
+    if x.ndim == 1 and x.shape[0] == n:
+        x = x[None]
+    if x.ndim != 2 or x.shape[0] < 1 or x.shape[1] != n:
+        raise CliError(f"--x0-file {path}: starts have shape {x.shape}, expected (B, {n}): the {what} state is {n}-D")
+    if not np.all(np.isfinite(x)):
+        raise CliError(f"--x0-file {path}: the starts must be finite numbers")
+    return x
+
+
+def _add_problem_args(p: argparse.ArgumentParser, ic_range: bool = False) -> None:
     p.add_argument("scenario", help="scenario name, path/to/problem.yaml, or module:function")
-    p.add_argument("--ic", type=int, default=0, help="index of the seeded initial state (0-based)")
+    if ic_range:
+        p.add_argument("--ic", default="0", metavar="K|A:B",
+                       help="index of the seeded initial state (0-based), or a range A:B of them (starts A..B-1, "
+                            "solved as one batch; JSON {\"results\": [...]})")
+        p.add_argument("--x0-file", default=None, metavar="STARTS.npy|csv",
+                       help="solve from each row of this file (one start per row), as one batch")
+    else:
+        p.add_argument("--ic", type=int, default=0, help="index of the seeded initial state (0-based)")
     p.add_argument("--seed", type=int, default=0, help="seed of the initial-state draw")
     p.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="override tol, rho, max_iters, tracker_iters, horizon, x0, cost_form, goal, or a system parameter")
@@ -81,9 +131,62 @@ def cmd_scenarios(args) -> int:
 def cmd_solve(args) -> int:
     from . import api
 
-    spec = api.resolve(args.scenario, ic=args.ic, seed=args.seed, overrides=parse_set(args.set))
+    ic = parse_ic(args.ic)
+    overrides = parse_set(args.set)
+    if isinstance(ic, range) or args.x0_file:
+        return solve_many(args, ic, overrides)
+    spec = api.resolve(args.scenario, ic=ic, seed=args.seed, overrides=overrides)
     result = api.solve(spec, args.method)
     return emit_summary(api.summary(spec, result), args.json)
+
+
+def solve_many(args, ic, overrides: dict) -> int:
+    """``--ic A:B`` or ``--x0-file``: every start in one batched solve; exit 0 when all converged."""
+    import time
+
+    import numpy as np
+
+    from . import api, scenarios
+
+    if args.x0_file and isinstance(ic, range):
+        raise CliError("--x0-file and an --ic range exclude each other")
+    if "x0" in overrides:
+        raise CliError("--set x0 gives one start: use --x0-file for several")
+    first = ic.start if isinstance(ic, range) else 0
+    spec = api.resolve(args.scenario, ic=first, seed=args.seed, overrides=overrides)
+    p = spec.problem
+    if args.x0_file:
+        x0s = load_starts(args.x0_file, p.n, p.name)
+        labels = list(range(len(x0s)))
+    elif args.scenario in scenarios.SCENARIOS:
+        x0s = scenarios.initial_states(args.scenario, ic.stop, args.seed)[ic.start:]
+        labels = list(ic)
+    else:
+        x0s = np.stack([api.resolve(args.scenario, ic=k, seed=args.seed, overrides=overrides).problem.x0 for k in ic])
+        labels = list(ic)
+    t0 = time.perf_counter()
+    results = api.solve_batch(spec, x0s, args.method,
+                              note=lambda msg: print(f"lca-ros: note: {msg}", file=sys.stderr))
+    elapsed = time.perf_counter() - t0
+    summaries = [api.summary(api.with_x0(spec, x0), r) for x0, r in zip(x0s, results)]
+    if args.json:
+        print(json.dumps({"results": summaries}))
+    else:
+        _print_batch(summaries, labels, "start" if args.x0_file else "ic", elapsed)
+    return EXIT_OK if all(s["converged"] for s in summaries) else EXIT_NOT_CONVERGED
+
+
+def _print_batch(summaries: list[dict], labels: list[int], label: str, elapsed: float, file=sys.stdout) -> None:
+    s0 = summaries[0]
+    conv = sum(s["converged"] for s in summaries)
+    succ = sum(s["success"] for s in summaries)
+    lines = [f"{s0['scenario']} [{s0['method']}]: {len(summaries)} starts, {conv} converged, {succ} successes; "
+             f"{elapsed:.2f} s ({1e3 * elapsed / len(summaries):.1f} ms per start)",
+             f"  {label:>6} {'converged':>10} {'ADMM it':>8} {'oracle':>7} {'cost':>12} {'term. err':>10} {'success':>8}"]
+    for k, s in zip(labels, summaries):
+        lines.append(f"  {k:>6} {'yes' if s['converged'] else 'NO':>10} {s['admm_iterations']:>8} {s['oracle_calls']:>7}"
+                     f" {s['cost']:>12.6g} {s['terminal_error']:>10.4f} {'yes' if s['success'] else 'no':>8}")
+    print("\n".join(lines), file=file)
 
 
 def emit_summary(s: dict, as_json: bool) -> int:
@@ -107,8 +210,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     sub.add_parser("scenarios", help="list the built-in scenarios").set_defaults(func=cmd_scenarios)
 
-    p = sub.add_parser("solve", help="solve one problem in-process")
-    _add_problem_args(p)
+    p = sub.add_parser("solve", help="solve one problem in-process (or a batch of starts: --ic A:B, --x0-file)")
+    _add_problem_args(p, ic_range=True)
     p.add_argument("--method", default="admm", choices=["admm", "ilqr"])
     p.set_defaults(func=cmd_solve)
 

@@ -27,6 +27,8 @@ def add_commands(sub) -> None:
     p.add_argument("--out", default=None, help="output folder (default results/NAME; for all, results/ with one folder per study)")
     p.add_argument("--json", action="store_true", help="print one JSON object with the rows")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    p.add_argument("--no-batch", action="store_true",
+                   help="solve every initial state on its own (default: a row's starts in one batched call where its solver batches)")
     p.set_defaults(func=cmd_experiment)
 
 
@@ -66,7 +68,8 @@ def cmd_experiment(args) -> int:
     results = {}
     try:
         for n in names:
-            results[n] = experiments.run_experiment(n, args.ics, args.seed, dirs[n], progress=progress)
+            results[n] = experiments.run_experiment(n, args.ics, args.seed, dirs[n], progress=progress,
+                                                    batch=not args.no_batch)
     finally:
         bar.close()
     elapsed = time.perf_counter() - t0
@@ -81,6 +84,11 @@ def cmd_experiment(args) -> int:
     lines = [md]
     for n, r in results.items():
         lines.append(f"{n}: {len(r.files)} figure(s) in {r.out_dir}/ ({', '.join(r.files)}); {r.elapsed_s:.1f} s")
+        rt = r.row_times
+        bt = sum(t["seconds"] for t in rt.values() if t["batched"])
+        st = sum(t["seconds"] for t in rt.values() if not t["batched"])
+        lines.append(f"  solve time: {bt:.2f} s in {sum(t['batched'] for t in rt.values())} batched row(s), "
+                     f"{st:.2f} s in {sum(not t['batched'] for t in rt.values())} row(s) solved start by start")
         for k, v in r.figure_errors.items():
             lines.append(f"  figure error ({k}): {v}")
         for row in r.rows:

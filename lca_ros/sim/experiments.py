@@ -8,7 +8,13 @@ is exactly ``lca-ros solve SCENARIO --ic k --seed S [--method ilqr]``; :func:`ch
 asserts that the family draw and each row scenario's own draw agree.
 
 A solve that raises (e.g. ``InfeasiblePlanError``) becomes a failed, unconverged entry carrying
-the error message; ``results.json`` is rewritten after every entry so nothing computed is lost.
+the error message; ``results.json`` is rewritten after every row so nothing computed is lost.
+
+Batching: a row whose solver batches (ADMM on the fused loop, the iLQR baseline) solves all its
+starts in one :func:`lca_ros.api.solve_batch` call, the same answers as one by one; its wall
+time per entry is then the batch's time per start. ``batch=False`` (``--no-batch``) solves
+every start on its own; ``results.json``'s ``row_times`` holds each row's solve time and
+whether it was batched.
 
 The noisy linear row ("Ours (noise)") solves the deterministic part by ADMM (``linear2d-noise``)
 and executes it in closed loop, ``u_t = u^d_t - K_LQR (x_t - x^d_t)`` with
@@ -154,6 +160,12 @@ def solve_one(row: Row, ic: int, seed: int) -> Run:
                      elapsed_s=time.perf_counter() - t0,
                      traceback=traceback.format_exc(limit=3))
         return Run(row, ic, entry)
+    return _run(row, ic, seed, spec, result, s)
+
+
+def _run(row: Row, ic: int, seed: int, spec, result, s: dict) -> Run:
+    """The entry of a solved (row, initial state) from its summary ``s``."""
+    entry: dict = {"ic": ic}
     entry.update(
         x0=s["x0"], converged=s["converged"], success=s["success"], oracle_calls=s["oracle_calls"],
         admm_iterations=s["admm_iterations"], terminal_error=s["terminal_error"], cost=s["cost"],
@@ -174,6 +186,28 @@ def solve_one(row: Row, ic: int, seed: int) -> Run:
     return run
 
 
+def row_is_batched(row: Row, seed: int = 0) -> bool:
+    """Whether the row's starts are solved in one batched call (:func:`lca_ros.api.solve_batch`)."""
+    spec = api.resolve(row.scenario, ic=0, seed=seed)
+    return api.sequential_reason(spec, row.method) is None
+
+
+def solve_row(row: Row, n_ics: int, seed: int, batch: bool = True) -> tuple[list[Run], bool]:
+    """Every initial state of a row: ``(runs, batched)``. With ``batch`` and where the row's solver
+    batches, all starts in one :func:`lca_ros.api.solve_batch` call (entry ``k`` equal to
+    ``solve_one(row, k, seed)``; ``wall_time_s`` the batch's time per start); otherwise, or if the
+    batch raises, start by start so that each error is recorded with its start."""
+    if batch and row_is_batched(row, seed):
+        try:
+            specs = [api.resolve(row.scenario, ic=ic, seed=seed) for ic in range(n_ics)]
+            results = api.solve_batch(specs[0], np.stack([sp.problem.x0 for sp in specs]), row.method)
+            return [_run(row, ic, seed, sp, res, api.summary(sp, res))
+                    for ic, (sp, res) in enumerate(zip(specs, results))], True
+        except Exception:  # noqa: BLE001 - fall back to single solves, which record the error per start
+            pass
+    return [solve_one(row, ic, seed) for ic in range(n_ics)], False
+
+
 @dataclass
 class ExperimentResult:
     experiment: Experiment
@@ -186,6 +220,7 @@ class ExperimentResult:
     files: list[str] = field(default_factory=list)
     figure_errors: dict = field(default_factory=dict)
     elapsed_s: float = 0.0
+    row_times: dict = field(default_factory=dict)  # label -> {"seconds": solve time of the row, "batched": bool}
 
     def to_json(self, complete: bool) -> dict:
         return {
@@ -201,6 +236,7 @@ class ExperimentResult:
             "figures": self.files,
             "figure_errors": self.figure_errors,
             "elapsed_s": round(self.elapsed_s, 3),
+            "row_times": self.row_times,
         }
 
 
@@ -217,6 +253,10 @@ def compute_rows(exp: Experiment, runs: dict[str, list[Run]]) -> list[dict]:
 
 def table_notes(res: ExperimentResult) -> list[str]:
     notes = []
+    batched = [label for label, t in res.row_times.items() if t.get("batched")]
+    if batched:
+        notes.append("Wall time of the rows solved as one batch (" + ", ".join(batched) + "): the batch's "
+                     "time per start (`--no-batch` times each start alone).")
     if res.experiment.name == "linear":
         noisy = res.runs.get("Ours (noise)", [])
         ol = [r.entry["open_loop_terminal_error"] for r in noisy if r.ok]
@@ -233,8 +273,12 @@ def table_notes(res: ExperimentResult) -> list[str]:
 
 
 def run_experiment(name: str, n_ics: int = 20, seed: int = 0, out_dir: str | Path | None = None,
-                   progress: Callable[[Row, int, Run], None] | None = None, figures: bool = True) -> ExperimentResult:
-    """Solve every (row, initial state) of experiment ``name``; write table.md, results.json, PNGs."""
+                   progress: Callable[[Row, int, Run], None] | None = None, figures: bool = True,
+                   batch: bool = True) -> ExperimentResult:
+    """Solve every (row, initial state) of experiment ``name``; write table.md, results.json, PNGs.
+
+    ``batch`` (default) solves a row's starts in one batched call where its solver batches
+    (:func:`solve_row`); ``batch=False`` (``--no-batch``) solves them one by one."""
     exp = get(name)
     if n_ics < 1:
         raise ValueError(f"--ics must be >= 1, got {n_ics}")
@@ -245,16 +289,18 @@ def run_experiment(name: str, n_ics: int = 20, seed: int = 0, out_dir: str | Pat
     t0 = time.perf_counter()
     json_path = out / "results.json"
     for row in exp.rows:
-        for ic in range(n_ics):
-            run = solve_one(row, ic, seed)
+        t_row = time.perf_counter()
+        runs, batched = solve_row(row, n_ics, seed, batch)
+        res.row_times[row.label] = {"seconds": round(time.perf_counter() - t_row, 4), "batched": batched}
+        for ic, run in enumerate(runs):
             if run.ok and not np.allclose(run.entry["x0"], x0s[ic]):
                 raise AssertionError(f"{row.scenario} --ic {ic}: x0 differs from the {exp.family} draw")
             res.runs[row.label].append(run)
-            res.rows = compute_rows(exp, res.runs)
-            res.elapsed_s = time.perf_counter() - t0
-            _write_json(json_path, res.to_json(complete=False))
             if progress is not None:
                 progress(row, ic, run)
+        res.rows = compute_rows(exp, res.runs)
+        res.elapsed_s = time.perf_counter() - t0
+        _write_json(json_path, res.to_json(complete=False))
     if figures:
         from . import figures as _figures
 

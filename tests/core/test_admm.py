@@ -72,13 +72,19 @@ def test_unicycle_admm_converges_and_reaches_the_goal():
     assert executed_terminal_error(p, res.u) <= 0.5
 
 
-@pytest.mark.parametrize("name, ic", [("unicycle", 1), ("quadrotor", 0), ("cartpole", 2)])
+@pytest.mark.parametrize("name, ic", [("unicycle", 1), ("quadrotor", 0), ("cartpole", 2), ("unicycle-corridor", 4),
+                                      ("unicycle-loworder-corridor", 3), ("unicycle-loworder-corridor-speed", 0),
+                                      ("unicycle-loworder-corridor-speed", 3)])
 def test_fused_path_agrees_with_the_layered_path(name, ic):
-    """The one-jit loop and the layer-by-layer loop (the node graph's) give the same answer."""
+    """The one-jit loop and the layer-by-layer loop (the node graph's) give the same answer; with
+    the corridor (and the speed limit) the fused loop runs the clipped closed forms."""
     from dataclasses import replace
+
+    from lca_ros.core import fused as fused_mod
 
     sc = scenarios.get(name)
     p = sc.build(x0=scenarios.initial_state(name, ic, 0))
+    assert fused_mod.eligible(p)
     opts = replace(sc.options, max_iters=400)
     fused = solve_admm(p, opts)
     layered = solve_admm(p, replace(opts, fused=False))
@@ -87,14 +93,34 @@ def test_fused_path_agrees_with_the_layered_path(name, ic):
     np.testing.assert_allclose(fused.x, layered.x, atol=1e-6)
     np.testing.assert_allclose(fused.u, layered.u, atol=1e-6)
     np.testing.assert_allclose(fused.history["primal_residual"], layered.history["primal_residual"], rtol=1e-6, atol=1e-9)
+    assert fused.history["stop_reason"] == layered.history["stop_reason"]
+    if p.input_box is not None:
+        np.testing.assert_allclose(fused.a, layered.a, atol=1e-6)
+        np.testing.assert_allclose(fused.w, layered.w, atol=1e-6)
+    for name_, v in p.constraint_violation(fused.r, fused.a).items():
+        assert v <= 1e-9, name_
 
 
-def test_dynamically_infeasible_constraints_stop_as_stalled_not_diverged():
+def test_planners_that_need_a_solver_stay_layered():
+    from lca_ros.core import fused as fused_mod
+
+    assert not fused_mod.eligible(scenarios.get("unicycle-obstacle").build())
+    assert not fused_mod.eligible(scenarios.get("linear2d").build())  # the exact LQR tracker
+    p = scenarios.get("unicycle-corridor").build()
+    slanted = AffineConstraint(G=np.array([[1.0, 1.0, 0.0]]), h=np.array([6.0]), steps=(3,), name="slanted")
+    assert not fused_mod.eligible(p.replace(state_constraints=p.state_constraints + (slanted,)))
+
+
+@pytest.mark.parametrize("fused", [True, False])
+def test_dynamically_infeasible_constraints_stop_as_stalled_not_diverged(fused):
     """From x0 = (-2.3, -0.2, -1.2) no input with |v| <= 7 reaches the corridor x in [0, 1] at
-    step 1: x = r is unreachable, the primal residual stalls and ADMM stops, not converged."""
+    step 1: x = r is unreachable, the primal residual stalls and ADMM stops, not converged (the
+    fused loop applies the same stall rule, at the same iteration)."""
     x0 = scenarios.initial_state("unicycle-loworder-corridor-speed", 4, 0)
     p = scenarios.get("unicycle-loworder-corridor-speed").build(x0=x0)
-    res = solve_admm(p, ADMMOptions(stall_iters=100))
+    res = solve_admm(p, ADMMOptions(stall_iters=100, fused=fused))
+    other = solve_admm(p, ADMMOptions(stall_iters=100, fused=not fused))
+    assert res.iterations == other.iterations
     assert not res.converged and res.history["stop_reason"] == "stalled"
     assert res.iterations < 1000
     assert np.all(np.isfinite(res.x)) and np.max(np.abs(res.x)) < 100

@@ -155,3 +155,20 @@ def test_unknown_experiment_via_lca_ros_cli(capsys):
     assert code == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "nonsense" in err
+
+
+def test_batched_rows_give_the_entries_of_one_by_one_solves(tmp_path):
+    """The rows on the batched path (ADMM on the fused loop, iLQR) give the same entries as
+    solving their starts one by one (``--no-batch``); the timing says which rows batched."""
+    b = experiments.run_experiment("unicycle", 3, 0, tmp_path / "b", figures=False, batch=True)
+    s = experiments.run_experiment("unicycle", 3, 0, tmp_path / "s", figures=False, batch=False)
+    for row in experiments.EXPERIMENTS["unicycle"].rows:
+        assert b.row_times[row.label]["batched"] and not s.row_times[row.label]["batched"]
+        for x, y in zip(b.runs[row.label], s.runs[row.label]):
+            for key in ("converged", "success", "oracle_calls", "admm_iterations"):
+                assert x.entry[key] == y.entry[key], (row.label, key)
+            assert x.entry["cost"] == pytest.approx(y.entry["cost"], rel=1e-9)
+    saved = json.loads((tmp_path / "b" / "results.json").read_text())
+    assert set(saved["row_times"]) == {row.label for row in experiments.EXPERIMENTS["unicycle"].rows}
+    lin = experiments.run_experiment("linear", 2, 0, tmp_path / "l", figures=False, batch=True)
+    assert not any(t["batched"] for t in lin.row_times.values())  # the LQR tracker stays layered
