@@ -3,9 +3,14 @@
 Per scenario: the one-time JIT compile (persistent cache off, so it is the real figure), the
 median wall time of a full solve after warm-up for the fused path and the layer-by-layer
 path (and their ratio), the median oracle calls and ADMM iterations, the success rate over
-the initial states; then iLQR's time per iteration against trajax's (measured on this kind of
-machine: 0.8-1.1 ms per iteration on cartpole, N = 40); with ``--graph``, the node graph's
+the initial states; then iLQR's time per iteration, beside trajax's as a constant (measured
+once by the team, not in the run: :data:`TRAJAX_MS_PER_ITER`); with ``--graph``, the node graph's
 time per ADMM iteration next to the in-process solver's.
+
+``--batch`` instead: solves per second of the batched solve (:func:`lca_ros.api.solve_batch`,
+the fused loop under ``vmap``) at batch 1, 20, 200, 1000, against the same starts solved one by
+one in the same run (at most :data:`SEQUENTIAL_STARTS` of them), and the memory per start
+(peak resident memory growth during the call over the batch size).
 """
 
 from __future__ import annotations
@@ -17,6 +22,10 @@ import numpy as np
 
 DEFAULT_SCENARIOS = ("linear2d", "unicycle", "unicycle-loworder-corridor-speed", "cartpole", "cartpole-rk4", "quadrotor")
 TRAJAX_MS_PER_ITER = (0.8, 1.1)  # trajax iLQR on cartpole, N = 40, this 2-core machine (the team's measurement)
+TRAJAX_MEASURED = "2026-12-13, the team's 2-core machine"  # when and where; not re-measured by the bench
+BATCH_SCENARIOS = ("unicycle", "cartpole-rk4", "quadrotor")
+BATCH_SIZES = (1, 20, 200, 1000)
+SEQUENTIAL_STARTS = 20
 
 
 def _timed(fn):
@@ -71,9 +80,97 @@ def bench_ilqr_iteration(repeats: int = 30) -> list[dict]:
     return rows
 
 
+class _PeakRSS:
+    """Peak resident memory (bytes) of this process while the ``with`` block runs, sampled every
+    2 ms from ``/proc/self/statm``; ``growth`` is the peak minus the resident memory at entry."""
+
+    def __enter__(self):
+        import os
+        import threading
+
+        self._page = os.sysconf("SC_PAGE_SIZE")
+        self.start = self.peak = self._rss()
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._sample, daemon=True)
+        self._thread.start()
+        return self
+
+    def _rss(self) -> int:
+        try:
+            with open("/proc/self/statm") as f:
+                return int(f.read().split()[1]) * self._page
+        except OSError:  # not Linux: no figure
+            return 0
+
+    def _sample(self):
+        while not self._stop.wait(0.002):
+            self.peak = max(self.peak, self._rss())
+
+    def __exit__(self, *exc):
+        self._stop.set()
+        self._thread.join()
+        self.peak = max(self.peak, self._rss())
+        self.growth = max(self.peak - self.start, 0)
+
+
+def bench_batch(name: str, sizes=BATCH_SIZES, seed: int = 0) -> list[dict]:
+    """Per batch size: solves per second batched and one by one (the same starts, at most
+    ``SEQUENTIAL_STARTS``), their ratio, iterations, and memory per start. Each batch size is
+    compiled (and run for one iteration) before it is timed."""
+    from . import api, scenarios
+
+    spec = api.resolve(name, ic=0, seed=seed)
+    x0s = scenarios.initial_states(name, max(sizes), seed)
+    from .core.fused import compile_batch
+
+    api.solve(spec)  # compile the single solve
+    seq_times: list[float] = []
+    for k in range(min(SEQUENTIAL_STARTS, max(sizes))):
+        _, dt = _timed(lambda: api.solve(api.with_x0(spec, x0s[k])))
+        seq_times.append(dt)
+    rows = []
+    for b in sizes:
+        compile_batch(spec.problem, spec.options, b)  # compile this batch size (one iteration)
+        with _PeakRSS() as mem:
+            res, dt = _timed(lambda: api.solve_batch(spec, x0s[:b]))
+        n_seq = min(b, len(seq_times))
+        seq_rate = n_seq / sum(seq_times[:n_seq])
+        iters = [r.iterations for r in res]
+        rows.append({"scenario": name, "batch": b, "solves_per_s": b / dt, "sequential_per_s": seq_rate,
+                     "sequential_starts": n_seq, "ratio": (b / dt) / seq_rate, "max_iterations": max(iters),
+                     "mean_iterations": float(np.mean(iters)), "converged": float(np.mean([r.converged for r in res])),
+                     "mem_per_start_kib": mem.growth / b / 1024, "wall_s": dt})
+    return rows
+
+
+def main_batch(args) -> int:
+    import jax
+
+    names = args.scenarios or list(BATCH_SCENARIOS)
+    sizes = tuple(args.sizes) if getattr(args, "sizes", None) else BATCH_SIZES
+    dev = jax.devices()[0]
+    print(f"lca-ros bench --batch: ADMM from many starts in one compiled call (the fused loop under vmap), "
+          f"device {dev.platform} ({getattr(dev, 'device_kind', '?')}); sequential = the same starts one by one "
+          f"(the first min(batch, {SEQUENTIAL_STARTS})), in this run")
+    head = (f"{'scenario':<16}{'batch':>6}{'solves/s':>10}{'seq solves/s':>14}{'ratio':>7}{'wall s':>8}"
+            f"{'max it':>8}{'mean it':>9}{'conv':>6}{'mem/start KiB':>15}")
+    print(head)
+    print("-" * len(head))
+    for name in names:
+        for r in bench_batch(name, sizes):
+            print(f"{name:<16}{r['batch']:>6}{r['solves_per_s']:>10.1f}{r['sequential_per_s']:>14.1f}{r['ratio']:>7.2f}"
+                  f"{r['wall_s']:>8.2f}{r['max_iterations']:>8}{r['mean_iterations']:>9.1f}{100 * r['converged']:>5.0f}%"
+                  f"{r['mem_per_start_kib']:>15.1f}", flush=True)
+    print("(ratio = batched / sequential solves per second; a batch runs until its slowest start stops (max it), each"
+          " start masked after its own stop; mem/start = peak resident memory growth during the call / batch size)")
+    return 0
+
+
 def main(args) -> int:
     import jax
 
+    if getattr(args, "batch", False):
+        return main_batch(args)
     jax.config.update("jax_enable_compilation_cache", False)
     names = args.scenarios or list(DEFAULT_SCENARIOS)
     print(f"lca-ros bench: {args.ics} initial states x {args.repeats} repeats per scenario; medians after warm-up")
@@ -91,12 +188,12 @@ def main(args) -> int:
           " layered / solve)")
     print()
     lo, hi = TRAJAX_MS_PER_ITER
-    print(f"{'iLQR per iteration':<34}{'ours ms':>10}{'trajax ms':>12}{'ratio':>8}")
+    print(f"{'iLQR per iteration':<34}{'ours ms':>10}{'trajax ms*':>12}")
     for r in bench_ilqr_iteration():
-        mid = 0.5 * (lo + hi)
         trajax = f"{lo:.1f}-{hi:.1f}" if r["scenario"] == "cartpole" else "-"
-        ratio = f"{r['ms_per_iter'] / mid:.2f}" if r["scenario"] == "cartpole" else "-"
-        print(f"{r['scenario']:<34}{r['ms_per_iter']:>10.3f}{trajax:>12}{ratio:>8}")
+        print(f"{r['scenario']:<34}{r['ms_per_iter']:>10.3f}{trajax:>12}")
+    print(f"(* trajax: a constant, not measured in this run: trajax's iLQR on cartpole, N = 40, measured {TRAJAX_MEASURED};"
+          " no ratio is taken against it)")
     if args.graph:
         from .launch import bench_graph
 

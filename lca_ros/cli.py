@@ -220,6 +220,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--ics", type=int, default=5, help="initial states per scenario")
     p.add_argument("--graph", action="store_true", help="also time the node graph against the in-process solve")
+    p.add_argument("--batch", action="store_true",
+                   help="instead: batched solves per second at batch 1, 20, 200, 1000 against one-by-one solves, memory per start")
+    p.add_argument("--sizes", type=int, nargs="+", default=None, metavar="B", help="batch sizes for --batch")
     p.set_defaults(func=cmd_bench)
 
     _add_graph_commands(sub)

@@ -72,12 +72,15 @@ def _capacity(max_iters: int) -> int:
 
 @lru_cache(maxsize=32)
 def _loop(dynamics, C_bytes: bytes, q: int, n: int, m: int, N: int, cap: int, use_a: bool):
-    """The un-jitted loop ``run(x0, *shared) -> final state``; jit it, or vmap then jit it."""
+    """The un-jitted loops: ``run(x0, *shared) -> final state`` (one start) and
+    ``run_batch(x0s, state, floor, *shared)`` (starts ``x0s [B, n]``, from ``state``, or from the
+    initial states if it is None, until at most ``floor`` starts are still running)."""
     C = np.frombuffer(C_bytes, dtype=float).reshape(q, n)
     Cj = jnp.asarray(C)
 
-    def run(x0, U0, V0, W0, Q, g, R, u_ref, r_lo, r_hi, a_lo, a_hi, rho0, tol, max_iters, tracker_iters,
-            tracker_tol, balance, mu, tau, rho_lo, rho_hi, stall_iters):
+    def lane(x0, U0, V0, W0, Q, g, R, u_ref, r_lo, r_hi, a_lo, a_hi, rho0, tol, max_iters, tracker_iters,
+             tracker_tol, balance, mu, tau, rho_lo, rho_hi, stall_iters):
+        """One start's loop: ``(init, cond, masked_body)``."""
         from .tracker.ilqr import rollout
 
         X0 = rollout(dynamics, x0, U0)
@@ -128,24 +131,78 @@ def _loop(dynamics, C_bytes: bytes, q: int, n: int, m: int, N: int, cap: int, us
                     a if use_a else a_prev, w, best, since, stalled)
 
         def masked_body(s):
-            """``body`` for a start still running, the identity for one that stopped: under
-            ``vmap`` the loop runs until every start stops, and each keeps its own answer."""
+            """``body`` for a start still running, the identity for one that stopped: in a batch
+            the loop runs until every start stops, and each keeps its own answer. (The history
+            is left out: a stopped start writes only column ``k``, past its own history.)"""
             live = cond(s)
-            return jax.tree_util.tree_map(lambda new, old: jnp.where(live, new, old), body(s), s)
+            return tuple(new if i == HIST else jnp.where(live, new, old) for i, (new, old) in enumerate(zip(body(s), s)))
 
-        return lax.while_loop(cond, masked_body, init)
+        return init, cond, masked_body
 
-    return run
+    def run(x0, *shared):
+        init, cond, step = lane(x0, *shared)
+        return lax.while_loop(cond, step, init)
+
+    def run_batch(x0s, state, floor, *shared):
+        lanes = lambda f: jax.vmap(lambda x0, s: lane(x0, *shared)[f](s))  # noqa: E731
+        if state is None:
+            state = jax.vmap(lambda x0: lane(x0, *shared)[0])(x0s)
+        return lax.while_loop(lambda S: jnp.sum(lanes(1)(x0s, S)) > floor, lambda S: lanes(2)(x0s, S), state)
+
+    return run, run_batch
+
+
+HIST = 12
+"""Index of the history in the loop's state."""
 
 
 @lru_cache(maxsize=32)
 def _compiled(key):
-    return jax.jit(_loop(*key))
+    return jax.jit(_loop(*key)[0])
 
 
 @lru_cache(maxsize=32)
 def _compiled_batch(key):
-    return jax.jit(jax.vmap(_loop(*key), in_axes=(0,) + (None,) * 22))
+    """``(start, resume)``: the batched loop from the initial states, and from a given state."""
+    run_batch = _loop(*key)[1]
+    return (jax.jit(lambda x0s, floor, *shared: run_batch(x0s, None, floor, *shared)), jax.jit(run_batch))
+
+
+def _next_stage(n: int) -> int:
+    """Compaction: a batch of ``n`` starts runs until at most this many still run (the largest
+    power of two <= n / 4; 0, i.e. to the end, below 4), which then continue as a batch of that
+    size. The sizes are fixed by ``n`` (1000, 128, 32, 8, 2), so each compiles once."""
+    return 0 if n < 4 else 1 << ((n // 4).bit_length() - 1)
+
+
+def _stages(n: int) -> list[int]:
+    out = [n]
+    while _next_stage(out[-1]):
+        out.append(_next_stage(out[-1]))
+    return out
+
+
+def _run_batch(key, x0s, args):
+    """The batched loop with compaction: when a quarter of the starts are still running, they
+    continue in a smaller batch (padded with stopped starts, which the mask keeps unchanged), so
+    a few slow starts do not keep the whole batch's arithmetic running. The same iterates per
+    start as one batch to the end (only the batch size of the arithmetic changes)."""
+    start, resume = _compiled_batch(key)
+    n = len(x0s)
+    floor = _next_stage(n)
+    state = [np.array(a) for a in jax.device_get(start(x0s, np.int32(floor), *args))]
+    max_iters = int(args[13])
+    while floor:
+        live = np.flatnonzero((state[0] < max_iters) & ~state[6] & ~state[17])
+        if len(live) == 0:
+            break
+        size, floor = floor, _next_stage(floor)
+        dead = np.flatnonzero(~np.isin(np.arange(n), live))[0]
+        idx = np.concatenate([live, np.full(size - len(live), dead)])
+        out = jax.device_get(resume(x0s[idx], tuple(a[idx] for a in state), np.int32(floor), *args))
+        for a, o in zip(state, out):
+            a[live] = np.asarray(o)[:len(live)]
+    return state
 
 
 def _setup(problem: Problem, options, u_init=None, dual_start=None):
@@ -215,10 +272,31 @@ def solve_fused_batch(problem: Problem, options, x0s, u_init=None, dual_start=No
     x0s = np.asarray(x0s, dtype=float)
     if x0s.ndim != 2 or x0s.shape[1] != problem.n or x0s.shape[0] < 1:
         raise ValueError(f"x0s has shape {x0s.shape}, expected (B, {problem.n}) with B >= 1")
+    if x0s.shape[0] == 1:  # one start: the single solve
+        res = solve_fused(problem.replace(x0=x0s[0]), options, u_init=u_init, dual_start=dual_start)
+        return [res]
     key, args = _setup(problem, options, u_init, dual_start)
-    out = jax.device_get(_compiled_batch(key)(x0s, *args))
+    out = _run_batch(key, x0s, args)
     wall = (time.perf_counter() - start) / x0s.shape[0]
     return [_result(problem, [o[i] for o in out], wall) for i in range(x0s.shape[0])]
 
 
-__all__ = ["eligible", "planner_bounds", "solve_fused", "solve_fused_batch"]
+def compile_batch(problem: Problem, options, batch_size: int) -> None:
+    """Compile :func:`solve_fused_batch` for ``batch_size`` starts (running one iteration; the
+    iteration limit is traced), so that a timed call that follows does not compile."""
+    key, args = _setup(problem, options)
+    args = list(args)
+    args[13] = np.int32(1)  # max_iters
+    if int(batch_size) == 1:
+        jax.block_until_ready(_compiled(key)(np.asarray(problem.x0, float), *args))
+        return
+    start, resume = _compiled_batch(key)
+    for i, size in enumerate(_stages(int(batch_size))):
+        x0s = np.broadcast_to(np.asarray(problem.x0, float), (size, problem.n))
+        state = start(x0s, np.int32(_next_stage(size)), *args)
+        if i:
+            state = resume(x0s, state, np.int32(_next_stage(size)), *args)
+        jax.block_until_ready(state)
+
+
+__all__ = ["compile_batch", "eligible", "planner_bounds", "solve_fused", "solve_fused_batch"]
