@@ -148,8 +148,8 @@ def solve_many(args, ic, overrides: dict) -> int:
 
     from . import api, scenarios
 
-    if args.x0_file and isinstance(ic, range):
-        raise CliError("--x0-file and an --ic range exclude each other")
+    if args.x0_file and (isinstance(ic, range) or str(args.ic) != "0"):
+        raise CliError("--x0-file and --ic exclude each other")
     if "x0" in overrides:
         raise CliError("--set x0 gives one start: use --x0-file for several")
     first = ic.start if isinstance(ic, range) else 0

@@ -95,7 +95,7 @@ def _loop(dynamics, C_bytes: bytes, q: int, n: int, m: int, N: int, cap: int, us
                 U0, W0, jnp.asarray(jnp.inf), jnp.int32(0), jnp.asarray(False))
 
         def cond(s):
-            k, conv, stalled = s[0], s[6], s[17]
+            k, conv, stalled = s[0], s[CONV], s[STALLED]
             return (k < max_iters) & ~conv & ~stalled
 
         def input_reference(U, w, rho):
@@ -152,8 +152,10 @@ def _loop(dynamics, C_bytes: bytes, q: int, n: int, m: int, N: int, cap: int, us
     return run, run_batch
 
 
-HIST = 12
-"""Index of the history in the loop's state."""
+# indices into the loop's state tuple (``init`` in :func:`_loop`) and into its shared arguments
+# (``_setup``), for the batch driver and the mask: keep them in step with ``init`` / ``_setup``
+CONV, HIST, STALLED = 6, 12, 17
+MAX_ITERS_ARG = 13
 
 
 @lru_cache(maxsize=32)
@@ -191,9 +193,9 @@ def _run_batch(key, x0s, args):
     n = len(x0s)
     floor = _next_stage(n)
     state = [np.array(a) for a in jax.device_get(start(x0s, np.int32(floor), *args))]
-    max_iters = int(args[13])
+    max_iters = int(args[MAX_ITERS_ARG])
     while floor:
-        live = np.flatnonzero((state[0] < max_iters) & ~state[6] & ~state[17])
+        live = np.flatnonzero((state[0] < max_iters) & ~state[CONV] & ~state[STALLED])
         if len(live) == 0:
             break
         size, floor = floor, _next_stage(floor)
@@ -286,17 +288,18 @@ def compile_batch(problem: Problem, options, batch_size: int) -> None:
     iteration limit is traced), so that a timed call that follows does not compile."""
     key, args = _setup(problem, options)
     args = list(args)
-    args[13] = np.int32(1)  # max_iters
+    args[MAX_ITERS_ARG] = np.int32(1)
     if int(batch_size) == 1:
         jax.block_until_ready(_compiled(key)(np.asarray(problem.x0, float), *args))
         return
     start, resume = _compiled_batch(key)
     for i, size in enumerate(_stages(int(batch_size))):
-        x0s = np.broadcast_to(np.asarray(problem.x0, float), (size, problem.n))
-        state = start(x0s, np.int32(_next_stage(size)), *args)
+        # the calls _run_batch makes: the state comes back to the host as NumPy arrays (the
+        # compile is keyed on them), then resumes at each later stage's size
+        x0s = np.broadcast_to(np.asarray(problem.x0, float), (size, problem.n)).copy()
+        state = tuple(np.array(a) for a in jax.device_get(start(x0s, np.int32(_next_stage(size)), *args)))
         if i:
-            state = resume(x0s, state, np.int32(_next_stage(size)), *args)
-        jax.block_until_ready(state)
+            jax.block_until_ready(resume(x0s, state, np.int32(_next_stage(size)), *args))
 
 
 __all__ = ["compile_batch", "eligible", "planner_bounds", "solve_fused", "solve_fused_batch"]
