@@ -10,8 +10,8 @@ asserts that the family draw and each row scenario's own draw agree.
 A solve that raises (e.g. ``InfeasiblePlanError``) becomes a failed, unconverged entry carrying
 the error message; ``results.json`` is rewritten after every row so nothing computed is lost.
 
-Batching: a row whose solver batches (ADMM on the fused loop, the iLQR baseline) solves all its
-starts in one :func:`lca_ros.api.solve_batch` call, the same answers as one by one; its wall
+Batching: an ADMM row on the fused loop solves all its starts in one
+:func:`lca_ros.api.solve_batch` call (see :func:`row_is_batched`), the same answers as one by one; its wall
 time per entry is then the batch's time per start. ``batch=False`` (``--no-batch``) solves
 every start on its own; ``results.json``'s ``row_times`` holds each row's solve time and
 whether it was batched.
@@ -187,7 +187,12 @@ def _run(row: Row, ic: int, seed: int, spec, result, s: dict) -> Run:
 
 
 def row_is_batched(row: Row, seed: int = 0) -> bool:
-    """Whether the row's starts are solved in one batched call (:func:`lca_ros.api.solve_batch`)."""
+    """Whether the row's starts are solved in one batched call (:func:`lca_ros.api.solve_batch`):
+    the ADMM rows on the fused loop. The iLQR rows stay one by one: batched (no compaction) they
+    were slower than one by one on cart-pole and quadrotor (0.4-0.7x), and on the authors'
+    cart-pole the batch's rounding flips some starts' success."""
+    if row.method != "admm":
+        return False
     spec = api.resolve(row.scenario, ic=0, seed=seed)
     return api.sequential_reason(spec, row.method) is None
 

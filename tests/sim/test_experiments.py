@@ -158,12 +158,12 @@ def test_unknown_experiment_via_lca_ros_cli(capsys):
 
 
 def test_batched_rows_give_the_entries_of_one_by_one_solves(tmp_path):
-    """The rows on the batched path (ADMM on the fused loop, iLQR) give the same entries as
+    """The rows on the batched path (ADMM on the fused loop) give the same entries as
     solving their starts one by one (``--no-batch``); the timing says which rows batched."""
     b = experiments.run_experiment("unicycle", 3, 0, tmp_path / "b", figures=False, batch=True)
     s = experiments.run_experiment("unicycle", 3, 0, tmp_path / "s", figures=False, batch=False)
     for row in experiments.EXPERIMENTS["unicycle"].rows:
-        assert b.row_times[row.label]["batched"] and not s.row_times[row.label]["batched"]
+        assert b.row_times[row.label]["batched"] == (row.method == "admm") and not s.row_times[row.label]["batched"]
         for x, y in zip(b.runs[row.label], s.runs[row.label]):
             for key in ("converged", "success", "oracle_calls", "admm_iterations"):
                 assert x.entry[key] == y.entry[key], (row.label, key)
