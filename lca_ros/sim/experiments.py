@@ -186,6 +186,11 @@ def _run(row: Row, ic: int, seed: int, spec, result, s: dict) -> Run:
     return run
 
 
+def _overrides(row: Row) -> dict:
+    """The row's ``--set`` pairs, where rows carry them (the paper-variant rows)."""
+    return dict(getattr(row, "overrides", ()) or ())
+
+
 def row_is_batched(row: Row, seed: int = 0) -> bool:
     """Whether the row's starts are solved in one batched call (:func:`lca_ros.api.solve_batch`):
     the ADMM rows on the fused loop. The iLQR rows stay one by one: batched (no compaction) they
@@ -193,7 +198,7 @@ def row_is_batched(row: Row, seed: int = 0) -> bool:
     cart-pole the batch's rounding flips some starts' success."""
     if row.method != "admm":
         return False
-    spec = api.resolve(row.scenario, ic=0, seed=seed)
+    spec = api.resolve(row.scenario, ic=0, seed=seed, overrides=_overrides(row))
     return api.sequential_reason(spec, row.method) is None
 
 
@@ -204,7 +209,7 @@ def solve_row(row: Row, n_ics: int, seed: int, batch: bool = True) -> tuple[list
     batch raises, start by start so that each error is recorded with its start."""
     if batch and row_is_batched(row, seed):
         try:
-            specs = [api.resolve(row.scenario, ic=ic, seed=seed) for ic in range(n_ics)]
+            specs = [api.resolve(row.scenario, ic=ic, seed=seed, overrides=_overrides(row)) for ic in range(n_ics)]
             results = api.solve_batch(specs[0], np.stack([sp.problem.x0 for sp in specs]), row.method)
             return [_run(row, ic, seed, sp, res, api.summary(sp, res))
                     for ic, (sp, res) in enumerate(zip(specs, results))], True
