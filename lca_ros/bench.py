@@ -1,8 +1,10 @@
 """``lca-ros bench``: medians and ratios side by side, in one run.
 
-Per scenario: the one-time JIT compile (persistent cache off, so it is the real figure), the
+Per scenario (by default every ADMM row of the paper's tables, plus linear2d and cartpole-rk4)
+and per variant (ours: the defaults; paper: ``--set variant=paper``, the paper's algorithm),
+in one run: the one-time JIT compile (persistent cache off, so it is the real figure), the
 median wall time of a full solve after warm-up for the fused path and the layer-by-layer
-path (and their ratio), the median oracle calls and ADMM iterations, the success rate over
+path (and their ratio), the mean oracle calls and ADMM iterations, the success rate over
 the initial states; then iLQR's time per iteration, beside trajax's as a constant (measured
 once by the team, not in the run: :data:`TRAJAX_MS_PER_ITER`); with ``--graph``, the node graph's
 time per ADMM iteration next to the in-process solver's.
@@ -20,7 +22,9 @@ import time
 
 import numpy as np
 
-DEFAULT_SCENARIOS = ("linear2d", "unicycle", "unicycle-loworder-corridor-speed", "cartpole", "cartpole-rk4", "quadrotor")
+DEFAULT_SCENARIOS = ("linear2d", "cartpole", "cartpole-rk4", "unicycle", "unicycle-corridor", "unicycle-loworder",
+                     "unicycle-loworder-corridor", "unicycle-loworder-corridor-speed", "quadrotor", "quadrotor-loworder")
+VARIANTS = ("ours", "paper")
 TRAJAX_MS_PER_ITER = (0.8, 1.1)  # trajax iLQR on cartpole, N = 40, this 2-core machine (the team's measurement)
 TRAJAX_MEASURED = "2026-12-13, the team's 2-core machine"  # when and where; not re-measured by the bench
 BATCH_SCENARIOS = ("unicycle", "cartpole-rk4", "quadrotor")
@@ -34,10 +38,11 @@ def _timed(fn):
     return out, time.perf_counter() - t
 
 
-def bench_scenario(name: str, ics: int, repeats: int) -> dict:
+def bench_scenario(name: str, ics: int, repeats: int, overrides: dict | None = None) -> dict:
     from . import api
 
-    specs = [api.resolve(name, ic=i) for i in range(ics)]
+    overrides = dict(overrides or {})
+    specs = [api.resolve(name, ic=i, overrides=overrides) for i in range(ics)]
     _, first = _timed(lambda: api.solve(specs[0]))  # compile (cache off) + one solve
     fused, layered, oracle, iters, success = [], [], [], [], []
     for spec in specs:
@@ -50,7 +55,7 @@ def bench_scenario(name: str, ics: int, repeats: int) -> dict:
     from .core.fused import eligible
 
     if eligible(specs[0].problem):
-        lay_specs = [api.resolve(name, ic=i, overrides={"fused": False}) for i in range(ics)]
+        lay_specs = [api.resolve(name, ic=i, overrides={**overrides, "fused": False}) for i in range(ics)]
         api.solve(lay_specs[0])
         for spec in lay_specs:
             _, dt = _timed(lambda: api.solve(spec))
@@ -174,18 +179,22 @@ def main(args) -> int:
     jax.config.update("jax_enable_compilation_cache", False)
     names = args.scenarios or list(DEFAULT_SCENARIOS)
     print(f"lca-ros bench: {args.ics} initial states x {args.repeats} repeats per scenario; medians after warm-up")
-    head = f"{'scenario':<34}{'compile s':>10}{'solve ms':>10}{'layered ms':>12}{'ratio':>7}{'oracle':>8}{'ADMM it':>9}{'success':>9}"
+    head = (f"{'scenario':<34}{'variant':>8}{'compile s':>10}{'solve ms':>10}{'layered ms':>12}{'ratio':>7}"
+            f"{'oracle':>8}{'ADMM it':>9}{'success':>9}")
     print(head)
     print("-" * len(head))
     for name in names:
-        r = bench_scenario(name, args.ics, args.repeats)
-        lay = r["layered_ms"]
-        lay_s, ratio = (f"{lay:>12.1f}", f"{lay / r['fused_ms']:>7.2f}") if lay else (f"{'(same)':>12}", f"{'-':>7}")
-        print(f"{name:<34}{r['compile_s']:>10.2f}{r['fused_ms']:>10.1f}{lay_s}{ratio}"
-              f"{r['oracle_calls']:>8.1f}{r['admm_iterations']:>9.1f}{100 * r['success']:>8.0f}%", flush=True)
-    print("(solve = what `lca-ros solve` runs: the whole ADMM loop in one jit where the planner has a closed form"
-          " and the tracker is iLQR, else layer by layer; layered = layer by layer, as the node graph; ratio ="
-          " layered / solve)")
+        for variant in VARIANTS:
+            r = bench_scenario(name, args.ics, args.repeats, {"variant": variant})
+            lay = r["layered_ms"]
+            lay_s, ratio = (f"{lay:>12.1f}", f"{lay / r['fused_ms']:>7.2f}") if lay else (f"{'(same)':>12}", f"{'-':>7}")
+            print(f"{name if variant == VARIANTS[0] else '':<34}{variant:>8}{r['compile_s']:>10.2f}{r['fused_ms']:>10.1f}"
+                  f"{lay_s}{ratio}{r['oracle_calls']:>8.1f}{r['admm_iterations']:>9.1f}{100 * r['success']:>8.0f}%",
+                  flush=True)
+    print("(variant: ours = the defaults, paper = --set variant=paper, the paper's algorithm; solve = what"
+          " `lca-ros solve` runs: the whole ADMM loop in one jit where the planner has a closed form and the"
+          " tracker is iLQR, else layer by layer; layered = layer by layer, as the node graph; ratio ="
+          " layered / solve; oracle = mean oracle calls)")
     print()
     lo, hi = TRAJAX_MS_PER_ITER
     print(f"{'iLQR per iteration':<34}{'ours ms':>10}{'trajax ms*':>12}")
@@ -195,24 +204,33 @@ def main(args) -> int:
     print(f"(* trajax: a constant, not measured in this run: trajax's iLQR on cartpole, N = 40, measured {TRAJAX_MEASURED};"
           " no ratio is taken against it)")
     if args.graph:
-        from .launch import bench_graph
+        from .launch import bench_graph, launch
 
+        from .graph.ring import ring_hop_ms
+
+        hop, hop_single = ring_hop_ms(), ring_hop_ms(executor="single")
+        goal = 3 * hop + 0.5
         print()
-        print(f"{'graph vs in-process':<34}{'graph ms/it':>12}{'in-proc ms/it':>15}{'added ms/it':>13}")
+        print(f"{'graph vs in-process':<34}{'graph ms/it':>12}{'in-proc ms/it':>15}{'added ms/it':>13}"
+              f"{'goal ms/it':>12}")
         steady = {"tol": 1e-9, "max_iters": 150}  # no convergence test: 150 iterations in both
         for name, extra in (("linear2d", {}), ("unicycle", {}), ("cartpole", {}), ("unicycle", steady),
                             ("cartpole", steady)):
             g = bench_graph(name, overrides=extra)
             label = f"{name} ({g['admm_iterations']} it)"
             print(f"{label:<34}{g['graph_ms_per_iter']:>12.2f}{g['inprocess_ms_per_iter']:>15.2f}"
-                  f"{g['graph_ms_per_iter'] - g['inprocess_ms_per_iter']:>13.2f}", flush=True)
-        from .graph.ring import ring_hop_ms
-
-        hop = ring_hop_ms()
-        print(f"{'transport floor: 3 hops of a ring':<34}{3 * hop:>12.2f}{'-':>15}{3 * hop:>13.2f}")
+                  f"{g['graph_ms_per_iter'] - g['inprocess_ms_per_iter']:>13.2f}{goal:>12.2f}", flush=True)
+        print(f"{'ring hop (EventsExecutor)':<34}{hop:>12.3f}")
+        print(f"{'ring hop (SingleThreadedExecutor)':<34}{hop_single:>12.3f}")
         print("(in-proc = the layered loop the graph reproduces, after warm-up; graph = the first solve of a launch,"
-              " SolveRequest to final Dual; transport floor = three processes passing a Dual-sized message"
-              f" around a ring, {hop:.2f} ms per hop, the part of an iteration's three hops no layer code is in)")
+              " SolveRequest to final Dual; ring hop = three rclpy processes passing a Dual-sized message around a"
+              " ring, ms per hop: the part of an iteration's three hops no layer code is in; goal = 3 hops + 0.5 ms)")
+        print()
+        print(f"{'start-up, warm compile cache':<34}{'ready s':>12}{'total s':>15}{'solve s':>13}")
+        for _ in range(2):
+            t = launch("unicycle", verbose=False)["graph"]["timings"]
+            print(f"{'lca-ros launch unicycle':<34}{t['graph_ready_s']:>12.2f}{t['total_s']:>15.2f}"
+                  f"{t['first_solve_s']:>13.3f}", flush=True)
         print()
         print(f"{'MPC through the four nodes':<34}{'re-solves/s':>12}{'ms/re-solve':>13}{'ADMM it':>9}"
               f"{'overruns':>10}{'success':>9}")

@@ -1,4 +1,5 @@
-"""The graph commands of ``lca-ros``: ``run``, ``launch``, ``topic list|echo|hz``, ``node list``.
+"""The graph commands of ``lca-ros``: ``run``, ``launch``, ``topic list|echo|hz``, ``node list|info``,
+``param list|get|set``.
 
 Exit codes as ``lca-ros solve``: 0 converged, 3 not converged, 2 bad input, 1 a node failed.
 """
@@ -12,8 +13,11 @@ def cmd_run(args) -> int:
     from .cli import parse_set
     from .nodes import run_node
 
+    params = dict(args.ros_params or {})
+    if args.mpc:
+        params.setdefault("mpc", True)
     return run_node(args.node, args.scenario, ic=args.ic, seed=args.seed, overrides=parse_set(args.set),
-                    params={"mpc": True} if args.mpc else None)
+                    params=params)
 
 
 def cmd_launch(args) -> int:
@@ -34,31 +38,59 @@ def cmd_launch(args) -> int:
 
 
 def cmd_topic(args) -> int:
-    from .graph import topic_echo, topic_hz, topic_list
+    from .cli import CliError
+    from .graph import introspect as tools
 
     if args.topic_command == "list":
-        topic_list(wait=args.wait, show_types=args.show_types, file=sys.stdout)
-    elif args.topic_command == "echo":
-        try:
-            msgs = topic_echo(args.topic, once=args.once, count=args.count, timeout=args.timeout, file=sys.stdout)
-        except TimeoutError as e:
-            print(f"lca-ros: error: {e}", file=sys.stderr)
-            return 1
-        return 0 if msgs or not (args.once or args.count) else 1
-    else:
-        try:
-            rate = topic_hz(args.topic, duration=args.duration, file=sys.stdout)
-        except TimeoutError as e:
-            print(f"lca-ros: error: {e}", file=sys.stderr)
-            return 1
+        tools.topic_list(wait=args.wait, show_types=args.show_types, file=sys.stdout)
+        return 0
+    try:
+        tools.validate_topic(args.topic)
+    except ValueError as e:
+        raise CliError(str(e)) from None
+    try:
+        if args.topic_command == "echo":
+            msgs = tools.topic_echo(args.topic, once=args.once, count=args.count, timeout=args.timeout,
+                                    file=sys.stdout, no_arr=args.no_arr)
+            return 0 if msgs or not (args.once or args.count) else 1
+        rate = tools.topic_hz(args.topic, duration=args.duration, file=sys.stdout)
         return 0 if rate is not None else 1
-    return 0
+    except TimeoutError as e:
+        print(f"lca-ros: error: {e}", file=sys.stderr)
+        return 1
 
 
 def cmd_node(args) -> int:
-    from .graph import node_list
+    from .graph import introspect as tools
 
-    node_list(wait=args.wait, file=sys.stdout)
+    if args.node_command == "list":
+        tools.node_list(wait=args.wait, file=sys.stdout)
+        return 0
+    try:
+        tools.node_info(args.name, wait=args.wait, file=sys.stdout)
+    except ValueError as e:
+        print(f"lca-ros: error: {e}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def cmd_param(args) -> int:
+    from .graph import params
+
+    try:
+        if args.param_command == "list":
+            for name, d in params.param_list(args.node, timeout=args.timeout).items():
+                extra = (" (read-only)" if d["read_only"] else "") + (f" range {d['range']}" if d["range"] else "")
+                print(f"  {name}: {d['value']!r}{extra}  # {d['description']}" if d["description"]
+                      else f"  {name}: {d['value']!r}")
+        elif args.param_command == "get":
+            print(params.param_get(args.node, args.name, timeout=args.timeout))
+        else:
+            params.param_set(args.node, args.name, params.parse_value(args.value), timeout=args.timeout)
+            print("Set parameter successful")
+    except params.ParamError as e:
+        print(f"lca-ros: error: {e}", file=sys.stderr)
+        return e.code
     return 0
 
 
@@ -70,7 +102,8 @@ def add_commands(sub, add_problem_args) -> None:
     internal = ("wait_launcher", "watch_parent")
     node_params = ("--set also takes the node parameters "
                    + ", ".join(k for k in GRAPH_KEYS if k not in internal) + " (see the README)")
-    p = sub.add_parser("run", help="run one node of the graph (planner, tracker, dual, plant)", epilog=node_params)
+    p = sub.add_parser("run", help="run one node of the graph (planner, tracker, dual, plant)",
+                       epilog=node_params + "; ROS parameters as in ROS: --ros-args -p NAME:=VALUE (wins over --set)")
     p.add_argument("node", choices=NODES)
     add_problem_args(p)
     p.add_argument("--mpc", action="store_true", help="plant: receding horizon")
@@ -90,19 +123,38 @@ def add_commands(sub, add_problem_args) -> None:
     tsub = p.add_subparsers(dest="topic_command", required=True)
     q = tsub.add_parser("list", help="topics in the graph")
     q.add_argument("-t", "--show-types", action="store_true")
-    q.add_argument("--wait", type=float, default=1.0, help="discovery time (s)")
+    q.add_argument("--wait", type=float, default=2.0, help="discovery time (s), at least")
     q = tsub.add_parser("echo", help="print a topic's messages as YAML")
     q.add_argument("topic")
     q.add_argument("--once", action="store_true")
     q.add_argument("--count", type=int, default=None)
     q.add_argument("--timeout", type=float, default=None)
+    q.add_argument("--no-arr", action="store_true", help="print sequences as their type and length")
     q = tsub.add_parser("hz", help="measure a topic's rate")
     q.add_argument("topic")
     q.add_argument("--duration", type=float, default=5.0)
     p.set_defaults(func=cmd_topic)
 
-    p = sub.add_parser("node", help="node introspection (list)")
+    p = sub.add_parser("node", help="node introspection (list, info)")
     nsub = p.add_subparsers(dest="node_command", required=True)
     q = nsub.add_parser("list", help="nodes in the graph")
-    q.add_argument("--wait", type=float, default=1.0, help="discovery time (s)")
+    q.add_argument("--wait", type=float, default=2.0, help="discovery time (s), at least")
+    q = nsub.add_parser("info", help="a node's publishers, subscribers and services")
+    q.add_argument("name", help="full node name, e.g. /lca/dual")
+    q.add_argument("--wait", type=float, default=2.0, help="discovery time (s), at least")
     p.set_defaults(func=cmd_node)
+
+    p = sub.add_parser("param", help="a node's ROS parameters (list, get, set) through its parameter services")
+    psub = p.add_subparsers(dest="param_command", required=True)
+    q = psub.add_parser("list", help="every parameter with its value, range and description")
+    q.add_argument("node", help="full node name, e.g. /lca/dual")
+    q = psub.add_parser("get", help="one parameter's value")
+    q.add_argument("node")
+    q.add_argument("name")
+    q = psub.add_parser("set", help="set one parameter (the node may refuse it, with its reason)")
+    q.add_argument("node")
+    q.add_argument("name")
+    q.add_argument("value", help="YAML value: 10, 1e-3, true, rk4")
+    for q in psub.choices.values():
+        q.add_argument("--timeout", type=float, default=5.0, help="seconds to wait for the node's services")
+    p.set_defaults(func=cmd_param)

@@ -29,16 +29,16 @@ from pathlib import Path
 
 import numpy as np
 
-from .graph.schema import ros_type_name
+from .graph.msgs import TYPE_NAMES
 from .nodes import NODES, common as c
 
 DEFAULT_NODE_TIMEOUT = 30.0
 DEFAULT_STARTUP_TIMEOUT = 180.0
-RECORD_TOPICS = {topic: ros_type_name(msg.__idl_typename__) for topic, msg in (
-    (c.T_REQUEST, c.SolveRequest), (c.T_REFERENCE, c.Reference), (c.T_TRAJECTORY, c.Trajectory),
-    (c.T_DUAL, c.Dual), (c.T_STATE, c.PlantState), (c.T_SUMMARY, c.String), (c.T_REF_PATH, c.Path),
-    (c.T_EXEC_PATH, c.Path), (c.T_READY, c.String), (c.T_GOAL, c.PoseStamped),
-    (c.T_SOLUTION_REFERENCE, c.Reference), (c.T_SOLUTION_TRAJECTORY, c.Trajectory))}
+RECORD_TOPICS = {topic: TYPE_NAMES[kind] for topic, kind in (
+    (c.T_REQUEST, "SolveRequest"), (c.T_REFERENCE, "Reference"), (c.T_TRAJECTORY, "Trajectory"),
+    (c.T_DUAL, "Dual"), (c.T_STATE, "PlantState"), (c.T_SUMMARY, "String"), (c.T_REF_PATH, "Path"),
+    (c.T_EXEC_PATH, "Path"), (c.T_READY, "String"), (c.T_GOAL, "PoseStamped"),
+    (c.T_SOLUTION_REFERENCE, "Reference"), (c.T_SOLUTION_TRAJECTORY, "Trajectory"))}
 # what the launcher waits to see a publisher of (with its recorder) before it says it is ready
 _AWAITED_TOPICS = (c.T_REQUEST, c.T_REFERENCE, c.T_TRAJECTORY, c.T_DUAL, c.T_SUMMARY, c.T_STATE,
                    c.T_SOLUTION_REFERENCE, c.T_SOLUTION_TRAJECTORY)
@@ -235,8 +235,8 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
     GraphError : a node died or never answered (names it); the others are stopped.
     """
     from . import api
-    from .graph import DDSNode, get_context
 
+    t_enter = time.monotonic()
     overrides = dict(overrides or {})
     problem_overrides, graph_params = c.split_overrides(overrides)
     spec = api.resolve(target, ic=ic, seed=seed, overrides=problem_overrides)
@@ -255,7 +255,12 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
             raise api.InputError(str(e)) from None
     log_dir = Path(log_dir or tempfile.mkdtemp(prefix="lca_ros_launch_"))
     log_dir.mkdir(parents=True, exist_ok=True)
-    env = dict(os.environ, PYTHONUNBUFFERED="1", LCA_ROS_WATCH_PARENT="1")
+    from .graph.env import ros_environment
+
+    try:  # every node starts on loopback unless the user widened discovery (lca_ros.graph.env)
+        env = dict(ros_environment(), PYTHONUNBUFFERED="1", LCA_ROS_WATCH_PARENT="1")
+    except ValueError as e:
+        raise api.InputError(str(e)) from None
 
     procs: dict[str, subprocess.Popen] = {}
     node = recorder = None
@@ -268,10 +273,12 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
         # background): Python then installs no KeyboardInterrupt handler of its own
         old_int = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
-        node = DDSNode(c.LAUNCHER_NAME, context=get_context())
+        from .graph.node import RosNode
+
+        node = RosNode(c.LAUNCHER_NAME)
         log = node.get_logger()
         if record is not None:
-            from .graph import BagRecorder
+            from .graph.bag import BagRecorder
 
             recorder = BagRecorder(record, topics=RECORD_TOPICS).start()
         col = _Collector(node, verbose, recorder)
@@ -302,7 +309,7 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
                     started_at = now
                     col.last = now
                     if verbose:
-                        log.info(f"graph ready after {now - t_start:.1f} s; solving")
+                        log.info(f"graph ready after {now - t_enter:.1f} s; solving")
                 elif now - t_start > startup_timeout:
                     missing = sorted(set(c.NODE_NAMES.values()) - col.ready - {"/lca/plant"})
                     raise GraphError(f"start-up timed out after {startup_timeout:g} s; not ready: "
@@ -315,14 +322,17 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
             if timeout is not None and now - started_at > timeout:
                 raise GraphError(f"graph did not finish within {timeout:g} s", node=col.awaited())
         t_done = time.monotonic()
-        if 1 not in col.final:
-            raise GraphError("the plant finished but the first solve's final Dual was not received")
-        def have_solution() -> bool:
-            return col.final[1][0] in col.refs and col.final[1][0] in col.trajs
 
-        deadline = t_done + 2.0  # the plant ran it, so it is on its way (another writer, no ordering)
+        def have_solution() -> bool:
+            return 1 in col.final and col.final[1][0] in col.refs and col.final[1][0] in col.trajs
+
+        # the plant ran the solution, so its final Dual and solution messages are on their way (other
+        # writers, no ordering; a reliable writer's repair of a lost sample can take its heartbeat period)
+        deadline = t_done + min(node_timeout, 10.0)
         while not have_solution() and time.monotonic() < deadline:
             node.spin_once(0.05)
+        if 1 not in col.final:
+            raise GraphError("the plant finished but the first solve's final Dual was not received", node="/lca/dual")
         if not have_solution():
             raise GraphError("the plant finished but the first solve's solution was not received", node="/lca/dual")
         res = _result(spec, col, col.summary)
@@ -336,6 +346,16 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
             "closed_loop_time_s": t_done - col.final[1][1],
             "solves": solves,
             "log_dir": str(log_dir),
+            # where the command's time goes, in s from the call (each node's readiness: JIT compile or
+            # cache load, layer warm-up, discovery)
+            "timings": {
+                "processes_started_s": t_start - t_enter,
+                "nodes_ready_s": {n: t - t_enter for n, t in sorted(col.ready_at.items())},
+                "graph_ready_s": started_at - t_enter,
+                "first_solve_s": res.wall_time_s,
+                "closed_loop_s": t_done - col.final[1][1],
+                "total_s": time.monotonic() - t_enter,
+            },
         }
         return out
     finally:

@@ -2,24 +2,26 @@
 
 When the r-update has a closed form and the tracker is iLQR, all three layers are pure array
 code, so the loop runs inside one ``lax.while_loop``: the same planner (eq. 6a), the same
-:func:`~.tracker.ilqr.ilqr_solve` (eq. 6b), the same dual update and residual balancing
-(eq. 6c), with no Python between iterations. The closed forms covered:
+:func:`~.tracker.ilqr.ilqr_solve` (eq. 6b), the same over-relaxation, dual update and rho rule
+(residual balancing or spectral, eq. 6c), with no Python between iterations. The closed forms
+covered:
 
 - no constraint set: :func:`~.planner.closed_form_r`;
 - axis-aligned state bounds with diagonal ``Q_t`` (the corridors): the same closed form
   clipped to the per-step bounds, exact (as :class:`~.planner.Planner` does without a solver);
 - an input box (``a = u``, eq. 22): ``a = clip(u + w)``, the exact projection, with the dual
-  ``w`` and the ``a``-terms of the residuals and of the tracker's cost.
+  ``w`` and the ``a``-terms of the residuals, of the relaxation (``h_a``), of the spectral
+  rule and of the tracker's cost.
 
 With constraint sets the stall rule of :mod:`.dual` runs inside the loop as in the layered one.
 Obstacles (the cvxpy QP) and the exact LQR tracker (linear2d) stay layered.
 
 It is compiled once per (dynamics, C, n, m, N, history capacity, input reference or not);
-``x0``, the costs, the bounds, ``rho``, ``tol``, ``max_iters`` and ``tracker_iters`` are traced,
-so a new initial state never recompiles. :func:`solve_fused_batch` runs the same loop under
-``jax.vmap`` over initial states; the loop body is masked (a no-op for a start that has
-stopped), so each start's iterates are those of its single solve. The layered path stays the
-reference (the node graph runs it); the tests hold the two to 1e-6.
+``x0``, the costs, the bounds, ``rho``, ``tol``, ``max_iters``, ``tracker_iters``, ``relax``
+and the rho rule are traced, so a new initial state never recompiles. :func:`solve_fused_batch`
+runs the same loop under ``jax.vmap`` over initial states; the loop body is masked (a no-op for
+a start that has stopped), so each start's iterates are those of its single solve. The layered
+path stays the reference (the node graph runs it); the tests hold the two to 1e-6.
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
-from .dual import STALL_FACTOR, balanced_rho, dual_residual, primal_residual
+from .dual import STALL_FACTOR, balanced_rho, dual_residual, primal_residual, relaxed, spectral_rho
 from .planner import _step_boxes, closed_form_r
 from .problem import Problem
 from .tracker.ilqr import ilqr_solve
@@ -79,7 +81,8 @@ def _loop(dynamics, C_bytes: bytes, q: int, n: int, m: int, N: int, cap: int, us
     Cj = jnp.asarray(C)
 
     def lane(x0, U0, V0, W0, Q, g, R, u_ref, r_lo, r_hi, a_lo, a_hi, rho0, tol, max_iters, tracker_iters,
-             tracker_tol, balance, mu, tau, rho_lo, rho_hi, stall_iters):
+             tracker_tol, balance, mu, tau, rho_lo, rho_hi, stall_iters,
+             relax, spectral, spectral_every, spectral_cor, spectral_step):
         """One start's loop: ``(init, cond, masked_body)``."""
         from .tracker.ilqr import rollout
 
@@ -89,10 +92,15 @@ def _loop(dynamics, C_bytes: bytes, q: int, n: int, m: int, N: int, cap: int, us
         c = jnp.broadcast_to(u_ref, (N, m))
         hist = jnp.full((4, cap), jnp.nan)
         # state: the loop's original 13 entries, then the input reference's a (= a_prev), w,
-        # and the stall rule's best primal residual, iterations since, stalled
-        init = (jnp.int32(0), X0, U0, X0 @ Cj.T, V0, rho0, jnp.asarray(False),
-                jnp.int32(0), X0 @ Cj.T, jnp.zeros((N, m, n)), jnp.asarray(0.0), jnp.asarray(0.0), hist,
-                U0, W0, jnp.asarray(jnp.inf), jnp.int32(0), jnp.asarray(False))
+        # the stall rule's best primal residual, iterations since, stalled, and the spectral
+        # rule's (r, a, lambda_hat_r, lambda_hat_a, C x, u, lambda_r, lambda_a) at its last
+        # update (see .dual; flat, so the batch driver and the mask see arrays only; the a-parts
+        # are unused without an input reference)
+        CX0 = X0 @ Cj.T
+        k0_state = (CX0, U0, rho0 * V0, rho0 * W0, CX0, U0, rho0 * V0, rho0 * W0)
+        init = (jnp.int32(0), X0, U0, CX0, V0, rho0, jnp.asarray(False),
+                jnp.int32(0), CX0, jnp.zeros((N, m, n)), jnp.asarray(0.0), jnp.asarray(0.0), hist,
+                U0, W0, jnp.asarray(jnp.inf), jnp.int32(0), jnp.asarray(False)) + k0_state
 
         def cond(s):
             k, conv, stalled = s[0], s[CONV], s[STALLED]
@@ -106,29 +114,54 @@ def _loop(dynamics, C_bytes: bytes, q: int, n: int, m: int, N: int, cap: int, us
             return a, S, c_a
 
         def body(s):
-            k, X, U, r_prev, v, rho, _, oracle, _, _, _, _, hist, a_prev, w, best, since, _ = s
-            r = closed_form_r(Q, g, X @ Cj.T + v, rho, r0, xp=jnp)                       # (6a)
+            (k, X, U, r_prev, v, rho, _, oracle, _, _, _, _, hist, a_prev, w, best, since, _,
+             rk0, ak0, lhk0, lhak0, cxk0, uk0, lk0, lwk0) = s
+            CXk, Uk = X @ Cj.T, U
+            r = closed_form_r(Q, g, CXk + v, rho, r0, xp=jnp)                            # (6a)
             r = jnp.concatenate([r[:1], jnp.clip(r[1:], r_lo, r_hi)])                      # axis bounds
-            a, S, c_u = input_reference(U, w, rho) if use_a else (None, R, c)
-            X, U, K, iters, _ = ilqr_solve(dynamics, C, x0, U, rho * W_unit, r - v, S, c_u,  # (6b)
+            alpha = jnp.where(k == 0, 1.0, relax)                                          # relax_at
+            h = relaxed(alpha, r, CXk)                                                     # over-relaxation
+            if use_a:
+                a = jnp.clip(Uk + w, a_lo, a_hi)                                           # (6a), a = u
+                h_a = relaxed(alpha, a, Uk)
+                S = R + 0.5 * rho * jnp.eye(m)
+                c_u = jnp.linalg.solve(S, (R @ u_ref + 0.5 * rho * (h_a - w)).T).T
+            else:
+                a, S, c_u = None, R, c
+            X, U, K, iters, _ = ilqr_solve(dynamics, C, x0, Uk, rho * W_unit, h - v, S, c_u,  # (6b)
                                            tracker_iters, tol=tracker_tol)
             CX = X @ Cj.T
-            v = v + CX - r                                                                 # (6c)
+            lam_hat = rho * (v + CXk - r)
+            v = v + CX - h                                                                 # (6c)
             if use_a:
-                w = w + U - a
+                lam_hat_a = rho * (w + Uk - a)
+                w = w + U - h_a
             p = primal_residual(CX, r, U, a)
             d = dual_residual(rho, r, r_prev, a, a_prev if use_a else None)
             conv = (p <= tol) & (d <= tol)
             progress = p < STALL_FACTOR * best
             best, since = jnp.where(progress, p, best), jnp.where(progress, 0, since + 1)
             stalled = ~conv & (since >= stall_iters)
-            new_rho = jnp.where(balance & ~conv,
-                                jnp.clip(balanced_rho(rho, p, d, mu, tau, xp=jnp), rho_lo, rho_hi), rho)
+            spectral_now = spectral & ((k + 1) % spectral_every == 0)
+            bal = balanced_rho(rho, p, d, mu, tau, xp=jnp)
+            if use_a:
+                parts = ((r - rk0, a - ak0), (lam_hat - lhk0, lam_hat_a - lhak0),
+                         (cxk0 - CX, uk0 - U), (rho * v - lk0, rho * w - lwk0))
+            else:
+                parts = ((r - rk0,), (lam_hat - lhk0,), (cxk0 - CX,), (rho * v - lk0,))
+            candidate = jnp.where(spectral, spectral_rho(rho, *parts, spectral_cor, bal, xp=jnp), bal)
+            candidate = jnp.where(spectral, jnp.clip(candidate, rho / spectral_step, rho * spectral_step), candidate)
+            apply = balance & ~conv & (~spectral | spectral_now)
+            new_rho = jnp.where(apply, jnp.clip(candidate, rho_lo, rho_hi), rho)
+            new_k0 = (r, a if use_a else ak0, lam_hat, lam_hat_a if use_a else lhak0,
+                      CX, U if use_a else uk0, rho * v, rho * w if use_a else lwk0)
+            k0_state = tuple(jnp.where(apply & spectral, new, old)
+                             for new, old in zip(new_k0, (rk0, ak0, lhk0, lhak0, cxk0, uk0, lk0, lwk0)))
             v = v * (rho / new_rho)
             w = w * (rho / new_rho)
             hist = hist.at[:, k].set(jnp.stack([p, d, rho, iters.astype(float)]))
             return (k + 1, X, U, r, v, new_rho, conv, oracle + 1 + iters, r, K, p, d, hist,
-                    a if use_a else a_prev, w, best, since, stalled)
+                    a if use_a else a_prev, w, best, since, stalled) + k0_state
 
         def masked_body(s):
             """``body`` for a start still running, the identity for one that stopped: in a batch
@@ -154,7 +187,9 @@ def _loop(dynamics, C_bytes: bytes, q: int, n: int, m: int, N: int, cap: int, us
 
 # indices into the loop's state tuple (``init`` in :func:`_loop`) and into its shared arguments
 # (``_setup``), for the batch driver and the mask: keep them in step with ``init`` / ``_setup``
+# (the spectral rule's k0 state, 8 entries, follows STALLED: STATE_END = STALLED + 1)
 CONV, HIST, STALLED = 6, 12, 17
+STATE_END = 18
 MAX_ITERS_ARG = 13
 
 
@@ -233,7 +268,9 @@ def _setup(problem: Problem, options, u_init=None, dual_start=None):
             np.asarray(problem.R, float), np.asarray(problem.u_ref, float), lo, hi, a_lo, a_hi, rho0,
             float(options.tol), np.int32(options.max_iters), np.int32(options.tracker_iters),
             float(options.tracker_tol), bool(options.balance_rho), float(options.mu), float(options.tau),
-            float(bounds[0]), float(options.rho_max), np.int32(NO_STALL if stall is None else stall))
+            float(bounds[0]), float(options.rho_max), np.int32(NO_STALL if stall is None else stall),
+            float(options.relax), options.rho_rule == "spectral", np.int32(options.spectral_every),
+            float(options.spectral_cor), float(options.spectral_step))
     return key, args
 
 
@@ -241,7 +278,7 @@ def _result(problem: Problem, out, wall_time_s: float):
     from .admm import SolveResult
     from .tracker import ILQRGains
 
-    k, X, U, _, v, rho, conv, oracle, r, K, p, d, hist, a, w, _, _, stalled = out
+    k, X, U, _, v, rho, conv, oracle, r, K, p, d, hist, a, w, _, _, stalled = out[:STATE_END]
     k = int(k)
     hist = np.asarray(hist)[:, :k]
     use_a = problem.has_input_reference

@@ -35,28 +35,31 @@ def node_class(name: str):
 
 
 def build_node(name: str, target: str, ic: int = 0, seed: int = 0, overrides: dict | None = None,
-               params: dict | None = None, context=None):
-    """Resolve the spec and construct node ``name``; returns ``(DDSNode, node object)``."""
+               params: dict | None = None):
+    """Resolve the spec and construct node ``name``; returns ``(RosNode, node object)``.
+
+    ``params`` (``--ros-args -p``) win over the ``--set`` values in ``overrides``.
+    """
     from .. import api
-    from ..graph import DDSNode
+    from ..graph.node import RosNode
 
     cls = node_class(name)
     problem_overrides, graph_params = common.split_overrides(overrides)
     graph_params.update(params or {})
     spec = api.resolve(target, ic=ic, seed=seed, overrides=problem_overrides)
-    dds = DDSNode(common.NODE_NAMES[name], parameter_overrides=graph_params, context=context)
-    cache = common.ProblemCache(spec, target, ic, seed, problem_overrides, dds.get_logger())
+    node = RosNode(common.NODE_NAMES[name], parameter_overrides=graph_params)
+    cache = common.ProblemCache(spec, target, ic, seed, problem_overrides, node.get_logger())
     try:
-        obj = cls(spec, cache, dds)
+        obj = cls(spec, cache, node)
     except (ValueError, TypeError) as e:  # the node's parameters are what the user gave
         from ..core.planner import InfeasiblePlanError
 
-        dds.shutdown()
+        node.shutdown()
         if isinstance(e, InfeasiblePlanError):
             raise
         raise api.InputError(f"{common.NODE_NAMES[name]}: {e}") from None
-    common.start_heartbeat(dds)
-    return dds, obj
+    common.start_heartbeat(node)
+    return node, obj
 
 
 def run_node(name: str, target: str, ic: int = 0, seed: int = 0, overrides: dict | None = None,
@@ -65,17 +68,19 @@ def run_node(name: str, target: str, ic: int = 0, seed: int = 0, overrides: dict
     import os
 
     from ..core.planner import InfeasiblePlanError
+    from ..graph.node import shutdown as rclpy_shutdown
 
-    dds, _ = build_node(name, target, ic, seed, overrides, params)
-    flag = common.install_shutdown(dds, watch_parent=bool(os.environ.get("LCA_ROS_WATCH_PARENT")))
-    dds.get_logger().info(f"started ({target}, ic {ic}, seed {seed}, pid {os.getpid()})")
+    node, _ = build_node(name, target, ic, seed, overrides, params)
+    flag = common.install_shutdown(node, watch_parent=bool(os.environ.get("LCA_ROS_WATCH_PARENT")))
+    node.get_logger().info(f"started ({target}, ic {ic}, seed {seed}, pid {os.getpid()})")
     try:
-        common.spin_until(dds, flag)
+        common.spin_until(node, flag)
     except InfeasiblePlanError as e:
-        dds.get_logger().error(f"infeasible planning problem: {e}")
+        node.get_logger().error(f"infeasible planning problem: {e}")
         return 2
     finally:
-        dds.shutdown()
+        node.shutdown()
+        rclpy_shutdown()
     return 0
 
 

@@ -1,4 +1,4 @@
-"""Fixtures for the node-graph tests: real processes, real DDS, loopback only, a private domain.
+"""Fixtures for the node-graph tests: real rclpy processes, loopback only, a private domain.
 
 Every participant stays on loopback (discovery range forced to LOCALHOST, no static peers) and
 a session-private ROS_DOMAIN_ID keeps concurrent test runs apart. Processes started by a test
@@ -9,9 +9,12 @@ from __future__ import annotations
 
 import os
 import random
+import re
+import select
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -22,9 +25,6 @@ os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.pop("ROS_STATIC_PEERS", None)
 os.environ.pop("ROS_LOCALHOST_ONLY", None)
 os.environ["ROS_DOMAIN_ID"] = str(random.Random(os.getpid() * 7919).randint(100, 230))
-from lca_ros.graph.config import participant_config_xml  # noqa: E402
-
-os.environ["CYCLONEDDS_URI"] = participant_config_xml()
 
 
 def child_env() -> dict[str, str]:
@@ -72,3 +72,33 @@ def run_cli():
 @pytest.fixture
 def pid_alive():
     return alive
+
+
+def wait_stderr(proc, pattern: str, timeout: float = 180.0, lines: list | None = None) -> re.Match:
+    """The first line of ``proc``'s stderr matching ``pattern`` (AssertionError with what was read)."""
+    deadline = time.monotonic() + timeout
+    seen = lines if lines is not None else []
+    while time.monotonic() < deadline:
+        ready, _, _ = select.select([proc.stderr], [], [], 0.2)
+        if ready:
+            line = proc.stderr.readline()
+            if not line:
+                break
+            seen.append(line)
+            m = re.search(pattern, line)
+            if m:
+                return m
+        elif proc.poll() is not None:
+            break
+    raise AssertionError(f"no line matching {pattern!r}; stderr so far:\n{''.join(seen)}")
+
+
+@pytest.fixture(name="wait_stderr")
+def wait_stderr_fixture():
+    return wait_stderr
+
+
+@pytest.fixture
+def node_env():
+    """The environment a test's node process starts with (loopback, the private domain)."""
+    return child_env()
