@@ -4,13 +4,15 @@ An unset, ``SYSTEM_DEFAULT`` or ``OFF`` (or any unknown) ``ROS_AUTOMATIC_DISCOVE
 becomes ``LOCALHOST``, so rmw (Fast DDS) discovers and sends on loopback only; ``SUBNET`` or
 ``ROS_STATIC_PEERS`` widen it only when the user sets them. ``ROS_DOMAIN_ID`` is checked (0..232)
 before any participant exists. Fast DDS runs on UDP only (``FASTDDS_BUILTIN_TRANSPORTS=UDPv4``
-unless set): its shared-memory transport let a stopped reader block the writers of other nodes.
+unless set): its shared-memory transport let a stopped reader block the writers of other nodes;
+and announces participants faster (``fastdds.xml``, unless a profiles file is set).
 """
 
 from __future__ import annotations
 
 import os
 from collections.abc import Mapping, MutableMapping
+from pathlib import Path
 
 __all__ = ["ros_environment", "apply", "domain_id"]
 
@@ -42,6 +44,10 @@ def ros_environment(env: Mapping[str, str] | None = None) -> dict[str, str]:
     # Fast DDS's shared-memory transport: a stopped (SIGSTOP) reader's full segment blocked its
     # writers' publish, so one frozen node froze the others; UDP on loopback is as fast here
     out.setdefault("FASTDDS_BUILTIN_TRANSPORTS", "UDPv4")
+    # faster participant announcements (fastdds.xml): without them a late node or a CLI tool
+    # waited up to a 3 s announcement period to be discovered (seen: a launch ready after 7.2 s, not 4.4)
+    if not (out.get("FASTDDS_DEFAULT_PROFILES_FILE") or out.get("FASTRTPS_DEFAULT_PROFILES_FILE")):
+        out["FASTDDS_DEFAULT_PROFILES_FILE"] = str(Path(__file__).with_name("fastdds.xml"))
     return out
 
 

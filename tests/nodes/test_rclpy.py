@@ -54,6 +54,17 @@ def test_discovery_range_is_loopback_unless_asked(given, expected):
     assert ros_environment(env)["ROS_AUTOMATIC_DISCOVERY_RANGE"] == expected
 
 
+def test_fast_dds_runs_on_udp_with_faster_announcements_unless_set():
+    from lca_ros.graph.env import ros_environment
+
+    env = ros_environment({})
+    assert env["FASTDDS_BUILTIN_TRANSPORTS"] == "UDPv4"
+    profile = Path(env["FASTDDS_DEFAULT_PROFILES_FILE"])
+    assert profile.is_file() and "leaseAnnouncement" in profile.read_text()
+    mine = ros_environment({"FASTDDS_BUILTIN_TRANSPORTS": "SHM", "FASTDDS_DEFAULT_PROFILES_FILE": "/x.xml"})
+    assert mine["FASTDDS_BUILTIN_TRANSPORTS"] == "SHM" and mine["FASTDDS_DEFAULT_PROFILES_FILE"] == "/x.xml"
+
+
 @pytest.mark.parametrize("domain", ["999", "abc", "-1"])
 def test_bad_domain_id_is_refused(domain):
     from lca_ros.graph.env import ros_environment
