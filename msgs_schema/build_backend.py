@@ -108,7 +108,7 @@ def build_interfaces(dest: Path) -> Path:
           f"-DCMAKE_INSTALL_PREFIX={dest}", f"-DPython3_EXECUTABLE={sys.executable}",
           f"-DPython3_INCLUDE_DIR={sysconfig.get_paths()['include']}",
           f"-DCMAKE_PROJECT_INCLUDE={FIX_INCLUDES}", "-DBUILD_TESTING=OFF", "-DCMAKE_BUILD_TYPE=Release",
-          f"-DCMAKE_INSTALL_RPATH=$ORIGIN;$ORIGIN/../../..;$ORIGIN/../../../../lib",
+          "-DCMAKE_INSTALL_RPATH=$ORIGIN;$ORIGIN/../../..;$ORIGIN/../../../../lib",
           "-DCMAKE_BUILD_WITH_INSTALL_RPATH=OFF"], log, env)
     _run([cmake, "--build", str(build)], log, env)
     _run([cmake, "--install", str(build)], log, env)

@@ -7,14 +7,12 @@ can compare each with the in-process layered solve under the options the paramet
 
 from __future__ import annotations
 
-import os
 import shutil
 import subprocess
 import sys
 import time
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from lca_ros import api
