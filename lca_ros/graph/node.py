@@ -150,7 +150,13 @@ class RosNode:
         value = coerce(self._overrides.get(name, default), default, name)
         ros_value = yaml.safe_dump(value, default_flow_style=True).strip() if isinstance(default, dict) else value
         like = "" if isinstance(default, dict) else default
-        self._node.declare_parameter(name, ros_value, _descriptor(name, like, description, value_range, read_only))
+        from rclpy.exceptions import ParameterException
+
+        try:
+            self._node.declare_parameter(name, ros_value, _descriptor(name, like, description, value_range, read_only))
+        except ParameterException as e:  # out of its range: the user's value, said in one line
+            reason = str(e).split("Reason: ", 1)[-1].rsplit(":", 1)[0]
+            raise ValueError(f"parameter {name!r}: {reason}") from None
         self._declared[name] = default
         return self.get_parameter(name)
 

@@ -184,3 +184,13 @@ def test_plant_parameters_are_read_only_and_logs_reach_rosout(cli, run_cli, wait
     assert log.returncode == 0 and "name: lca." in log.stdout, log.stdout + log.stderr
     info = run_cli("node", "info", "/lca/dual", "--wait", "3")
     assert info.returncode == 0 and "/lca/dual/set_parameters" in info.stdout, info.stdout + info.stderr
+
+
+@pytest.mark.parametrize("args, reason", [(("dual", "unicycle", "--ros-args", "-p", "rho:=-3"), "out of range"),
+                                          (("dual", "unicycle", "--ros-args", "-p", "rho:=abc"), "expected float"),
+                                          (("plant", "unicycle", "--mpc", "--set", "mpc_every=0"), "out of range")])
+def test_a_parameter_outside_its_descriptor_exits_2(run_cli, args, reason):
+    """A value its descriptor refuses (range, type) stops `run` with exit 2 and one line naming it."""
+    out = run_cli("run", *args, timeout=120)
+    lines = out.stderr.strip().splitlines()
+    assert out.returncode == 2 and len(lines) == 1 and reason in lines[0] and "Traceback" not in out.stderr
