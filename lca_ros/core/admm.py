@@ -49,6 +49,26 @@ VARIANTS = {
 }
 
 
+def _show(v) -> str:
+    """``v`` as a message shows it: numbers plainly (``nan``, ``2.5``), anything else repr'd."""
+    if isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool):
+        return f"{v:g}" if isinstance(v, (float, np.floating)) else str(v)
+    return repr(v)
+
+
+def _is_positive_number(v) -> bool:
+    """A real number (not a bool), finite and > 0."""
+    return (isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
+            and bool(np.isfinite(v)) and v > 0)
+
+
+def _is_count(v, least: int) -> bool:
+    """An integer (``3`` or ``3.0``, not ``2.5`` or a bool) >= ``least``."""
+    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+        return False
+    return bool(np.isfinite(v)) and float(v) == int(v) and int(v) >= least
+
+
 @dataclass(frozen=True)
 class ADMMOptions:
     """ADMM settings; the defaults were chosen by measurement over the paper's table rows (README).
@@ -99,14 +119,13 @@ class ADMMOptions:
             raise ValueError(f"spectral_step must be > 1, got {self.spectral_step}")
         if int(self.spectral_every) < 1:
             raise ValueError(f"spectral_every must be >= 1, got {self.spectral_every}")
-        if self.rho <= 0:
-            raise ValueError(f"rho must be positive, got {self.rho}")
-        if self.tol <= 0:
-            raise ValueError(f"tol must be positive, got {self.tol}")
-        if int(self.max_iters) < 1:
-            raise ValueError(f"max_iters must be >= 1, got {self.max_iters}")
-        if int(self.tracker_iters) < 1:
-            raise ValueError(f"tracker_iters must be >= 1, got {self.tracker_iters}")
+        for key in ("rho", "tol"):
+            if not _is_positive_number(getattr(self, key)):
+                raise ValueError(f"{key} must be positive and finite, got {_show(getattr(self, key))}")
+        for key in ("max_iters", "tracker_iters"):
+            if not _is_count(getattr(self, key), 1):
+                raise ValueError(f"{key} must be an integer >= 1, got {_show(getattr(self, key))}")
+            object.__setattr__(self, key, int(getattr(self, key)))
 
 
 @dataclass(frozen=True)
