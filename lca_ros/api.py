@@ -43,6 +43,38 @@ def _split_overrides(overrides: dict) -> tuple[dict, dict, dict]:
     return opts, build, params
 
 
+def _show(v) -> str:
+    return f"{v:g}" if isinstance(v, float) else repr(v) if not isinstance(v, int) or isinstance(v, bool) else str(v)
+
+
+def check_build(build: dict, n: int | None = None) -> dict:
+    """``build`` (the ``horizon``/``x0``/``goal`` overrides) checked: the horizon an integer >= 1,
+    ``x0``/``goal`` finite numbers (``x0`` of ``n`` entries when given); InputError naming the key."""
+    out = dict(build)
+    if out.get("horizon") is not None:
+        h = out["horizon"]
+        ok = isinstance(h, (int, float, np.integer, np.floating)) and not isinstance(h, bool)
+        if not (ok and np.isfinite(h) and float(h) == int(h) and int(h) >= 1):
+            raise InputError(f"horizon must be an integer >= 1, got {_show(h)}")
+        out["horizon"] = int(h)
+    for key in ("x0", "goal"):
+        if out.get(key) is None:
+            continue
+        v = out[key]
+        try:
+            if isinstance(v, (str, bytes, dict, bool)):
+                raise ValueError
+            a = np.asarray(v, dtype=float)
+        except (TypeError, ValueError):
+            raise InputError(f"{key} must be a list of numbers, got {v!r}") from None
+        if not np.all(np.isfinite(a)):
+            raise InputError(f"{key} must be finite numbers, got {a.tolist()}")
+        if key == "x0" and n is not None and a.shape != (n,):
+            raise InputError(f"x0 has shape {a.shape}, expected ({n},): the state is {n}-D")
+        out[key] = a
+    return out
+
+
 def _options(base: ADMMOptions, opts: dict) -> ADMMOptions:
     try:
         return dataclasses.replace(base, **opts)
@@ -66,6 +98,7 @@ def resolve(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = No
 
             return load_python(target, overrides=overrides)
         sc = scenarios.get(target)
+        build = check_build(build)
         if "x0" not in build:
             build["x0"] = scenarios.initial_state(target, ic, seed)
         problem = sc.build(**build, **params)

@@ -38,6 +38,11 @@ YAML_KEYS = {"scenario", "horizon", "x0", "goal", "cost_form", "params", "option
 CONSTRAINT_KEYS = {"bounds", "obstacles", "workspace", "input"}
 
 
+def _first_line(e: BaseException) -> str:
+    text = str(e).strip()
+    return text.splitlines()[0] if text else type(e).__name__
+
+
 def _err(path, msg):
     from .api import InputError
 
@@ -81,7 +86,7 @@ def load_yaml(path: str, ic: int = 0, seed: int = 0, overrides: dict | None = No
     import yaml
 
     from . import scenarios
-    from .api import OPTION_KEYS, Spec, _options, _split_overrides
+    from .api import InputError, OPTION_KEYS, Spec, _options, _split_overrides, check_build
 
     p = Path(path)
     if not p.is_file():
@@ -98,16 +103,47 @@ def load_yaml(path: str, ic: int = 0, seed: int = 0, overrides: dict | None = No
     name = str(data["scenario"])
     sc = scenarios.get(name)
     opts, build, params = _split_overrides(dict(overrides or {}))
-    file_opts = dict(data.get("options") or {})
+    if not isinstance(data.get("options") or {}, dict):
+        raise _err(path, f"options must be a mapping, got {data['options']!r}")
+    if not isinstance(data.get("params") or {}, dict):
+        raise _err(path, f"params must be a mapping, got {data['params']!r}")
+    if not isinstance(data.get("constraints") or {}, dict):
+        raise _err(path, f"constraints must be a mapping, got {data['constraints']!r}")
+    file_opts = {k: _number(v) for k, v in (data.get("options") or {}).items()}
     bad = set(file_opts) - set(OPTION_KEYS)
     if bad:
         raise _err(path, f"unknown option(s) {sorted(bad)}; allowed: {list(OPTION_KEYS)}")
-    kwargs = {k: data[k] for k in ("horizon", "x0", "goal", "cost_form") if data.get(k) is not None}
+    try:
+        kwargs = check_build({k: data[k] for k in ("horizon", "x0", "goal", "cost_form") if data.get(k) is not None})
+    except InputError as e:
+        raise _err(path, str(e)) from None
     kwargs.update(build)
+    kwargs = check_build(kwargs)
     if "x0" not in kwargs:
         kwargs["x0"] = scenarios.initial_state(name, ic, seed)
     problem = sc.build(**kwargs, **{**(data.get("params") or {}), **params})
-    cons = data.get("constraints") or {}
+    try:
+        problem = _constrained(path, problem, data.get("constraints") or {})
+    except InputError:
+        raise
+    except (ValueError, TypeError, KeyError, IndexError, AttributeError) as e:
+        raise _err(path, f"bad constraints: {type(e).__name__}: {_first_line(e)}") from None
+    options = _options(_options(sc.options, file_opts), opts)
+    return Spec(f"{p.name} ({name})", problem, options, sc.baseline_iters)
+
+
+def _number(v):
+    """A YAML 1.1 string such as ``1e-3`` as the float it means; anything else as it is."""
+    if isinstance(v, str):
+        try:
+            return float(v)
+        except ValueError:
+            pass
+    return v
+
+
+def _constrained(path, problem, cons: dict):
+    """``problem`` with the file's ``constraints`` added."""
     bad = set(cons) - CONSTRAINT_KEYS
     if bad:
         raise _err(path, f"unknown constraint kind(s) {sorted(bad)}; allowed: {sorted(CONSTRAINT_KEYS)}")
@@ -128,13 +164,12 @@ def load_yaml(path: str, ic: int = 0, seed: int = 0, overrides: dict | None = No
         changes["input_box"] = _input_box(path, cons["input"], problem.m)
     if changes:
         problem = problem.replace(**changes)
-    options = _options(_options(sc.options, file_opts), opts)
-    return Spec(f"{p.name} ({name})", problem, options, sc.baseline_iters)
+    return problem
 
 
 def load_python(target: str, overrides: dict | None = None):
     """Resolve ``module:function`` into a :class:`~lca_ros.api.Spec`."""
-    from .api import Spec, _options, _split_overrides
+    from .api import Spec, _options, _split_overrides, check_build
 
     module_name, _, func_name = target.partition(":")
     if "" not in sys.path and "." not in sys.path:
@@ -143,13 +178,16 @@ def load_python(target: str, overrides: dict | None = None):
         func = getattr(importlib.import_module(module_name), func_name)
     except (ImportError, AttributeError) as e:
         raise _err(target, f"cannot load the problem factory: {e}") from None
-    out = func()
+    try:
+        out = func()
+    except Exception as e:  # noqa: BLE001 - the user's code: bad input, said in one line
+        raise _err(target, f"the factory failed: {type(e).__name__}: {_first_line(e)}") from None
     problem, options = (out if isinstance(out, tuple) else (out, ADMMOptions()))
     if not isinstance(problem, Problem) or not isinstance(options, ADMMOptions):
         raise _err(target, "the factory must return a Problem or (Problem, ADMMOptions)")
     opts, build, params = _split_overrides(dict(overrides or {}))
     if "x0" in build:
-        problem = problem.replace(x0=np.asarray(build.pop("x0"), dtype=float))
+        problem = problem.replace(x0=check_build({"x0": build.pop("x0")}, problem.n)["x0"])
     if build or params:
         raise _err(target, f"only ADMM options and x0 can be --set on a Python problem, not {sorted({**build, **params})}")
     return Spec(target, problem, dataclasses.replace(_options(options, opts)), 200)
