@@ -10,14 +10,20 @@ import sys
 
 
 def cmd_run(args) -> int:
-    from .cli import parse_set
+    from .cli import CliError, parse_set
     from .nodes import run_node
+    from .nodes.common import check_params, split_overrides
 
     params = dict(args.ros_params or {})
     if args.mpc:
         params.setdefault("mpc", True)
-    return run_node(args.node, args.scenario, ic=args.ic, seed=args.seed, overrides=parse_set(args.set),
-                    params=params)
+    overrides = parse_set(args.set)
+    if args.node == "plant":  # its parameters, checked before rclpy starts (--ros-args win over --set)
+        try:
+            check_params({**split_overrides(overrides)[1], **params})
+        except ValueError as e:
+            raise CliError(f"bad node parameter: {e}") from None
+    return run_node(args.node, args.scenario, ic=args.ic, seed=args.seed, overrides=overrides, params=params)
 
 
 def cmd_launch(args) -> int:

@@ -211,6 +211,17 @@ def _result(spec, col: _Collector, closed_loop: dict | None):
                        wall_time_s=t_end - col.requests[1], history=hist)
 
 
+def check_node_timeout(value) -> float:
+    """``--set node_timeout=...`` (seconds): a finite number > 0; InputError otherwise."""
+    from .api import InputError
+
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and np.isfinite(value) and value > 0
+    if not ok:
+        shown = f"{value:g}" if isinstance(value, float) else repr(value) if not isinstance(value, int) else str(value)
+        raise InputError(f"node_timeout must be a finite number > 0 (seconds), got {shown}")
+    return float(value)
+
+
 def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = None, mpc: bool = False,
            record: str | os.PathLike | None = None, timeout: float | None = None,
            startup_timeout: float = DEFAULT_STARTUP_TIMEOUT, log_dir: str | os.PathLike | None = None,
@@ -240,11 +251,11 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
     overrides = dict(overrides or {})
     problem_overrides, graph_params = c.split_overrides(overrides)
     spec = api.resolve(target, ic=ic, seed=seed, overrides=problem_overrides)
-    node_timeout = float(graph_params.get("node_timeout", DEFAULT_NODE_TIMEOUT))
+    node_timeout = check_node_timeout(graph_params.get("node_timeout", DEFAULT_NODE_TIMEOUT))
     try:  # the plant's parameters, checked before anything starts
         from .nodes.plant import DEFAULTS, check_mpc, make_step
 
-        prm = {**DEFAULTS, **graph_params}
+        prm = c.check_params({**DEFAULTS, **graph_params})
         make_step(spec.problem, prm["plant_integrator"], prm["plant_substeps"], prm["mismatch"])
     except (ValueError, TypeError, AttributeError) as e:
         raise api.InputError(f"bad node parameter: {e}") from None

@@ -85,6 +85,7 @@ class Param:
     description: str
     value_range: tuple | None = None
     read_only: bool = False
+    choices: tuple | None = None  # the allowed values of a string parameter (checked by check_params)
 
 
 #: What the dual node owns (ADMMOptions fields; defaults: the scenario's options with ``--set``).
@@ -115,7 +116,7 @@ PLANT_PARAMS = {
                           (0.0, 1.0), True),
     "plant_rate_hz": Param("plant steps per second (wall clock)", (1e-3, 1e4), True),
     "plant_integrator": Param("'rk4' (plant_substeps per step) or 'model' (the solver's discretisation)",
-                              read_only=True),
+                              read_only=True, choices=("rk4", "model")),
     "plant_substeps": Param("RK4 substeps per plant step", (1, 10**4), True),
     "mismatch": Param("system parameters scaled in the plant, YAML mapping, e.g. {m_p: 1.2}", read_only=True),
     "noise": Param("process noise H w where the problem has H", read_only=True),
@@ -123,6 +124,69 @@ PLANT_PARAMS = {
     "noise_seed": Param("seed of the process noise", (0, 2**31 - 1), True),
     "wait_launcher": Param("wait for /lca/launcher before the first request", read_only=True),
 }
+
+
+def _fmt(v) -> str:
+    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+        return repr(v)
+    return f"{v:g}" if isinstance(v, (float, np.floating)) else str(v)
+
+
+def check_value(name: str, value, like, param: Param | None = None):
+    """``value`` of parameter ``name`` checked against the type of ``like`` (its default) and
+    ``param``'s range (inclusive) or choices; returns it (an int for an integer parameter, a float
+    for a real one); ValueError naming the parameter, the allowed values and what it got."""
+    lo, hi = param.value_range if param is not None and param.value_range else (None, None)
+    number = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
+    if isinstance(like, bool):
+        if not isinstance(value, (bool, np.bool_)):
+            raise ValueError(f"{name} must be true or false, got {value!r}")
+        return bool(value)
+    if isinstance(like, int):
+        if not (number and np.isfinite(value) and float(value) == int(value)
+                and (lo is None or int(value) >= lo) and (hi is None or int(value) <= hi)):
+            where = f" in [{lo}, {hi}]" if lo is not None else ""
+            raise ValueError(f"{name} must be an integer{where}, got {_fmt(value)}")
+        return int(value)
+    if isinstance(like, float):
+        if not (number and np.isfinite(value) and (lo is None or value >= lo) and (hi is None or value <= hi)):
+            where = f" in [{lo:g}, {hi:g}]" if lo is not None else ""
+            raise ValueError(f"{name} must be a number{where}, got {_fmt(value)}")
+        return float(value)
+    if isinstance(like, str):
+        choices = param.choices if param is not None else None
+        if not isinstance(value, str) or (choices and value not in choices):
+            what = f"one of {list(choices)}" if choices else "a string"
+            raise ValueError(f"{name} must be {what}, got {value!r}")
+        return value
+    if isinstance(like, dict):
+        if isinstance(value, str):  # a dict-valued parameter is a YAML string in ROS
+            import yaml
+
+            try:
+                value = yaml.safe_load(value) or {}
+            except yaml.YAMLError:
+                pass
+        if not isinstance(value, dict) or not all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) for v in value.values()):
+            raise ValueError(f"{name} must be a mapping of names to numbers, e.g. {{m_p: 1.2}}, got {value!r}")
+        return {str(k): float(v) for k, v in value.items()}
+    return value
+
+
+def check_params(params: dict, declared: dict | None = None, defaults: dict | None = None) -> dict:
+    """The node parameters in ``params`` that ``declared`` (default :data:`PLANT_PARAMS`, with
+    the plant's defaults) knows, checked by :func:`check_value` against their declared type and
+    range before any node starts; others pass through unchecked. ValueError naming the first bad one."""
+    if declared is None:
+        declared = PLANT_PARAMS
+    if defaults is None:
+        from .plant import DEFAULTS as defaults
+    out = dict(params)
+    for k, v in params.items():
+        if k in declared and k in defaults:
+            out[k] = check_value(k, v, defaults[k], declared[k])
+    return out
 
 
 def _getter(obj):
