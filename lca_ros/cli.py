@@ -11,6 +11,8 @@ import json
 import sys
 
 EXIT_OK, EXIT_ERROR, EXIT_INPUT, EXIT_NOT_CONVERGED = 0, 1, 2, 3
+#: the commands that create a ROS node (and so need a valid ROS_DOMAIN_ID)
+GRAPH_COMMANDS = ("launch", "run", "topic", "node", "param")
 
 
 class CliError(Exception):
@@ -204,8 +206,15 @@ def cmd_bench(args) -> int:
     return bench_main(args)
 
 
+class ArgumentParser(argparse.ArgumentParser):
+    """argparse, whose usage errors are one line on stderr (exit 2), as every other bad input."""
+
+    def error(self, message: str):
+        self.exit(EXIT_INPUT, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="lca-ros", description="Optimal control as a layered control architecture (ADMM) on a ROS 2 node graph.")
+    parser = ArgumentParser(prog="lca-ros", description="Optimal control as a layered control architecture (ADMM) on a ROS 2 node graph.")
     sub = parser.add_subparsers(dest="command", required=True)
 
     sub.add_parser("scenarios", help="list the built-in scenarios").set_defaults(func=cmd_scenarios)
@@ -259,6 +268,15 @@ def main(argv: list[str] | None = None) -> int:
                 raise CliError(f"--ros-args: {e}") from None
         else:
             args.ros_params = {}
+        if getattr(args, "seed", 0) < 0:
+            raise CliError(f"--seed must be >= 0, got {args.seed}")
+        if args.command in GRAPH_COMMANDS:  # before any node (a DDS participant) exists
+            from .graph.env import domain_id
+
+            try:
+                domain_id()
+            except ValueError as e:
+                raise CliError(str(e)) from None
         return int(args.func(args) or 0)
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
