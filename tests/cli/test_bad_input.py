@@ -1,0 +1,155 @@
+"""Bad command-line and file input: exit 2 with one line on stderr naming the problem.
+
+Never a traceback, never a silent run (exit 1 stays for runtime failures). Each row is
+``(argv, env overrides, expected stderr substring)``; ``{tmp}`` in an argument is a directory
+holding the problem files below (and the working directory, so ``module:function`` imports from it).
+The launch rows must be refused before any node starts, so they are fast too.
+"""
+
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+
+FILES = {
+    "syntax.yaml": "scenario: unicycle\nhorizon: [1, 2\n",
+    "unknown_key.yaml": "scenario: unicycle\nhorizont: 30\n",
+    "wrong_type.yaml": "scenario: unicycle\nhorizon: many\n",
+    "wrong_option_type.yaml": "scenario: unicycle\noptions: {tol: abc}\n",
+    "not_a_mapping.yaml": "- unicycle\n",
+    "bad_x0.yaml": "scenario: unicycle\nx0: [0, 0]\n",
+    "bad_factories.py": (
+        "def raises():\n"
+        "    raise RuntimeError('the factory is broken')\n\n"
+        "def not_a_problem():\n"
+        "    return 42\n"
+    ),
+}
+
+S = ("solve", "unicycle")
+L = ("launch", "unicycle", "--quiet")
+DOMAIN = {"ROS_DOMAIN_ID": "999"}
+
+ROWS = [
+    # ---- ADMM options -------------------------------------------------------------------------
+    ((*S, "--set", "tol=nan"), {}, "tol must be positive and finite, got nan"),
+    ((*S, "--set", "tol=inf"), {}, "tol must be positive and finite, got inf"),
+    ((*S, "--set", "tol=abc"), {}, "tol must be positive and finite, got 'abc'"),
+    ((*S, "--set", "tol=0"), {}, "tol must be positive and finite, got 0"),
+    ((*S, "--set", "rho=0"), {}, "rho must be positive and finite, got 0"),
+    ((*S, "--set", "rho=-1"), {}, "rho must be positive and finite, got -1"),
+    ((*S, "--set", "rho=.inf"), {}, "rho must be positive and finite, got inf"),
+    ((*S, "--set", "max_iters=0"), {}, "max_iters must be an integer >= 1, got 0"),
+    ((*S, "--set", "max_iters=2.5"), {}, "max_iters must be an integer >= 1, got 2.5"),
+    ((*S, "--set", "max_iters=abc"), {}, "max_iters must be an integer >= 1, got 'abc'"),
+    ((*S, "--set", "tracker_iters=-1"), {}, "tracker_iters must be an integer >= 1, got -1"),
+    ((*S, "--set", "tracker_iters=1.5"), {}, "tracker_iters must be an integer >= 1, got 1.5"),
+    ((*S, "--set", "variant=bogus"), {}, "variant must be one of"),
+    # ---- problem build overrides -------------------------------------------------------------
+    ((*S, "--set", "horizon=-5"), {}, "horizon must be an integer >= 1, got -5"),
+    ((*S, "--set", "horizon=0"), {}, "horizon must be an integer >= 1, got 0"),
+    ((*S, "--set", "horizon=2.5"), {}, "horizon must be an integer >= 1, got 2.5"),
+    ((*S, "--set", "horizon=abc"), {}, "horizon must be an integer >= 1, got 'abc'"),
+    ((*S, "--set", "x0=[nan,0,0]"), {}, "x0 must be finite numbers"),
+    ((*S, "--set", "x0=[.inf,0,0]"), {}, "x0 must be finite numbers"),
+    ((*S, "--set", "x0=[0,0]"), {}, "x0 has shape (2,), expected (3,)"),
+    ((*S, "--set", "x0=[a,b,c]"), {}, "x0 must be a list of numbers, got ['a', 'b', 'c']"),
+    ((*S, "--set", "goal=[1,2,3,4]"), {}, "goal has 4 entries, expected 1..3"),
+    ((*S, "--set", "goal=[nan,1]"), {}, "goal must be finite numbers"),
+    ((*S, "--set", "goal=abc"), {}, "goal must be a list of numbers, got 'abc'"),
+    ((*S, "--set", "cost_form=bogus"), {}, "cost_form"),
+    ((*S, "--set", "bogus=1"), {}, "unknown parameter(s) ['bogus']"),
+    ((*S, "--set", "tol"), {}, "--set expects KEY=VALUE"),
+    # ---- --ic, --seed, commands and options (argparse) ---------------------------------------
+    ((*S, "--ic", "-1"), {}, "--ic must be >= 0, got -1"),
+    ((*S, "--ic", "abc"), {}, "--ic expects K or A:B"),
+    ((*S, "--ic", "3:1"), {}, "the range is reversed"),
+    ((*S, "--seed", "-1"), {}, "--seed must be >= 0, got -1"),
+    ((*S, "--seed", "abc"), {}, "argument --seed: invalid int value"),
+    (("solve", "nosuch"), {}, "unknown scenario 'nosuch'"),
+    (("solve",), {}, "the following arguments are required: scenario"),
+    (("nosuch",), {}, "invalid choice: 'nosuch'"),
+    ((*S, "--bogus"), {}, "unrecognized arguments: --bogus"),
+    ((*S, "--method", "bogus"), {}, "argument --method: invalid choice"),
+    # ---- YAML problem files -------------------------------------------------------------------
+    (("solve", "{tmp}/syntax.yaml"), {}, "malformed YAML"),
+    (("solve", "{tmp}/unknown_key.yaml"), {}, "unknown key(s) ['horizont']"),
+    (("solve", "{tmp}/wrong_type.yaml"), {}, "horizon must be an integer >= 1, got 'many'"),
+    (("solve", "{tmp}/wrong_option_type.yaml"), {}, "tol must be positive and finite, got 'abc'"),
+    (("solve", "{tmp}/not_a_mapping.yaml"), {}, "expected a mapping"),
+    (("solve", "{tmp}/bad_x0.yaml"), {}, "x0 has shape (2,), expected (3,)"),
+    (("solve", "{tmp}/missing.yaml"), {}, "missing.yaml: no such file"),
+    # ---- Python problem factories -------------------------------------------------------------
+    (("solve", "no_such_module:build"), {}, "cannot load the problem factory"),
+    (("solve", "bad_factories:nosuch"), {}, "cannot load the problem factory"),
+    (("solve", "bad_factories:raises"), {}, "the factory failed: RuntimeError: the factory is broken"),
+    (("solve", "bad_factories:not_a_problem"), {}, "the factory must return a Problem"),
+    # ---- launch: refused before any node starts ---------------------------------------------
+    ((*L, "--mpc", "--set", "mpc_every=0"), {}, "mpc_every must be an integer in [1, 1000000], got 0"),
+    ((*L, "--mpc", "--set", "mpc_every=2.5"), {}, "mpc_every must be an integer in [1, 1000000], got 2.5"),
+    ((*L, "--set", "plant_rate_hz=0"), {}, "plant_rate_hz must be a number in [0.001, 10000], got 0"),
+    ((*L, "--set", "plant_rate_hz=nan"), {}, "plant_rate_hz must be a number in [0.001, 10000], got nan"),
+    ((*L, "--set", "noise_std=-1"), {}, "noise_std must be a number in [0, 1e+06], got -1"),
+    ((*L, "--set", "plant_substeps=0"), {}, "plant_substeps must be an integer in [1, 10000], got 0"),
+    ((*L, "--mpc", "--set", "mpc_deadline=2"), {}, "mpc_deadline must be a number in [0, 1], got 2"),
+    ((*L, "--set", "plant_integrator=euler"), {}, "plant_integrator must be one of ['rk4', 'model'], got 'euler'"),
+    ((*L, "--set", "noise=maybe"), {}, "noise must be true or false, got 'maybe'"),
+    ((*L, "--set", "mismatch=[1, 2]"), {}, "mismatch must be a mapping of names to numbers"),
+    ((*L, "--set", "node_timeout=abc"), {}, "node_timeout must be a finite number > 0 (seconds), got 'abc'"),
+    ((*L, "--set", "node_timeout=0"), {}, "node_timeout must be a finite number > 0 (seconds), got 0"),
+    ((*L, "--set", "node_timeout=-3"), {}, "node_timeout must be a finite number > 0 (seconds), got -3"),
+    ((*L, "--set", "tol=nan"), {}, "tol must be positive and finite, got nan"),
+    ((*L, "--set", "horizon=2.5"), {}, "horizon must be an integer >= 1, got 2.5"),
+    (L, DOMAIN, "ROS_DOMAIN_ID must be in 0..232, got 999"),
+    (L, {"ROS_DOMAIN_ID": "abc"}, "ROS_DOMAIN_ID must be an integer, got 'abc'"),
+    # ---- run: the plant's parameters, then the domain id, before rclpy starts ---------------
+    (("run", "plant", "unicycle", "--set", "plant_rate_hz=0"), {}, "plant_rate_hz must be a number in"),
+    (("run", "plant", "unicycle", "--mpc", "--set", "mpc_every=0"), {}, "mpc_every must be an integer in"),
+    (("run", "plant", "unicycle", "--ros-args", "-p", "plant_substeps:=0"), {}, "plant_substeps must be an integer in"),
+    (("run", "dual", "unicycle"), DOMAIN, "ROS_DOMAIN_ID must be in 0..232, got 999"),
+    # ---- introspection tools ------------------------------------------------------------------
+    (("topic", "list"), DOMAIN, "ROS_DOMAIN_ID must be in 0..232, got 999"),
+    (("topic", "echo", "/lca/dual"), DOMAIN, "ROS_DOMAIN_ID must be in 0..232, got 999"),
+    (("topic", "echo", "bad//name"), {}, "bad//name"),
+    (("node", "list"), DOMAIN, "ROS_DOMAIN_ID must be in 0..232, got 999"),
+    (("node", "info", "/lca/dual"), DOMAIN, "ROS_DOMAIN_ID must be in 0..232, got 999"),
+    (("param", "list", "/lca/dual"), DOMAIN, "ROS_DOMAIN_ID must be in 0..232, got 999"),
+]
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    d = tmp_path_factory.mktemp("bad_input")
+    for name, text in FILES.items():
+        (d / name).write_text(text)
+    return d
+
+
+def _env(extra: dict) -> dict:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(ROOT), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    env.pop("ROS_DOMAIN_ID", None)
+    env.update(extra)
+    return env
+
+
+@pytest.mark.parametrize("argv, env, expected", ROWS, ids=[" ".join(r[0]) + "".join(
+    f" [{k}={v}]" for k, v in r[1].items()) for r in ROWS])
+def test_bad_input_exits_2_with_one_line(argv, env, expected, files):
+    args = [a.replace("{tmp}", str(files)) for a in argv]
+    t0 = time.monotonic()
+    out = subprocess.run([sys.executable, "-m", "lca_ros", *args], capture_output=True, text=True, cwd=files,
+                         env=_env(env), timeout=120)
+    elapsed = time.monotonic() - t0
+    lines = out.stderr.splitlines()
+    assert out.returncode == 2, (out.returncode, out.stderr[-2000:], out.stdout[-500:])
+    assert "Traceback" not in out.stderr
+    assert len(lines) == 1 and lines[0].strip(), out.stderr
+    assert expected in lines[0], lines[0]
+    assert elapsed < 20, f"took {elapsed:.1f} s: the input must be refused before anything starts"
