@@ -188,7 +188,7 @@ def test_plant_parameters_are_read_only_and_logs_reach_rosout(cli, run_cli, wait
 
 @pytest.mark.parametrize("args, reason", [(("dual", "unicycle", "--ros-args", "-p", "rho:=-3"), "out of range"),
                                           (("dual", "unicycle", "--ros-args", "-p", "rho:=abc"), "expected float"),
-                                          (("plant", "unicycle", "--mpc", "--set", "mpc_every=0"), "out of range")])
+                                          (("plant", "unicycle", "--mpc", "--set", "mpc_every=0"), "mpc_every")])
 def test_a_parameter_outside_its_descriptor_exits_2(run_cli, args, reason):
     """A value its descriptor refuses (range, type) stops `run` with exit 2 and one line naming it."""
     out = run_cli("run", *args, timeout=120)
