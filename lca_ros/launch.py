@@ -151,6 +151,20 @@ class _Collector:
         self.summary = json.loads(m.data)
         self._progress("summary")
 
+    def outstanding(self) -> bool:
+        """A solve (or MPC re-solve) is under way: a request seen without its final Dual."""
+        return any(s not in self.final for s in self.requests)
+
+    def frozen(self, timeout: float, since: float) -> str | None:
+        """The layer node (planner, tracker, dual) whose last heartbeat (or readiness, or ``since``
+        for one never heard from) is older than ``timeout``: stopped (SIGSTOP) or stuck. Its
+        heartbeats decide, not the plant's states, which keep coming while the solvers are frozen."""
+        now = time.monotonic()
+        last = {n: max(self.heartbeats.get(n, since), self.ready_at.get(n, since), since)
+                for n in (c.NODE_NAMES[k] for k in ("planner", "tracker", "dual"))}
+        old = [n for n, t in last.items() if now - t > timeout]
+        return min(old, key=last.get) if old else None
+
     def awaited(self) -> str:
         """The node whose answer the graph is waiting for: one whose heartbeat stopped, else the
         next in the protocol after the last message seen."""
@@ -171,6 +185,7 @@ def _stop(procs: dict, grace: float = 5.0) -> None:
         if proc.poll() is None:
             try:
                 os.killpg(proc.pid, signal.SIGTERM)
+                os.killpg(proc.pid, signal.SIGCONT)  # a stopped (frozen) node handles its SIGTERM too
             except ProcessLookupError:
                 pass
     deadline = time.monotonic() + grace
@@ -326,6 +341,11 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
                     raise GraphError(f"start-up timed out after {startup_timeout:g} s; not ready: "
                                      f"{', '.join(missing) or '/lca/plant'}", node=(missing or ['/lca/plant'])[0])
                 continue
+            if col.outstanding():  # a frozen layer node, even while the plant keeps stepping
+                who = col.frozen(node_timeout, started_at)
+                if who is not None:
+                    raise GraphError(f"node {who} did not answer within {node_timeout:g} s "
+                                     f"(no heartbeat while solve {max(col.requests)} is outstanding)", node=who)
             if now - col.last > node_timeout:
                 who = col.awaited()
                 raise GraphError(f"node {who} did not answer within {node_timeout:g} s "

@@ -117,3 +117,27 @@ def test_silent_node_is_named_after_node_timeout(cli, pid_alive, wait_stderr):
     assert "node /lca/tracker did not answer within 3 s" in err
     time.sleep(0.5)
     assert not [name for name, pid in pids.items() if pid_alive(pid)], "a node process was left running"
+
+
+@pytest.mark.parametrize("frozen", ["/lca/planner", "/lca/dual"])
+def test_frozen_node_is_named_during_mpc(cli, run_cli, pid_alive, wait_stderr, frozen):
+    """A stopped layer node is a fault even while the plant keeps stepping (its PlantState
+    messages are no answer from the solvers): named after node_timeout, every process stopped."""
+    graph = cli("launch", "unicycle", "--mpc", "--set", "mpc_steps=3000", "--set", "node_timeout=3")
+    lines, pids = _until_ready(graph, wait_stderr)
+    echo = run_cli("topic", "echo", "/lca/plant/state", "--once", "--timeout", "60")
+    assert echo.returncode == 0, echo.stderr  # the closed loop runs: the first solve is done
+    os.kill(pids[frozen], signal.SIGSTOP)
+    t0 = time.monotonic()
+    try:
+        rc = graph.wait(timeout=60)
+    finally:
+        if pid_alive(pids[frozen]):
+            os.kill(pids[frozen], signal.SIGCONT)
+    elapsed = time.monotonic() - t0
+    err = "".join(lines) + graph.stderr.read()
+    assert rc == 1, err
+    assert f"node {frozen} did not answer within 3 s" in err
+    assert elapsed < 3 + 5 + 5, elapsed  # node_timeout, a re-solve boundary, the teardown's grace
+    time.sleep(0.5)
+    assert not [name for name, pid in pids.items() if pid_alive(pid)], "a node process was left running"
