@@ -7,8 +7,9 @@ Exit codes: 0 success (converged); 3 finished without converging (the JSON is st
 from __future__ import annotations
 
 import argparse
-import json
 import sys
+
+from . import jsonsafe
 
 EXIT_OK, EXIT_ERROR, EXIT_INPUT, EXIT_NOT_CONVERGED = 0, 1, 2, 3
 #: the commands that create a ROS node (and so need a valid ROS_DOMAIN_ID)
@@ -172,7 +173,7 @@ def solve_many(args, ic, overrides: dict) -> int:
     elapsed = time.perf_counter() - t0
     summaries = [api.summary(api.with_x0(spec, x0), r) for x0, r in zip(x0s, results)]
     if args.json:
-        print(json.dumps({"results": summaries}))
+        print(jsonsafe.dumps({"results": summaries}))
     else:
         _print_batch(summaries, labels, "start" if args.x0_file else "ic", elapsed)
     return EXIT_OK if all(s["converged"] for s in summaries) else EXIT_NOT_CONVERGED
@@ -194,7 +195,7 @@ def _print_batch(summaries: list[dict], labels: list[int], label: str, elapsed: 
 def emit_summary(s: dict, as_json: bool) -> int:
     """Print a solve summary (JSON or readable) and return its exit code (0 or 3)."""
     if as_json:
-        print(json.dumps(s))
+        print(jsonsafe.dumps(s))  # valid JSON: a non-finite value is null
     else:
         _print_summary(s)
     return EXIT_OK if s["converged"] else EXIT_NOT_CONVERGED

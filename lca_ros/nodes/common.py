@@ -264,8 +264,8 @@ def _reference_pair(msg, problem, ref_field: str, input_field: str):
     _expect(msg, "horizon", problem.N)
     _expect(msg, "ref_dim", problem.q)
     _expect(msg, "input_dim", problem.m if problem.has_input_reference else 0)
-    if not msg.rho > 0:
-        raise ValueError(f"{ros_type(msg).split('/')[-1]}.rho: must be > 0, got {msg.rho}")
+    if not (np.isfinite(msg.rho) and msg.rho > 0):  # (+inf and nan pass a bare `rho > 0`)
+        raise ValueError(f"{ros_type(msg).split('/')[-1]}.rho: must be finite and > 0, got {msg.rho}")
     ref = from_field(msg, ref_field, (problem.N + 1, problem.q))
     inp = from_field(msg, input_field, (problem.N, problem.m)) if problem.has_input_reference else None
     return ref, inp

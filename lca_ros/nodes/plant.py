@@ -31,14 +31,17 @@ warm start carries what is left into the next re-solve, since a re-solve that ke
 plant matters more than one that converges late (without the deadline, one slow re-solve makes
 the next start further ahead and slower still, until the swing-up of the cart-pole is lost).
 
-A PoseStamped on ``/lca/goal`` starts a new solve to that goal from the current state.
+A PoseStamped on ``/lca/goal`` starts a new solve to that goal from the current state; a goal that
+is not finite, outside the problem's workspace, or (without a workspace) beyond
+:data:`MAX_GOAL_ABS` in any coordinate is logged and ignored (:func:`goal_rejected`). The
+summary is valid JSON (:mod:`lca_ros.jsonsafe`: a non-finite value is ``null``).
 """
 
 from __future__ import annotations
 
-import json
-
 import numpy as np
+
+from .. import jsonsafe
 
 from ..core.admm import shift_plan
 from ..core.tracker import LinearGains
@@ -98,6 +101,38 @@ def violation(problem, x, step: int) -> float:
     for ob in problem.obstacles:
         worst = max(worst, float(ob.depth(r[None])[0]))
     return worst
+
+
+#: A goal this far from the origin (any coordinate) is implausible where the problem has no
+#: workspace to check it against: the closed loop would run off to infinity.
+MAX_GOAL_ABS = 1e3
+
+
+def goal_rejected(problem, goal) -> str | None:
+    """Why the plant ignores ``goal`` (in the coordinates ``problem.goal_index``), or None.
+
+    Refused: a non-finite value; with a workspace (bounds of the reference ``C x``), a goal whose
+    reference coordinates, those rows of ``C`` that read only goal coordinates, fall outside it;
+    without one, any coordinate beyond :data:`MAX_GOAL_ABS`."""
+    goal = np.asarray(goal, dtype=float)
+    if not np.all(np.isfinite(goal)):
+        return "not finite"
+    if problem.workspace is not None:
+        C = np.asarray(problem.C, dtype=float)
+        idx = list(problem.goal_index)
+        others = [j for j in range(C.shape[1]) if j not in idx]
+        rows = [i for i in range(C.shape[0]) if not np.any(C[i, others])] if others else list(range(C.shape[0]))
+        if rows:
+            x = np.zeros(C.shape[1])
+            x[idx] = goal
+            r = (C @ x)[rows]
+            lo, hi = (np.asarray(b, dtype=float)[rows] for b in problem.workspace)
+            if np.any(r < lo) or np.any(r > hi):
+                return f"outside the workspace {lo.tolist()} .. {hi.tolist()}"
+            return None
+    if np.any(np.abs(goal) > MAX_GOAL_ABS):
+        return f"implausible (a coordinate beyond {MAX_GOAL_ABS:g}; the problem has no workspace)"
+    return None
 
 
 class PlantNode:
@@ -222,6 +257,10 @@ class PlantNode:
         pos = [msg.pose.position.x, msg.pose.position.y, msg.pose.position.z]
         k = min(len(goal), 3)
         goal[:k] = pos[:k]
+        reason = goal_rejected(self.problem, goal)
+        if reason is not None:
+            self.node.get_logger().warn(f"ignored goal {goal.tolist()}: {reason}")
+            return
         self.goal = goal
         self.node.get_logger().info(f"new goal {goal.tolist()}: new solve from the current state")
         if self.outstanding is None:
@@ -319,5 +358,6 @@ class PlantNode:
     def finish(self) -> None:
         self.done = True
         s = self.summary()
-        self.pub_summary.publish(c.String(data=json.dumps(s)))
-        self.node.get_logger().info(f"closed loop done: {json.dumps(s)}")
+        text = jsonsafe.dumps(s)  # valid JSON: a state driven to infinity is null, not Infinity
+        self.pub_summary.publish(c.String(data=text))
+        self.node.get_logger().info(f"closed loop done: {text}")

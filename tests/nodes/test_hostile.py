@@ -1,0 +1,127 @@
+"""Hostile input on the graph's topics (issue 8): the graph still returns the in-process answer
+or names the right error, and no node crashes.
+
+Each graph test runs :func:`lca_ros.launch.launch` with an injector RosNode in a thread (as
+``test_malformed_message_is_logged_and_dropped``), on the private loopback domain of conftest.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from lca_ros import api, jsonsafe
+from lca_ros.graph.node import RosNode
+from lca_ros.launch import launch
+from lca_ros.nodes import common as c
+from lca_ros.nodes.plant import MAX_GOAL_ABS, goal_rejected
+
+pytestmark = [pytest.mark.graph, pytest.mark.timeout(400)]
+
+
+def _reference(target, overrides=None):
+    spec = api.resolve(target, 0, 0, {**(overrides or {}), "fused": False})
+    return api.summary(spec, api.solve(spec))
+
+
+def _same_answer(graph: dict, ref: dict) -> None:
+    assert graph["converged"] == ref["converged"]
+    assert graph["admm_iterations"] == ref["admm_iterations"]
+    assert graph["oracle_calls"] == ref["oracle_calls"]
+    for key in ("x", "u", "r"):
+        np.testing.assert_allclose(graph[key], ref[key], atol=1e-9, rtol=0)
+
+
+def _with_injector(inject, *args, **kwargs) -> dict:
+    """``launch(*args, **kwargs)`` while ``inject(node, stop)`` runs in a thread on its own RosNode."""
+    stop = threading.Event()
+
+    def run():
+        node = RosNode("/lca/test_injector")
+        try:
+            inject(node, stop)
+        finally:
+            node.shutdown()
+
+    th = threading.Thread(target=run, daemon=True)
+    th.start()
+    try:
+        return launch(*args, **kwargs)
+    finally:
+        stop.set()
+        th.join(timeout=10)
+
+
+def _pose(x: float, y: float):
+    return c.PoseStamped(header=c.make_header("map"), pose=c.Pose(
+        position=c.Point(x=float(x), y=float(y), z=0.0), orientation=c.Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)))
+
+
+# ---- item 3: non-finite rho, implausible goals, valid JSON -----------------------------------------
+@pytest.mark.parametrize("rho", [math.inf, math.nan, -1.0, 0.0])
+def test_non_finite_rho_is_refused(rho):
+    p = api.resolve("unicycle", 0, 0).problem
+    r = np.zeros((p.N + 1, p.q))
+    with pytest.raises(ValueError, match="Reference.rho: must be finite and > 0"):
+        c.parse_reference(c.reference_msg(1, 1, r, None, rho), p)
+    with pytest.raises(ValueError, match="Dual.rho: must be finite and > 0"):
+        c.parse_dual(c.dual_msg(1, 1, r, None, rho), p)
+
+
+def test_goal_checks():
+    p = api.resolve("unicycle", 0, 0).problem
+    assert p.workspace is None
+    assert goal_rejected(p, [1.0, 3.0]) is None
+    assert "not finite" in goal_rejected(p, [math.nan, math.nan])
+    assert "not finite" in goal_rejected(p, [math.inf, 0.0])
+    assert "implausible" in goal_rejected(p, [1e6, -1e6])
+    assert goal_rejected(p, [MAX_GOAL_ABS, -MAX_GOAL_ABS]) is None
+    ws = p.replace(workspace=(np.array([-10.0, -10.0, -4.0]), np.array([10.0, 10.0, 4.0])))
+    assert goal_rejected(ws, [9.0, -9.0]) is None
+    assert "outside the workspace" in goal_rejected(ws, [11.0, 0.0])
+
+
+def test_json_is_always_valid(capsys):
+    s = {"a": math.inf, "b": [1.0, -math.inf, math.nan], "c": np.float64("nan"), "d": np.array([1.0, np.inf]),
+         "e": True, "f": 3}
+    text = jsonsafe.dumps(s)
+    assert json.loads(text, parse_constant=lambda k: pytest.fail(f"{k} in JSON")) == {
+        "a": None, "b": [1.0, None, None], "c": None, "d": [1.0, None], "e": True, "f": 3}
+    from lca_ros.cli import emit_summary
+
+    emit_summary({"converged": True, "terminal_error": math.inf}, True)
+    out = capsys.readouterr().out
+    assert json.loads(out, parse_constant=lambda k: pytest.fail(f"{k} in JSON")) == {
+        "converged": True, "terminal_error": None}
+
+
+def test_non_finite_and_far_goals_are_ignored(tmp_path):
+    """Goals (NaN, NaN) and (1e6, -1e6) are logged and ignored: the run ends at the scenario's goal."""
+    sent = threading.Event()
+
+    def inject(node, stop):
+        pub = node.create_publisher(c.PoseStamped, c.T_GOAL)
+        node.create_subscription(c.PlantState, c.T_STATE, lambda m: sent.set() if m.step >= 5 else None)
+        while not stop.is_set() and not sent.is_set():
+            node.spin_once(0.05)
+        for _ in range(3):
+            pub.publish(_pose(math.nan, math.nan))
+            pub.publish(_pose(1e6, -1e6))
+            time.sleep(0.1)
+        time.sleep(1.0)
+
+    out = _with_injector(inject, "unicycle", mpc=True, overrides={"mpc_steps": 120}, log_dir=tmp_path,
+                         verbose=False)
+    assert sent.is_set()
+    log = (tmp_path / "plant.log").read_text()
+    assert "ignored goal [nan, nan]: not finite" in log
+    assert "ignored goal [1000000.0, -1000000.0]: implausible" in log
+    assert "new goal" not in log
+    cl = out["closed_loop"]
+    assert cl["success"] and cl["steps"] == 120, cl
+    assert math.isfinite(cl["terminal_error"])
