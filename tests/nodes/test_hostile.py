@@ -24,19 +24,6 @@ from lca_ros.nodes.plant import MAX_GOAL_ABS, goal_rejected
 pytestmark = [pytest.mark.graph, pytest.mark.timeout(400)]
 
 
-def _reference(target, overrides=None):
-    spec = api.resolve(target, 0, 0, {**(overrides or {}), "fused": False})
-    return api.summary(spec, api.solve(spec))
-
-
-def _same_answer(graph: dict, ref: dict) -> None:
-    assert graph["converged"] == ref["converged"]
-    assert graph["admm_iterations"] == ref["admm_iterations"]
-    assert graph["oracle_calls"] == ref["oracle_calls"]
-    for key in ("x", "u", "r"):
-        np.testing.assert_allclose(graph[key], ref[key], atol=1e-9, rtol=0)
-
-
 def _with_injector(inject, *args, **kwargs) -> dict:
     """``launch(*args, **kwargs)`` while ``inject(node, stop)`` runs in a thread on its own RosNode."""
     stop = threading.Event()
