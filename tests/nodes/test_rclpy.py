@@ -97,13 +97,13 @@ class _Plant:
         from lca_ros.graph.node import RosNode
         from lca_ros.nodes import common as c
 
-        self.c, self.spec, self.M = c, spec, c
+        self.c, self.spec = c, spec
         self.node = RosNode("/lca/test_plant")
         self.duals: dict[int, list] = {}
         self.ready: set[str] = set()
-        self.pub = self.node.create_publisher(self.M.SolveRequest, c.T_REQUEST, c.QOS_PROTOCOL)
-        self.node.create_subscription(self.M.Dual, c.T_DUAL, self._on_dual, c.QOS_PROTOCOL)
-        self.node.create_subscription(self.M.String, c.T_READY, lambda m: self.ready.add(m.data), c.QOS_READY)
+        self.pub = self.node.create_publisher(c.SolveRequest, c.T_REQUEST, c.QOS_PROTOCOL)
+        self.node.create_subscription(c.Dual, c.T_DUAL, self._on_dual, c.QOS_PROTOCOL)
+        self.node.create_subscription(c.String, c.T_READY, lambda m: self.ready.add(m.data), c.QOS_READY)
 
     def _on_dual(self, m) -> None:
         self.duals.setdefault(int(m.solve_id), []).append(m)
