@@ -105,7 +105,7 @@ class _Collector:
             node.create_subscription(c.Reference, c.T_SOLUTION_REFERENCE, self.on_reference, c.QOS_SOLUTION_ALL),
             node.create_subscription(c.Trajectory, c.T_SOLUTION_TRAJECTORY, self.on_trajectory,
                                      c.QOS_SOLUTION_ALL),
-            node.create_subscription(c.Dual, c.T_DUAL, self.on_dual, c.QOS_PROTOCOL),
+            node.create_subscription(c.Dual, c.T_DUAL, self.on_dual, c.QOS_DUAL),
             node.create_subscription(c.String, c.T_SUMMARY, self.on_summary, c.QOS_SUMMARY),
             node.create_subscription(c.PlantState, c.T_STATE, self.on_state),
         ]

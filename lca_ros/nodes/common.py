@@ -61,6 +61,11 @@ FRAME = "map"
 
 #: Protocol topics keep every sample of a solve (a burst of iterations must not be dropped).
 QOS_PROTOCOL = QoSProfile(depth=100)
+#: The Dual writer keeps its last 100 samples for late readers (transient local): a reader that has
+#: matched the writer may not yet be matched by it (the two sides learn of each other separately), and
+#: the launcher once lost a solve's first Duals to that window. Volatile readers (planner, tracker)
+#: are compatible and get no history; the launcher reads transient local.
+QOS_DUAL = QoSProfile(depth=100, transient_local=True)
 QOS_READY = QoSProfile(depth=32, transient_local=True)  # keyless: the reader keeps every writer's
 QOS_SUMMARY = QOS_LATCHED
 #: The solution topics: only the dual node, which sees every iteration, republishes the last one,

@@ -39,7 +39,7 @@ class DualNode(c.SolverNode):
         self.oracle_calls = 0
         c.declare(node, c.DUAL_PARAMS, spec.options, ADMMOptions())
         node.add_validator(c.options_validator(node, spec.options, c.DUAL_PARAMS))
-        self.pub_dual = node.create_publisher(c.Dual, c.T_DUAL, c.QOS_PROTOCOL)
+        self.pub_dual = node.create_publisher(c.Dual, c.T_DUAL, c.QOS_DUAL)
         self.pub_solution_ref = node.create_publisher(c.Reference, c.T_SOLUTION_REFERENCE, c.QOS_SOLUTION)
         self.pub_solution_traj = node.create_publisher(c.Trajectory, c.T_SOLUTION_TRAJECTORY, c.QOS_SOLUTION)
         self.pub_ready = node.create_publisher(c.String, c.T_READY, c.QOS_READY)
