@@ -28,14 +28,18 @@ def direct_qp(problem, extra_constraints=()):
 TIGHT = ADMMOptions(rho=25.0, tol=1e-8, max_iters=5000)
 
 
-def test_linear2d_admm_equals_the_direct_qp():
-    p = scenarios.get("linear2d").build()
-    res = solve_admm(p, TIGHT)
-    x, u, cost = direct_qp(p)
+def _assert_direct_qp_optimum(p, res, extra=()):
+    """ADMM's answer is the whole problem's optimum solved directly (cost to 1e-4, states to 1e-3), with x = r."""
+    x, u, cost = direct_qp(p, extra)
     assert res.converged
     assert abs(p.cost(res.x, res.u) - cost) / cost <= 1e-4
     np.testing.assert_allclose(res.x, x, atol=1e-3)
     np.testing.assert_allclose(res.r, res.x, atol=1e-3)
+
+
+def test_linear2d_admm_equals_the_direct_qp():
+    p = scenarios.get("linear2d").build()
+    _assert_direct_qp_optimum(p, solve_admm(p, TIGHT))
 
 
 def test_linear2d_with_a_corridor_equals_the_direct_qp():
@@ -178,12 +182,7 @@ def test_accelerated_admm_reaches_the_direct_qp_optimum(overrides):
     band = AffineConstraint(G=np.array([[1.0, 0.0], [-1.0, 0.0]]), h=np.array([1.2, 1.2]),
                             steps=tuple(range(1, p0.N + 1)), name="band |x1| <= 1.2")
     for p, extra in ((p0, ()), (p0.replace(state_constraints=(band,)), (band,))):
-        res = solve_admm(p, replace(TIGHT, stall_iters=1000, **overrides))
-        x, u, cost = direct_qp(p, extra)
-        assert res.converged
-        assert abs(p.cost(res.x, res.u) - cost) / cost <= 1e-4
-        np.testing.assert_allclose(res.x, x, atol=1e-3)
-        np.testing.assert_allclose(res.r, res.x, atol=1e-3)
+        _assert_direct_qp_optimum(p, solve_admm(p, replace(TIGHT, stall_iters=1000, **overrides)), extra)
 
 
 def test_over_relaxation_cuts_iterations_at_a_fixed_rho_on_linear2d():
