@@ -19,8 +19,9 @@ A changed ``.msg`` is rebuilt by installing again (``pip install -e .``).
 Quirk handled here: the wheels' exported CMake targets name the include directories of the
 machine they were built on (a Python include under ``/opt/python/cp3XX-cp3XX`` and that
 Python's numpy include); ``cmake/fix_wheel_includes.cmake`` maps them to this interpreter's.
+A built (non-editable) wheel also carries the top-level ``sim/`` as ``lca_ros/_sim/``.
 Set ``LCA_ROS_SKIP_MSGS=1`` to build the wheel without the interfaces (nothing graph-related
-then works on rclpy; the Cyclone transport does not need them).
+then works).
 """
 
 from __future__ import annotations
@@ -58,14 +59,21 @@ def build_sdist(sdist_directory, config_settings=None):
 
 def build_wheel(wheel_directory, config_settings=None, metadata_directory=None):
     name = _setuptools.build_wheel(wheel_directory, config_settings, metadata_directory)
-    _add_interfaces(Path(wheel_directory) / name)
+    _complete_wheel(Path(wheel_directory) / name, sim_data=True)
     return name
 
 
 def build_editable(wheel_directory, config_settings=None, metadata_directory=None):
+    # an editable install reads sim/ from the clone (lca_ros/scenarios/data.py)
     name = _setuptools.build_editable(wheel_directory, config_settings, metadata_directory)
-    _add_interfaces(Path(wheel_directory) / name)
+    _complete_wheel(Path(wheel_directory) / name, sim_data=False)
     return name
+
+
+def _sim_files() -> dict[str, Path]:
+    """The top-level ``sim/`` (scenarios, experiments, plant defaults) as package data ``lca_ros/_sim/``."""
+    sim = HERE.parent / "sim"
+    return {f"lca_ros/_sim/{f.relative_to(sim).as_posix()}": f for f in sorted(sim.rglob("*.yaml"))}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -135,12 +143,14 @@ def _record_line(name: str, data: bytes) -> list[str]:
     return [name, f"sha256={digest}", str(len(data))]
 
 
-def _add_interfaces(wheel: Path) -> None:
-    """Append the built interfaces to ``wheel`` (a zip) and rewrite its RECORD and WHEEL."""
-    if os.environ.get("LCA_ROS_SKIP_MSGS"):
+def _complete_wheel(wheel: Path, sim_data: bool) -> None:
+    """Append the built interfaces (and, with ``sim_data``, ``sim/``) to ``wheel`` (a zip) and
+    rewrite its RECORD and WHEEL."""
+    skip_msgs = bool(os.environ.get("LCA_ROS_SKIP_MSGS"))
+    if skip_msgs and not sim_data:
         return
     with tempfile.TemporaryDirectory(prefix="lca_msgs_") as tmp:
-        install = build_interfaces(Path(tmp) / "install")
+        install = None if skip_msgs else build_interfaces(Path(tmp) / "install")
         with zipfile.ZipFile(wheel) as zin:
             names = zin.namelist()
             dist_info = next(n.split("/")[0] for n in names if n.endswith(".dist-info/RECORD"))
@@ -148,7 +158,13 @@ def _add_interfaces(wheel: Path) -> None:
             items = [(n, zin.read(n)) for n in names if not n.endswith("/RECORD")]
         items = [(n, d.replace(b"Root-Is-Purelib: true", b"Root-Is-Purelib: false") if n.endswith("/WHEEL") else d)
                  for n, d in items]
-        items += [(n, f.read_bytes()) for n, f in _wheel_files(install, data_dir).items()]
+        if install is not None:
+            items += [(n, f.read_bytes()) for n, f in _wheel_files(install, data_dir).items()]
+        else:  # nothing compiled: the wheel stays pure
+            items = [(n, d.replace(b"Root-Is-Purelib: false", b"Root-Is-Purelib: true") if n.endswith("/WHEEL") else d)
+                     for n, d in items]
+        if sim_data:
+            items += [(n, f.read_bytes()) for n, f in _sim_files().items()]
         record = io.StringIO()
         writer = csv.writer(record, lineterminator="\n")
         for n, d in items:

@@ -1,6 +1,7 @@
 """The math of lca_ros: the OCP, the three ADMM layers and the loop that composes them.
+It imports numpy, JAX, SciPy and cvxpy only: no middleware, nothing else of lca_ros.
 
-Nothing here imports middleware. Layers (paper eq. 6):
+Layers (paper eq. 6):
 
 - :mod:`.planner`  trajectory generation, the r-update (6a);
 - :mod:`.tracker`  feedback control, the (x, u)-update (6b): ``lqr`` (linear), ``ilqr`` (nonlinear);

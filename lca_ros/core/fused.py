@@ -36,7 +36,9 @@ from jax import lax
 
 from .dual import STALL_FACTOR, balanced_rho, dual_residual, primal_residual, relaxed, spectral_rho
 from .planner import _step_boxes, closed_form_r
+from .options import stall_iters
 from .problem import Problem
+from .result import SolveResult, initial_guess
 from .tracker.ilqr import ilqr_solve
 
 NO_STALL = 2**30
@@ -244,7 +246,6 @@ def _run_batch(key, x0s, args):
 
 def _setup(problem: Problem, options, u_init=None, dual_start=None):
     """The compile key and the loop's arguments after ``x0``."""
-    from .admm import initial_guess, stall_iters
     from .dual import DualLayer
 
     if not eligible(problem):
@@ -275,7 +276,6 @@ def _setup(problem: Problem, options, u_init=None, dual_start=None):
 
 
 def _result(problem: Problem, out, wall_time_s: float):
-    from .admm import SolveResult
     from .tracker import ILQRGains
 
     k, X, U, _, v, rho, conv, oracle, r, K, p, d, hist, a, w, _, _, stalled = out[:STATE_END]

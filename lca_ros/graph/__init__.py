@@ -4,6 +4,6 @@ Lives here: :mod:`.node` (:class:`~.node.RosNode`, an ``rclpy.node.Node`` with i
 typed, described parameters), :mod:`.msgs` (the generated message classes), :mod:`.arrays` (numpy
 <-> ``float64[]`` fields, dimension checks), :mod:`.qos`, :mod:`.env` (the loopback-only
 environment), :mod:`.introspect` (topic list/echo/hz, node list/info), :mod:`.params`
-(``lca-ros param``), :mod:`.bag` (rosbag2 MCAP), :mod:`.ring` (the transport floor).
-May import rclpy, the generated interfaces and rosbags; never :mod:`lca_ros.core`.
+(``lca-ros param``), :mod:`.bag` (rosbag2 MCAP).
+May import rclpy, the generated interfaces and rosbags; nothing else of lca_ros.
 """

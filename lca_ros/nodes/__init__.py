@@ -1,4 +1,5 @@
 """The ADMM layers as ROS 2 nodes, one process each (``lca-ros run NODE SCENARIO ...``).
+They import core, the API (problems) and the transport (:mod:`lca_ros.graph`); never the CLI.
 
 ``/lca/planner`` (eq. 6a), ``/lca/tracker`` (eq. 6b), ``/lca/dual`` (eq. 6c) and the simulated
 ``/lca/plant``. Each class is thin: the constructor creates publishers, subscriptions and
@@ -40,13 +41,14 @@ def build_node(name: str, target: str, ic: int = 0, seed: int = 0, overrides: di
 
     ``params`` (``--ros-args -p``) win over the ``--set`` values in ``overrides``.
     """
-    from .. import api
+    from ..api.problems import resolve
+    from ..api.spec import InputError
     from ..graph.node import RosNode
 
     cls = node_class(name)
     problem_overrides, graph_params = common.split_overrides(overrides)
     graph_params.update(params or {})
-    spec = api.resolve(target, ic=ic, seed=seed, overrides=problem_overrides)
+    spec = resolve(target, ic=ic, seed=seed, overrides=problem_overrides)
     node = RosNode(common.NODE_NAMES[name], parameter_overrides=graph_params)
     cache = common.ProblemCache(spec, target, ic, seed, problem_overrides, node.get_logger())
     try:
@@ -57,7 +59,7 @@ def build_node(name: str, target: str, ic: int = 0, seed: int = 0, overrides: di
         node.shutdown()
         if isinstance(e, InfeasiblePlanError):
             raise
-        raise api.InputError(f"{common.NODE_NAMES[name]}: {e}") from None
+        raise InputError(f"{common.NODE_NAMES[name]}: {e}") from None
     common.start_heartbeat(node)
     return node, obj
 

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..scenarios.data import plant_defaults
 from ..graph.arrays import check_dims, from_field, ros_type, to_field
 from ..graph.msgs import messages as _messages
 from ..graph.qos import QOS_LATCHED, QoSProfile
@@ -179,6 +180,10 @@ def check_value(name: str, value, like, param: Param | None = None):
     return value
 
 
+#: the plant's settings when nothing sets them: ``sim/plant.yaml``, their one source
+PLANT_DEFAULTS = plant_defaults()
+
+
 def check_params(params: dict, declared: dict | None = None, defaults: dict | None = None) -> dict:
     """The node parameters in ``params`` that ``declared`` (default :data:`PLANT_PARAMS`, with
     the plant's defaults) knows, checked by :func:`check_value` against their declared type and
@@ -186,7 +191,7 @@ def check_params(params: dict, declared: dict | None = None, defaults: dict | No
     if declared is None:
         declared = PLANT_PARAMS
     if defaults is None:
-        from .plant import DEFAULTS as defaults
+        defaults = PLANT_DEFAULTS
     out = dict(params)
     for k, v in params.items():
         if k in declared and k in defaults:
@@ -399,12 +404,13 @@ class ProblemCache:
     def base(self, goal=None):
         key = None if goal is None or np.allclose(goal, self.spec.problem.goal) else tuple(np.round(goal, 12))
         if key not in self._by_goal:
-            from .. import api
+            from ..api.problems import resolve
+            from ..api.spec import InputError
 
             try:
-                self._by_goal[key] = api.resolve(self.target, self.ic, self.seed,
+                self._by_goal[key] = resolve(self.target, self.ic, self.seed,
                                                  {**self.overrides, "goal": list(key)}).problem
-            except api.InputError as e:
+            except InputError as e:
                 self.logger.warn(f"goal {list(key)} not supported by {self.target} ({e}); keeping its goal")
                 self._by_goal[key] = self.spec.problem
         return key, self._by_goal[key]

@@ -34,23 +34,22 @@ the next start further ahead and slower still, until the swing-up of the cart-po
 A PoseStamped on ``/lca/goal`` starts a new solve to that goal from the current state; a goal that
 is not finite, outside the problem's workspace, or (without a workspace) beyond
 :data:`MAX_GOAL_ABS` in any coordinate is logged and ignored (:func:`goal_rejected`). The
-summary is valid JSON (:mod:`lca_ros.jsonsafe`: a non-finite value is ``null``).
+summary is valid JSON (:mod:`lca_ros.api.jsonsafe`: a non-finite value is ``null``).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from .. import jsonsafe
+from ..api import jsonsafe
 
 from ..core.admm import shift_plan
 from ..core.tracker import LinearGains
 from ..core.tracker.lqr import apply_2dof
 from . import common as c
 
-DEFAULTS = dict(mpc=False, mpc_every=5, mpc_steps=0, mpc_max_iters=0, mpc_deadline=0.8, plant_rate_hz=50.0,
-                plant_integrator="rk4", plant_substeps=10, mismatch={}, noise=False, noise_std=0.0, noise_seed=0,
-                wait_launcher=False)
+DEFAULTS = c.PLANT_DEFAULTS
+
 
 
 def make_step(problem, integrator: str = "rk4", substeps: int = 10, mismatch: dict | None = None):

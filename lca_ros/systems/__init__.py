@@ -1,4 +1,5 @@
 """The paper's four systems as JAX vector fields, and the integrators that discretise them.
+It imports numpy and JAX only.
 
 Each system module exposes ``ode(x, u, params) -> xdot`` (continuous time), its default
 parameters ``PARAMS`` and its state/input sizes. :func:`discretize` turns a vector field into

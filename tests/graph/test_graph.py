@@ -93,7 +93,7 @@ def test_graph_does_not_import_core():
 
 def test_ring_measures_a_hop():
     """The benchmark's transport floor: three real rclpy processes, a finite positive time per hop."""
-    from lca_ros.graph.ring import ring_hop_ms
+    from lca_ros.experiments.ring import ring_hop_ms
 
     hop = ring_hop_ms(rounds=50)
     assert 0.0 < hop < 50.0

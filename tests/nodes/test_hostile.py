@@ -1,7 +1,7 @@
 """Hostile input on the graph's topics (issue 8): the graph still returns the in-process answer
 or names the right error, and no node crashes.
 
-Each graph test runs :func:`lca_ros.launch.launch` with an injector RosNode in a thread (as
+Each graph test runs :func:`lca_ros.api.launcher.launch` with an injector RosNode in a thread (as
 ``test_malformed_message_is_logged_and_dropped``), on the private loopback domain of conftest.
 """
 
@@ -15,9 +15,10 @@ import time
 import numpy as np
 import pytest
 
-from lca_ros import api, jsonsafe
+from lca_ros import api
+from lca_ros.api import jsonsafe
 from lca_ros.graph.node import RosNode
-from lca_ros.launch import launch
+from lca_ros.api.launcher import launch
 from lca_ros.nodes import common as c
 from lca_ros.nodes.plant import MAX_GOAL_ABS, goal_rejected
 
@@ -79,7 +80,7 @@ def test_json_is_always_valid(capsys):
     text = jsonsafe.dumps(s)
     assert json.loads(text, parse_constant=lambda k: pytest.fail(f"{k} in JSON")) == {
         "a": None, "b": [1.0, None, None], "c": None, "d": [1.0, None], "e": True, "f": 3}
-    from lca_ros.cli import emit_summary
+    from lca_ros.cli.common import emit_summary
 
     emit_summary({"converged": True, "terminal_error": math.inf}, True)
     out = capsys.readouterr().out

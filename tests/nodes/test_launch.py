@@ -16,7 +16,7 @@ import pytest
 from lca_ros import api
 from lca_ros.graph.bag import bag_topics, read_bag
 from lca_ros.graph.node import RosNode
-from lca_ros.launch import RECORD_TOPICS, launch
+from lca_ros.api.launcher import RECORD_TOPICS, launch
 from lca_ros.nodes import common as c
 
 pytestmark = [pytest.mark.graph, pytest.mark.timeout(400)]
@@ -204,7 +204,7 @@ def test_goal_message_starts_a_new_solve(tmp_path):
 
 def test_bench_graph_reports_both_sides_of_one_run():
     """The benchmark's figures come from one launch and one in-process solve of the same problem."""
-    from lca_ros.launch import bench_graph
+    from lca_ros.api.launcher import bench_graph
 
     g = bench_graph("unicycle", mpc=True, overrides={"mpc_every": 5})
     assert g["admm_iterations"] == g["inprocess_iterations"]

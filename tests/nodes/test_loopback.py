@@ -26,7 +26,7 @@ def _interfaces() -> list[str]:
 @pytest.mark.skipif(shutil.which("tcpdump") is None, reason="tcpdump is not installed (.ci/run installs it)")
 @pytest.mark.skipif(os.geteuid() != 0, reason="capturing needs root")
 def test_no_dds_packet_leaves_loopback(tmp_path, run_cli):
-    from lca_ros.launch import launch
+    from lca_ros.api.launcher import launch
 
     ifaces = _interfaces()
     if not ifaces:

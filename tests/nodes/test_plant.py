@@ -7,7 +7,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from lca_ros import api
-from lca_ros.launch import launch
+from lca_ros.api.launcher import launch
 from lca_ros.nodes.plant import make_step
 
 

@@ -74,7 +74,7 @@ def test_bad_domain_id_is_refused(domain):
 def test_every_node_process_starts_on_loopback(monkeypatch, tmp_path):
     """Whatever range the shell had (here SYSTEM_DEFAULT), each node process's environment says
     LOCALHOST."""
-    from lca_ros.launch import launch
+    from lca_ros.api.launcher import launch
 
     monkeypatch.setenv("ROS_AUTOMATIC_DISCOVERY_RANGE", "SYSTEM_DEFAULT")
     seen = {}

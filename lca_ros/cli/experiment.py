@@ -1,24 +1,22 @@
 """``lca-ros experiment NAME``: run one of the paper's studies (or all) and write its outputs.
 
-Wire into :mod:`lca_ros.cli` with ``add_commands(sub)``; ``python -m lca_ros.sim_cli`` runs it
-standalone. Exit codes: 0 done (failures of single solves are data in the table), 2 bad input
+Exit codes: 0 done (failures of single solves are data in the table), 2 bad input
 (one line on stderr).
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 import time
 from pathlib import Path
 
-EXIT_OK, EXIT_INPUT = 0, 2
+from .common import EXIT_INPUT, EXIT_OK
 
 
 def add_commands(sub) -> None:
     """Add the ``experiment`` subcommand to an ``argparse`` subparsers object."""
-    from .sim.experiments import NAMES
+    from ..experiments.studies import NAMES
 
     p = sub.add_parser("experiment", help="run a study of the paper (tables 1-3, figures) over seeded initial states")
     p.add_argument("name", metavar="NAME", help=f"one of {', '.join(NAMES)}, all")
@@ -38,7 +36,7 @@ def _error(msg: str) -> int:
 
 
 def cmd_experiment(args) -> int:
-    from .sim import experiments, tables
+    from ..experiments import studies as experiments, tables
 
     if args.name != "all" and args.name not in experiments.EXPERIMENTS:
         return _error(f"unknown experiment {args.name!r}; expected one of {', '.join(experiments.NAMES)}, all")
@@ -70,6 +68,9 @@ def cmd_experiment(args) -> int:
         for n in names:
             results[n] = experiments.run_experiment(n, args.ics, args.seed, dirs[n], progress=progress,
                                                     batch=not args.no_batch)
+    except KeyboardInterrupt:
+        print("interrupted (results.json holds the rows computed so far)", file=sys.stderr)
+        return 130
     finally:
         bar.close()
     elapsed = time.perf_counter() - t0
@@ -104,19 +105,3 @@ def cmd_experiment(args) -> int:
     else:
         print(text)
     return EXIT_OK
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="lca-ros")
-    sub = parser.add_subparsers(dest="command", required=True)
-    add_commands(sub)
-    args = parser.parse_args(argv)
-    try:
-        return int(args.func(args) or 0)
-    except KeyboardInterrupt:
-        print("interrupted (results.json holds the rows computed so far)", file=sys.stderr)
-        return 130
-
-
-if __name__ == "__main__":
-    sys.exit(main())

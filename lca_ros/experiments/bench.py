@@ -39,7 +39,7 @@ def _timed(fn):
 
 
 def bench_scenario(name: str, ics: int, repeats: int, overrides: dict | None = None) -> dict:
-    from . import api
+    from .. import api
 
     overrides = dict(overrides or {})
     specs = [api.resolve(name, ic=i, overrides=overrides) for i in range(ics)]
@@ -52,7 +52,7 @@ def bench_scenario(name: str, ics: int, repeats: int, overrides: dict | None = N
         oracle.append(res.oracle_calls)
         iters.append(res.iterations)
         success.append(api.summary(spec, res)["success"])
-    from .core.fused import eligible
+    from ..core.fused import eligible
 
     if eligible(specs[0].problem):
         lay_specs = [api.resolve(name, ic=i, overrides={**overrides, "fused": False}) for i in range(ics)]
@@ -70,8 +70,8 @@ def bench_scenario(name: str, ics: int, repeats: int, overrides: dict | None = N
 
 def bench_ilqr_iteration(repeats: int = 30) -> list[dict]:
     """Time per iLQR iteration of the baseline (200 iterations max) after warm-up."""
-    from . import api
-    from .core.tracker.ilqr import solve_ilqr_baseline
+    from .. import api
+    from ..core.tracker.ilqr import solve_ilqr_baseline
 
     rows = []
     for name in ("cartpole", "unicycle", "quadrotor"):
@@ -122,11 +122,11 @@ def bench_batch(name: str, sizes=BATCH_SIZES, seed: int = 0) -> list[dict]:
     """Per batch size: solves per second batched and one by one (the same starts, at most
     ``SEQUENTIAL_STARTS``), their ratio, iterations, and memory per start. Each batch size is
     compiled (and run for one iteration) before it is timed."""
-    from . import api, scenarios
+    from .. import api, scenarios
 
     spec = api.resolve(name, ic=0, seed=seed)
     x0s = scenarios.initial_states(name, max(sizes), seed)
-    from .core.fused import compile_batch
+    from ..core.fused import compile_batch
 
     api.solve(spec)  # compile the single solve
     seq_times: list[float] = []
@@ -204,9 +204,9 @@ def main(args) -> int:
     print(f"(* trajax: a constant, not measured in this run: trajax's iLQR on cartpole, N = 40, measured {TRAJAX_MEASURED};"
           " no ratio is taken against it)")
     if args.graph:
-        from .launch import bench_graph, launch
+        from ..api.launcher import bench_graph, launch
 
-        from .graph.ring import ring_hop_ms
+        from .ring import ring_hop_ms
 
         hop, hop_single = ring_hop_ms(), ring_hop_ms(executor="single")
         goal = 3 * hop + 0.5

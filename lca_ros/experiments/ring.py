@@ -4,7 +4,7 @@ Each member takes a ``lca_msgs/Dual`` from its topic and publishes a fresh one (
 serialized like a node's, the size of a unicycle iteration's) on the next member's topic, so one
 round is three hops of what an ADMM iteration does three times, minus the layer arithmetic.
 
-``python -m lca_ros.graph.ring ROLE ROUNDS [TRANSPORT]`` runs one member; :func:`ring_hop_ms`
+``python -m lca_ros.experiments.ring ROLE ROUNDS [TRANSPORT]`` runs one member; :func:`ring_hop_ms`
 starts all three and returns the median time per hop.
 """
 
@@ -24,7 +24,7 @@ TOPICS = ("/lca_bench/ring/a", "/lca_bench/ring/b", "/lca_bench/ring/c")
 
 def _member(role: int, rounds: int, timeout: float = 60.0) -> None:
     from ..nodes import common as c
-    from .node import RosNode
+    from ..graph.node import RosNode
 
     node = RosNode(f"/lca_bench/ring{role}")
     pub = node.create_publisher(c.Dual, TOPICS[(role + 1) % 3], c.QOS_PROTOCOL)
@@ -67,9 +67,9 @@ def _member(role: int, rounds: int, timeout: float = 60.0) -> None:
 def ring_hop_ms(rounds: int = 500, timeout: float = 60.0, executor: str = "events") -> float:
     """Median milliseconds per hop around a three-process ring (see the module docstring); ``executor``
     ``events`` (rclpy's C++ EventsExecutor, the nodes' default) or ``single`` (SingleThreadedExecutor)."""
-    from .env import ros_environment
+    from ..graph.env import ros_environment
 
-    cmd = [sys.executable, "-m", "lca_ros.graph.ring"]
+    cmd = [sys.executable, "-m", "lca_ros.experiments.ring"]
     env = dict(ros_environment(), LCA_ROS_RCLPY_EXECUTOR=executor)
     others = [subprocess.Popen([*cmd, str(r), str(rounds)], stdout=subprocess.DEVNULL, env=env)
               for r in (1, 2)]

@@ -2,7 +2,7 @@
 
 Uses :class:`matplotlib.figure.Figure` with the Agg canvas directly (no pyplot, no global
 backend state). Each figure is built by one function taking the
-:class:`~lca_ros.sim.experiments.ExperimentResult`; :func:`make_figures` writes those of the
+:class:`~lca_ros.experiments.studies.ExperimentResult`; :func:`make_figures` writes those of the
 experiment and returns the file names (and any figure that failed, with its message).
 """
 
@@ -18,6 +18,10 @@ import numpy as np  # noqa: E402
 from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.patches import Rectangle as RectPatch  # noqa: E402
+
+from .noisy import noisy_closed_loop  # noqa: E402
+
+FIGURE_ROLLOUTS = 5  # noisy rollouts drawn in the linear figure
 
 COLORS = {"s": "tab:blue", "r": "tab:orange", "x": "tab:green", "ilqr": "tab:red", "box": "tab:blue"}
 
@@ -69,8 +73,6 @@ def _status(run) -> str:
 
 # ---- linear -------------------------------------------------------------------------------
 def linear(res, out: Path) -> list[str]:
-    from .experiments import FIGURE_ROLLOUTS, _noisy_closed_loop
-
     files = []
     for label, fname, noisy in (("Ours (deterministic)", "linear_deterministic.png", False),
                                 ("Ours (noise)", "linear_noise.png", True)):
@@ -85,7 +87,7 @@ def linear(res, out: Path) -> list[str]:
             ax.plot(s[:, 0], s[:, 1], "o-", color=COLORS["s"], ms=3, label="reference signal s")
             ax.plot(run.result.r[:, 0], run.result.r[:, 1], "s--", color=COLORS["r"], ms=3, label="final reference r")
             if noisy:
-                xc, xo = _noisy_closed_loop(run.spec, run.result, res.seed, 0, FIGURE_ROLLOUTS, stream=1)
+                xc, xo = noisy_closed_loop(run.spec, run.result, res.seed, 0, FIGURE_ROLLOUTS, stream=1)
                 for k in range(xc.shape[0]):
                     ax.plot(xo[k, :, 0], xo[k, :, 1], ":", color="0.6", lw=1,
                             label="open-loop rollouts (u = u^d)" if k == 0 else None)

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from lca_ros import scenarios
-from lca_ros.sim import experiments, tables
-from lca_ros.sim.paper import VARIANT_SUFFIX
-from lca_ros.sim_cli import main as sim_main
+from lca_ros.experiments import studies as experiments, tables
+from lca_ros.experiments.paper import VARIANT_SUFFIX
+from lca_ros.cli import main as sim_main
 
 N_ICS = 2
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -117,7 +117,7 @@ def test_same_initial_states_across_rows(all_result):
 
 
 def test_every_admm_row_has_its_paper_variant_row():
-    from lca_ros.sim.paper import paper_row
+    from lca_ros.experiments.paper import paper_row
 
     for name, exp in experiments.EXPERIMENTS.items():
         rows = {row.label: row for row in exp.rows}

@@ -1,4 +1,4 @@
-"""The paper's own numbers (Tables 1-3) as data, keyed by the row labels of the experiments.
+"""The paper's own numbers (Tables 1-3), from ``sim/experiments.yaml``, keyed by the row labels of the experiments.
 
 Each entry is ``(iterations_mean, iterations_std, success_percent, n_ics)``; the paper ran
 20 initial states per table. ``None`` where the paper reports no such row.
@@ -6,34 +6,20 @@ Each entry is ``(iterations_mean, iterations_std, success_percent, n_ics)``; the
 
 from __future__ import annotations
 
-PAPER_N_ICS = 20
+from ..scenarios.data import experiments as _data
+
+PAPER_N_ICS = int(_data()["paper_n_ics"])
 
 VARIANT_SUFFIX = ", paper's ADMM"
 """The label suffix of a row solved by the paper's algorithm (``--set variant=paper``); such a
 row shows the paper's number of the row it repeats."""
 
-#: Table 1 (cart-pole), Table 2 (unicycle), Table 3 (quadrotor).
+#: Table 1 (cart-pole), Table 2 (unicycle), Table 3 (quadrotor): ``sim/experiments.yaml``'s ``paper``.
 PAPER: dict[str, dict[str, tuple[float, float, float]]] = {
-    "cartpole": {
-        "Ours": (428.4, 328.7, 100.0),
-        "iLQR": (52.5, 41.4, 10.0),
-    },
-    "unicycle": {
-        "Ours": (117.1, 6.3, 100.0),
-        "Ours (corridor)": (214.1, 108.3, 100.0),
-        "Ours (low order)": (113.8, 5.9, 100.0),
-        "Ours (low order corr.)": (152.5, 51.5, 100.0),
-        "Ours (low order, corr., vel constr)": (386.7, 74.1, 100.0),
-        "iLQR": (6.6, 3.9, 20.0),
-    },
-    "quadrotor": {
-        "Ours": (500.5, 83.6, 100.0),
-        "Ours (low order)": (20103.6, 40500.0, 100.0),
-        "iLQR": (4.5, 1.0, 0.0),
-    },
-}
+    name: {label: tuple(float(v) for v in cell) for label, cell in e["paper"].items()}
+    for name, e in _data()["experiments"].items() if e.get("paper")}
 
-TABLE_NUMBER = {"cartpole": 1, "unicycle": 2, "quadrotor": 3}
+TABLE_NUMBER = {name: int(e["table"]) for name, e in _data()["experiments"].items() if e.get("table")}
 
 
 def paper_row(experiment: str, label: str) -> tuple[float, float, float] | None:

@@ -29,8 +29,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .graph.msgs import TYPE_NAMES
-from .nodes import NODES, common as c
+from ..graph.msgs import TYPE_NAMES
+from ..nodes import NODES, common as c
+from .problems import resolve
+from .solve import solve, summary
+from .spec import InputError
 
 DEFAULT_NODE_TIMEOUT = 30.0
 DEFAULT_STARTUP_TIMEOUT = 180.0
@@ -204,7 +207,7 @@ def _stop(procs: dict, grace: float = 5.0) -> None:
 
 def _result(spec, col: _Collector, closed_loop: dict | None):
     """The :class:`~lca_ros.core.admm.SolveResult` of solve 1 as the graph computed it."""
-    from .core.admm import SolveResult
+    from ..core.admm import SolveResult
 
     p = spec.problem
     K, t_end = col.final[1]
@@ -228,7 +231,6 @@ def _result(spec, col: _Collector, closed_loop: dict | None):
 
 def check_node_timeout(value) -> float:
     """``--set node_timeout=...`` (seconds): a finite number > 0; InputError otherwise."""
-    from .api import InputError
 
     ok = isinstance(value, (int, float)) and not isinstance(value, bool) and np.isfinite(value) and value > 0
     if not ok:
@@ -260,33 +262,32 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
     lca_ros.api.InputError : bad scenario/overrides (before anything starts).
     GraphError : a node died or never answered (names it); the others are stopped.
     """
-    from . import api
 
     t_enter = time.monotonic()
     overrides = dict(overrides or {})
     problem_overrides, graph_params = c.split_overrides(overrides)
-    spec = api.resolve(target, ic=ic, seed=seed, overrides=problem_overrides)
+    spec = resolve(target, ic=ic, seed=seed, overrides=problem_overrides)
     node_timeout = check_node_timeout(graph_params.get("node_timeout", DEFAULT_NODE_TIMEOUT))
     try:  # the plant's parameters, checked before anything starts
-        from .nodes.plant import DEFAULTS, check_mpc, make_step
+        from ..nodes.plant import DEFAULTS, check_mpc, make_step
 
         prm = c.check_params({**DEFAULTS, **graph_params})
         make_step(spec.problem, prm["plant_integrator"], prm["plant_substeps"], prm["mismatch"])
     except (ValueError, TypeError, AttributeError) as e:
-        raise api.InputError(f"bad node parameter: {e}") from None
+        raise InputError(f"bad node parameter: {e}") from None
     if mpc:
         try:
             check_mpc(spec.problem)
         except ValueError as e:
-            raise api.InputError(str(e)) from None
+            raise InputError(str(e)) from None
     log_dir = Path(log_dir or tempfile.mkdtemp(prefix="lca_ros_launch_"))
     log_dir.mkdir(parents=True, exist_ok=True)
-    from .graph.env import ros_environment
+    from ..graph.env import ros_environment
 
     try:  # every node starts on loopback unless the user widened discovery (lca_ros.graph.env)
         env = dict(ros_environment(), PYTHONUNBUFFERED="1", LCA_ROS_WATCH_PARENT="1")
     except ValueError as e:
-        raise api.InputError(str(e)) from None
+        raise InputError(str(e)) from None
 
     procs: dict[str, subprocess.Popen] = {}
     node = recorder = None
@@ -299,12 +300,12 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
         # background): Python then installs no KeyboardInterrupt handler of its own
         old_int = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
-        from .graph.node import RosNode
+        from ..graph.node import RosNode
 
         node = RosNode(c.LAUNCHER_NAME)
         log = node.get_logger()
         if record is not None:
-            from .graph.bag import BagRecorder
+            from ..graph.bag import BagRecorder
 
             recorder = BagRecorder(record, topics=RECORD_TOPICS).start()
         col = _Collector(node, verbose, recorder)
@@ -367,7 +368,7 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
         if not have_solution():
             raise GraphError("the plant finished but the first solve's solution was not received", node="/lca/dual")
         res = _result(spec, col, col.summary)
-        out = api.summary(spec, res)
+        out = summary(spec, res)
         out["closed_loop"] = {k: v for k, v in col.summary.items() if k != "x_final"}
         solves = {s: {"iterations": col.final[s][0], "solve_time_s": col.final[s][1] - col.requests[s]}
                   for s in sorted(col.final) if s in col.requests}
@@ -411,14 +412,13 @@ def bench_graph(scenario: str, ic: int = 0, seed: int = 0, overrides: dict | Non
     sees them), best of ``repeats`` launches. With ``mpc`` also the re-solve rate: solves after
     the first per second of closed loop, and their mean latency.
     """
-    from . import api
 
     problem_overrides, _ = c.split_overrides(overrides)
 
     def best_inprocess(extra):
-        spec = api.resolve(scenario, ic=ic, seed=seed, overrides={**problem_overrides, **extra})
-        api.solve(spec)
-        return min((api.solve(spec) for _ in range(max(1, repeats))), key=lambda r: r.wall_time_s)
+        spec = resolve(scenario, ic=ic, seed=seed, overrides={**problem_overrides, **extra})
+        solve(spec)
+        return min((solve(spec) for _ in range(max(1, repeats))), key=lambda r: r.wall_time_s)
 
     layered, default = best_inprocess({"fused": False}), best_inprocess({})
     runs = [launch(scenario, ic, seed, overrides, mpc=mpc, verbose=False, **launch_kwargs)

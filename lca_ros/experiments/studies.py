@@ -37,12 +37,12 @@ import numpy as np
 
 from .. import api
 from .. import scenarios as _scenarios
+from ..scenarios.data import experiments as experiments_data
 from . import tables
+from .noisy import noisy_closed_loop
 from .paper import VARIANT_SUFFIX
 
-NAMES = ("linear", "cartpole", "unicycle", "quadrotor", "obstacle")
 NOISE_SUCCESS_RADIUS = 0.5
-FIGURE_ROLLOUTS = 5
 
 
 @dataclass(frozen=True)
@@ -78,43 +78,16 @@ class Experiment:
     figures: tuple[str, ...]  # the PNG files it writes
 
 
-EXPERIMENTS: dict[str, Experiment] = {
-    e.name: e
-    for e in [
-        Experiment(
-            "linear", "2-D linear system (eq. 19), with and without disturbance", "linear2d",
-            with_paper_variant((Row("Ours (deterministic)", "linear2d"), Row("Ours (noise)", "linear2d-noise", noise=True))),
-            ("linear_deterministic.png", "linear_noise.png"),
-        ),
-        Experiment(
-            "cartpole", "Table 1: cart-pole", "cartpole",
-            with_paper_variant((Row("Ours", "cartpole"), Row("iLQR", "cartpole", "ilqr"),
-                                Row("Ours (rk4)", "cartpole-rk4"), Row("iLQR (rk4)", "cartpole-rk4", "ilqr"))),
-            ("cartpole_traces.png", "cartpole_rk4_traces.png"),
-        ),
-        Experiment(
-            "unicycle", "Table 2: unicycle", "unicycle",
-            with_paper_variant((Row("Ours", "unicycle"), Row("Ours (corridor)", "unicycle-corridor"),
-                                Row("Ours (low order)", "unicycle-loworder"),
-                                Row("Ours (low order corr.)", "unicycle-loworder-corridor"),
-                                Row("Ours (low order, corr., vel constr)", "unicycle-loworder-corridor-speed"),
-                                Row("iLQR", "unicycle", "ilqr"))),
-            ("unicycle_trajectories.png", "unicycle_corridor.png", "unicycle_loworder_speed.png",
-             "unicycle_convergence.png"),
-        ),
-        Experiment(
-            "quadrotor", "Table 3: quadrotor", "quadrotor",
-            with_paper_variant((Row("Ours", "quadrotor"), Row("Ours (low order)", "quadrotor-loworder"),
-                                Row("iLQR", "quadrotor", "ilqr"))),
-            ("quadrotor_3d.png",),
-        ),
-        Experiment(
-            "obstacle", "Unicycle with a rectangular obstacle (appendix, MIQP planner)", "unicycle",
-            with_paper_variant((Row("Ours (obstacle)", "unicycle-obstacle"),)),
-            ("unicycle_obstacle.png",),
-        ),
-    ]
-}
+def _experiment(name: str, d: dict) -> Experiment:
+    rows = tuple(Row(str(r["label"]), str(r["scenario"]), str(r.get("method", "admm")), bool(r.get("noise", False)))
+                 for r in d["rows"])
+    return Experiment(name, str(d["title"]), str(d["family"]),
+                      with_paper_variant(rows) if d.get("paper_variant", True) else rows, tuple(d.get("figures", ())))
+
+
+EXPERIMENTS: dict[str, Experiment] = {name: _experiment(name, d) for name, d in experiments_data()["experiments"].items()}
+"""The studies of ``sim/experiments.yaml``, in its order."""
+NAMES = tuple(EXPERIMENTS)
 
 
 def get(name: str) -> Experiment:
@@ -150,18 +123,6 @@ class Run:
         return self.result is not None
 
 
-def _noisy_closed_loop(spec, result, seed: int, ic: int, n_rollouts: int = 1, stream: int = 0):
-    from ..core.stochastic import closed_loop_rollouts, lqr_gain, open_loop_rollouts
-
-    p = spec.problem
-    C = np.asarray(p.C)
-    K = lqr_gain(p.A, p.B, C.T @ np.asarray(p.Q[0]) @ C, p.R)
-    s = [int(seed), int(ic), int(stream)]
-    xc, _ = closed_loop_rollouts(p.A, p.B, p.H, result.x, result.u, K, n_rollouts, seed=s)
-    xo, _ = open_loop_rollouts(p.A, p.B, p.H, result.x, result.u, n_rollouts, seed=s)
-    return xc, xo
-
-
 def solve_one(row: Row, ic: int, seed: int) -> Run:
     """Solve one (row, initial state) through the API; an exception becomes a failed entry."""
     entry: dict = {"ic": ic}
@@ -189,7 +150,7 @@ def _run(row: Row, ic: int, seed: int, spec, result, s: dict) -> Run:
     )
     run = Run(row, ic, entry, spec, result)
     if row.noise:
-        xc, xo = _noisy_closed_loop(spec, result, seed, ic)
+        xc, xo = noisy_closed_loop(spec, result, seed, ic)
         p = spec.problem
         err_c, err_o = p.terminal_error(xc[0, -1]), p.terminal_error(xo[0, -1])
         entry.update(
@@ -294,9 +255,10 @@ def table_notes(res: ExperimentResult) -> list[str]:
                          f"(u = u^d, same noise): mean terminal error {np.mean(ol):.4f}, success "
                          f"{100 * np.mean([e <= NOISE_SUCCESS_RADIUS for e in ol]):.0f} %.")
     if res.experiment.name == "cartpole":
+        rk4 = _scenarios.get("cartpole-rk4").data
         notes.append("cartpole is the authors' model (m_c = 10, force 5 tanh(u), Euler, N = 40); "
-                     f"cartpole-rk4 integrates with RK4, N = {_scenarios.CARTPOLE_RK4['horizon']}, "
-                     f"force limit {_scenarios.CARTPOLE_RK4['force_limit']:g} N.")
+                     f"cartpole-rk4 integrates with RK4, N = {rk4['horizon']}, "
+                     f"force limit {rk4['params']['force_limit']:g} N.")
     return notes
 
 

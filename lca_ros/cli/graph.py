@@ -8,11 +8,12 @@ from __future__ import annotations
 
 import sys
 
+from .common import CliError, add_problem_args, emit_summary, parse_set
+
 
 def cmd_run(args) -> int:
-    from .cli import CliError, parse_set
-    from .nodes import run_node
-    from .nodes.common import check_params, split_overrides
+    from ..nodes import run_node
+    from ..nodes.common import check_params, split_overrides
 
     params = dict(args.ros_params or {})
     if args.mpc:
@@ -27,8 +28,7 @@ def cmd_run(args) -> int:
 
 
 def cmd_launch(args) -> int:
-    from .cli import emit_summary, parse_set
-    from .launch import GraphError, launch
+    from ..api.launcher import GraphError, launch
 
     try:
         s = launch(args.scenario, ic=args.ic, seed=args.seed, overrides=parse_set(args.set), mpc=args.mpc,
@@ -44,8 +44,7 @@ def cmd_launch(args) -> int:
 
 
 def cmd_topic(args) -> int:
-    from .cli import CliError
-    from .graph import introspect as tools
+    from ..graph import introspect as tools
 
     if args.topic_command == "list":
         tools.topic_list(wait=args.wait, show_types=args.show_types, file=sys.stdout)
@@ -67,7 +66,7 @@ def cmd_topic(args) -> int:
 
 
 def cmd_node(args) -> int:
-    from .graph import introspect as tools
+    from ..graph import introspect as tools
 
     if args.node_command == "list":
         tools.node_list(wait=args.wait, file=sys.stdout)
@@ -81,7 +80,7 @@ def cmd_node(args) -> int:
 
 
 def cmd_param(args) -> int:
-    from .graph import params
+    from ..graph import params
 
     try:
         if args.param_command == "list":
@@ -100,10 +99,10 @@ def cmd_param(args) -> int:
     return 0
 
 
-def add_commands(sub, add_problem_args) -> None:
+def add_commands(sub) -> None:
     """Add ``run``, ``launch``, ``topic``, ``node`` to the ``lca-ros`` sub-parsers."""
-    from .nodes import NODES
-    from .nodes.common import GRAPH_KEYS
+    from ..nodes import NODES
+    from ..nodes.common import GRAPH_KEYS
 
     internal = ("wait_launcher", "watch_parent")
     node_params = ("--set also takes the node parameters "

@@ -1,0 +1,95 @@
+"""Solve a resolved problem (one start or a batch of starts) and summarise the answer."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from ..core.admm import SolveResult, solve_admm, solve_ilqr
+from ..core.problem import Problem
+from ..core.rollout import rollout
+from .spec import METHODS, InputError, Spec
+
+
+def solve(spec: Spec, method: str = "admm", **kwargs) -> SolveResult:
+    """Solve a resolved problem with ADMM (the layered controller) or the iLQR baseline."""
+    if method not in METHODS:
+        raise InputError(f"unknown method {method!r}; expected one of {list(METHODS)}")
+    if method == "ilqr":
+        return solve_ilqr(spec.problem, max_iters=spec.baseline_iters, **kwargs)
+    return solve_admm(spec.problem, spec.options, **kwargs)
+
+
+def with_x0(spec: Spec, x0) -> Spec:
+    """``spec`` started from ``x0`` instead (what ``resolve`` gives for that initial state)."""
+    return dataclasses.replace(spec, problem=spec.problem.replace(x0=np.asarray(x0, dtype=float)))
+
+
+def sequential_reason(spec: Spec, method: str = "admm") -> str | None:
+    """None when :func:`solve_batch` runs ``spec``'s starts in one batched call; else why not."""
+    from ..core.batch import sequential_reason as reason
+
+    return reason(spec.problem, spec.options, method)
+
+
+def solve_batch(spec: Spec, x0s, method: str = "admm", note=None) -> list[SolveResult]:
+    """Solve ``spec`` from each start of ``x0s: [B, n]`` (everything else shared): one
+    :class:`SolveResult` per start, equal to :func:`solve` of ``with_x0(spec, x0)``.
+
+    ADMM where the fused loop applies and the iLQR baseline run all starts in one compiled
+    call (:mod:`lca_ros.core.batch`); other problems (linear2d's LQR tracker, obstacles) are
+    solved one by one, said once through ``note(message)`` (default: a ``UserWarning``).
+    Summarise start ``i`` with ``summary(with_x0(spec, x0s[i]), results[i])``.
+    """
+    from ..core import batch
+
+    if method not in METHODS:
+        raise InputError(f"unknown method {method!r}; expected one of {list(METHODS)}")
+    try:
+        x0s = batch.check_starts(spec.problem, x0s)
+    except ValueError as e:
+        raise InputError(str(e)) from None
+    if method == "ilqr":
+        return batch.solve_ilqr_batch(spec.problem, x0s, max_iters=spec.baseline_iters)
+    if note is None:
+        import warnings
+
+        note = lambda msg: warnings.warn(msg, stacklevel=3)  # noqa: E731
+    return batch.solve_admm_batch(spec.problem, spec.options, x0s, note=note)
+
+
+def executed_terminal_error(problem: Problem, u: np.ndarray) -> float:
+    """Terminal error of the executed (noise-free, model) rollout of the returned inputs."""
+    x = rollout(problem.dynamics, problem.x0, u)
+    return problem.terminal_error(x[-1])
+
+
+def summary(spec: Spec, result: SolveResult) -> dict:
+    """The JSON object of ``lca-ros solve --json`` (see the README for the definitions)."""
+    p = spec.problem
+    err = executed_terminal_error(p, result.u)
+    viol = p.constraint_violation(result.r, result.a)
+    out = {
+        "scenario": spec.name,
+        "method": result.method,
+        "converged": bool(result.converged),
+        "stop_reason": result.history.get("stop_reason", "converged" if result.converged else "max_iters"),
+        "admm_iterations": int(result.iterations) if result.method == "admm" else 0,
+        "oracle_calls": int(result.oracle_calls),
+        "primal_residual": float(result.primal_residual),
+        "dual_residual": float(result.dual_residual),
+        "rho": float(result.rho),
+        "cost": p.cost(result.x, result.u),
+        "terminal_error": err,
+        "success": bool(err <= p.success_radius),
+        "constraint_violation": {k: float(v) for k, v in viol.items()},
+        "wall_time_s": float(result.wall_time_s),
+        "x0": np.asarray(p.x0).tolist(),
+        "x": np.asarray(result.x).tolist(),
+        "u": np.asarray(result.u).tolist(),
+        "r": np.asarray(result.r).tolist(),
+    }
+    if result.a is not None:
+        out["a"] = np.asarray(result.a).tolist()
+    return out

@@ -1,0 +1,23 @@
+"""``lca-ros bench``: medians and ratios side by side (:mod:`lca_ros.experiments.bench`)."""
+
+from __future__ import annotations
+
+
+def cmd_bench(args) -> int:
+    from ..experiments.bench import main as bench_main
+
+    return bench_main(args)
+
+
+
+def add_commands(sub) -> None:
+    """``bench``."""
+    p = sub.add_parser("bench", help="benchmark: medians and ratios side by side")
+    p.add_argument("scenarios", nargs="*", help="scenarios (default: a representative set)")
+    p.add_argument("--repeats", type=int, default=5)
+    p.add_argument("--ics", type=int, default=5, help="initial states per scenario")
+    p.add_argument("--graph", action="store_true", help="also time the node graph against the in-process solve")
+    p.add_argument("--batch", action="store_true",
+                   help="instead: batched solves per second at batch 1, 20, 200, 1000 against one-by-one solves, memory per start")
+    p.add_argument("--sizes", type=int, nargs="+", default=None, metavar="B", help="batch sizes for --batch")
+    p.set_defaults(func=cmd_bench)

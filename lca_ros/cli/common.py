@@ -1,0 +1,138 @@
+"""What every command shares: exit codes, errors, ``--set`` parsing, the problem arguments, summaries.
+
+Exit codes: 0 success (converged); 3 finished without converging (the JSON is still printed);
+2 bad input or an infeasible problem (one line on stderr naming it); 1 anything else.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from ..api import jsonsafe
+
+EXIT_OK, EXIT_ERROR, EXIT_INPUT, EXIT_NOT_CONVERGED = 0, 1, 2, 3
+#: the commands that create a ROS node (and so need a valid ROS_DOMAIN_ID)
+GRAPH_COMMANDS = ("launch", "run", "topic", "node", "param")
+
+
+class CliError(Exception):
+    def __init__(self, message: str, code: int = EXIT_INPUT):
+        super().__init__(message)
+        self.code = code
+
+
+def parse_set(pairs: list[str] | None) -> dict:
+    """``["tol=1e-3", "x0=[0, 1, 0]"]`` -> ``{"tol": 0.001, "x0": [0, 1, 0]}`` (YAML values)."""
+    import yaml
+
+    out = {}
+    for pair in pairs or []:
+        key, sep, value = pair.partition("=")
+        if not sep or not key.strip():
+            raise CliError(f"--set expects KEY=VALUE, got {pair!r}")
+        try:
+            parsed = yaml.safe_load(value)
+            if isinstance(parsed, str):  # YAML 1.1 reads "1e-8" as a string
+                try:
+                    parsed = float(parsed)
+                except ValueError:
+                    pass
+            out[key.strip()] = parsed
+        except yaml.YAMLError as e:
+            raise CliError(f"--set {key}: cannot parse value {value!r}: {e}") from None
+    return out
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """argparse, whose usage errors are one line on stderr (exit 2), as every other bad input."""
+
+    def error(self, message: str):
+        self.exit(EXIT_INPUT, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def parse_ic(text: str) -> int | range:
+    """``"K"`` -> ``K``; ``"A:B"`` -> ``range(A, B)`` (non-empty, ``A < B``); CliError otherwise."""
+    start, sep, stop = str(text).partition(":")
+    try:
+        if not sep:
+            return int(start)
+        a, b = int(start), int(stop)
+    except ValueError:
+        raise CliError(f"--ic expects K or A:B (integers), got {text!r}") from None
+    if a < 0:
+        raise CliError(f"--ic {text}: the range must start at 0 or later")
+    if b <= a:
+        raise CliError(f"--ic {text}: the range is {'empty' if a == b else 'reversed'} (A:B takes starts A..B-1, A < B)")
+    return range(a, b)
+
+
+def load_starts(path: str, n: int, what: str):
+    """The starts ``[B, n]`` of a ``.npy`` or ``.csv`` file (one start per row); CliError naming
+    the problem (missing file, wrong dimension, not numbers) otherwise."""
+    import numpy as np
+
+    try:
+        if path.endswith(".npy"):
+            x = np.load(path, allow_pickle=False)
+        elif path.endswith(".csv"):
+            x = np.loadtxt(path, delimiter=",", ndmin=2, comments="#")
+        else:
+            raise CliError(f"--x0-file {path}: expected a .npy or .csv file")
+        x = np.asarray(x, dtype=float)
+    except CliError:
+        raise
+    except (OSError, ValueError, TypeError) as e:
+        msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise CliError(f"--x0-file {path}: cannot read the starts: {msg}") from None
+    if x.ndim == 1 and x.shape[0] == n:
+        x = x[None]
+    if x.ndim != 2 or x.shape[0] < 1 or x.shape[1] != n:
+        raise CliError(f"--x0-file {path}: starts have shape {x.shape}, expected (B, {n}): the {what} state is {n}-D")
+    if not np.all(np.isfinite(x)):
+        raise CliError(f"--x0-file {path}: the starts must be finite numbers")
+    return x
+
+
+def add_problem_args(p: argparse.ArgumentParser, ic_range: bool = False) -> None:
+    p.add_argument("scenario", help="scenario name, path/to/problem.yaml, or module:function")
+    if ic_range:
+        p.add_argument("--ic", default="0", metavar="K|A:B",
+                       help="index of the seeded initial state (0-based), or a range A:B of them (starts A..B-1, "
+                            "solved as one batch; JSON {\"results\": [...]})")
+        p.add_argument("--x0-file", default=None, metavar="STARTS.npy|csv",
+                       help="solve from each row of this file (one start per row), as one batch")
+    else:
+        p.add_argument("--ic", type=int, default=0, help="index of the seeded initial state (0-based)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the initial-state draw")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override tol, rho, max_iters, tracker_iters, horizon, x0, cost_form, goal, or a system parameter")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def print_summary(s: dict, file=sys.stdout) -> None:
+    status = "converged" if s["converged"] else "NOT converged"
+    lines = [
+        f"{s['scenario']} [{s['method']}]: {status}",
+        f"  ADMM iterations {s['admm_iterations']}, oracle calls {s['oracle_calls']}, rho {s['rho']:g}",
+        f"  primal residual {s['primal_residual']:.3e}, dual residual {s['dual_residual']:.3e}",
+        f"  cost {s['cost']:.6g}, terminal error {s['terminal_error']:.4f} -> {'success' if s['success'] else 'failure'}",
+        f"  wall time {s['wall_time_s'] * 1e3:.1f} ms",
+    ]
+    for name, v in s.get("constraint_violation", {}).items():
+        lines.append(f"  {name}: worst violation {v:+.2e} ({'ok' if v <= 1e-6 else 'VIOLATED'})")
+    if "closed_loop" in s:
+        cl = s["closed_loop"]
+        fmt = lambda v: f"{v:.4g}" if isinstance(v, float) else str(v)  # noqa: E731
+        lines.append("  closed loop: " + ", ".join(f"{k.replace('_', ' ')} {fmt(v)}" for k, v in cl.items()
+                                               if not isinstance(v, (list, dict))))
+    print("\n".join(lines), file=file)
+
+
+def emit_summary(s: dict, as_json: bool) -> int:
+    """Print a solve summary (JSON or readable) and return its exit code (0 or 3)."""
+    if as_json:
+        print(jsonsafe.dumps(s))  # valid JSON: a non-finite value is null
+    else:
+        print_summary(s)
+    return EXIT_OK if s["converged"] else EXIT_NOT_CONVERGED

@@ -1,0 +1,88 @@
+"""``lca-ros scenarios`` and ``lca-ros solve``: the in-process solver (one start, or a batch)."""
+
+from __future__ import annotations
+
+import sys
+
+from ..api import jsonsafe
+from .common import EXIT_NOT_CONVERGED, EXIT_OK, CliError, add_problem_args, emit_summary, load_starts, parse_ic, parse_set
+
+
+def cmd_scenarios(args) -> int:
+    from ..scenarios import SCENARIOS
+
+    width = max(map(len, SCENARIOS))
+    for name, sc in SCENARIOS.items():
+        print(f"{name:<{width}}  {sc.summary}")
+    return EXIT_OK
+
+
+def cmd_solve(args) -> int:
+    from .. import api
+
+    ic = parse_ic(args.ic)
+    overrides = parse_set(args.set)
+    if isinstance(ic, range) or args.x0_file:
+        return solve_many(args, ic, overrides)
+    spec = api.resolve(args.scenario, ic=ic, seed=args.seed, overrides=overrides)
+    result = api.solve(spec, args.method)
+    return emit_summary(api.summary(spec, result), args.json)
+
+
+def solve_many(args, ic, overrides: dict) -> int:
+    """``--ic A:B`` or ``--x0-file``: every start in one batched solve; exit 0 when all converged."""
+    import time
+
+    import numpy as np
+
+    from .. import api, scenarios
+
+    if args.x0_file and (isinstance(ic, range) or str(args.ic) != "0"):
+        raise CliError("--x0-file and --ic exclude each other")
+    if "x0" in overrides:
+        raise CliError("--set x0 gives one start: use --x0-file for several")
+    first = ic.start if isinstance(ic, range) else 0
+    spec = api.resolve(args.scenario, ic=first, seed=args.seed, overrides=overrides)
+    p = spec.problem
+    if args.x0_file:
+        x0s = load_starts(args.x0_file, p.n, p.name)
+        labels = list(range(len(x0s)))
+    elif args.scenario in scenarios.SCENARIOS:
+        x0s = scenarios.initial_states(args.scenario, ic.stop, args.seed)[ic.start:]
+        labels = list(ic)
+    else:
+        x0s = np.stack([api.resolve(args.scenario, ic=k, seed=args.seed, overrides=overrides).problem.x0 for k in ic])
+        labels = list(ic)
+    t0 = time.perf_counter()
+    results = api.solve_batch(spec, x0s, args.method,
+                              note=lambda msg: print(f"lca-ros: note: {msg}", file=sys.stderr))
+    elapsed = time.perf_counter() - t0
+    summaries = [api.summary(api.with_x0(spec, x0), r) for x0, r in zip(x0s, results)]
+    if args.json:
+        print(jsonsafe.dumps({"results": summaries}))
+    else:
+        _print_batch(summaries, labels, "start" if args.x0_file else "ic", elapsed)
+    return EXIT_OK if all(s["converged"] for s in summaries) else EXIT_NOT_CONVERGED
+
+
+def _print_batch(summaries: list[dict], labels: list[int], label: str, elapsed: float, file=sys.stdout) -> None:
+    s0 = summaries[0]
+    conv = sum(s["converged"] for s in summaries)
+    succ = sum(s["success"] for s in summaries)
+    lines = [f"{s0['scenario']} [{s0['method']}]: {len(summaries)} starts, {conv} converged, {succ} successes; "
+             f"{elapsed:.2f} s ({1e3 * elapsed / len(summaries):.1f} ms per start)",
+             f"  {label:>6} {'converged':>10} {'ADMM it':>8} {'oracle':>7} {'cost':>12} {'term. err':>10} {'success':>8}"]
+    for k, s in zip(labels, summaries):
+        lines.append(f"  {k:>6} {'yes' if s['converged'] else 'NO':>10} {s['admm_iterations']:>8} {s['oracle_calls']:>7}"
+                     f" {s['cost']:>12.6g} {s['terminal_error']:>10.4f} {'yes' if s['success'] else 'no':>8}")
+    print("\n".join(lines), file=file)
+
+
+
+def add_commands(sub) -> None:
+    """``scenarios`` and ``solve``."""
+    sub.add_parser("scenarios", help="list the built-in scenarios").set_defaults(func=cmd_scenarios)
+    p = sub.add_parser("solve", help="solve one problem in-process (or a batch of starts: --ic A:B, --x0-file)")
+    add_problem_args(p, ic_range=True)
+    p.add_argument("--method", default="admm", choices=["admm", "ilqr"])
+    p.set_defaults(func=cmd_solve)

@@ -1,0 +1,69 @@
+"""What a solve starts from and what it returns: the warm starts (primal, dual) and :class:`SolveResult`."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .problem import Problem
+from .rollout import rollout
+
+
+@dataclass(frozen=True)
+class SolveResult:
+    """What a solve returns (ADMM or the iLQR baseline), with the history a plot needs.
+
+    ``x: [N+1, n]``, ``u: [N, m]``, ``r: [N+1, q]`` (for iLQR, ``C x``), ``a: [N, m]`` or None;
+    ``gains`` the final tracker's gains; ``history`` maps ``primal_residual``,
+    ``dual_residual``, ``rho``, ``tracker_iterations`` to per-iteration lists.
+    """
+
+    method: str
+    x: np.ndarray
+    u: np.ndarray
+    r: np.ndarray
+    a: np.ndarray | None
+    v: np.ndarray | None
+    w: np.ndarray | None
+    converged: bool
+    iterations: int
+    oracle_calls: int
+    primal_residual: float
+    dual_residual: float
+    rho: float
+    gains: object
+    wall_time_s: float
+    history: dict = field(default_factory=dict)
+
+
+def shift_plan(a, k: int) -> np.ndarray:
+    """A trajectory advanced by ``k`` steps: ``a[k:]`` padded with copies of its last row."""
+    a = np.asarray(a, dtype=float)
+    k = min(max(int(k), 0), a.shape[0])
+    return np.concatenate([a[k:], np.repeat(a[-1:], k, axis=0)])
+
+
+@dataclass(frozen=True)
+class DualStart:
+    """A warm start of the dual layer: scaled duals ``v: [N+1, q]``, ``w: [N, m]`` or None, rho."""
+
+    v: np.ndarray
+    w: np.ndarray | None
+    rho: float
+
+    def shifted(self, k: int) -> "DualStart":
+        """Advanced by ``k`` steps; the terminal multiplier ``v_N`` (the terminal cost's pull)
+        stays at the end, the stage ones move forward."""
+        v = np.asarray(self.v, dtype=float)
+        v = np.concatenate([shift_plan(v[:-1], k), v[-1:]])
+        return DualStart(v, None if self.w is None else shift_plan(self.w, k), self.rho)
+
+
+def initial_guess(problem: Problem, u_init=None) -> tuple[np.ndarray, np.ndarray]:
+    """``(x^0, u^0)``: the warm start (default ``u_ref`` at every step) and its rollout."""
+    N, m = problem.N, problem.m
+    u0 = np.tile(np.asarray(problem.u_ref, dtype=float), (N, 1)) if u_init is None else np.asarray(u_init, dtype=float)
+    if u0.shape != (N, m):
+        raise ValueError(f"u_init has shape {u0.shape}, expected {(N, m)}")
+    return rollout(problem.dynamics, problem.x0, u0), u0

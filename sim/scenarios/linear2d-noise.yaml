@@ -1,0 +1,13 @@
+# The built-in scenario `linear2d-noise` (`lca-ros solve linear2d-noise`). Copy this file to make your own:
+# `lca-ros solve my.yaml` reads the same keys (README, "Your own problem").
+name: linear2d-noise
+summary: "linear2d with process noise H = 0.1 I; closed loop adds -K_LQR (x - x^d)"
+system: linear2d          # lca_ros.systems.linear2d: x+ = A x + B u (eq. 19), already discrete
+dt: 1.0
+horizon: 20
+track: circle             # the planner tracks the circle s_t (lca_ros.systems.linear2d.reference_signal), no goal
+success: {indices: [0, 1], radius: 0.5}
+reference: all
+costs: {stage: 1.0, terminal: 1.0, input: 0.001}
+initial_state: {distribution: zeros}
+noise: 0.1                # H = 0.1 I: x+ = A x + B u + H w, w ~ N(0, I)

@@ -1,0 +1,136 @@
+"""The architecture as the tree shows it: no import circles, and each folder imports only what its
+``__init__`` docstring says it may (core imports no middleware; nothing imports the CLI).
+
+Every import counts, those inside functions too: a lazy import is still a dependency.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+PACKAGE = Path(__file__).resolve().parents[1] / "lca_ros"
+MIDDLEWARE = ("rclpy", "rcl_interfaces", "lca_msgs", "std_msgs", "nav_msgs", "geometry_msgs", "visualization_msgs",
+              "builtin_interfaces", "rosbags", "rosidl_runtime_py", "foxglove")
+
+#: folder -> the lca_ros folders (and loose modules) it may import, besides itself
+ALLOWED = {
+    "_jax": set(),
+    "core": {"_jax"},
+    "systems": {"_jax"},
+    "scenarios": {"core", "systems"},
+    "graph": set(),
+    "api": {"core", "systems", "scenarios", "graph", "nodes"},
+    "nodes": {"core", "systems", "api", "graph", "scenarios"},
+    "experiments": {"core", "systems", "scenarios", "api", "graph", "nodes"},
+    "faults": {"core", "systems", "scenarios", "api", "graph", "nodes", "experiments"},
+    "viz": {"core", "systems", "scenarios", "api", "graph", "nodes"},
+    "cli": {"core", "systems", "scenarios", "api", "graph", "nodes", "experiments", "faults", "viz"},
+    "__main__": {"cli"},
+    "__init__": set(),
+}
+
+
+def module_name(path: Path) -> str:
+    rel = path.relative_to(PACKAGE.parent).with_suffix("")
+    parts = list(rel.parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+MODULES = {module_name(p): p for p in sorted(PACKAGE.rglob("*.py"))}
+
+
+def imports_of(name: str) -> set[str]:
+    """The lca_ros modules ``name`` imports anywhere in its body (``from pkg import sub`` -> ``pkg.sub``)."""
+    path = MODULES[name]
+    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+    out: set[str] = set()
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.Import):
+            out.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")[: len(package.split(".")) - node.level + 1]
+                target = ".".join(base + ([node.module] if node.module else []))
+            else:
+                target = node.module or ""
+            for a in node.names:
+                sub = f"{target}.{a.name}"
+                out.add(sub if sub in MODULES else target)
+    return {m for m in out if m == "lca_ros" or m.startswith("lca_ros.")} | {
+        m.split(".")[0] for m in out if m.split(".")[0] in MIDDLEWARE}
+
+
+GRAPH = {name: imports_of(name) - {name} for name in MODULES}
+
+
+def folder(name: str) -> str:
+    parts = name.split(".")
+    return parts[1] if len(parts) > 1 else "__init__"
+
+
+def test_no_import_circles():
+    """Tarjan's strongly connected components of the module graph: each a single module."""
+    index, low, stack, on_stack, cycles = {}, {}, [], set(), []
+
+    def visit(v):
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on_stack.add(v)
+        for w in GRAPH[v] & MODULES.keys():
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            scc = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                scc.append(w)
+                if w == v:
+                    break
+            if len(scc) > 1:
+                cycles.append(sorted(scc))
+
+    for v in MODULES:
+        if v not in index:
+            visit(v)
+    assert not cycles, f"modules that import each other: {cycles}"
+
+
+@pytest.mark.parametrize("name", sorted(MODULES))
+def test_folder_imports_what_it_may(name):
+    own = folder(name)
+    allowed = ALLOWED[own] | {own}
+    bad = sorted(m for m in GRAPH[name] if m.startswith("lca_ros.") and folder(m) not in allowed)
+    assert not bad, f"{name} ({own}/) imports {bad}; {own}/ may import {sorted(ALLOWED[own])}"
+    if own in ("core", "systems", "scenarios", "api", "_jax"):
+        assert not GRAPH[name] & set(MIDDLEWARE) or name == "lca_ros.api.launcher", \
+            f"{name} imports middleware {sorted(GRAPH[name] & set(MIDDLEWARE))}"
+
+
+def test_nothing_imports_the_cli():
+    importers = sorted(n for n, deps in GRAPH.items() if folder(n) not in ("cli", "__main__")
+                       and any(folder(d) == "cli" for d in deps))
+    assert not importers, f"{importers} import the CLI"
+
+
+def test_every_folder_says_what_it_holds_and_may_import():
+    for init in sorted(PACKAGE.glob("*/__init__.py")):
+        doc = ast.get_docstring(ast.parse(init.read_text())) or ""
+        assert doc, f"{init.relative_to(PACKAGE.parent)} has no docstring"
+        assert "import" in doc, f"{init.relative_to(PACKAGE.parent)}: its docstring does not say what it may import"
+
+
+def test_the_top_level_is_the_design():
+    root = PACKAGE.parent
+    for name in ("pyproject.toml", "lca_ros", "msgs_schema", "tests", "sim", "README.md"):
+        assert (root / name).exists(), f"{name} missing at the top level"
+    loose = sorted(p.name for p in PACKAGE.glob("*.py") if p.name not in ("__init__.py", "__main__.py", "_jax.py"))
+    assert not loose, f"modules loose at lca_ros/'s root: {loose}"
