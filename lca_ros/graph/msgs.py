@@ -19,6 +19,7 @@ TYPE_NAMES = {
     "String": "std_msgs/msg/String", "Header": "std_msgs/msg/Header", "Time": "builtin_interfaces/msg/Time",
     "PoseStamped": "geometry_msgs/msg/PoseStamped", "Pose": "geometry_msgs/msg/Pose",
     "Point": "geometry_msgs/msg/Point", "Quaternion": "geometry_msgs/msg/Quaternion", "Path": "nav_msgs/msg/Path",
+    "MarkerArray": "visualization_msgs/msg/MarkerArray",
 }
 
 

@@ -25,6 +25,7 @@ _m = _messages()
 Reference, Trajectory, Dual, PlantState, SolveRequest = _m.Reference, _m.Trajectory, _m.Dual, _m.PlantState, _m.SolveRequest
 String, Header, Time = _m.String, _m.Header, _m.Time
 PoseStamped, Pose, Point, Quaternion, Path = _m.PoseStamped, _m.Pose, _m.Point, _m.Quaternion, _m.Path
+MarkerArray = _m.MarkerArray
 
 
 def stamp_now():
@@ -51,6 +52,7 @@ T_STATE = "/lca/plant/state"
 T_SUMMARY = "/lca/plant/summary"
 T_REF_PATH = "/lca/viz/reference_path"
 T_EXEC_PATH = "/lca/viz/executed_path"
+T_CONSTRAINTS = "/lca/viz/constraints"  # visualization_msgs/MarkerArray of the constraint sets, latched (lca_ros.viz)
 T_GOAL = "/lca/goal"
 T_SOLUTION_REFERENCE = "/lca/solution/reference"  # the final Reference of each solve, latched
 T_SOLUTION_TRAJECTORY = "/lca/solution/trajectory"  # the final Trajectory of each solve, latched

@@ -6,7 +6,8 @@ On ``SolveRequest(s)``: ``(x^0, u^0) = initial_guess(problem, u_init)``. On ``Du
     (r, a) = planner.update(C x^k + v^k, rho^k, u^k + w^k, x0)  ->  Reference(s, k+1)
 
 until ``Dual(s, k).converged`` or ``.finished``. Also publishes ``r`` as a Path on
-``/lca/viz/reference_path``. An infeasible planning problem is fatal (exit code 2).
+``/lca/viz/reference_path`` and, latched, the constraint sets as markers on ``/lca/viz/constraints``
+(:mod:`lca_ros.viz.markers`: at start, then around each solve's final plan). An infeasible planning problem is fatal (exit code 2).
 """
 
 from __future__ import annotations
@@ -36,7 +37,9 @@ class PlannerNode(c.SolverNode):
         self.sub_req = node.create_subscription(c.SolveRequest, c.T_REQUEST, self.on_request, c.QOS_PROTOCOL)
         self.sub_dual = node.create_subscription(c.Dual, c.T_DUAL, self.on_dual, c.QOS_PROTOCOL)
         self.sub_traj = node.create_subscription(c.Trajectory, c.T_TRAJECTORY, self.on_trajectory, c.QOS_PROTOCOL)
+        self.pub_markers = node.create_publisher(c.MarkerArray, c.T_CONSTRAINTS, c.QOS_LATCHED)
         self.warm_up()
+        self.publish_markers(spec.problem, None, log_skipped=True)
         c.announce_ready(node, self.pub_ready, [lambda: self.pub_ref.get_subscription_count() >= 2,
                                                 lambda: self.sub_dual.get_publisher_count() >= 1,
                                                 lambda: self.sub_traj.get_publisher_count() >= 1,
@@ -86,6 +89,7 @@ class PlannerNode(c.SolverNode):
             if msg.converged or msg.finished:
                 s.active = False
                 self.publish_path(s, final=True)
+                self.publish_markers(s.problem, self.last_r)
                 return
             p = s.problem
             C = np.asarray(p.C, dtype=float)
@@ -103,3 +107,12 @@ class PlannerNode(c.SolverNode):
         if self.last_r is not None and (final or now - self.last_path_t >= PATH_PERIOD_S):
             self.pub_path.publish(c.path_msg(c.positions(s.problem, self.last_r, reference=True)))
             self.last_path_t = now
+
+    def publish_markers(self, problem, plan, log_skipped: bool = False) -> None:
+        """The constraint sets as a MarkerArray, clipped to a view box around ``plan`` (latched)."""
+        from ..viz.markers import marker_array, scene
+
+        sc = scene(problem, plan)
+        if log_skipped and sc.not_drawn:
+            self.node.get_logger().info("constraint sets not drawn: " + "; ".join(sc.not_drawn))
+        self.pub_markers.publish(marker_array(sc, c.stamp_now()))
