@@ -26,6 +26,20 @@ def cmd_run(args) -> int:
     return run_node(args.node, args.scenario, ic=args.ic, seed=args.seed, overrides=overrides, params=params)
 
 
+def foxglove_options(args) -> dict:
+    """``--foxglove [--foxglove-port PORT] [--foxglove-all]`` as launch() arguments (CliError: a port
+    or --foxglove-all without --foxglove)."""
+    from .cli import CliError
+    from .viz.foxglove import DEFAULT_PORT
+
+    if not args.foxglove:
+        if args.foxglove_port is not None or args.foxglove_all:
+            raise CliError("--foxglove-port and --foxglove-all need --foxglove")
+        return {}
+    port = DEFAULT_PORT if args.foxglove_port is None else args.foxglove_port
+    return {"foxglove_port": port, "foxglove_all": args.foxglove_all}
+
+
 def cmd_launch(args) -> int:
     from .cli import emit_summary, parse_set
     from .launch import GraphError, launch
@@ -33,7 +47,7 @@ def cmd_launch(args) -> int:
     try:
         s = launch(args.scenario, ic=args.ic, seed=args.seed, overrides=parse_set(args.set), mpc=args.mpc,
                    record=args.record, timeout=args.timeout, startup_timeout=args.startup_timeout,
-                   log_dir=args.log_dir, verbose=not args.quiet)
+                   log_dir=args.log_dir, verbose=not args.quiet, **foxglove_options(args))
     except GraphError as e:
         print(f"lca-ros: error: {e}", file=sys.stderr)
         return e.code
@@ -123,6 +137,11 @@ def add_commands(sub, add_problem_args) -> None:
     p.add_argument("--startup-timeout", type=float, default=180.0, help="seconds allowed for start-up (JIT)")
     p.add_argument("--log-dir", default=None, help="directory for the node logs (default: a temporary one)")
     p.add_argument("--quiet", action="store_true", help="no launcher log lines on stderr")
+    p.add_argument("--foxglove", action="store_true",
+                   help="serve the graph's topics to Foxglove over a WebSocket on 127.0.0.1 (foxglove-sdk)")
+    p.add_argument("--foxglove-port", type=int, default=None, metavar="PORT", help="its port (default 8765)")
+    p.add_argument("--foxglove-all", action="store_true",
+                   help="also the per-iteration Reference, Trajectory and SolveRequest")
     p.set_defaults(func=cmd_launch)
 
     p = sub.add_parser("topic", help="topic introspection (list, echo, hz)")

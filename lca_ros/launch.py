@@ -38,10 +38,25 @@ RECORD_TOPICS = {topic: TYPE_NAMES[kind] for topic, kind in (
     (c.T_REQUEST, "SolveRequest"), (c.T_REFERENCE, "Reference"), (c.T_TRAJECTORY, "Trajectory"),
     (c.T_DUAL, "Dual"), (c.T_STATE, "PlantState"), (c.T_SUMMARY, "String"), (c.T_REF_PATH, "Path"),
     (c.T_EXEC_PATH, "Path"), (c.T_READY, "String"), (c.T_GOAL, "PoseStamped"),
-    (c.T_SOLUTION_REFERENCE, "Reference"), (c.T_SOLUTION_TRAJECTORY, "Trajectory"))}
+    (c.T_SOLUTION_REFERENCE, "Reference"), (c.T_SOLUTION_TRAJECTORY, "Trajectory"),
+    (c.T_CONSTRAINTS, "MarkerArray"))}
 # what the launcher waits to see a publisher of (with its recorder) before it says it is ready
 _AWAITED_TOPICS = (c.T_REQUEST, c.T_REFERENCE, c.T_TRAJECTORY, c.T_DUAL, c.T_SUMMARY, c.T_STATE,
-                   c.T_SOLUTION_REFERENCE, c.T_SOLUTION_TRAJECTORY)
+                   c.T_SOLUTION_REFERENCE, c.T_SOLUTION_TRAJECTORY, c.T_CONSTRAINTS)
+#: what ``--foxglove`` serves (``--foxglove-all`` adds the per-iteration Reference, Trajectory and
+#: the requests); the latched ones are read transient local and sent again to a new subscriber
+FOXGLOVE_TOPICS = (c.T_SOLUTION_REFERENCE, c.T_SOLUTION_TRAJECTORY, c.T_REF_PATH, c.T_EXEC_PATH,
+                   c.T_CONSTRAINTS, c.T_DUAL, c.T_STATE, c.T_SUMMARY)
+FOXGLOVE_ALL_TOPICS = FOXGLOVE_TOPICS + (c.T_REFERENCE, c.T_TRAJECTORY, c.T_REQUEST)
+FOXGLOVE_LATCHED = (c.T_SOLUTION_REFERENCE, c.T_SOLUTION_TRAJECTORY, c.T_CONSTRAINTS, c.T_SUMMARY)
+
+
+def foxglove_bridge(port: int, everything: bool = False):
+    """The (not yet started) :class:`~lca_ros.viz.foxglove.FoxgloveBridge` of the graph's topics."""
+    from .viz.foxglove import FoxgloveBridge
+
+    topics = FOXGLOVE_ALL_TOPICS if everything else FOXGLOVE_TOPICS
+    return FoxgloveBridge(port, {t: RECORD_TOPICS[t] for t in topics}, latched=FOXGLOVE_LATCHED)
 
 
 class GraphError(RuntimeError):
@@ -240,7 +255,8 @@ def check_node_timeout(value) -> float:
 def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = None, mpc: bool = False,
            record: str | os.PathLike | None = None, timeout: float | None = None,
            startup_timeout: float = DEFAULT_STARTUP_TIMEOUT, log_dir: str | os.PathLike | None = None,
-           verbose: bool = True, on_started=None) -> dict:
+           verbose: bool = True, on_started=None, foxglove_port: int | None = None,
+           foxglove_all: bool = False) -> dict:
     """Run the graph on ``target`` (as ``lca-ros solve``: ``ic``, ``seed``, ``overrides``) and return
     ``api.summary`` of its answer plus ``closed_loop`` and ``graph``.
 
@@ -254,6 +270,8 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
     startup_timeout : seconds for the nodes to start (JIT compile) and announce readiness.
     log_dir : where each node's log goes (default: a new temporary directory).
     on_started : ``callback({name: pid})`` once the processes run (tests use it).
+    foxglove_port : serve the graph's topics to Foxglove on ``ws://127.0.0.1:PORT`` (None: no bridge);
+        ``foxglove_all`` adds the per-iteration topics. A port out of range or in use is an InputError.
 
     Raises
     ------
@@ -279,6 +297,13 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
             check_mpc(spec.problem)
         except ValueError as e:
             raise api.InputError(str(e)) from None
+    if foxglove_port is not None:
+        from .viz.foxglove import check_port
+
+        try:
+            check_port(foxglove_port)
+        except ValueError as e:
+            raise api.InputError(str(e)) from None
     log_dir = Path(log_dir or tempfile.mkdtemp(prefix="lca_ros_launch_"))
     log_dir.mkdir(parents=True, exist_ok=True)
     from .graph.env import ros_environment
@@ -289,7 +314,7 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
         raise api.InputError(str(e)) from None
 
     procs: dict[str, subprocess.Popen] = {}
-    node = recorder = None
+    node = recorder = bridge = None
     old_term = old_int = None
     if threading.current_thread() is threading.main_thread():
         def _on_term(*_):
@@ -299,6 +324,11 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
         # background): Python then installs no KeyboardInterrupt handler of its own
         old_int = signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
+        if foxglove_port is not None:  # before any node: a port taken since the check is bad input too
+            try:
+                bridge = foxglove_bridge(foxglove_port, foxglove_all).start()
+            except RuntimeError as e:
+                raise api.InputError(f"--foxglove-port {foxglove_port}: {str(e).splitlines()[0]}") from None
         from .graph.node import RosNode
 
         node = RosNode(c.LAUNCHER_NAME)
@@ -388,6 +418,8 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
                 "total_s": time.monotonic() - t_enter,
             },
         }
+        if bridge is not None:
+            out["graph"]["foxglove"] = {"url": f"ws://127.0.0.1:{foxglove_port}", "sent": dict(bridge.counts)}
         return out
     finally:
         _stop(procs)
@@ -395,6 +427,8 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
             node.shutdown()
         if recorder is not None:
             recorder.stop()
+        if bridge is not None:
+            bridge.stop()
         for sig, old in ((signal.SIGTERM, old_term), (signal.SIGINT, old_int)):
             if old is not None:  # None: not set from Python, nothing to restore
                 signal.signal(sig, old)
