@@ -243,8 +243,11 @@ def _add_graph_commands(sub) -> None:
     from .graph_cli import add_commands as add_graph
     from .sim_cli import add_commands as add_experiment
 
+    from .viz.bagplot import add_commands as add_bag
+
     add_graph(sub, _add_problem_args)
     add_experiment(sub)
+    add_bag(sub)
 
 
 def main(argv: list[str] | None = None) -> int:
