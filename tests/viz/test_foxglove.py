@@ -327,3 +327,13 @@ def test_layout_file_is_the_generated_layout_of_served_topics():
     for series in plot["config"]["paths"]:
         topic, _, field = series["value"].rpartition(".")
         assert topic in FOXGLOVE_TOPICS and field in fields
+
+
+def test_foxglove_all_adds_the_per_iteration_topics():
+    from lca_ros.launch import foxglove_bridge
+
+    default, everything = foxglove_bridge(free_port()), foxglove_bridge(free_port(), everything=True)
+    assert set(everything.typed) - set(default.typed) == {c.T_REFERENCE, c.T_TRAJECTORY, c.T_REQUEST}
+    assert everything.typed[c.T_REFERENCE] == "lca_msgs/msg/Reference"
+    # latched: exactly the topics whose writers are transient local with depth 1 (solutions, markers, summary)
+    assert default.latched == {c.T_SOLUTION_REFERENCE, c.T_SOLUTION_TRAJECTORY, c.T_CONSTRAINTS, c.T_SUMMARY}
