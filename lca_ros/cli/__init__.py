@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import sys
 
-from . import bench, experiment, graph, solve
+from . import bag, bench, experiment, graph, solve
 from .common import EXIT_ERROR, EXIT_INPUT, EXIT_OK, GRAPH_COMMANDS, ArgumentParser, CliError
 
 
@@ -19,6 +19,7 @@ def build_parser() -> ArgumentParser:
     bench.add_commands(sub)
     graph.add_commands(sub)
     experiment.add_commands(sub)
+    bag.add_commands(sub)
     return parser
 
 
