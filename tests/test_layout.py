@@ -22,8 +22,8 @@ ALLOWED = {
     "systems": {"_jax"},
     "scenarios": {"core", "systems"},
     "graph": set(),
-    "api": {"core", "systems", "scenarios", "graph", "nodes"},
-    "nodes": {"core", "systems", "api", "graph", "scenarios"},
+    "api": {"core", "systems", "scenarios", "graph", "nodes", "viz"},  # viz: the launcher's Foxglove bridge
+    "nodes": {"core", "systems", "api", "graph", "scenarios", "viz"},  # viz: the planner's markers
     "experiments": {"core", "systems", "scenarios", "api", "graph", "nodes"},
     "faults": {"core", "systems", "scenarios", "api", "graph", "nodes", "experiments"},
     "viz": {"core", "systems", "scenarios", "api", "graph", "nodes"},

@@ -1,5 +1,5 @@
 """The ADMM layers as ROS 2 nodes, one process each (``lca-ros run NODE SCENARIO ...``).
-They import core, the API (problems) and the transport (:mod:`lca_ros.graph`); never the CLI.
+They import core, the API (problems), the transport (:mod:`lca_ros.graph`) and viz (markers); never the CLI.
 
 ``/lca/planner`` (eq. 6a), ``/lca/tracker`` (eq. 6b), ``/lca/dual`` (eq. 6c) and the simulated
 ``/lca/plant``. Each class is thin: the constructor creates publishers, subscriptions and
