@@ -9,6 +9,20 @@ from __future__ import annotations
 import sys
 
 
+MPC_MODES = ("shrinking", "receding")
+
+
+def with_mpc_mode(overrides: dict, mode: str | None) -> dict:
+    """``--mpc-mode`` as the plant's ``mpc_mode`` parameter (it wins over ``--set mpc_mode=``)."""
+    return overrides if mode is None else {**overrides, "mpc_mode": mode}
+
+
+def add_mpc_mode(p) -> None:
+    p.add_argument("--mpc-mode", choices=MPC_MODES, default=None,
+                   help="with --mpc: 'shrinking' (default: re-solve the remaining steps to the final time, then "
+                        "hold the final state for mpc_hold s) or 'receding' (the same horizon from every state)")
+
+
 def cmd_run(args) -> int:
     from .cli import CliError, parse_set
     from .nodes import run_node
@@ -17,7 +31,7 @@ def cmd_run(args) -> int:
     params = dict(args.ros_params or {})
     if args.mpc:
         params.setdefault("mpc", True)
-    overrides = parse_set(args.set)
+    overrides = with_mpc_mode(parse_set(args.set), args.mpc_mode)
     if args.node == "plant":  # its parameters, checked before rclpy starts (--ros-args win over --set)
         try:
             check_params({**split_overrides(overrides)[1], **params})
@@ -31,7 +45,8 @@ def cmd_launch(args) -> int:
     from .launch import GraphError, launch
 
     try:
-        s = launch(args.scenario, ic=args.ic, seed=args.seed, overrides=parse_set(args.set), mpc=args.mpc,
+        s = launch(args.scenario, ic=args.ic, seed=args.seed, overrides=with_mpc_mode(parse_set(args.set), args.mpc_mode),
+                   mpc=args.mpc,
                    record=args.record, timeout=args.timeout, startup_timeout=args.startup_timeout,
                    log_dir=args.log_dir, verbose=not args.quiet)
     except GraphError as e:
@@ -112,12 +127,14 @@ def add_commands(sub, add_problem_args) -> None:
                        epilog=node_params + "; ROS parameters as in ROS: --ros-args -p NAME:=VALUE (wins over --set)")
     p.add_argument("node", choices=NODES)
     add_problem_args(p)
-    p.add_argument("--mpc", action="store_true", help="plant: receding horizon")
+    p.add_argument("--mpc", action="store_true", help="plant: model predictive control (re-solves)")
+    add_mpc_mode(p)
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("launch", help="solve (and run the closed loop) on the node graph", epilog=node_params)
     add_problem_args(p)
-    p.add_argument("--mpc", action="store_true", help="receding horizon in the plant")
+    p.add_argument("--mpc", action="store_true", help="model predictive control in the plant (re-solves)")
+    add_mpc_mode(p)
     p.add_argument("--record", metavar="FILE", help="record every /lca topic to this rosbag2 (MCAP) directory")
     p.add_argument("--timeout", type=float, default=None, help="overall limit in seconds after start-up")
     p.add_argument("--startup-timeout", type=float, default=180.0, help="seconds allowed for start-up (JIT)")

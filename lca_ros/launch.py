@@ -248,7 +248,7 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
     ----------
     overrides : the ``--set`` pairs; node parameters (:data:`lca_ros.nodes.common.GRAPH_KEYS`,
         e.g. ``node_timeout``, ``mpc_every``, ``noise_std``) go to the nodes, the rest to ``api.resolve``.
-    mpc : receding horizon in the plant.
+    mpc : model predictive control in the plant (``mpc_mode``: shrinking, the default, or receding).
     record : rosbag2 MCAP directory recording every ``/lca`` topic.
     timeout : overall limit in seconds after start-up (None: none).
     startup_timeout : seconds for the nodes to start (JIT compile) and announce readiness.
@@ -268,13 +268,14 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
     spec = api.resolve(target, ic=ic, seed=seed, overrides=problem_overrides)
     node_timeout = check_node_timeout(graph_params.get("node_timeout", DEFAULT_NODE_TIMEOUT))
     try:  # the plant's parameters, checked before anything starts
-        from .nodes.plant import DEFAULTS, check_mpc, make_step
+        from .nodes.plant import DEFAULTS, check_mpc, hold_steps, make_step
 
         prm = c.check_params({**DEFAULTS, **graph_params})
         make_step(spec.problem, prm["plant_integrator"], prm["plant_substeps"], prm["mismatch"])
+        hold_steps(prm["mpc_hold"], spec.problem.dt)
     except (ValueError, TypeError, AttributeError) as e:
         raise api.InputError(f"bad node parameter: {e}") from None
-    if mpc:
+    if mpc and prm["mpc_mode"] == "receding":  # a shrinking horizon keeps every step's time index
         try:
             check_mpc(spec.problem)
         except ValueError as e:

@@ -79,7 +79,7 @@ QOS_SOLUTION_ALL = QoSProfile(depth=64, transient_local=True)
 #: ``--set`` keys that are node parameters, not problem/option overrides (see :func:`split_overrides`).
 GRAPH_KEYS = ("node_timeout", "plant_integrator", "plant_substeps", "mismatch", "noise", "noise_std",
               "noise_seed", "mpc_every", "mpc_steps", "mpc_max_iters", "mpc_deadline", "plant_rate_hz",
-              "wait_launcher", "watch_parent")
+              "wait_launcher", "watch_parent", "mpc_mode", "mpc_hold")
 
 
 # ---- ROS parameters ------------------------------------------------------------------------
@@ -128,6 +128,10 @@ PLANT_PARAMS = {
     "noise_std": Param("std of Gaussian noise added to the state each step", (0.0, 1e6), True),
     "noise_seed": Param("seed of the process noise", (0, 2**31 - 1), True),
     "wait_launcher": Param("wait for /lca/launcher before the first request", read_only=True),
+    "mpc_mode": Param("'shrinking' (re-solve the remaining steps to the final time) or 'receding' (the same "
+                      "horizon from every state)", read_only=True, choices=("shrinking", "receding")),
+    "mpc_hold": Param("shrinking: seconds the last feedback law holds the plan's final state after the final time",
+                      (0.0, 1e6), True),
 }
 
 
@@ -191,6 +195,10 @@ def check_params(params: dict, declared: dict | None = None, defaults: dict | No
     for k, v in params.items():
         if k in declared and k in defaults:
             out[k] = check_value(k, v, defaults[k], declared[k])
+    mismatch = out.get("mismatch")
+    bad = {k: v for k, v in mismatch.items() if not v > 0} if isinstance(mismatch, dict) else {}
+    if bad:
+        raise ValueError(f"mismatch factors must be > 0, got {bad}")
     return out
 
 
@@ -309,15 +317,17 @@ def parse_trajectory(msg, problem):
 
 # ---- arrays -> message -----------------------------------------------------------------------
 def request_msg(solve_id: int, x0, m: int, u_init=None, goal=None, warm_shift: int | None = None,
-                max_iterations: int = 0, deadline: float = 0.0):
-    """``warm_shift``: steps the previous plan advanced, to warm-start the duals (None: cold);
+                max_iterations: int = 0, deadline: float = 0.0, start_step: int = 0):
+    """``start_step``: the original time step the plan starts at (shrinking horizon; 0: none);
+    ``warm_shift``: steps the previous plan advanced, to warm-start the duals (None: cold);
     ``max_iterations``: this solve's ADMM budget (0: the options' ``max_iters``); ``deadline``:
     its time budget in seconds from the stamp (0: none)."""
     x0 = np.asarray(x0, dtype=float)
     return SolveRequest(header=make_header(FRAME), solve_id=int(solve_id), state_dim=x0.size, x0=to_field(x0),
                         input_dim=int(m), u_init=to_field(u_init), goal=to_field(goal),
                         warm_start=warm_shift is not None, shift=int(warm_shift or 0),
-                        max_iterations=int(max_iterations), deadline=float(deadline))
+                        max_iterations=int(max_iterations), deadline=float(deadline),
+                        start_step=int(start_step))
 
 
 def reference_msg(solve_id: int, k: int, r, a, rho: float):
@@ -385,6 +395,7 @@ class SolveState:
     k: int = 0
     active: bool = True
     key: object = None  # goal key of the layer objects
+    start: int = 0  # shrinking horizon: the original step the plan starts at (0: the problem as it is)
 
 
 class ProblemCache:
@@ -395,6 +406,7 @@ class ProblemCache:
         self.spec, self.target, self.ic, self.seed = spec, target, ic, seed
         self.overrides, self.logger = dict(overrides or {}), logger
         self._by_goal: dict = {None: spec.problem}
+        self._advanced: dict = {}  # (goal key, start step) -> the shrinking-horizon problem
 
     def base(self, goal=None):
         key = None if goal is None or np.allclose(goal, self.spec.problem.goal) else tuple(np.round(goal, 12))
@@ -409,8 +421,20 @@ class ProblemCache:
                 self._by_goal[key] = self.spec.problem
         return key, self._by_goal[key]
 
-    def for_request(self, x0, goal=None):
+    def advanced(self, key, base, start: int):
+        """``base`` (the problem of goal ``key``) advanced to original step ``start``, cached."""
+        from ..core.shrinking import advance
+
+        if (key, start) not in self._advanced:
+            self._advanced[(key, start)] = advance(base, start)
+        return self._advanced[(key, start)]
+
+    def for_request(self, x0, goal=None, start: int = 0):
+        """The problem of a request: the goal's, advanced to original step ``start`` (shrinking
+        horizon, :func:`lca_ros.core.shrinking.advance`) and from ``x0``."""
         key, base = self.base(goal)
+        if start:
+            return key, self.advanced(key, base, int(start)).replace(x0=np.asarray(x0, dtype=float))
         if np.array_equal(np.asarray(x0, dtype=float), np.asarray(base.x0, dtype=float)):
             return key, base
         return key, base.replace(x0=np.asarray(x0, dtype=float))
@@ -471,10 +495,13 @@ class SolverNode:
         x0, u_init, goal = parse_request(msg, self.spec.problem)
         if msg.solve_id <= self.current:
             return None
-        key, problem = self.cache.for_request(x0, goal)
+        start = int(msg.start_step)
+        if start >= self.spec.problem.N:
+            raise ValueError(f"SolveRequest.start_step: must be below the horizon {self.spec.problem.N}, got {start}")
+        key, problem = self.cache.for_request(x0, goal, start)
         x, u = initial_guess(problem, u_init)
         self.current = int(msg.solve_id)
-        self.solve = SolveState(self.current, problem, x0, x, u, k=self.first_iteration, key=key)
+        self.solve = SolveState(self.current, problem, x0, x, u, k=self.first_iteration, key=key, start=start)
         for name in self.buffers:
             drop_older(getattr(self, name), self.current)
         return self.solve

@@ -4,7 +4,8 @@ Parameters (ROS, :data:`~lca_ros.nodes.common.DUAL_PARAMS`): ``rho``, ``tol``, `
 residual-balancing settings; a change applies from the next solve. On ``SolveRequest(s)`` it builds the :class:`~lca_ros.core.dual.DualLayer` as
 :func:`~lca_ros.core.admm.solve_admm` does (:func:`~lca_ros.core.admm.make_dual_layer`)
 and publishes ``Dual(s, 0)``; a ``warm_start`` request (receding horizon) starts from the previous
-solve's ``v``, ``w``, ``rho`` advanced by ``shift`` steps.
+solve's ``v``, ``w``, ``rho`` advanced by ``shift`` steps (with a ``start_step``, shrinking horizon:
+every multiplier moves with its original step, :func:`~lca_ros.core.shrinking.shifted_duals`).
 On ``Trajectory(s, k)`` and ``Reference(s, k)`` (buffered by ``(solve_id, iteration)``)::
 
     (v, w, rho, residuals, converged) = dual.step(C x^k, r^k, u^k, a^k)  ->  Dual(s, k)
@@ -26,6 +27,7 @@ import numpy as np
 
 from ..core.admm import ADMMOptions, DualStart, initial_guess, make_dual_layer
 from ..core.dual import DualLayer
+from ..core.shrinking import shifted_duals
 from . import common as c
 
 
@@ -60,7 +62,9 @@ class DualNode(c.SolverNode):
             return
         p, start = s.problem, None
         if msg.warm_start and prev is not None and prev.v.shape == (p.N + 1, p.q):
-            start = DualStart(prev.v, prev.w, prev.rho).shifted(msg.shift)
+            start = DualStart(prev.v, prev.w, prev.rho)
+            # shrinking horizon: each multiplier stays at its original step; receding: v_N stays last
+            start = shifted_duals(start, msg.shift) if s.start else start.shifted(msg.shift)
         options = c.options_from_params(self.node, self.spec.options, c.DUAL_PARAMS)  # as set now
         self.layer = L = make_dual_layer(p, options, s.x, s.u, start)
         self.oracle_calls = 0

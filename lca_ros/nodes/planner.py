@@ -56,10 +56,14 @@ class PlannerNode(c.SolverNode):
         except InfeasiblePlanError:
             pass  # the first request reports it
 
-    def planner(self, key):
-        if key not in self._planners:
-            self._planners[key] = Planner(self.cache.base(None if key is None else np.asarray(key))[1])
-        return self._planners[key]
+    def planner(self, key, start: int = 0):
+        """The r-update of goal ``key``'s problem, advanced to original step ``start`` (shrinking
+        horizon; 0: the problem as it is), built once."""
+        if (key, start) not in self._planners:
+            base = self.cache.base(None if key is None else np.asarray(key))[1]
+            problem = self.cache.advanced(key, base, start) if start else base
+            self._planners[(key, start)] = Planner(problem)
+        return self._planners[(key, start)]
 
     @c.guarded
     def on_request(self, msg) -> None:
@@ -90,7 +94,7 @@ class PlannerNode(c.SolverNode):
             p = s.problem
             C = np.asarray(p.C, dtype=float)
             use_a = p.has_input_reference
-            plan = self.planner(s.key).update(s.x @ C.T + v, msg.rho, (s.u + w) if use_a else None, s.x0)
+            plan = self.planner(s.key, s.start).update(s.x @ C.T + v, msg.rho, (s.u + w) if use_a else None, s.x0)
             s.k += 1
             self.pub_ref.publish(c.reference_msg(s.solve_id, s.k, plan.r, plan.a, msg.rho))
             self.last_r = plan.r

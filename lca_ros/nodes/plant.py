@@ -31,6 +31,16 @@ warm start carries what is left into the next re-solve, since a re-solve that ke
 plant matters more than one that converges late (without the deadline, one slow re-solve makes
 the next start further ahead and slower still, until the swing-up of the cart-pole is lost).
 
+``mpc_mode``: ``shrinking`` (the default; every built-in task has a fixed final time) asks each
+re-solve for the remaining steps to the original final time ``N``: the request's ``start_step``
+``t+d`` tells the solver nodes to solve the problem advanced to that step
+(:func:`lca_ros.core.shrinking.advance`: costs and constraints at their original steps, fixed
+shapes), with the duals warm-started at the same original steps; no re-solve starts at or past
+``N``. After ``N`` the plant holds the last plan's final state for ``mpc_hold`` seconds (an LQR
+law around it, :func:`lca_ros.core.execution.hold_law`) (``N + round(mpc_hold / dt)`` steps in all; ``mpc_steps`` is not used).
+``receding`` re-solves the same horizon from every state (``mpc_steps`` steps, default ``2 N``)
+and refuses a time-indexed problem (:func:`check_mpc`).
+
 A PoseStamped on ``/lca/goal`` starts a new solve to that goal from the current state; a goal that
 is not finite, outside the problem's workspace, or (without a workspace) beyond
 :data:`MAX_GOAL_ABS` in any coordinate is logged and ignored (:func:`goal_rejected`). The
@@ -44,20 +54,40 @@ import numpy as np
 from .. import jsonsafe
 
 from ..core.admm import shift_plan
-from ..core.tracker import LinearGains
-from ..core.tracker.lqr import apply_2dof
+from ..core.execution import hold_law, make_plan, plan_input
 from . import common as c
 
-DEFAULTS = dict(mpc=False, mpc_every=5, mpc_steps=0, mpc_max_iters=0, mpc_deadline=0.8, plant_rate_hz=50.0,
+DEFAULTS = dict(mpc=False, mpc_mode="shrinking", mpc_hold=1.0, mpc_every=5, mpc_steps=0, mpc_max_iters=0,
+                mpc_deadline=0.8, plant_rate_hz=50.0,
                 plant_integrator="rk4", plant_substeps=10, mismatch={}, noise=False, noise_std=0.0, noise_seed=0,
                 wait_launcher=False)
 
 
 def make_step(problem, integrator: str = "rk4", substeps: int = 10, mismatch: dict | None = None):
-    """The true one-step map ``x_{t+1} = F(x_t, u_t)`` (noise-free; numpy in, numpy out)."""
+    """The true one-step map ``x_{t+1} = F(x_t, u_t)`` (noise-free; numpy in, numpy out).
+
+    ``mismatch`` scales the system's parameters (``{m_p: 1.1}``); its key :data:`INPUT_GAIN`
+    scales every input the plant receives (``F(x, g u)``; any system, the linear ones included).
+    Every factor must be a finite number > 0 (ValueError)."""
+    mismatch = dict(mismatch or {})
+    bad = {k: v for k, v in mismatch.items() if not (np.isfinite(v) and v > 0)}
+    if bad:
+        raise ValueError(f"mismatch factors must be > 0, got {bad}")
+    gain = float(mismatch.pop(INPUT_GAIN, 1.0))
+    step = _model_step(problem, integrator, substeps, mismatch)
+    if gain == 1.0:
+        return step
+    return lambda x, u: step(x, gain * np.asarray(u, dtype=float))
+
+
+#: The ``mismatch`` key that scales the plant's inputs (a gain error of the actuators).
+INPUT_GAIN = "u_gain"
+
+
+def _model_step(problem, integrator: str, substeps: int, mismatch: dict):
+    """:func:`make_step` without the input gain."""
     import jax
 
-    mismatch = dict(mismatch or {})
     if problem.is_linear:
         if mismatch:
             raise ValueError(f"mismatch {sorted(mismatch)}: {problem.name} is linear and has no parameters")
@@ -80,6 +110,15 @@ def make_step(problem, integrator: str = "rk4", substeps: int = 10, mismatch: di
                        int(substeps) if integrator == "rk4" else 1)
     fj = jax.jit(lambda x, u: f(x, u, 0))
     return lambda x, u: np.asarray(fj(np.asarray(x, dtype=float), np.asarray(u, dtype=float)))
+
+
+def hold_steps(hold_s, dt) -> int:
+    """Plant steps of a hold of ``hold_s`` seconds at sampling time ``dt`` (rounded; ValueError
+    for a negative or non-finite hold)."""
+    hold_s = float(hold_s)
+    if not (np.isfinite(hold_s) and hold_s >= 0):
+        raise ValueError(f"mpc_hold must be a number of seconds >= 0, got {hold_s:g}")
+    return int(round(hold_s / float(dt)))
 
 
 def check_mpc(problem) -> None:
@@ -141,13 +180,19 @@ class PlantNode:
         p = self.problem = spec.problem
         prm = c.declare(node, c.PLANT_PARAMS, DEFAULTS, DEFAULTS)
         self.mpc = bool(prm["mpc"])
-        if self.mpc:
+        self.shrinking = self.mpc and prm["mpc_mode"] == "shrinking"
+        if self.mpc and not self.shrinking:
             check_mpc(p)
+        self.task_start = 0  # shrinking: the step the fixed-final-time task began at (a new goal restarts it)
         self.every = int(prm["mpc_every"])
         self.max_iters = int(prm["mpc_max_iters"])
         # a re-solve's time budget: this fraction of the time to the next boundary (0: none)
         self.deadline = float(prm["mpc_deadline"]) * self.every / float(prm["plant_rate_hz"])
-        self.total = int(prm["mpc_steps"] or 2 * p.N) if self.mpc else p.N
+        self.hold = hold_steps(prm["mpc_hold"], p.dt)
+        if self.shrinking:  # to the final time, then hold the final state for mpc_hold seconds
+            self.total = p.N + self.hold
+        else:
+            self.total = int(prm["mpc_steps"] or 2 * p.N) if self.mpc else p.N
         self.step_fn = make_step(p, prm["plant_integrator"], prm["plant_substeps"], prm["mismatch"])
         self.noise, self.noise_std = bool(prm["noise"]), float(prm["noise_std"])
         self.rng = np.random.default_rng(int(prm["noise_seed"]))
@@ -159,6 +204,8 @@ class PlantNode:
         self.predict = make_step(p, "model")  # the model the solvers plan with (no mismatch, no noise)
         for f in (self.step_fn, self.predict):  # compile
             f(np.asarray(p.x0, dtype=float), np.asarray(p.u_ref, dtype=float))
+        if self.shrinking:  # the hold's linearisation, traced once before the loop runs
+            hold_law(p, p.x0)
         self.x = np.asarray(p.x0, dtype=float)
         self.goal = None
         self.t = 0  # steps executed
@@ -211,10 +258,11 @@ class PlantNode:
             shift = min(self.plan_t + ahead, self.plan["u"].shape[0])
             u_init = shift_plan(self.plan["u"], shift)
         self.solve_id += 1
-        self.outstanding = (self.solve_id, self.t + ahead, self.t)
+        start_step = self.t + ahead - self.task_start if self.shrinking else 0
+        self.outstanding = (self.solve_id, self.t + ahead, self.t, start_step)
         x0 = self.x if x0 is None else x0
         self.pub_req.publish(c.request_msg(self.solve_id, x0, self.problem.m, u_init, self.goal, shift,
-                                           max_iterations, deadline))
+                                           max_iterations, deadline, start_step))
 
     # ---- the solution ------------------------------------------------------------------------
     @c.guarded
@@ -233,14 +281,15 @@ class PlantNode:
         are both here; older solutions are dropped."""
         if self.outstanding is None:
             return
-        s, t_start, t_asked = self.outstanding
+        s, t_start, t_asked, start_step = self.outstanding
         c.drop_older(self.refs, s)
         c.drop_older(self.trajs, s)
         k = next((k for (sid, k) in self.trajs if sid == s and (sid, k) in self.refs), None)
         if k is None:
             return
         x, u, gains = self.trajs.pop((s, k))
-        plan = dict(x=x, u=u, gains=gains, r=self.refs.pop((s, k)))
+        # end: the plan's index of the final time (shrinking: N - start_step; past it, padding)
+        plan = make_plan(x, u, gains, self.refs.pop((s, k)), end=u.shape[0] - start_step)
         self.outstanding = None
         self.solves += 1
         if t_start > t_asked:  # a re-solve: the steps it took are the next one's look-ahead
@@ -262,32 +311,17 @@ class PlantNode:
             self.node.get_logger().warn(f"ignored goal {goal.tolist()}: {reason}")
             return
         self.goal = goal
+        self.task_start = 0 if self.done else self.t  # shrinking: the new task's final time is N steps from now
+        if self.shrinking:
+            self.total = self.task_start + self.problem.N + self.hold
         self.node.get_logger().info(f"new goal {goal.tolist()}: new solve from the current state")
         if self.outstanding is None:
             self.request()
 
     # ---- the closed loop -----------------------------------------------------------------------
     def control(self, x, ahead: int = 0) -> np.ndarray:
-        """The current plan's law at state ``x``, ``ahead`` steps from now."""
-        P, t = self.plan, self.plan_t + ahead
-        xs, us, g, r = P["x"], P["u"], P["gains"], P["r"]
-        N = us.shape[0]
-        xd = xs[min(t, N)]
-        if isinstance(g, LinearGains):
-            if t < N:
-                u = apply_2dof(g, r, t, xd if self.K_lqr is not None else x)
-                if self.K_lqr is not None:
-                    u = u - self.K_lqr @ (x - xd)
-            else:
-                K = self.K_lqr if self.K_lqr is not None else g.K_fb[N - 1]
-                u = us[N - 1] - K @ (x - xd)
-        else:
-            tt = min(t, N - 1)
-            u = us[tt] + g.K[tt] @ (x - xd)
-        box = self.problem.input_box
-        if box is not None:
-            u = np.clip(u, box.lower, box.upper)
-        return np.asarray(u, dtype=float)
+        """The current plan's law at state ``x``, ``ahead`` steps from now (:func:`plan_input`)."""
+        return plan_input(self.plan, self.plan_t + ahead, x, self.problem.input_box, self.K_lqr)
 
     def predicted(self, u, steps: int) -> np.ndarray:
         """The model's state ``steps`` steps from now: ``u`` applied now, then the plan's law."""
@@ -303,8 +337,11 @@ class PlantNode:
             (self.plan, start), self.waiting = self.waiting, None
             self.plan_t = self.t - start
         p = self.problem
+        if self.shrinking and self.plan_t >= self.plan["end"] and "hold" not in self.plan:
+            self.plan["hold"] = hold_law(p, self.plan["x"][self.plan["end"]])  # past the final time: hold
         u = self.control(self.x)
-        if self.mpc and self.t + self.ahead < self.total and self.t % self.every == 0 \
+        last = self.task_start + p.N if self.shrinking else self.total  # no re-solve at or past it
+        if self.mpc and self.t + self.ahead < last and self.t % self.every == 0 \
                 and self.t != getattr(self, "_last_boundary", -1):
             self._last_boundary = self.t
             if self.outstanding is not None:
@@ -322,7 +359,7 @@ class PlantNode:
         self.t += 1
         self.plan_t += 1
         xs = self.plan["x"]
-        err = float(np.linalg.norm(self.x - xs[min(self.plan_t, xs.shape[0] - 1)]))
+        err = float(np.linalg.norm(self.x - xs[min(self.plan_t, self.plan["end"])]))
         viol = violation(p, self.x, min(self.t, p.N))
         self.errors.append(err)
         self.violations.append(viol)

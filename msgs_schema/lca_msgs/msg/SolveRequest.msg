@@ -23,3 +23,8 @@ uint32 max_iterations
 # Time budget in seconds from header.stamp, 0 = none: the solve ends at the last ADMM iteration
 # that fits in it (a receding-horizon loop asks for its re-solves to land before they are needed).
 float64 deadline
+# Shrinking horizon (fixed final time): the original time step this plan's first state is at,
+# 0 = the problem as it is. The nodes re-solve the problem advanced to that step
+# (lca_ros.core.shrinking.advance: costs and constraints at their original steps, the steps past
+# the final time masked) and warm-start the duals at the same original steps.
+uint32 start_step
