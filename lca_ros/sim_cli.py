@@ -21,7 +21,8 @@ def add_commands(sub) -> None:
     from .sim.experiments import NAMES
 
     p = sub.add_parser("experiment", help="run a study of the paper (tables 1-3, figures) over seeded initial states")
-    p.add_argument("name", metavar="NAME", help=f"one of {', '.join(NAMES)}, all")
+    p.add_argument("name", metavar="NAME", help=f"one of {', '.join(NAMES)}, all (the paper's tables), or "
+                   "closed-loop (the robustness study of the closed loop, not part of all)")
     p.add_argument("--ics", type=int, default=20, help="initial states per row (default 20, as the paper)")
     p.add_argument("--seed", type=int, default=0, help="seed of the initial-state draw")
     p.add_argument("--out", default=None, help="output folder (default results/NAME; for all, results/ with one folder per study)")
@@ -29,6 +30,8 @@ def add_commands(sub) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.add_argument("--no-batch", action="store_true",
                    help="solve every initial state on its own (default: a row's starts in one batched call where its solver batches)")
+    p.add_argument("--graph-ics", type=int, default=None,
+                   help="closed-loop: starts of the node-graph MPC row per system (default: --ics, at most 5; 0: none)")
     p.set_defaults(func=cmd_experiment)
 
 
@@ -40,6 +43,10 @@ def _error(msg: str) -> int:
 def cmd_experiment(args) -> int:
     from .sim import experiments, tables
 
+    if args.name == "closed-loop":
+        from .sim.closed_loop import cmd_closed_loop
+
+        return cmd_closed_loop(args)
     if args.name != "all" and args.name not in experiments.EXPERIMENTS:
         return _error(f"unknown experiment {args.name!r}; expected one of {', '.join(experiments.NAMES)}, all")
     if args.ics < 1:

@@ -24,6 +24,8 @@ within 0.5 s.
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 from .tracker import LinearGains
@@ -63,6 +65,18 @@ def plan_input(plan: dict, t: int, x, input_box=None, K_lqr=None, feedback: bool
     return np.asarray(u, dtype=float)
 
 
+@lru_cache(maxsize=16)
+def _jacobians(dynamics):
+    """Jitted ``(x, u) -> (f, df/dx)`` and ``(x, u) -> (f, df/du)`` of ``dynamics`` at step 0,
+    as ``(fx, fu)`` with ``fx`` returning ``(df/dx, df/du)``."""
+    import jax
+
+    f = lambda x, u: dynamics(x, u, 0)  # noqa: E731
+    jac = jax.jit(lambda x, u: (jax.jacobian(f, 0)(x, u), jax.jacobian(f, 1)(x, u)))
+    fu = jax.jit(lambda x, u: (f(x, u), jax.jacobian(f, 1)(x, u)))
+    return jac, fu
+
+
 #: Riccati iterations of the hold gain (a horizon long enough for the gain to settle).
 HOLD_RICCATI_STEPS = 200
 
@@ -76,22 +90,17 @@ def hold_law(problem, x_final) -> tuple[np.ndarray, np.ndarray]:
     terminal weight ``C^T Q_N C`` as stage and terminal cost and input cost ``R``, from
     :data:`HOLD_RICCATI_STEPS` Riccati iterations (so an uncontrollable direction, the unicycle's
     sideways one at rest, leaves a finite gain)."""
-    import jax
-    import jax.numpy as jnp
-
-    x = jnp.asarray(x_final, dtype=float)
-    f = lambda u: problem.dynamics(x, u, 0)  # noqa: E731
+    x = np.asarray(x_final, dtype=float)
+    fx, fu = _jacobians(problem.dynamics)
     u_ref = np.asarray(problem.u_ref, dtype=float)
     u, lam = u_ref.copy(), 1e-6
     for _ in range(20):
-        B = np.asarray(jax.jacobian(f)(jnp.asarray(u)))
-        res = np.asarray(f(jnp.asarray(u))) - np.asarray(x)
-        du = np.linalg.solve(B.T @ B + lam * np.eye(u.size), -(B.T @ res + lam * (u - u_ref)))
+        res, B = (np.asarray(a) for a in fu(x, u))
+        du = np.linalg.solve(B.T @ B + lam * np.eye(u.size), -(B.T @ (res - x) + lam * (u - u_ref)))
         u = u + du
         if np.max(np.abs(du)) < 1e-10:
             break
-    A = np.asarray(jax.jacobian(lambda z: problem.dynamics(z, jnp.asarray(u), 0))(x))
-    B = np.asarray(jax.jacobian(f)(jnp.asarray(u)))
+    A, B = (np.asarray(a) for a in fx(x, u))
     C = np.asarray(problem.C, dtype=float)
     Q = C.T @ np.asarray(problem.Q, dtype=float)[-1] @ C
     R = np.asarray(problem.R, dtype=float)

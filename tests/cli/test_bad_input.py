@@ -97,6 +97,11 @@ ROWS = [
     ((*L, "--set", "noise_std=-1"), {}, "noise_std must be a number in [0, 1e+06], got -1"),
     ((*L, "--set", "plant_substeps=0"), {}, "plant_substeps must be an integer in [1, 10000], got 0"),
     ((*L, "--mpc", "--set", "mpc_deadline=2"), {}, "mpc_deadline must be a number in [0, 1], got 2"),
+    ((*L, "--mpc", "--mpc-mode", "sideways"), {}, "invalid choice: 'sideways'"),
+    ((*L, "--mpc", "--set", "mpc_mode=sideways"), {}, "mpc_mode must be one of ['shrinking', 'receding']"),
+    ((*L, "--mpc", "--set", "mpc_hold=-1"), {}, "mpc_hold must be a number in [0, 1e+06], got -1"),
+    ((*L, "--set", "mismatch={u_gain: 0}"), {}, "mismatch factors must be > 0, got {'u_gain': 0.0}"),
+    ((*L, "--set", "mismatch={u_gain: -1.1}"), {}, "mismatch factors must be > 0, got {'u_gain': -1.1}"),
     ((*L, "--set", "plant_integrator=euler"), {}, "plant_integrator must be one of ['rk4', 'model'], got 'euler'"),
     ((*L, "--set", "noise=maybe"), {}, "noise must be true or false, got 'maybe'"),
     ((*L, "--set", "mismatch=[1, 2]"), {}, "mismatch must be a mapping of names to numbers"),
@@ -110,8 +115,14 @@ ROWS = [
     # ---- run: the plant's parameters, then the domain id, before rclpy starts ---------------
     (("run", "plant", "unicycle", "--set", "plant_rate_hz=0"), {}, "plant_rate_hz must be a number in"),
     (("run", "plant", "unicycle", "--mpc", "--set", "mpc_every=0"), {}, "mpc_every must be an integer in"),
+    (("run", "plant", "unicycle", "--mpc", "--mpc-mode", "sideways"), {}, "invalid choice: 'sideways'"),
+    (("run", "plant", "unicycle", "--set", "mismatch={u_gain: 0}"), {}, "mismatch factors must be > 0"),
+    (("run", "plant", "unicycle", "--set", "mpc_hold=-0.5"), {}, "mpc_hold must be a number in"),
     (("run", "plant", "unicycle", "--ros-args", "-p", "plant_substeps:=0"), {}, "plant_substeps must be an integer in"),
     (("run", "dual", "unicycle"), DOMAIN, "ROS_DOMAIN_ID must be in 0..232, got 999"),
+    # ---- experiment closed-loop ---------------------------------------------------------------
+    (("experiment", "closed-loop", "--ics", "0"), {}, "--ics must be >= 1, got 0"),
+    (("experiment", "closed-loop", "--graph-ics", "-1"), {}, "--graph-ics must be >= 0, got -1"),
     # ---- introspection tools ------------------------------------------------------------------
     (("topic", "list"), DOMAIN, "ROS_DOMAIN_ID must be in 0..232, got 999"),
     (("topic", "echo", "/lca/dual"), DOMAIN, "ROS_DOMAIN_ID must be in 0..232, got 999"),

@@ -18,7 +18,7 @@ pytestmark = [pytest.mark.graph, pytest.mark.timeout(300)]
 
 def test_echo_hz_node_list_on_a_running_graph(cli, run_cli, wait_stderr):
     _run = run_cli
-    graph = cli("launch", "unicycle", "--mpc", "--set", "mpc_steps=3000", "--json")
+    graph = cli("launch", "unicycle", "--mpc", "--mpc-mode", "receding", "--set", "mpc_steps=3000", "--json")
     wait_stderr(graph, r"graph ready")
     echo = _run("topic", "echo", "/lca/plant/state", "--once", "--timeout", "60")
     assert echo.returncode == 0, echo.stderr
@@ -40,7 +40,7 @@ def test_echo_hz_node_list_on_a_running_graph(cli, run_cli, wait_stderr):
 
 def test_ctrl_c_stops_a_launch_that_inherited_it_ignored(cli, wait_stderr):
     """A job a script starts in the background inherits SIGINT ignored; `kill -INT` still stops it."""
-    graph = cli("launch", "unicycle", "--mpc", "--set", "mpc_steps=3000", sigint_ignored=True)
+    graph = cli("launch", "unicycle", "--mpc", "--mpc-mode", "receding", "--set", "mpc_steps=3000", sigint_ignored=True)
     wait_stderr(graph, r"graph ready")
     graph.send_signal(signal.SIGINT)
     assert _stop_or_explain(graph) == 130
@@ -91,7 +91,8 @@ def test_launch_bad_input_exit_2(run_cli):
 
 def test_mpc_on_a_time_varying_problem_exit_2(run_cli):
     """Refused, naming what varies, by the launcher and by a plant run on its own."""
-    for cmd in (("launch", "linear2d", "--mpc", "--quiet"), ("run", "plant", "linear2d", "--mpc")):
+    for cmd in (("launch", "linear2d", "--mpc", "--mpc-mode", "receding", "--quiet"),
+                ("run", "plant", "linear2d", "--mpc", "--mpc-mode", "receding")):
         out = run_cli(*cmd)
         assert out.returncode == 2 and "stage cost (Q_t, g_t) changes with t" in out.stderr, out.stderr
 
@@ -123,7 +124,7 @@ def test_silent_node_is_named_after_node_timeout(cli, pid_alive, wait_stderr):
 def test_frozen_node_is_named_during_mpc(cli, run_cli, pid_alive, wait_stderr, frozen):
     """A stopped layer node is a fault even while the plant keeps stepping (its PlantState
     messages are no answer from the solvers): named after node_timeout, every process stopped."""
-    graph = cli("launch", "unicycle", "--mpc", "--set", "mpc_steps=3000", "--set", "node_timeout=3")
+    graph = cli("launch", "unicycle", "--mpc", "--mpc-mode", "receding", "--set", "mpc_steps=3000", "--set", "node_timeout=3")
     lines, pids = _until_ready(graph, wait_stderr)
     echo = run_cli("topic", "echo", "/lca/plant/state", "--once", "--timeout", "60")
     assert echo.returncode == 0, echo.stderr  # the closed loop runs: the first solve is done

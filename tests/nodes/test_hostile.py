@@ -102,7 +102,7 @@ def test_non_finite_and_far_goals_are_ignored(tmp_path):
             time.sleep(0.1)
         time.sleep(1.0)
 
-    out = _with_injector(inject, "unicycle", mpc=True, overrides={"mpc_steps": 120}, log_dir=tmp_path,
+    out = _with_injector(inject, "unicycle", mpc=True, overrides={"mpc_mode": "receding", "mpc_steps": 120}, log_dir=tmp_path,
                          verbose=False)
     assert sent.is_set()
     log = (tmp_path / "plant.log").read_text()

@@ -129,7 +129,7 @@ def test_malformed_message_is_logged_and_dropped(tmp_path):
 
 
 def test_mpc_unicycle_with_noise_reaches_goal():
-    out = launch("unicycle", overrides={"noise_std": 0.02, "noise_seed": 3}, mpc=True, verbose=False)
+    out = launch("unicycle", overrides={"mpc_mode": "receding", "noise_std": 0.02, "noise_seed": 3}, mpc=True, verbose=False)
     cl = out["closed_loop"]
     assert cl["steps"] == 40
     assert cl["mpc_solves"] >= 2
@@ -142,7 +142,8 @@ def test_mpc_plans_start_where_the_plant_will_be():
     """Every re-solve starts from the model's prediction of the state at the step its plan is first
     used, so on the model itself (no noise, a plant slow enough that no re-solve overruns) each
     plan is retraced exactly, re-solve after re-solve."""
-    out = launch("unicycle", mpc=True, overrides={"mpc_every": 1, "plant_integrator": "model", "plant_rate_hz": 20},
+    out = launch("unicycle", mpc=True, overrides={"mpc_mode": "receding", "mpc_every": 1, "plant_integrator": "model",
+                                                 "plant_rate_hz": 20},
                  verbose=False)
     cl = out["closed_loop"]
     assert cl["mpc_overruns"] == 0 and cl["mpc_solves"] == cl["steps"] == 40  # the first + one per step but the last
@@ -151,19 +152,19 @@ def test_mpc_plans_start_where_the_plant_will_be():
 
 
 def test_mpc_refuses_a_time_varying_problem():
-    """A receding horizon would re-solve linear2d's circle from its start at every step: refused
+    """(``mpc_mode=receding``) A receding horizon would re-solve linear2d's circle from its start at every step: refused
     before anything starts, naming what varies."""
     with pytest.raises(api.InputError, match="stage cost"):
-        launch("linear2d", mpc=True, verbose=False)
+        launch("linear2d", mpc=True, overrides={"mpc_mode": "receding"}, verbose=False)
     with pytest.raises(api.InputError, match="corridor"):
-        launch("unicycle-corridor", mpc=True, verbose=False)
+        launch("unicycle-corridor", mpc=True, overrides={"mpc_mode": "receding"}, verbose=False)
 
 
 @pytest.mark.parametrize("budget, most", [({"mpc_max_iters": 2}, 2), ({"mpc_deadline": 1e-6}, 1)])
 def test_mpc_re_solves_keep_to_their_budget(budget, most):
     """``mpc_max_iters`` caps each re-solve, ``mpc_deadline`` ends it at the last iteration that
     fits its time (here none fits: one iteration); the first solve converges."""
-    out = launch("cartpole", mpc=True, overrides={"mpc_every": 4, "plant_integrator": "model", "plant_rate_hz": 20,
+    out = launch("cartpole", mpc=True, overrides={"mpc_mode": "receding", "mpc_every": 4, "plant_integrator": "model", "plant_rate_hz": 20,
                                                   "mpc_steps": 24, "mpc_deadline": 0, **budget}, verbose=False)
     solves = out["graph"]["solves"]
     assert out["converged"] and solves[1]["iterations"] == out["admm_iterations"] > 2
@@ -192,7 +193,7 @@ def test_goal_message_starts_a_new_solve(tmp_path):
     th = threading.Thread(target=send_goal, daemon=True)
     th.start()
     try:
-        out = launch("unicycle", mpc=True, overrides={"mpc_steps": 250}, log_dir=tmp_path, verbose=False)
+        out = launch("unicycle", mpc=True, overrides={"mpc_mode": "receding", "mpc_steps": 250}, log_dir=tmp_path, verbose=False)
     finally:
         stop.set()
         th.join(timeout=5)
@@ -206,9 +207,30 @@ def test_bench_graph_reports_both_sides_of_one_run():
     """The benchmark's figures come from one launch and one in-process solve of the same problem."""
     from lca_ros.launch import bench_graph
 
-    g = bench_graph("unicycle", mpc=True, overrides={"mpc_every": 5})
+    g = bench_graph("unicycle", mpc=True, overrides={"mpc_mode": "receding", "mpc_every": 5})
     assert g["admm_iterations"] == g["inprocess_iterations"]
     assert g["graph_ms_per_iter"] > 0 and g["inprocess_ms_per_iter"] > 0
     assert g["graph_over_inprocess"] == pytest.approx(g["graph_ms_per_iter"] / g["inprocess_ms_per_iter"])
     assert g["mpc_solves"] >= 2 and g["mpc_rate_hz"] > 0 and g["mpc_success"]
     assert g["mpc_mean_resolve_iterations"] >= 1
+
+
+@pytest.mark.parametrize("plant", [{}, {"mismatch": {"m_p": 1.1}}, {"noise_std": 0.01}],
+                         ids=["nominal", "m_p x1.1", "noise 0.01"])
+def test_shrinking_mpc_swings_the_cart_pole_up_against_the_rk4_plant(plant):
+    """``--mpc`` (shrinking, the default) against the 10-substep RK4 plant at 50 Hz, with the
+    deadline rules: at the final time N = 40, then after the 1 s hold, within the success radius."""
+    out = launch("cartpole-rk4", mpc=True, overrides={"plant_substeps": 10, **plant}, verbose=False)
+    cl = out["closed_loop"]
+    assert cl["steps"] == 40 + 10 and cl["mpc_solves"] >= 3, cl
+    assert cl["success"] and cl["terminal_error"] <= 0.5, cl
+
+
+def test_shrinking_mpc_runs_the_time_indexed_problems():
+    """The circle of linear2d and the corridor, refused by a receding horizon, run under the
+    shrinking one: several re-solves, the goal reached, the corridor counted in execution."""
+    lin = launch("linear2d", mpc=True, verbose=False)["closed_loop"]
+    assert lin["success"] and lin["mpc_solves"] >= 3 and lin["steps"] == 20 + 1, lin  # dt = 1 s: a 1-step hold
+    cor = launch("unicycle-corridor", mpc=True, verbose=False)["closed_loop"]
+    assert cor["success"] and cor["mpc_solves"] >= 3 and cor["steps"] == 20 + 10, cor
+    assert cor["constraint_violations"] <= 5, cor

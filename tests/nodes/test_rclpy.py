@@ -176,7 +176,7 @@ def test_parameters_are_read_and_set_through_the_parameter_services(processes, n
 
 
 def test_plant_parameters_are_read_only_and_logs_reach_rosout(cli, run_cli, wait_stderr):
-    graph = cli("launch", "unicycle", "--mpc", "--set", "mpc_steps=3000")
+    graph = cli("launch", "unicycle", "--mpc", "--mpc-mode", "receding", "--set", "mpc_steps=3000")
     wait_stderr(graph, r"graph ready")
     out = run_cli("param", "set", "/lca/plant", "mpc_every", "3")
     assert out.returncode == 2 and "read-only" in out.stderr, out.stderr

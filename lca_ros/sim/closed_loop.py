@@ -1,0 +1,307 @@
+"""``lca-ros experiment closed-loop``: how the layered law holds up against model error and noise.
+
+For each system of :data:`SYSTEMS`, from ``n`` seeded starts (``initial_states(system, n, seed)``,
+the starts of ``lca-ros solve SYSTEM --ic k --seed S``), the nominal plans are solved in one
+batched call (:func:`lca_ros.api.solve_batch`) and executed in closed loop against the plant of
+the node graph (:func:`lca_ros.nodes.plant.make_step`: RK4 with :data:`PLANT_SUBSTEPS` sub-steps
+per step; the linear system exactly) by three laws (:func:`lca_ros.core.execution.plan_input`):
+
+- ``ff``: feedforward only, ``u_t = u*_t``;
+- ``2dof``: feedforward + the tracker's feedback gains (the paper's 2DOF law);
+- ``mpc``: shrinking-horizon MPC: every :data:`MPC_EVERY` steps ``t < N`` the remaining steps to
+  the final time re-solved in process from the measured state (:func:`lca_ros.core.shrinking.advance`),
+  at most :data:`MPC_MAX_ITERS` ADMM iterations, warm-started from the last plan and duals at the
+  same original steps, then its 2DOF law.
+
+Every run lasts ``N`` steps and then holds for :data:`HOLD_S` seconds (the last law around the
+plan's final state); success is a terminal error (goal coordinates, angles wrapped) within the
+problem's ``success_radius`` after the hold. Two sweeps: model mismatch at zero noise (the plant's
+parameters scaled by :data:`MISMATCH_FACTORS`: :data:`SCALED_PARAMS`; the systems without physical
+parameters get the factor as a gain on every input, :data:`~lca_ros.nodes.plant.INPUT_GAIN`), and
+process noise (``noise_std`` on every state coordinate each step, one realisation per start,
+``default_rng([seed, ic])``, the same for every law) at no mismatch. For the corridor, steps
+whose state violates the constraint of its step are counted.
+
+With ``graph_ics > 0`` the MPC row of each system at the nominal plant also runs through the
+node graph (:func:`lca_ros.launch.launch` with ``--mpc``, shrinking, the plant's deadline rules)
+from the first ``graph_ics`` starts; its success count is set beside the in-process one on the
+same starts.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+SYSTEMS = ("linear2d", "cartpole-rk4", "unicycle", "unicycle-corridor", "quadrotor")
+LAWS = {"ff": "feedforward only", "2dof": "feedforward + feedback", "mpc": "shrinking MPC"}
+MISMATCH_FACTORS = (0.8, 0.9, 1.0, 1.1, 1.2)
+NOISE_STDS = (0.01, 0.05)  # (noise 0 is the mismatch sweep's factor 1.0)
+#: the parameters a mismatch factor scales; a system not named here gets an input gain
+SCALED_PARAMS = {"cartpole-rk4": ("m_c", "m_p", "l"), "quadrotor": ("m", "Ixx", "Iyy", "Izz")}
+PLANT_SUBSTEPS = 10
+MPC_EVERY = 5
+MPC_MAX_ITERS = 50
+HOLD_S = 1.0
+VIOLATION_TOL = 1e-6
+#: default starts of the node-graph row per system (a launch takes ~10 s: start-up, then the run)
+GRAPH_ICS = 5
+
+
+@dataclasses.dataclass(frozen=True)
+class Setting:
+    """One plant: its parameters scaled by ``factor`` and state noise of std ``noise_std``."""
+
+    sweep: str  # "mismatch" or "noise"
+    factor: float
+    noise_std: float
+
+
+def settings() -> list[Setting]:
+    """The mismatch sweep at zero noise, then the noise sweep at no mismatch."""
+    return ([Setting("mismatch", f, 0.0) for f in MISMATCH_FACTORS]
+            + [Setting("noise", 1.0, s) for s in NOISE_STDS])
+
+
+def mismatch_for(system: str, factor: float) -> dict:
+    """The plant's ``mismatch`` parameter for ``factor`` (ValueError unless ``factor > 0``)."""
+    from ..nodes.plant import INPUT_GAIN
+
+    factor = float(factor)
+    if not (np.isfinite(factor) and factor > 0):
+        raise ValueError(f"a mismatch factor must be > 0, got {factor:g}")
+    if factor == 1.0:
+        return {}
+    return {k: factor for k in SCALED_PARAMS.get(system, (INPUT_GAIN,))}
+
+
+def run_law(problem, options, nominal, law: str, step_fn: Callable, noise_std: float,
+            rng: np.random.Generator, hold: int) -> tuple[np.ndarray, int, int]:
+    """One closed loop of ``law`` from ``problem.x0`` with the nominal solve ``nominal``: the
+    final state, the steps whose state violated a constraint, and the MPC re-solves."""
+    from ..core.admm import DualStart, shift_plan, solve_admm
+    from ..core.execution import hold_law, make_plan, plan_input
+    from ..core.shrinking import advance, shifted_duals
+    from ..nodes.plant import violation
+
+    N = problem.N
+    plan, start = make_plan(nominal.x, nominal.u, nominal.gains, nominal.r), 0
+    duals = DualStart(nominal.v, nominal.w, nominal.rho)
+    mpc_options = dataclasses.replace(options, max_iters=MPC_MAX_ITERS)
+    x = np.asarray(problem.x0, dtype=float)
+    violations = resolves = 0
+    for t in range(N + hold):
+        if law == "mpc" and 0 < t < N and t % MPC_EVERY == 0:
+            shift = t - start
+            res = solve_admm(advance(problem, t, x), mpc_options, u_init=shift_plan(plan["u"], shift),
+                             dual_start=shifted_duals(duals, shift))
+            plan, start = make_plan(res.x, res.u, res.gains, res.r, end=N - t), t
+            duals = DualStart(res.v, res.w, res.rho)
+            resolves += 1
+        if t == N:  # the final time: hold the plan's final state
+            plan["hold"] = hold_law(problem, plan["x"][plan["end"]])
+        u = plan_input(plan, t - start, x, problem.input_box, feedback=law != "ff")
+        x = np.asarray(step_fn(x, u), dtype=float)
+        if noise_std > 0:
+            x = x + noise_std * rng.standard_normal(x.shape[0])
+        if (problem.state_constraints or problem.obstacles) and violation(problem, x, min(t + 1, N)) > VIOLATION_TOL:
+            violations += 1
+    return x, violations, resolves
+
+
+def _row(system, law, setting, source, errors, radius, violations, constrained, starts) -> dict:
+    errors = np.asarray(errors, dtype=float)
+    ok = np.isfinite(errors) & (errors <= radius)
+    return {
+        "system": system, "law": law, "law_label": LAWS[law], "sweep": setting.sweep,
+        "factor": setting.factor, "noise_std": setting.noise_std, "source": source,
+        "n_ics": int(errors.size), "starts": list(starts), "n_success": int(ok.sum()),
+        "success": ok.tolist(), "terminal_errors": [float(e) if np.isfinite(e) else None for e in errors],
+        "success_rate": float(ok.mean()),
+        "mean_terminal_error": float(np.mean(errors)) if np.all(np.isfinite(errors)) else None,
+        "mean_violating_steps": float(np.mean(violations)) if constrained else None,
+        "runs_with_violation": int(np.sum(np.asarray(violations) > 0)) if constrained else None,
+    }
+
+
+def run_system(system: str, n_ics: int, seed: int, progress: Callable[[str], None] | None = None) -> list[dict]:
+    """The in-process rows of one system: every law under every :func:`settings` plant."""
+    from .. import api, scenarios
+    from ..nodes.plant import hold_steps, make_step
+
+    spec = api.resolve(system, seed=seed)
+    x0s = scenarios.initial_states(system, n_ics, seed)
+    nominal = api.solve_batch(spec, x0s, note=lambda _: None)
+    hold = hold_steps(HOLD_S, spec.problem.dt)
+    constrained = bool(spec.problem.state_constraints or spec.problem.obstacles)
+    rows = []
+    for setting in settings():
+        step_fn = make_step(spec.problem, "rk4", PLANT_SUBSTEPS, mismatch_for(system, setting.factor))
+        for law in LAWS:
+            errors, violations = [], []
+            for i, (x0, res) in enumerate(zip(x0s, nominal)):
+                problem = spec.problem.replace(x0=x0)
+                rng = np.random.default_rng([seed, i])
+                xf, viol, _ = run_law(problem, spec.options, res, law, step_fn, setting.noise_std, rng, hold)
+                errors.append(problem.terminal_error(xf) if np.all(np.isfinite(xf)) else np.inf)
+                violations.append(viol)
+                if progress is not None:
+                    progress(f"{system} {law} {setting.sweep} {setting.factor:g}/{setting.noise_std:g}")
+            rows.append(_row(system, law, setting, "in-process", errors, spec.problem.success_radius,
+                             violations, constrained, range(n_ics)))
+    return rows
+
+
+def run_graph_row(system: str, graph_ics: int, seed: int, progress=None) -> dict:
+    """The MPC row at the nominal plant through the node graph, from starts ``0 .. graph_ics-1``."""
+    from ..launch import launch
+
+    errors, violations, radius = [], [], None
+    for i in range(graph_ics):
+        out = launch(system, ic=i, seed=seed, mpc=True, verbose=False)
+        cl = out["closed_loop"]
+        errors.append(np.inf if cl["terminal_error"] is None else float(cl["terminal_error"]))
+        violations.append(int(cl["constraint_violations"]))
+        if progress is not None:
+            progress(f"{system} mpc graph ic {i}")
+    from .. import api
+
+    problem = api.resolve(system, seed=seed).problem
+    radius = problem.success_radius
+    constrained = bool(problem.state_constraints or problem.obstacles)
+    return _row(system, "mpc", Setting("mismatch", 1.0, 0.0), "graph", errors, radius, violations,
+                constrained, range(graph_ics))
+
+
+def run(n_ics: int = 20, seed: int = 0, graph_ics: int = 0, systems=SYSTEMS, out_dir=None,
+        progress: Callable[[str], None] | None = None) -> dict:
+    """The whole study: its rows, the Markdown table, the figure (in ``out_dir`` if given)."""
+    t0 = time.perf_counter()
+    rows = []
+    for system in systems:
+        rows += run_system(system, n_ics, seed, progress)
+    for system in systems if graph_ics else ():
+        g = run_graph_row(system, min(graph_ics, n_ics), seed, progress)
+        ref = in_process_row(rows, system)
+        g["in_process_n_success"] = int(sum(ref["success"][i] for i in g["starts"]))
+        g["within_one_start"] = abs(g["n_success"] - g["in_process_n_success"]) <= 1
+        rows.append(g)
+    out = {"rows": rows, "n_ics": n_ics, "seed": seed, "elapsed_s": time.perf_counter() - t0}
+    out["table"] = markdown(rows, n_ics, seed)
+    if out_dir is not None:
+        out_dir = Path(out_dir)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        (out_dir / "table.md").write_text(out["table"])
+        (out_dir / "results.json").write_text(json.dumps({k: out[k] for k in ("rows", "n_ics", "seed", "elapsed_s")},
+                                                         indent=1))
+        out["figure"] = str(figure(rows, out_dir / "success_vs_mismatch.png"))
+    return out
+
+
+def in_process_row(rows: list[dict], system: str) -> dict:
+    """The in-process MPC row of ``system`` at the nominal plant."""
+    return next(r for r in rows if r["system"] == system and r["law"] == "mpc" and r["source"] == "in-process"
+                and r["sweep"] == "mismatch" and r["factor"] == 1.0)
+
+
+def _cell(row: dict | None) -> str:
+    if row is None:
+        return ""
+    err = row["mean_terminal_error"]
+    return f"{100 * row['success_rate']:.0f}% ({'diverged' if err is None else f'{err:.2g}'})"
+
+
+def markdown(rows: list[dict], n_ics: int, seed: int) -> str:
+    """One table: a line per (system, law), a column per plant; each cell ``success (mean error)``."""
+    cols = settings()
+    head = ["system", "law"] + [f"x{s.factor:g}" if s.sweep == "mismatch" else f"noise {s.noise_std:g}" for s in cols]
+    head.append("violating steps (nominal)")
+    lines = [f"### Closed loop: success rate (mean terminal error) over {n_ics} starts, seed {seed}", "",
+             "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    systems = list(dict.fromkeys(r["system"] for r in rows))
+    for system in systems:
+        for law in LAWS:
+            mine = {(r["sweep"], r["factor"], r["noise_std"]): r for r in rows
+                    if r["system"] == system and r["law"] == law and r["source"] == "in-process"}
+            cells = [_cell(mine.get((s.sweep, s.factor, s.noise_std))) for s in cols]
+            nominal = mine.get(("mismatch", 1.0, 0.0))
+            v = nominal and nominal["mean_violating_steps"]
+            lines.append(f"| {system} | {LAWS[law]} | " + " | ".join(cells) + f" | {'' if v is None else f'{v:.1f}'} |")
+    graph = [r for r in rows if r["source"] == "graph"]
+    if graph:
+        lines += ["", "Node graph (shrinking MPC, nominal plant, `lca-ros launch SYSTEM --mpc`):", ""]
+        for g in graph:
+            lines.append(f"- {g['system']}: {g['n_success']}/{g['n_ics']} succeed through the graph, "
+                         f"{g['in_process_n_success']}/{g['n_ics']} in process on the same starts")
+    return "\n".join(lines) + "\n"
+
+
+def figure(rows: list[dict], path) -> Path:
+    """Success rate against the mismatch factor: a panel per system, a line per law (the graph's
+    nominal MPC row as a marker)."""
+    from .figures import _figure, _save
+
+    systems = list(dict.fromkeys(r["system"] for r in rows))
+    fig = _figure(ncols=len(systems), width=3.2, height=3.0)
+    axes = fig.subplots(1, len(systems), squeeze=False)[0]
+    for ax, system in zip(axes, systems):
+        for law, label in LAWS.items():
+            pts = sorted((r["factor"], r["success_rate"]) for r in rows if r["system"] == system and r["law"] == law
+                         and r["sweep"] == "mismatch" and r["source"] == "in-process")
+            ax.plot([p[0] for p in pts], [100 * p[1] for p in pts], marker="o", label=label)
+        for g in (r for r in rows if r["system"] == system and r["source"] == "graph"):
+            ax.plot([1.0], [100 * g["success_rate"]], marker="*", ms=12, ls="none", color="k", label="MPC, node graph")
+        ax.set_title(system)
+        ax.set_xlabel("plant parameter factor")
+        ax.set_ylim(-5, 105)
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("success rate [%]")
+    axes[0].legend(fontsize=7, loc="lower left")
+    path = Path(path)
+    _save(fig, path)
+    return path
+
+
+def n_runs(n_ics: int, graph_ics: int, systems=SYSTEMS) -> int:
+    """Closed loops the study runs (the progress bar's total)."""
+    return len(systems) * (len(settings()) * len(LAWS) * n_ics + min(graph_ics, n_ics))
+
+
+def cmd_closed_loop(args) -> int:
+    """``lca-ros experiment closed-loop``: the study, its table on stdout (``--json``: the rows),
+    ``table.md``, ``results.json`` and the figure in ``--out`` (default ``results/closed-loop``)."""
+    import sys
+
+    from tqdm import tqdm
+
+    if args.ics < 1:
+        print(f"lca-ros: error: --ics must be >= 1, got {args.ics}", file=sys.stderr)
+        return 2
+    graph_ics = min(args.ics, GRAPH_ICS) if args.graph_ics is None else args.graph_ics
+    if graph_ics < 0:
+        print(f"lca-ros: error: --graph-ics must be >= 0, got {graph_ics}", file=sys.stderr)
+        return 2
+    out_dir = Path(args.out) if args.out else Path("results") / "closed-loop"
+    bar = tqdm(total=n_runs(args.ics, graph_ics), file=sys.stderr, unit="run", disable=args.no_progress,
+               dynamic_ncols=True)
+
+    def progress(what: str) -> None:
+        bar.set_description(what, refresh=False)
+        bar.update(1)
+
+    try:
+        out = run(args.ics, args.seed, graph_ics, out_dir=out_dir, progress=progress)
+    finally:
+        bar.close()
+    text = out["table"] + f"\nfigure: {out['figure']}; {out['elapsed_s']:.1f} s"
+    if args.json:
+        print(text, file=sys.stderr)
+        print(json.dumps({"rows": out["rows"]}))
+    else:
+        print(text)
+    return 0
