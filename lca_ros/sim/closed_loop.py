@@ -161,10 +161,17 @@ def run_graph_row(system: str, graph_ics: int, seed: int, progress=None) -> dict
     """The MPC row at the nominal plant through the node graph, from starts ``0 .. graph_ics-1``."""
     from ..launch import launch
 
-    errors, violations, radius = [], [], None
+    from ..launch import GraphError
+
+    errors, violations, failures = [], [], []
     for i in range(graph_ics):
-        out = launch(system, ic=i, seed=seed, mpc=True, verbose=False)
-        cl = out["closed_loop"]
+        try:
+            cl = launch(system, ic=i, seed=seed, mpc=True, verbose=False)["closed_loop"]
+        except GraphError as e:  # a failed launch is a failed start, its reason kept in the row
+            failures.append(f"ic {i}: {str(e).splitlines()[0]}")
+            errors.append(np.inf)
+            violations.append(0)
+            continue
         errors.append(np.inf if cl["terminal_error"] is None else float(cl["terminal_error"]))
         violations.append(int(cl["constraint_violations"]))
         if progress is not None:
@@ -174,8 +181,10 @@ def run_graph_row(system: str, graph_ics: int, seed: int, progress=None) -> dict
     problem = api.resolve(system, seed=seed).problem
     radius = problem.success_radius
     constrained = bool(problem.state_constraints or problem.obstacles)
-    return _row(system, "mpc", Setting("mismatch", 1.0, 0.0), "graph", errors, radius, violations,
-                constrained, range(graph_ics))
+    row = _row(system, "mpc", Setting("mismatch", 1.0, 0.0), "graph", errors, radius, violations,
+               constrained, range(graph_ics))
+    row["graph_failures"] = failures
+    return row
 
 
 def run(n_ics: int = 20, seed: int = 0, graph_ics: int = 0, systems=SYSTEMS, out_dir=None,
@@ -185,6 +194,9 @@ def run(n_ics: int = 20, seed: int = 0, graph_ics: int = 0, systems=SYSTEMS, out
     rows = []
     for system in systems:
         rows += run_system(system, n_ics, seed, progress)
+    if out_dir is not None:  # the in-process rows kept before the (slower) graph rows run
+        Path(out_dir).mkdir(parents=True, exist_ok=True)
+        (Path(out_dir) / "results.json").write_text(json.dumps({"rows": rows, "n_ics": n_ics, "seed": seed}))
     for system in systems if graph_ics else ():
         g = run_graph_row(system, min(graph_ics, n_ics), seed, progress)
         ref = in_process_row(rows, system)
@@ -237,7 +249,9 @@ def markdown(rows: list[dict], n_ics: int, seed: int) -> str:
         lines += ["", "Node graph (shrinking MPC, nominal plant, `lca-ros launch SYSTEM --mpc`):", ""]
         for g in graph:
             lines.append(f"- {g['system']}: {g['n_success']}/{g['n_ics']} succeed through the graph, "
-                         f"{g['in_process_n_success']}/{g['n_ics']} in process on the same starts")
+                         f"{g['in_process_n_success']}/{g['n_ics']} in process on the same starts"
+                         + (f" ({len(g['graph_failures'])} launch(es) failed: {'; '.join(g['graph_failures'])})"
+                            if g.get("graph_failures") else ""))
     return "\n".join(lines) + "\n"
 
 
