@@ -75,6 +75,8 @@ QOS_SOLUTION = QOS_LATCHED
 #: A reader that must see every solution (the launcher): a fast MPC loop's next solution may
 #: arrive before the reader has taken the last one.
 QOS_SOLUTION_ALL = QoSProfile(depth=64, transient_local=True)
+# (the dual node's solution writers keep as many: with a depth-1 writer, a fast MPC loop's next
+# solution could replace solve 1's before the launcher had it, "first solve's solution not received")
 
 #: ``--set`` keys that are node parameters, not problem/option overrides (see :func:`split_overrides`).
 GRAPH_KEYS = ("node_timeout", "plant_integrator", "plant_substeps", "mismatch", "noise", "noise_std",
