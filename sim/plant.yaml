@@ -2,6 +2,8 @@
 # (`lca-ros launch ... --set KEY=VALUE` or `lca-ros run plant ... --ros-args -p KEY:=VALUE` override
 # them; the plant node declares each as a read-only ROS parameter; ranges in lca_ros/nodes/common.py).
 mpc: false             # receding horizon: re-solve every mpc_every steps (--mpc)
+mpc_mode: shrinking    # shrinking: plan the remaining steps to the final time; receding: a full horizon each re-solve
+mpc_hold: 1.0          # shrinking: seconds the plant holds the final state (LQR around it) after the final time
 mpc_every: 5           # re-solve every this many plant steps
 mpc_steps: 0           # closed-loop length in steps with mpc (0: twice the horizon)
 mpc_max_iters: 0       # ADMM iterations per re-solve (0: no cap)

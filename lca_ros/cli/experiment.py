@@ -19,7 +19,8 @@ def add_commands(sub) -> None:
     from ..experiments.studies import NAMES
 
     p = sub.add_parser("experiment", help="run a study of the paper (tables 1-3, figures) over seeded initial states")
-    p.add_argument("name", metavar="NAME", help=f"one of {', '.join(NAMES)}, all")
+    p.add_argument("name", metavar="NAME", help=f"one of {', '.join(NAMES)}, all (the paper's tables), or "
+                   "closed-loop (the robustness study of the closed loop, not part of all)")
     p.add_argument("--ics", type=int, default=20, help="initial states per row (default 20, as the paper)")
     p.add_argument("--seed", type=int, default=0, help="seed of the initial-state draw")
     p.add_argument("--out", default=None, help="output folder (default results/NAME; for all, results/ with one folder per study)")
@@ -27,6 +28,8 @@ def add_commands(sub) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.add_argument("--no-batch", action="store_true",
                    help="solve every initial state on its own (default: a row's starts in one batched call where its solver batches)")
+    p.add_argument("--graph-ics", type=int, default=None,
+                   help="closed-loop: starts of the node-graph MPC row per system (default: --ics, at most 5; 0: none)")
     p.set_defaults(func=cmd_experiment)
 
 
@@ -38,6 +41,8 @@ def _error(msg: str) -> int:
 def cmd_experiment(args) -> int:
     from ..experiments import studies as experiments, tables
 
+    if args.name == "closed-loop":
+        return cmd_closed_loop(args)
     if args.name != "all" and args.name not in experiments.EXPERIMENTS:
         return _error(f"unknown experiment {args.name!r}; expected one of {', '.join(experiments.NAMES)}, all")
     if args.ics < 1:
@@ -102,6 +107,39 @@ def cmd_experiment(args) -> int:
                else {"rows": results[args.name].rows})
         print(text, file=sys.stderr)
         print(json.dumps(obj))
+    else:
+        print(text)
+    return EXIT_OK
+
+
+def cmd_closed_loop(args) -> int:
+    """``lca-ros experiment closed-loop``: the study, its table on stdout (``--json``: the rows),
+    ``table.md``, ``results.json`` and the figure in ``--out`` (default ``results/closed-loop``)."""
+    from tqdm import tqdm
+
+    from ..experiments.closed_loop import GRAPH_ICS, n_runs, run
+
+    if args.ics < 1:
+        return _error(f"--ics must be >= 1, got {args.ics}")
+    graph_ics = min(args.ics, GRAPH_ICS) if args.graph_ics is None else args.graph_ics
+    if graph_ics < 0:
+        return _error(f"--graph-ics must be >= 0, got {graph_ics}")
+    out_dir = Path(args.out) if args.out else Path("results") / "closed-loop"
+    bar = tqdm(total=n_runs(args.ics, graph_ics), file=sys.stderr, unit="run", disable=args.no_progress,
+               dynamic_ncols=True)
+
+    def progress(what: str) -> None:
+        bar.set_description(what, refresh=False)
+        bar.update(1)
+
+    try:
+        out = run(args.ics, args.seed, graph_ics, out_dir=out_dir, progress=progress)
+    finally:
+        bar.close()
+    text = out["table"] + f"\nfigure: {out['figure']}; {out['elapsed_s']:.1f} s"
+    if args.json:
+        print(text, file=sys.stderr)
+        print(json.dumps({"rows": out["rows"]}))
     else:
         print(text)
     return EXIT_OK
