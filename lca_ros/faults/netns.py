@@ -1,0 +1,250 @@
+"""Two "hosts" on one Linux machine: two network namespaces joined by a veth pair.
+
+:func:`two_hosts` creates namespaces ``A`` and ``B`` (unique names), moves one end of a new veth
+pair into each, gives them the two usable addresses of a private ``/30`` that no interface of the
+calling namespace has, brings up ``lo`` and the veth in both, and removes everything on exit, also
+when the body raised. Deleting a namespace deletes its veth end, and the pair with it; processes
+started in a namespace are stopped first (SIGTERM, then SIGKILL of their process group).
+
+:meth:`TwoHosts.loss` drops a fraction of the UDP packets that enter one namespace through its
+veth, at random, with one nftables rule (``numgen random mod 100 < P drop``) in a table of that
+namespace; its counter says how many were dropped. Needs root, iproute2 (``ip netns``) and ``nft``;
+:func:`missing` names what is absent. Only the standard library is used here.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ipaddress
+import json
+import os
+import shutil
+import signal
+import subprocess
+import uuid
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+
+__all__ = ["NetnsError", "Host", "LinkCounters", "TwoHosts", "missing", "machine_networks", "free_subnet",
+           "two_hosts"]
+
+#: where :func:`free_subnet` looks for a /30 (private, RFC 1918)
+DEFAULT_POOL = "10.251.0.0/16"
+LOSS_TABLE = "lca_loss"
+
+
+class NetnsError(RuntimeError):
+    """An ``ip``/``nft`` command failed; the message holds the command and its stderr."""
+
+
+def _cmd(argv: Sequence[str], input_text: str | None = None) -> str:
+    """Run ``argv``; its stdout, or NetnsError naming the command and its stderr."""
+    proc = subprocess.run(list(argv), input=input_text, capture_output=True, text=True, timeout=30)
+    if proc.returncode != 0:
+        raise NetnsError(f"{' '.join(argv)}: {proc.stderr.strip() or f'exit {proc.returncode}'}")
+    return proc.stdout
+
+
+def missing() -> str | None:
+    """Why :func:`two_hosts` cannot run here (not root, no ``ip`` or ``nft``, namespaces refused),
+    or None when it can."""
+    if os.geteuid() != 0:
+        return "network namespaces need root"
+    for tool, package in (("ip", "iproute2"), ("nft", "nftables")):
+        if shutil.which(tool) is None:
+            return f"{tool} is not installed (Debian package {package}; .ci/run installs it)"
+    probe = f"lca-probe-{uuid.uuid4().hex[:8]}"
+    try:
+        _cmd(["ip", "netns", "add", probe])
+    except (NetnsError, OSError) as e:
+        return f"cannot create a network namespace: {e}"
+    try:
+        _cmd(["ip", "netns", "exec", probe, "nft", "list", "tables"])
+    except (NetnsError, OSError) as e:
+        return f"nftables does not work in a network namespace: {e}"
+    finally:
+        subprocess.run(["ip", "netns", "delete", probe], capture_output=True)
+    return None
+
+
+def machine_networks() -> list[ipaddress.IPv4Network]:
+    """The IPv4 networks of every address on this namespace's interfaces (``ip -4 addr``)."""
+    data = json.loads(_cmd(["ip", "-j", "-4", "addr", "show"]) or "[]")
+    return [ipaddress.ip_interface(f"{a['local']}/{a['prefixlen']}").network
+            for link in data for a in link.get("addr_info", []) if a.get("family") == "inet"]
+
+
+def free_subnet(pool: str = DEFAULT_POOL, taken: Sequence[ipaddress.IPv4Network] | None = None,
+                start: int | None = None) -> ipaddress.IPv4Network:
+    """A ``/30`` of ``pool`` that overlaps none of ``taken`` (default: :func:`machine_networks`),
+    searched from the ``start``-th /30 (default: one derived from the pid, so that concurrent
+    sessions tend to pick different ones). NetnsError when every /30 overlaps."""
+    taken = machine_networks() if taken is None else list(taken)
+    subnets = list(ipaddress.ip_network(pool).subnets(new_prefix=30))
+    first = (os.getpid() if start is None else start) % len(subnets)
+    for k in range(len(subnets)):
+        net = subnets[(first + k) % len(subnets)]
+        if not any(net.overlaps(t) for t in taken):
+            return net
+    raise NetnsError(f"every /30 of {pool} overlaps an address of this machine")
+
+
+@dataclass(frozen=True)
+class LinkCounters:
+    """Packet and byte counters of one interface (``ip -s link``), as seen from its namespace."""
+
+    rx_packets: int
+    tx_packets: int
+    rx_bytes: int
+    tx_bytes: int
+
+    def __sub__(self, other: "LinkCounters") -> "LinkCounters":
+        return LinkCounters(self.rx_packets - other.rx_packets, self.tx_packets - other.tx_packets,
+                            self.rx_bytes - other.rx_bytes, self.tx_bytes - other.tx_bytes)
+
+
+@dataclass
+class Host:
+    """One namespace: its name, its veth end and that end's address (the other host's peer address)."""
+
+    netns: str
+    iface: str
+    address: str
+    procs: list[subprocess.Popen] = field(default_factory=list)
+
+    def argv(self, argv: Sequence[str]) -> list[str]:
+        """``argv`` run inside this namespace (``ip netns exec``, which execs it: same pid)."""
+        return ["ip", "netns", "exec", self.netns, *argv]
+
+    def run(self, argv: Sequence[str], input_text: str | None = None) -> str:
+        """Run ``argv`` in this namespace to completion; its stdout (NetnsError on failure)."""
+        return _cmd(self.argv(argv), input_text)
+
+    def popen(self, argv: Sequence[str], env: Mapping[str, str] | None = None, **kwargs) -> subprocess.Popen:
+        """Start ``argv`` in this namespace in a new process group; stopped when the hosts are removed."""
+        proc = subprocess.Popen(self.argv(argv), env=None if env is None else dict(env),
+                                start_new_session=True, **kwargs)
+        self.procs.append(proc)
+        return proc
+
+    def counters(self) -> LinkCounters:
+        """The veth end's counters now."""
+        link = json.loads(self.run(["ip", "-j", "-s", "link", "show", "dev", self.iface]))[0]
+        s = link["stats64"]
+        return LinkCounters(s["rx"]["packets"], s["tx"]["packets"], s["rx"]["bytes"], s["tx"]["bytes"])
+
+    def stop_processes(self, grace: float = 5.0) -> None:
+        """SIGTERM every process group started here, SIGKILL what is left after ``grace`` s; reap them."""
+        for proc in self.procs:
+            _signal_group(proc, signal.SIGTERM)
+        for proc in self.procs:
+            try:
+                proc.wait(timeout=grace)
+            except subprocess.TimeoutExpired:
+                pass
+            _signal_group(proc, signal.SIGKILL)
+            proc.wait()
+        self.procs.clear()
+
+
+def _signal_group(proc: subprocess.Popen, sig: int) -> None:
+    try:
+        os.killpg(proc.pid, sig)
+    except (ProcessLookupError, PermissionError):
+        pass
+
+
+@dataclass
+class TwoHosts:
+    """Namespaces ``a`` and ``b`` joined by a veth pair on ``subnet`` (see :func:`two_hosts`)."""
+
+    a: Host
+    b: Host
+    subnet: ipaddress.IPv4Network
+
+    def host(self, name: str) -> Host:
+        """``"a"`` or ``"b"``."""
+        if name not in ("a", "b"):
+            raise ValueError(f"host must be 'a' or 'b', got {name!r}")
+        return self.a if name == "a" else self.b
+
+    def peer(self, host: Host) -> Host:
+        """The other host."""
+        return self.b if host is self.a else self.a
+
+    def set_loss(self, percent: int, into: str = "b") -> None:
+        """Drop ``percent`` % of the UDP packets entering host ``into`` through its veth, at random
+        (replaces an earlier rule there); 0 removes the rule."""
+        if not (isinstance(percent, int) and 0 <= percent <= 100):
+            raise ValueError(f"loss must be an integer percentage in 0..100, got {percent!r}")
+        host = self.host(into)
+        self.clear_loss(into)
+        if percent == 0:
+            return
+        host.run(["nft", "-f", "-"], input_text=(
+            f"table inet {LOSS_TABLE} {{\n"
+            f"  chain input {{\n"
+            f"    type filter hook input priority 0; policy accept;\n"
+            f"    iifname \"{host.iface}\" meta l4proto udp numgen random mod 100 < {percent} counter drop\n"
+            f"  }}\n"
+            f"}}\n"))
+
+    def clear_loss(self, into: str = "b") -> None:
+        """Remove the loss rule of host ``into`` (nothing when there is none)."""
+        host = self.host(into)
+        if LOSS_TABLE in host.run(["nft", "list", "tables"]):
+            host.run(["nft", "delete", "table", "inet", LOSS_TABLE])
+
+    def dropped(self, into: str = "b") -> int:
+        """Packets the loss rule of host ``into`` has dropped so far (0 without a rule)."""
+        host = self.host(into)
+        if LOSS_TABLE not in host.run(["nft", "list", "tables"]):
+            return 0
+        rules = json.loads(host.run(["nft", "-j", "list", "table", "inet", LOSS_TABLE]))["nftables"]
+        return sum(e["counter"]["packets"] for r in rules if "rule" in r
+                   for e in r["rule"]["expr"] if "counter" in e)
+
+    @contextlib.contextmanager
+    def loss(self, percent: int, into: str = "b") -> Iterator["TwoHosts"]:
+        """:meth:`set_loss` for the body of a ``with``; the rule is removed afterwards."""
+        self.set_loss(percent, into)
+        try:
+            yield self
+        finally:
+            self.clear_loss(into)
+
+
+@contextlib.contextmanager
+def two_hosts(subnet: str | ipaddress.IPv4Network | None = None, prefix: str = "lca") -> Iterator[TwoHosts]:
+    """Create two namespaces joined by a veth pair (see the module docstring) and yield them.
+
+    ``subnet``: a /30 of the caller's choice (default: :func:`free_subnet`); refused when it overlaps
+    an address of this machine. Everything created is removed on exit, whatever happened.
+    """
+    net = free_subnet() if subnet is None else ipaddress.ip_network(subnet)
+    if net.prefixlen != 30 or net.version != 4:
+        raise ValueError(f"two_hosts needs an IPv4 /30, got {net}")
+    clash = [t for t in machine_networks() if net.overlaps(t)]
+    if clash:
+        raise NetnsError(f"{net} overlaps this machine's {clash[0]}")
+    tag = uuid.uuid4().hex[:6]
+    addr_a, addr_b = (str(h) for h in net.hosts())
+    a = Host(f"{prefix}-{tag}-a", f"v{tag}a", addr_a)  # interface names: at most 15 characters
+    b = Host(f"{prefix}-{tag}-b", f"v{tag}b", addr_b)
+    created: list[str] = []
+    try:
+        for h in (a, b):
+            _cmd(["ip", "netns", "add", h.netns])
+            created.append(h.netns)
+        _cmd(["ip", "link", "add", a.iface, "netns", a.netns, "type", "veth", "peer", "name", b.iface,
+              "netns", b.netns])
+        for h in (a, b):
+            h.run(["ip", "link", "set", "lo", "up"])
+            h.run(["ip", "addr", "add", f"{h.address}/{net.prefixlen}", "dev", h.iface])
+            h.run(["ip", "link", "set", h.iface, "up"])
+        yield TwoHosts(a, b, net)
+    finally:
+        for h in (a, b):
+            h.stop_processes()
+        for name in created:
+            subprocess.run(["ip", "netns", "delete", name], capture_output=True)
