@@ -33,7 +33,7 @@ def cmd_launch(args) -> int:
     try:
         s = launch(args.scenario, ic=args.ic, seed=args.seed, overrides=parse_set(args.set), mpc=args.mpc,
                    record=args.record, timeout=args.timeout, startup_timeout=args.startup_timeout,
-                   log_dir=args.log_dir, verbose=not args.quiet)
+                   log_dir=args.log_dir, verbose=not args.quiet, nodes=args.nodes)
     except GraphError as e:
         print(f"lca-ros: error: {e}", file=sys.stderr)
         return e.code
@@ -123,6 +123,9 @@ def add_commands(sub, add_problem_args) -> None:
     p.add_argument("--startup-timeout", type=float, default=180.0, help="seconds allowed for start-up (JIT)")
     p.add_argument("--log-dir", default=None, help="directory for the node logs (default: a temporary one)")
     p.add_argument("--quiet", action="store_true", help="no launcher log lines on stderr")
+    p.add_argument("--nodes", default=",".join(NODES), metavar="NODE,...",
+                   help="start only these nodes here and await the others (`lca-ros run`, e.g. on another "
+                        "machine; the launcher logs their command lines)")
     p.set_defaults(func=cmd_launch)
 
     p = sub.add_parser("topic", help="topic introspection (list, echo, hz)")

@@ -69,6 +69,34 @@ def node_command(name: str, target: str, ic: int = 0, seed: int = 0, overrides: 
     return cmd
 
 
+def check_nodes(nodes) -> tuple[str, ...]:
+    """The nodes ``launch`` starts itself (``--nodes planner,dual``): a non-empty subset of
+    :data:`~lca_ros.nodes.NODES` without repeats, in graph order; InputError otherwise."""
+    from .api import InputError
+
+    names = [n.strip() for n in (nodes.split(",") if isinstance(nodes, str) else nodes)]
+    unknown = [n for n in names if n not in NODES]
+    if unknown or not names or len(set(names)) != len(names):
+        raise InputError(f"--nodes takes a comma-separated subset of {','.join(NODES)} without repeats, "
+                         f"got {','.join(names)!r}")
+    return tuple(n for n in NODES if n in names)
+
+
+def remote_commands(nodes, target: str, ic: int = 0, seed: int = 0, overrides: dict | None = None,
+                    mpc: bool = False) -> dict[str, str]:
+    """``{node: "lca-ros run NODE ..."}`` for every node of the graph not in ``nodes``: what to start
+    on another machine (the plant waits for this launcher there, as it does when started here)."""
+    import shlex
+
+    out = {}
+    for name in NODES:
+        if name not in nodes:
+            extra = {"wait_launcher": True} if name == "plant" else {}
+            cmd = node_command(name, target, ic, seed, {**dict(overrides or {}), **extra}, mpc)
+            out[name] = shlex.join(["lca-ros", *cmd[3:]])
+    return out
+
+
 def _tail(path: Path, lines: int = 15) -> str:
     try:
         return "\n".join(path.read_text(errors="replace").splitlines()[-lines:])
@@ -240,7 +268,7 @@ def check_node_timeout(value) -> float:
 def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = None, mpc: bool = False,
            record: str | os.PathLike | None = None, timeout: float | None = None,
            startup_timeout: float = DEFAULT_STARTUP_TIMEOUT, log_dir: str | os.PathLike | None = None,
-           verbose: bool = True, on_started=None) -> dict:
+           verbose: bool = True, on_started=None, nodes=NODES) -> dict:
     """Run the graph on ``target`` (as ``lca-ros solve``: ``ic``, ``seed``, ``overrides``) and return
     ``api.summary`` of its answer plus ``closed_loop`` and ``graph``.
 
@@ -254,6 +282,8 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
     startup_timeout : seconds for the nodes to start (JIT compile) and announce readiness.
     log_dir : where each node's log goes (default: a new temporary directory).
     on_started : ``callback({name: pid})`` once the processes run (tests use it).
+    nodes : the nodes started here (default all four); the others are awaited from elsewhere, e.g.
+        another machine (:func:`remote_commands`), within ``startup_timeout``.
 
     Raises
     ------
@@ -267,6 +297,7 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
     problem_overrides, graph_params = c.split_overrides(overrides)
     spec = api.resolve(target, ic=ic, seed=seed, overrides=problem_overrides)
     node_timeout = check_node_timeout(graph_params.get("node_timeout", DEFAULT_NODE_TIMEOUT))
+    nodes = check_nodes(nodes)
     try:  # the plant's parameters, checked before anything starts
         from .nodes.plant import DEFAULTS, check_mpc, make_step
 
@@ -308,7 +339,10 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
 
             recorder = BagRecorder(record, topics=RECORD_TOPICS).start()
         col = _Collector(node, verbose, recorder)
-        for name in NODES:
+        for name, command in remote_commands(nodes, target, ic, seed, overrides, mpc).items():
+            if verbose:
+                log.info(f"awaiting {c.NODE_NAMES[name]} from elsewhere: {command}")
+        for name in nodes:
             extra = {"wait_launcher": True} if name == "plant" else {}
             cmd = node_command(name, target, ic, seed, {**overrides, **extra}, mpc)
             with open(log_dir / f"{name}.log", "wb") as fh:

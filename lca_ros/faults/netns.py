@@ -18,9 +18,11 @@ import contextlib
 import ipaddress
 import json
 import os
+import select
 import shutil
 import signal
 import subprocess
+import time
 import uuid
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -133,6 +135,28 @@ class Host:
         s = link["stats64"]
         return LinkCounters(s["rx"]["packets"], s["tx"]["packets"], s["rx"]["bytes"], s["tx"]["bytes"])
 
+    @contextlib.contextmanager
+    def capture(self, path: str | os.PathLike, bpf: str = "udp") -> Iterator[str]:
+        """tcpdump of this host's veth into the pcap file ``path`` while the body runs (needs tcpdump)."""
+        proc = subprocess.Popen(self.argv(["tcpdump", "-i", self.iface, "-nn", "-U", "-w", str(path), bpf]),
+                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+        try:
+            if not _wait_listening(proc):
+                _signal_group(proc, signal.SIGKILL)
+                proc.wait()
+                raise NetnsError(f"tcpdump on {self.iface} did not start: "
+                                 f"{proc.stderr.read().decode(errors='replace').strip()}")
+            yield str(path)
+        finally:
+            if proc.poll() is None:
+                proc.send_signal(signal.SIGINT)
+            try:
+                proc.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                _signal_group(proc, signal.SIGKILL)
+                proc.wait()
+            proc.stderr.close()
+
     def stop_processes(self, grace: float = 5.0) -> None:
         """SIGTERM every process group started here, SIGKILL what is left after ``grace`` s; reap them."""
         for proc in self.procs:
@@ -145,6 +169,19 @@ class Host:
             _signal_group(proc, signal.SIGKILL)
             proc.wait()
         self.procs.clear()
+
+
+def _wait_listening(proc: subprocess.Popen, timeout: float = 10.0) -> bool:
+    """True once tcpdump says on stderr that it is listening; False if it exits or ``timeout`` passes."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if select.select([proc.stderr], [], [], 0.1)[0]:
+            line = proc.stderr.readline()
+            if b"listening" in line:
+                return True
+            if not line:
+                return False
+    return False
 
 
 def _signal_group(proc: subprocess.Popen, sig: int) -> None:

@@ -105,6 +105,9 @@ ROWS = [
     ((*L, "--set", "node_timeout=-3"), {}, "node_timeout must be a finite number > 0 (seconds), got -3"),
     ((*L, "--set", "tol=nan"), {}, "tol must be positive and finite, got nan"),
     ((*L, "--set", "horizon=2.5"), {}, "horizon must be an integer >= 1, got 2.5"),
+    ((*L, "--nodes", "planner,bogus"), {}, "--nodes takes a comma-separated subset of planner,tracker,dual,plant"),
+    ((*L, "--nodes", "dual,dual"), {}, "without repeats, got 'dual,dual'"),
+    ((*L, "--nodes", ""), {}, "--nodes takes a comma-separated subset"),
     (L, DOMAIN, "ROS_DOMAIN_ID must be in 0..232, got 999"),
     (L, {"ROS_DOMAIN_ID": "abc"}, "ROS_DOMAIN_ID must be an integer, got 'abc'"),
     # ---- run: the plant's parameters, then the domain id, before rclpy starts ---------------
