@@ -17,7 +17,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -72,9 +72,10 @@ def _tail(path: Path, lines: int = 10) -> str:
 
 def solve_split(hosts: TwoHosts, scenario: str, ic: int = 0, seed: int = 0, overrides: dict | None = None,
                 loss: int = 0, timeout: float = 300.0, log_dir: str | os.PathLike | None = None,
-                env: Mapping[str, str] | None = None) -> SplitRun:
+                env: Mapping[str, str] | None = None, launcher_args: Sequence[str] = ()) -> SplitRun:
     """Run ``scenario`` once on the graph split across ``hosts`` (see the module docstring), with
-    ``loss`` % of the UDP packets entering host B dropped; SplitError when the launcher fails
+    ``loss`` % of the UDP packets entering host B dropped (``launcher_args``: more ``lca-ros launch``
+    arguments, e.g. ``--record DIR``); SplitError when the launcher fails
     (exit other than 0 or 3) or does not finish within ``timeout`` s."""
     from ..launch import _set_args, remote_commands
 
@@ -83,7 +84,7 @@ def solve_split(hosts: TwoHosts, scenario: str, ic: int = 0, seed: int = 0, over
     overrides = dict(overrides or {})
     launcher = [sys.executable, "-m", "lca_ros", "launch", scenario, "--ic", str(ic), "--seed", str(seed),
                 *_set_args(overrides), "--nodes", ",".join(HOST_A_NODES), "--json",
-                "--log-dir", str(log_dir / "a")]
+                "--log-dir", str(log_dir / "a"), *launcher_args]
     hosts.set_loss(loss, "b")
     try:
         before = hosts.a.counters()

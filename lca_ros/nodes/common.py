@@ -59,13 +59,17 @@ T_HEARTBEAT = "/lca/heartbeat"  # std_msgs/String "<node name>" every HEARTBEAT_
 HEARTBEAT_PERIOD_S = 0.25
 FRAME = "map"
 
-#: Protocol topics keep every sample of a solve (a burst of iterations must not be dropped).
-QOS_PROTOCOL = QoSProfile(depth=100)
-#: The Dual writer keeps its last 100 samples for late readers (transient local): a reader that has
-#: matched the writer may not yet be matched by it (the two sides learn of each other separately), and
-#: the launcher once lost a solve's first Duals to that window. Volatile readers (planner, tracker)
-#: are compatible and get no history; the launcher reads transient local.
-QOS_DUAL = QoSProfile(depth=100, transient_local=True)
+#: Protocol topics (request, Reference, Trajectory, Dual) keep every sample of a solve (a burst of
+#: iterations must not be dropped), writers and readers transient local: a reader that has matched
+#: a writer may not yet be matched by it (the two sides learn of each other separately), and a
+#: volatile reader misses what was published in that window for good. The readiness checks count
+#: matches, which other readers (the launcher, a bag) can make up: across two hosts with 30 % loss
+#: the planner missed the first SolveRequest this way and the solve never started. A late reader
+#: gets the writer's last 100 samples; stale solves among them are ignored (``solve_id``).
+QOS_PROTOCOL = QoSProfile(depth=100, transient_local=True)
+#: The Dual topic: as the other protocol topics (the launcher once lost a solve's first Duals to
+#: the same window).
+QOS_DUAL = QOS_PROTOCOL
 QOS_READY = QoSProfile(depth=32, transient_local=True)  # keyless: the reader keeps every writer's
 QOS_SUMMARY = QOS_LATCHED
 #: The solution topics: only the dual node, which sees every iteration, republishes the last one,
