@@ -61,7 +61,7 @@ def cmd_launch(args) -> int:
         s = launch(args.scenario, ic=args.ic, seed=args.seed, overrides=with_mpc_mode(parse_set(args.set), args.mpc_mode),
                    mpc=args.mpc,
                    record=args.record, timeout=args.timeout, startup_timeout=args.startup_timeout,
-                   log_dir=args.log_dir, verbose=not args.quiet, **foxglove_options(args))
+                   log_dir=args.log_dir, verbose=not args.quiet, nodes=args.nodes, **foxglove_options(args))
     except GraphError as e:
         print(f"lca-ros: error: {e}", file=sys.stderr)
         return e.code
@@ -157,6 +157,9 @@ def add_commands(sub) -> None:
     p.add_argument("--foxglove-port", type=int, default=None, metavar="PORT", help="its port (default 8765)")
     p.add_argument("--foxglove-all", action="store_true",
                    help="also the per-iteration Reference, Trajectory and SolveRequest")
+    p.add_argument("--nodes", default=",".join(NODES), metavar="NODE,...",
+                   help="start only these nodes here and await the others (`lca-ros run`, e.g. on another "
+                        "machine; the launcher logs their command lines)")
     p.set_defaults(func=cmd_launch)
 
     p = sub.add_parser("topic", help="topic introspection (list, echo, hz)")
