@@ -90,8 +90,6 @@ def node_command(name: str, target: str, ic: int = 0, seed: int = 0, overrides: 
 def check_nodes(nodes) -> tuple[str, ...]:
     """The nodes ``launch`` starts itself (``--nodes planner,dual``): a non-empty subset of
     :data:`~lca_ros.nodes.NODES` without repeats, in graph order; InputError otherwise."""
-    from .api import InputError
-
     names = [n.strip() for n in (nodes.split(",") if isinstance(nodes, str) else nodes)]
     unknown = [n for n in names if n not in NODES]
     if unknown or not names or len(set(names)) != len(names):
