@@ -47,9 +47,10 @@ _AWAITED_TOPICS = (c.T_REQUEST, c.T_REFERENCE, c.T_TRAJECTORY, c.T_DUAL, c.T_SUM
 class GraphError(RuntimeError):
     """The graph failed (a node died or stopped answering): exit code 1 (2 for bad input)."""
 
-    def __init__(self, message: str, node: str | None = None, code: int = 1):
+    def __init__(self, message: str, node: str | None = None, code: int = 1, fault: dict | None = None):
         super().__init__(message)
         self.node, self.code = node, code
+        self.fault = fault or {}  # what the graph was doing (_Collector.activity)
 
 
 def _set_args(overrides: dict) -> list[str]:
@@ -95,6 +96,8 @@ class _Collector:
         self.oracle: dict[int, int] = {}
         self.summary = None
         self.steps = 0
+        self.plan_solve = 0  # the solve whose plan the plant executes (its latest PlantState)
+        self.iteration: dict[int, int] = {}  # the latest Dual iteration of each solve
         self.ready_at: dict[str, float] = {}
         node.create_subscription(c.String, c.T_READY, self.on_ready, c.QOS_READY)
         self.heartbeats: dict[str, float] = {}
@@ -105,7 +108,7 @@ class _Collector:
             node.create_subscription(c.Reference, c.T_SOLUTION_REFERENCE, self.on_reference, c.QOS_SOLUTION_ALL),
             node.create_subscription(c.Trajectory, c.T_SOLUTION_TRAJECTORY, self.on_trajectory,
                                      c.QOS_SOLUTION_ALL),
-            node.create_subscription(c.Dual, c.T_DUAL, self.on_dual, c.QOS_DUAL),
+            node.create_subscription(c.Dual, c.T_DUAL, self.on_dual, c.QOS_LATCHED_READER),
             node.create_subscription(c.String, c.T_SUMMARY, self.on_summary, c.QOS_SUMMARY),
             node.create_subscription(c.PlantState, c.T_STATE, self.on_state),
         ]
@@ -136,20 +139,60 @@ class _Collector:
 
     def on_dual(self, m) -> None:
         self.duals.setdefault(int(m.solve_id), []).append(m)
+        self.iteration[int(m.solve_id)] = max(self.iteration.get(int(m.solve_id), 0), int(m.iteration))
         self.oracle[int(m.solve_id)] = int(m.oracle_calls)
         if m.converged or m.finished:
             self.final.setdefault(int(m.solve_id), (int(m.iteration), time.monotonic()))
             self._progress("final")
+            self.take_summary()
         else:
             self._progress("dual")
 
     def on_state(self, m) -> None:
-        self.steps = int(m.step)
+        self.steps, self.plan_solve = int(m.step), int(m.solve_id)
         self._progress("state")
 
     def on_summary(self, m) -> None:
-        self.summary = json.loads(m.data)
-        self._progress("summary")
+        """The plant's JSON summary, once it is one (:func:`checked_summary`) and solve 1 has ended;
+        anything else on the topic is logged (rate limited) and ignored."""
+        from .nodes.summary import checked_summary
+
+        try:
+            s = checked_summary(m.data)
+        except ValueError as e:
+            from .graph.ratelog import RateLimitedLog
+
+            self.bad_summaries = getattr(self, "bad_summaries", None) or RateLimitedLog(self.node.get_logger())
+            self.bad_summaries.warn(c.T_SUMMARY, str(e))
+            return
+        self.early_summary = s
+        self.take_summary()
+
+    def take_summary(self) -> None:
+        """Accept the summary that came once the first solve's final Dual is here (it cannot be
+        earlier: the plant runs the solution first)."""
+        if getattr(self, "early_summary", None) is not None and 1 in self.final:
+            self.summary, self.early_summary = self.early_summary, None
+            self._progress("summary")
+
+    def activity(self, node: str, mpc: bool) -> dict:
+        """What the graph was doing when ``node`` failed: the solve under way (its id, latest ADMM
+        iteration, whether it is an MPC re-solve) or none, and the plant's step and the solve whose
+        plan it executes (with ``mpc``, the plant keeps executing that plan when a layer node fails)."""
+        waiting = [s for s in self.requests if s not in self.final]
+        out = {"node": node, "plant_step": self.steps, "plant_executing_solve": self.plan_solve}
+        if waiting:
+            s = max(waiting, key=self.requests.get)
+            out.update(solve=s, iteration=self.iteration.get(s, 0), mpc_resolve=bool(mpc and s > 1))
+        text = (f"during solve {out['solve']}{' (an MPC re-solve)' if out['mpc_resolve'] else ''} at ADMM "
+                f"iteration {out['iteration']}" if waiting else "with no solve under way")
+        if node == "/lca/plant":
+            text += f", the plant at step {self.steps}"
+        elif mpc and self.plan_solve > 0:
+            text += (f"; the plant kept executing the last plan (solve {self.plan_solve}), at step "
+                     f"{self.steps} when the graph was stopped")
+        out["text"] = text
+        return out
 
     def outstanding(self) -> bool:
         """A solve (or MPC re-solve) is under way: a request seen without its final Dual."""
@@ -209,7 +252,11 @@ def _result(spec, col: _Collector, closed_loop: dict | None):
     p = spec.problem
     K, t_end = col.final[1]
     ref, traj = col.refs[K], col.trajs[K]
-    duals = sorted(col.duals[1], key=lambda d: d.iteration)
+    first = {}  # solve 1's Dual of each iteration 0..K, the first one received
+    for m in col.duals[1]:
+        if 0 <= m.iteration <= K:
+            first.setdefault(int(m.iteration), m)
+    duals = [first[k] for k in sorted(first)]
     d = duals[-1]
     x, u, gains = c.parse_trajectory(traj, p)
     r, a, _ = c.parse_reference(ref, p)
@@ -327,8 +374,10 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
                 rc = proc.poll()
                 if rc is not None:
                     full = c.NODE_NAMES[name]
-                    raise GraphError(f"node {full} died (exit code {rc}); last lines of its log:\n"
-                                     f"{_tail(log_dir / (name + '.log'))}", node=full, code=2 if rc == 2 else 1)
+                    fault = col.activity(full, mpc)
+                    raise GraphError(f"node {full} died (exit code {rc}) {fault['text']}; last lines of its log:\n"
+                                     f"{_tail(log_dir / (name + '.log'))}", node=full, code=2 if rc == 2 else 1,
+                                     fault=fault)
             now = time.monotonic()
             if started_at is None:
                 if col.requests:
@@ -344,12 +393,14 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
             if col.outstanding():  # a frozen layer node, even while the plant keeps stepping
                 who = col.frozen(node_timeout, started_at)
                 if who is not None:
-                    raise GraphError(f"node {who} did not answer within {node_timeout:g} s "
-                                     f"(no heartbeat while solve {max(col.requests)} is outstanding)", node=who)
+                    fault = col.activity(who, mpc)
+                    raise GraphError(f"node {who} did not answer within {node_timeout:g} s (no heartbeat) "
+                                     f"{fault['text']}", node=who, fault=fault)
             if now - col.last > node_timeout:
                 who = col.awaited()
+                fault = col.activity(who, mpc)
                 raise GraphError(f"node {who} did not answer within {node_timeout:g} s "
-                                 f"(last message: {col.last_kind})", node=who)
+                                 f"(last message: {col.last_kind}) {fault['text']}", node=who, fault=fault)
             if timeout is not None and now - started_at > timeout:
                 raise GraphError(f"graph did not finish within {timeout:g} s", node=col.awaited())
         t_done = time.monotonic()

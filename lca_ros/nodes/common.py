@@ -61,6 +61,13 @@ FRAME = "map"
 
 #: Protocol topics keep every sample of a solve (a burst of iterations must not be dropped).
 QOS_PROTOCOL = QoSProfile(depth=100)
+#: What the layer nodes read protocol topics with: reliable KEEP_ALL, so a flood from a stranger
+#: cannot evict the graph's own samples from the reader's cache (a KEEP_LAST reader drops its
+#: oldest); a full reader refuses new samples and a reliable writer repairs them later. Writers
+#: stay KEEP_LAST (:data:`QOS_PROTOCOL`): a slow reader never blocks a node's publish.
+QOS_PROTOCOL_READER = QoSProfile(depth=0)
+#: The same for readers of the latched or transient-local topics (solutions, Duals for the launcher).
+QOS_LATCHED_READER = QoSProfile(depth=0, transient_local=True)
 #: The Dual writer keeps its last 100 samples for late readers (transient local): a reader that has
 #: matched the writer may not yet be matched by it (the two sides learn of each other separately), and
 #: the launcher once lost a solve's first Duals to that window. Volatile readers (planner, tracker)
@@ -259,6 +266,17 @@ def parse_request(msg, problem) -> tuple[np.ndarray, np.ndarray | None, np.ndarr
     goal = np.asarray(msg.goal, dtype=float) if len(msg.goal) else None
     if goal is not None and goal.shape != (len(problem.goal_index),):
         raise ValueError(f"SolveRequest.goal: expected {len(problem.goal_index)} values, got {goal.size}")
+    for name, value in (("x0", x0), ("u_init", u_init), ("goal", goal)):
+        if value is not None and not np.all(np.isfinite(value)):
+            raise ValueError(f"SolveRequest.{name}: not finite")
+    if not np.isfinite(msg.deadline) or msg.deadline < 0:
+        raise ValueError(f"SolveRequest.deadline: must be finite and >= 0, got {msg.deadline}")
+    if goal is not None:
+        from .plant import goal_rejected
+
+        why = goal_rejected(problem, goal)
+        if why is not None:
+            raise ValueError(f"SolveRequest.goal {goal.tolist()}: {why}")
     return x0, u_init, goal
 
 
@@ -385,6 +403,7 @@ class SolveState:
     k: int = 0
     active: bool = True
     key: object = None  # goal key of the layer objects
+    progress_at: float = 0.0  # time.monotonic() of its last new iteration
 
 
 class ProblemCache:
@@ -416,32 +435,55 @@ class ProblemCache:
         return key, base.replace(x0=np.asarray(x0, dtype=float))
 
 
+#: The topic each message type is read from by the layer nodes (the plant overrides it: it reads
+#: the solution topics), for the rejection log.
+READ_TOPICS = {"SolveRequest": T_REQUEST, "Reference": T_REFERENCE, "Trajectory": T_TRAJECTORY, "Dual": T_DUAL,
+               "PoseStamped": T_GOAL}
+
+
+def rejection_log(obj):
+    """The node object's :class:`~lca_ros.graph.ratelog.RateLimitedLog` (created on first use)."""
+    log = getattr(obj, "_rejections", None)
+    if log is None:
+        from ..graph.ratelog import RateLimitedLog
+
+        log = obj._rejections = RateLimitedLog(obj.node.get_logger())
+    return log
+
+
+def reject(obj, msg, reason: str) -> None:
+    """Log (rate limited: topic, reason) that ``obj``'s node dropped ``msg``."""
+    kind = ros_type(msg).split("/")[-1]
+    topic = getattr(obj, "read_topics", READ_TOPICS).get(kind, kind)
+    rejection_log(obj).warn(topic, f"{kind} (solve {getattr(msg, 'solve_id', '?')}, iteration "
+                                   f"{getattr(msg, 'iteration', '?')}): {reason}")
+
+
 def guarded(method):
-    """Log (warn, naming the field) and drop a message a callback cannot parse; keep running."""
+    """Drop a message a callback cannot take (any exception but an infeasible plan, which is the
+    user's problem and fatal) with one rate-limited log line naming the topic and the reason;
+    the node keeps running."""
 
     @functools.wraps(method)
     def wrapper(self, msg):
         try:
             return method(self, msg)
-        except ValueError as e:
+        except Exception as e:  # noqa: BLE001  (a hostile sample must not end the node)
             from ..core.planner import InfeasiblePlanError
 
             if isinstance(e, InfeasiblePlanError):
                 raise
-            self.node.get_logger().warn(f"dropped {ros_type(msg).split('/')[-1]} "
-                                        f"(solve {getattr(msg, 'solve_id', '?')}, iteration "
-                                        f"{getattr(msg, 'iteration', '?')}): {e}")
+            reject(self, msg, str(e) if isinstance(e, ValueError) else f"{type(e).__name__}: {e}")
     return wrapper
 
 
-def buffer_put(buf: dict, solve_id: int, current: int, key, value, limit: int = 2000) -> None:
-    """Keep messages of the current or a future solve, keyed by ``(solve_id, iteration)``."""
-    if solve_id < current:
-        return
-    buf[(solve_id, key)] = value
-    if len(buf) > limit:
-        for k in sorted(buf)[: len(buf) - limit]:
-            del buf[k]
+def buffer_put(buf: dict, key, value, keep=lambda key: False, limit: int = 64) -> None:
+    """``buf[key] = value``; beyond ``limit`` entries for which ``keep(key)`` is false, the oldest
+    such entries (insertion order) go first."""
+    buf[key] = value
+    others = [k for k in buf if not keep(k)]
+    for k in others[: max(0, len(others) - limit)]:
+        del buf[k]
 
 
 def drop_older(buf: dict, solve_id: int) -> None:
@@ -449,10 +491,27 @@ def drop_older(buf: dict, solve_id: int) -> None:
         del buf[key]
 
 
+#: A layer node takes iteration ``k`` of the solve it works on only for ``k`` in
+#: ``[s.k - 1, s.k + ITERATION_WINDOW]`` (the ring never runs further ahead); an early message of a
+#: solve whose request has not arrived yet only for ``k <= ITERATION_WINDOW``.
+ITERATION_WINDOW = 2
+#: A solve with no new iteration for this long is abandoned when another request waits for it.
+ABANDON_AFTER_S = 5.0
+SEEN_IDS = 4096  # request ids remembered, to refuse duplicates and replays
+
+
 class SolverNode:
     """What the planner, tracker and dual nodes share: the solve in progress, its message
     buffers (named in ``buffers``, keyed by ``(solve_id, iteration)``) and the SolveRequest
-    handling, which starts every layer from the same initial guess as ``solve_admm``."""
+    handling, which starts every layer from the same initial guess as ``solve_admm``.
+
+    Ordering without knowing who published a request (rclpy gives a subscription no publisher
+    gid): solve ids are not compared, so no id, however large, makes a later one stale. A
+    request whose id was seen already is a duplicate (ignored). One solve runs at a time; a
+    request that comes while one runs waits and starts when it ends (the latest waiting request
+    wins: a flood is coalesced); a solve without progress for :data:`ABANDON_AFTER_S` while a
+    request waits is abandoned. Protocol messages are buffered only for the solve in progress
+    within its iteration window, or as early messages of a solve not yet requested (bounded)."""
 
     buffers: tuple[str, ...] = ()
     first_iteration = 0  # the iteration whose input the node waits for first
@@ -460,36 +519,117 @@ class SolverNode:
     def __init__(self, spec, cache: "ProblemCache", node) -> None:
         self.spec, self.cache, self.node = spec, cache, node
         self.solve: SolveState | None = None
-        self.current = 0
+        self.waiting = None  # the latest SolveRequest that came while a solve was running
+        self.seen: dict[int, None] = {}  # request ids seen, oldest first (bounded)
         for name in self.buffers:
             setattr(self, name, {})
+        node.create_timer(0.5, self.abandon_stalled)
 
-    def begin(self, msg) -> "SolveState | None":
-        """Start the solve of a SolveRequest newer than the current one (None for a stale one)."""
+    @property
+    def current(self) -> int:
+        """The id of the solve in progress (or the last one), 0 before the first."""
+        return 0 if self.solve is None else self.solve.solve_id
+
+    def running(self) -> bool:
+        return self.solve is not None and self.solve.active
+
+    @guarded
+    def on_request(self, msg) -> None:
+        """SolveRequest: start it now, or let it wait for the solve in progress (see the class)."""
+        parse_request(msg, self.spec.problem)
+        sid = int(msg.solve_id)
+        if sid in self.seen:
+            reject(self, msg, "duplicate solve id")
+            return
+        self.seen[sid] = None
+        while len(self.seen) > SEEN_IDS:
+            del self.seen[next(iter(self.seen))]
+        if self.running():
+            self.waiting = msg  # the latest wins
+            return
+        self.begin(msg)
+
+    def begin(self, msg) -> "SolveState":
+        """Start the solve of SolveRequest ``msg`` and run what its buffered inputs allow."""
+        import time
+
         from ..core.admm import initial_guess
 
         x0, u_init, goal = parse_request(msg, self.spec.problem)
-        if msg.solve_id <= self.current:
-            return None
         key, problem = self.cache.for_request(x0, goal)
         x, u = initial_guess(problem, u_init)
-        self.current = int(msg.solve_id)
-        self.solve = SolveState(self.current, problem, x0, x, u, k=self.first_iteration, key=key)
-        for name in self.buffers:
-            drop_older(getattr(self, name), self.current)
+        sid = int(msg.solve_id)
+        self.solve = SolveState(sid, problem, x0, x, u, k=self.first_iteration, key=key)
+        self.solve.progress_at = time.monotonic()
+        for name in self.buffers:  # what is left of other solves that were requested is stale
+            buf = getattr(self, name)
+            for k in [k for k in buf if k[0] != sid and k[0] in self.seen]:
+                del buf[k]
+        self.started(self.solve, msg)
         return self.solve
+
+    def started(self, s: "SolveState", msg) -> None:
+        """What the node does when solve ``s`` starts (default: run what is buffered)."""
+        self.advance()
+
+    def end(self, s: "SolveState") -> None:
+        """Solve ``s`` is over (converged, finished or abandoned): start the waiting request."""
+        s.active = False
+        if self.waiting is not None:
+            msg, self.waiting = self.waiting, None
+            self.begin(msg)
+
+    def abandon_stalled(self) -> None:
+        import time
+
+        s = self.solve
+        if self.waiting is not None and s is not None and s.active \
+                and time.monotonic() - s.progress_at > ABANDON_AFTER_S:
+            self.node.get_logger().warn(f"abandoned solve {s.solve_id} at iteration {s.k} (no input for "
+                                        f"{ABANDON_AFTER_S:g} s) for solve {self.waiting.solve_id}")
+            self.end(s)
+
+    def accepts(self, solve_id: int, k: int) -> bool:
+        """Whether iteration ``k`` of solve ``solve_id`` may be buffered (see the class)."""
+        s = self.solve
+        if s is not None and s.active and solve_id == s.solve_id:
+            return s.k - 1 <= k <= s.k + ITERATION_WINDOW
+        pending = solve_id not in self.seen or (self.waiting is not None and solve_id == self.waiting.solve_id)
+        return pending and 0 <= k <= ITERATION_WINDOW
 
     @guarded
     def on_trajectory(self, msg) -> None:
         """Trajectory(s, k) -> ``trajs[(s, k)] = (x, u, msg)`` (the planner and the dual need ``x, u``;
         the dual republishes the final ``msg`` as the solution)."""
         x, u, _ = parse_trajectory(msg, self.spec.problem)
-        self.keep("trajs", msg, (x, u, msg))
+        if self.in_window(msg):
+            self.keep("trajs", msg, (x, u, msg))
+
+    def in_window(self, msg) -> bool:
+        """:meth:`accepts` for a protocol message; a refused one is logged (rate limited)."""
+        if self.accepts(int(msg.solve_id), int(msg.iteration)):
+            return True
+        sid, s = int(msg.solve_id), self.solve
+        if s is not None and s.active and sid == s.solve_id:
+            why = f"iteration outside the window of solve {sid} (at iteration {s.k})"
+        elif sid in self.seen:
+            why = "stale (that solve is over or was superseded)"
+        else:
+            why = f"iteration beyond {ITERATION_WINDOW} of a solve not requested"
+        reject(self, msg, why)
+        return False
 
     def keep(self, buffer: str, msg, value) -> None:
         """Buffer one message's arrays, then run whatever iterations are now complete."""
-        buffer_put(getattr(self, buffer), msg.solve_id, self.current, msg.iteration, value)
+        import time
+
+        s = self.solve
+        buffer_put(getattr(self, buffer), (int(msg.solve_id), int(msg.iteration)), value,
+                   keep=lambda key: s is not None and key[0] == s.solve_id)
+        k = None if s is None else s.k
         self.advance()
+        if s is not None and s.k != k:
+            s.progress_at = time.monotonic()
 
     def advance(self) -> None:  # pragma: no cover - each node defines its layer's step
         raise NotImplementedError

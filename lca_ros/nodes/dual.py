@@ -43,21 +43,19 @@ class DualNode(c.SolverNode):
         self.pub_solution_ref = node.create_publisher(c.Reference, c.T_SOLUTION_REFERENCE, c.QOS_SOLUTION)
         self.pub_solution_traj = node.create_publisher(c.Trajectory, c.T_SOLUTION_TRAJECTORY, c.QOS_SOLUTION)
         self.pub_ready = node.create_publisher(c.String, c.T_READY, c.QOS_READY)
-        self.sub_req = node.create_subscription(c.SolveRequest, c.T_REQUEST, self.on_request, c.QOS_PROTOCOL)
-        self.sub_ref = node.create_subscription(c.Reference, c.T_REFERENCE, self.on_reference, c.QOS_PROTOCOL)
-        self.sub_traj = node.create_subscription(c.Trajectory, c.T_TRAJECTORY, self.on_trajectory, c.QOS_PROTOCOL)
+        self.sub_req = node.create_subscription(c.SolveRequest, c.T_REQUEST, self.on_request, c.QOS_PROTOCOL_READER)
+        self.sub_ref = node.create_subscription(c.Reference, c.T_REFERENCE, self.on_reference, c.QOS_PROTOCOL_READER)
+        self.sub_traj = node.create_subscription(c.Trajectory, c.T_TRAJECTORY, self.on_trajectory,
+                                                 c.QOS_PROTOCOL_READER)
         initial_guess(spec.problem)  # compile the rollout before announcing readiness
         c.announce_ready(node, self.pub_ready, [lambda: self.pub_dual.get_subscription_count() >= 2,
                                                 lambda: self.sub_ref.get_publisher_count() >= 1,
                                                 lambda: self.sub_traj.get_publisher_count() >= 1,
                                                 lambda: self.sub_req.get_publisher_count() >= 1])
 
-    @c.guarded
-    def on_request(self, msg) -> None:
+    def started(self, s, msg) -> None:
+        """A solve starts: its dual layer (warm-started from the previous solve's when asked) and Dual(s, 0)."""
         prev = self.layer
-        s = self.begin(msg)
-        if s is None:
-            return
         p, start = s.problem, None
         if msg.warm_start and prev is not None and prev.v.shape == (p.N + 1, p.q):
             start = DualStart(prev.v, prev.w, prev.rho).shifted(msg.shift)
@@ -76,7 +74,8 @@ class DualNode(c.SolverNode):
     @c.guarded
     def on_reference(self, msg) -> None:
         r, a, _ = c.parse_reference(msg, self.spec.problem)
-        self.keep("refs", msg, (r, a, msg))
+        if self.in_window(msg):
+            self.keep("refs", msg, (r, a, msg))
 
     def advance(self) -> None:
         """Dual-update every iteration whose reference and trajectory have arrived (eq. 6c)."""
@@ -96,8 +95,8 @@ class DualNode(c.SolverNode):
             self.pub_dual.publish(c.dual_msg(s.solve_id, s.k, upd.v, upd.w, upd.rho, upd.primal_residual,
                                              upd.dual_residual, upd.converged, finished,
                                              traj_msg.tracker_iterations, self.oracle_calls))
+            s.k += 1
             if upd.converged or finished:
-                s.active = False
                 self.pub_solution_ref.publish(ref_msg)
                 self.pub_solution_traj.publish(traj_msg)
-            s.k += 1
+                self.end(s)

@@ -33,9 +33,10 @@ class PlannerNode(c.SolverNode):
         self.pub_ref = node.create_publisher(c.Reference, c.T_REFERENCE, c.QOS_PROTOCOL)
         self.pub_path = node.create_publisher(c.Path, c.T_REF_PATH)
         self.pub_ready = node.create_publisher(c.String, c.T_READY, c.QOS_READY)
-        self.sub_req = node.create_subscription(c.SolveRequest, c.T_REQUEST, self.on_request, c.QOS_PROTOCOL)
-        self.sub_dual = node.create_subscription(c.Dual, c.T_DUAL, self.on_dual, c.QOS_PROTOCOL)
-        self.sub_traj = node.create_subscription(c.Trajectory, c.T_TRAJECTORY, self.on_trajectory, c.QOS_PROTOCOL)
+        self.sub_req = node.create_subscription(c.SolveRequest, c.T_REQUEST, self.on_request, c.QOS_PROTOCOL_READER)
+        self.sub_dual = node.create_subscription(c.Dual, c.T_DUAL, self.on_dual, c.QOS_PROTOCOL_READER)
+        self.sub_traj = node.create_subscription(c.Trajectory, c.T_TRAJECTORY, self.on_trajectory,
+                                                 c.QOS_PROTOCOL_READER)
         self.warm_up()
         c.announce_ready(node, self.pub_ready, [lambda: self.pub_ref.get_subscription_count() >= 2,
                                                 lambda: self.sub_dual.get_publisher_count() >= 1,
@@ -62,14 +63,10 @@ class PlannerNode(c.SolverNode):
         return self._planners[key]
 
     @c.guarded
-    def on_request(self, msg) -> None:
-        if self.begin(msg) is not None:
-            self.advance()
-
-    @c.guarded
     def on_dual(self, msg) -> None:
         v, w = c.parse_dual(msg, self.spec.problem)
-        self.keep("duals", msg, (v, w, msg))
+        if self.in_window(msg):
+            self.keep("duals", msg, (v, w, msg))
 
 
     def advance(self) -> None:
@@ -84,8 +81,8 @@ class PlannerNode(c.SolverNode):
             self.trajs.pop((s.solve_id, s.k), None)
             s.x, s.u, _ = t
             if msg.converged or msg.finished:
-                s.active = False
                 self.publish_path(s, final=True)
+                self.end(s)
                 return
             p = s.problem
             C = np.asarray(p.C, dtype=float)

@@ -136,6 +136,9 @@ def goal_rejected(problem, goal) -> str | None:
 
 
 class PlantNode:
+    read_topics = {"Reference": c.T_SOLUTION_REFERENCE, "Trajectory": c.T_SOLUTION_TRAJECTORY,
+                   "PoseStamped": c.T_GOAL}  # for the rejection log
+
     def __init__(self, spec, cache: c.ProblemCache, node) -> None:
         self.spec, self.cache, self.node = spec, cache, node
         p = self.problem = spec.problem
@@ -161,6 +164,8 @@ class PlantNode:
             f(np.asarray(p.x0, dtype=float), np.asarray(p.u_ref, dtype=float))
         self.x = np.asarray(p.x0, dtype=float)
         self.goal = None
+        self.requested_goal = None  # the goal of the last request
+        self.goals_seen = 0
         self.t = 0  # steps executed
         self.solve_id = 0
         self.outstanding = None  # (solve_id, the step its plan starts at, the step it was requested at)
@@ -182,9 +187,9 @@ class PlantNode:
         self.pub_summary = node.create_publisher(c.String, c.T_SUMMARY, c.QOS_SUMMARY)
         self.sub_ready = node.create_subscription(c.String, c.T_READY, self.on_ready, c.QOS_READY)
         self.sub_ref = node.create_subscription(c.Reference, c.T_SOLUTION_REFERENCE, self.on_reference,
-                                                c.QOS_SOLUTION)
+                                                c.QOS_LATCHED_READER)
         self.sub_traj = node.create_subscription(c.Trajectory, c.T_SOLUTION_TRAJECTORY, self.on_trajectory,
-                                                 c.QOS_SOLUTION)
+                                                 c.QOS_LATCHED_READER)
         self.sub_goal = node.create_subscription(c.PoseStamped, c.T_GOAL, self.on_goal)
         self.start_timer = node.create_timer(0.05, self.try_start)
         self.timer = node.create_timer(1.0 / float(prm["plant_rate_hz"]), self.tick)
@@ -212,21 +217,31 @@ class PlantNode:
             u_init = shift_plan(self.plan["u"], shift)
         self.solve_id += 1
         self.outstanding = (self.solve_id, self.t + ahead, self.t)
+        self.requested_goal = None if self.goal is None else self.goal.copy()
         x0 = self.x if x0 is None else x0
         self.pub_req.publish(c.request_msg(self.solve_id, x0, self.problem.m, u_init, self.goal, shift,
                                            max_iterations, deadline))
 
     # ---- the solution ------------------------------------------------------------------------
+    def awaited(self, msg) -> bool:
+        """A solution message of the outstanding solve (others are logged, rate limited, and dropped)."""
+        if self.outstanding is not None and int(msg.solve_id) == self.outstanding[0]:
+            return True
+        c.reject(self, msg, "not the outstanding solve" if self.outstanding else "no solve outstanding")
+        return False
+
     @c.guarded
     def on_reference(self, msg) -> None:
-        r, _, _ = c.parse_reference(msg, self.problem)
-        self.refs[(int(msg.solve_id), int(msg.iteration))] = r
-        self.try_adopt()
+        if self.awaited(msg):
+            r, _, _ = c.parse_reference(msg, self.problem)
+            self.refs[(int(msg.solve_id), int(msg.iteration))] = r
+            self.try_adopt()
 
     @c.guarded
     def on_trajectory(self, msg) -> None:
-        self.trajs[(int(msg.solve_id), int(msg.iteration))] = c.parse_trajectory(msg, self.problem)
-        self.try_adopt()
+        if self.awaited(msg):
+            self.trajs[(int(msg.solve_id), int(msg.iteration))] = c.parse_trajectory(msg, self.problem)
+            self.try_adopt()
 
     def try_adopt(self) -> None:
         """Run the outstanding solve's solution once its Reference and Trajectory (same iteration)
@@ -251,18 +266,32 @@ class PlantNode:
         self.plan, self.plan_t = plan, self.t - t_start
         if self.done:  # a goal solve after the loop ended: run it again
             self.done, self.t, self.errors, self.violations = False, 0, [], []
+        self.solve_newer_goal()
 
+    def solve_newer_goal(self) -> None:
+        """A goal that arrived while a solve was outstanding: request it now (with mpc the next
+        boundary's request carries it anyway)."""
+        if self.mpc or self.outstanding is not None or self.goal is None:
+            return
+        if self.requested_goal is None or not np.array_equal(self.requested_goal, self.goal):
+            self.request()
+
+    @c.guarded
     def on_goal(self, msg) -> None:
+        """A new goal. A flood coalesces: the latest goal wins, at most one solve is outstanding (a
+        goal that came while one was is requested once it is adopted), the log is rate limited."""
         goal = np.array(self.goal if self.goal is not None else self.problem.goal, dtype=float)
         pos = [msg.pose.position.x, msg.pose.position.y, msg.pose.position.z]
         k = min(len(goal), 3)
         goal[:k] = pos[:k]
         reason = goal_rejected(self.problem, goal)
         if reason is not None:
-            self.node.get_logger().warn(f"ignored goal {goal.tolist()}: {reason}")
+            c.rejection_log(self).warn(c.T_GOAL, reason, line=f"ignored goal {goal.tolist()}: {reason}")
             return
         self.goal = goal
-        self.node.get_logger().info(f"new goal {goal.tolist()}: new solve from the current state")
+        self.goals_seen += 1
+        c.rejection_log(self).warn(c.T_GOAL, "new goal", line=f"new goal {goal.tolist()}: new solve from the "
+                                   f"current state ({self.goals_seen} goal(s) so far)")
         if self.outstanding is None:
             self.request()
 

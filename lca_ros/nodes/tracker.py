@@ -34,9 +34,9 @@ class TrackerNode(c.SolverNode):
         self.options = c.options_from_params(node, spec.options, c.TRACKER_PARAMS)
         self.pub_traj = node.create_publisher(c.Trajectory, c.T_TRAJECTORY, c.QOS_PROTOCOL)
         self.pub_ready = node.create_publisher(c.String, c.T_READY, c.QOS_READY)
-        self.sub_req = node.create_subscription(c.SolveRequest, c.T_REQUEST, self.on_request, c.QOS_PROTOCOL)
-        self.sub_ref = node.create_subscription(c.Reference, c.T_REFERENCE, self.on_reference, c.QOS_PROTOCOL)
-        self.sub_dual = node.create_subscription(c.Dual, c.T_DUAL, self.on_dual, c.QOS_PROTOCOL)
+        self.sub_req = node.create_subscription(c.SolveRequest, c.T_REQUEST, self.on_request, c.QOS_PROTOCOL_READER)
+        self.sub_ref = node.create_subscription(c.Reference, c.T_REFERENCE, self.on_reference, c.QOS_PROTOCOL_READER)
+        self.sub_dual = node.create_subscription(c.Dual, c.T_DUAL, self.on_dual, c.QOS_PROTOCOL_READER)
         self.warm_up()
         c.announce_ready(node, self.pub_ready, [lambda: self.pub_traj.get_subscription_count() >= 2,
                                                 lambda: self.sub_ref.get_publisher_count() >= 1,
@@ -65,20 +65,21 @@ class TrackerNode(c.SolverNode):
                                      float(self.spec.options.rho), u if use_a else None,
                                      np.zeros_like(u) if use_a else None, u_init=u)
 
-    @c.guarded
-    def on_request(self, msg) -> None:
-        if self.begin(msg) is not None:
-            self.options = c.options_from_params(self.node, self.spec.options, c.TRACKER_PARAMS)  # as set now
-            self.advance()
+    def started(self, s, msg) -> None:
+        self.options = c.options_from_params(self.node, self.spec.options, c.TRACKER_PARAMS)  # as set now
+        self.advance()
 
     @c.guarded
     def on_reference(self, msg) -> None:
-        self.keep("refs", msg, c.parse_reference(msg, self.spec.problem))
+        ref = c.parse_reference(msg, self.spec.problem)
+        if self.in_window(msg):
+            self.keep("refs", msg, ref)
 
     @c.guarded
     def on_dual(self, msg) -> None:
         v, w = c.parse_dual(msg, self.spec.problem)
-        self.keep("duals", msg, (v, w, msg.converged or msg.finished))
+        if self.in_window(msg):
+            self.keep("duals", msg, (v, w, msg.converged or msg.finished))
 
     def advance(self) -> None:
         """Track every reference whose dual has arrived (eq. 6b); ``s.k`` is the next iteration."""
@@ -87,7 +88,7 @@ class TrackerNode(c.SolverNode):
             ref = self.refs.get((s.solve_id, s.k))
             dual = self.duals.get((s.solve_id, s.k - 1))
             if dual is not None and dual[2]:  # the solve ended at iteration k-1
-                s.active = False
+                self.end(s)
                 return
             if ref is None or dual is None:
                 return

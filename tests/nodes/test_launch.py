@@ -125,7 +125,7 @@ def test_malformed_message_is_logged_and_dropped(tmp_path):
         th.join(timeout=5)
     _same_answer(out, _reference("unicycle"))
     log = (tmp_path / "tracker.log").read_text()
-    assert "[WARN]" in log and "dropped Reference" in log and "Reference.r" in log
+    assert "[WARN]" in log and "rejected a sample on /lca/reference: Reference" in log and "Reference.r" in log
 
 
 def test_mpc_unicycle_with_noise_reaches_goal():
