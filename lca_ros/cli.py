@@ -13,7 +13,7 @@ from . import jsonsafe
 
 EXIT_OK, EXIT_ERROR, EXIT_INPUT, EXIT_NOT_CONVERGED = 0, 1, 2, 3
 #: the commands that create a ROS node (and so need a valid ROS_DOMAIN_ID)
-GRAPH_COMMANDS = ("launch", "run", "topic", "node", "param")
+GRAPH_COMMANDS = ("launch", "run", "topic", "node", "param", "faults")
 
 
 class CliError(Exception):
@@ -245,6 +245,9 @@ def _add_graph_commands(sub) -> None:
 
     add_graph(sub, _add_problem_args)
     add_experiment(sub)
+    from .faults.report import add_command as add_faults
+
+    add_faults(sub)
 
 
 def main(argv: list[str] | None = None) -> int:

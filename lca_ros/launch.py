@@ -83,6 +83,8 @@ SILENT_AFTER_S = 8 * c.HEARTBEAT_PERIOD_S  # a node whose heartbeat is older is 
 class _Collector:
     """The launcher's node: records what the graph says and when."""
 
+    read_topics = {"Reference": c.T_SOLUTION_REFERENCE, "Trajectory": c.T_SOLUTION_TRAJECTORY, "Dual": c.T_DUAL}
+
     def __init__(self, node, verbose: bool = True, recorder=None) -> None:
         self.node = node
         self.t0 = time.monotonic()
@@ -104,10 +106,10 @@ class _Collector:
         node.create_subscription(c.String, c.T_HEARTBEAT,
                                  lambda m: self.heartbeats.__setitem__(m.data, time.monotonic()))
         self.subs = [
-            node.create_subscription(c.SolveRequest, c.T_REQUEST, self.on_request, c.QOS_PROTOCOL),
-            node.create_subscription(c.Reference, c.T_SOLUTION_REFERENCE, self.on_reference, c.QOS_SOLUTION_ALL),
+            node.create_subscription(c.SolveRequest, c.T_REQUEST, self.on_request, c.QOS_PROTOCOL_READER),
+            node.create_subscription(c.Reference, c.T_SOLUTION_REFERENCE, self.on_reference, c.QOS_LATCHED_READER),
             node.create_subscription(c.Trajectory, c.T_SOLUTION_TRAJECTORY, self.on_trajectory,
-                                     c.QOS_SOLUTION_ALL),
+                                     c.QOS_LATCHED_READER),
             node.create_subscription(c.Dual, c.T_DUAL, self.on_dual, c.QOS_LATCHED_READER),
             node.create_subscription(c.String, c.T_SUMMARY, self.on_summary, c.QOS_SUMMARY),
             node.create_subscription(c.PlantState, c.T_STATE, self.on_state),
@@ -130,14 +132,25 @@ class _Collector:
         self._progress("request")
 
     def on_reference(self, m) -> None:  # a solution's
-        if m.solve_id == 1:
-            self.refs[int(m.iteration)] = m
+        if m.solve_id == 1 and self.parses(c.parse_reference, m):
+            self.refs.setdefault(int(m.iteration), m)
 
     def on_trajectory(self, m) -> None:  # a solution's
-        if m.solve_id == 1:
-            self.trajs[int(m.iteration)] = m
+        if m.solve_id == 1 and self.parses(c.parse_trajectory, m):
+            self.trajs.setdefault(int(m.iteration), m)
+
+    def parses(self, parse, m) -> bool:
+        """Whether ``parse(m, problem)`` takes ``m`` (a sample the answer is built from); else logged, rate limited."""
+        try:
+            parse(m, self.problem)
+            return True
+        except Exception as e:  # noqa: BLE001  (a foreign sample must not end the launcher)
+            c.reject(self, m, str(e))
+            return False
 
     def on_dual(self, m) -> None:
+        if not self.parses(c.parse_dual, m):
+            return
         self.duals.setdefault(int(m.solve_id), []).append(m)
         self.iteration[int(m.solve_id)] = max(self.iteration.get(int(m.solve_id), 0), int(m.iteration))
         self.oracle[int(m.solve_id)] = int(m.oracle_calls)
@@ -270,7 +283,7 @@ def _result(spec, col: _Collector, closed_loop: dict | None):
     return SolveResult(method="admm", x=x, u=u, r=r, a=a, v=v, w=w, converged=bool(d.converged), iterations=K,
                        oracle_calls=col.oracle.get(1, 0), primal_residual=d.primal_residual,
                        dual_residual=d.dual_residual, rho=d.rho, gains=gains,
-                       wall_time_s=t_end - col.requests[1], history=hist)
+                       wall_time_s=t_end - col.requests.get(1, t_end), history=hist)
 
 
 def check_node_timeout(value) -> float:
@@ -355,6 +368,7 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
 
             recorder = BagRecorder(record, topics=RECORD_TOPICS).start()
         col = _Collector(node, verbose, recorder)
+        col.problem = spec.problem
         for name in NODES:
             extra = {"wait_launcher": True} if name == "plant" else {}
             cmd = node_command(name, target, ic, seed, {**overrides, **extra}, mpc)
@@ -403,6 +417,15 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
                                  f"(last message: {col.last_kind}) {fault['text']}", node=who, fault=fault)
             if timeout is not None and now - started_at > timeout:
                 raise GraphError(f"graph did not finish within {timeout:g} s", node=col.awaited())
+        pending = col.summary.get("outstanding_solve")  # a re-solve the plant still waited for
+        deadline = time.monotonic() + node_timeout + 1.0
+        while isinstance(pending, int) and pending not in col.final and time.monotonic() < deadline:
+            node.spin_once(0.05)
+            who = col.frozen(node_timeout, started_at)
+            if who is not None:
+                fault = col.activity(who, mpc)
+                raise GraphError(f"node {who} did not answer within {node_timeout:g} s (no heartbeat) "
+                                 f"{fault['text']}", node=who, fault=fault)
         t_done = time.monotonic()
 
         def have_solution() -> bool:

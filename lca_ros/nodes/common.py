@@ -455,8 +455,8 @@ def reject(obj, msg, reason: str) -> None:
     """Log (rate limited: topic, reason) that ``obj``'s node dropped ``msg``."""
     kind = ros_type(msg).split("/")[-1]
     topic = getattr(obj, "read_topics", READ_TOPICS).get(kind, kind)
-    rejection_log(obj).warn(topic, f"{kind} (solve {getattr(msg, 'solve_id', '?')}, iteration "
-                                   f"{getattr(msg, 'iteration', '?')}): {reason}")
+    where = f"solve {getattr(msg, 'solve_id', '?')}, iteration {getattr(msg, 'iteration', '?')}"
+    rejection_log(obj).warn(topic, f"{kind}: {reason}", line=f"rejected a sample on {topic}: {kind} ({where}): {reason}")
 
 
 def guarded(method):
@@ -624,8 +624,11 @@ class SolverNode:
         import time
 
         s = self.solve
-        buffer_put(getattr(self, buffer), (int(msg.solve_id), int(msg.iteration)), value,
-                   keep=lambda key: s is not None and key[0] == s.solve_id)
+        key = (int(msg.solve_id), int(msg.iteration))
+        if key in getattr(self, buffer):  # the first sample of an iteration wins
+            reject(self, msg, "duplicate iteration")
+            return
+        buffer_put(getattr(self, buffer), key, value, keep=lambda key: s is not None and key[0] == s.solve_id)
         k = None if s is None else s.k
         self.advance()
         if s is not None and s.k != k:

@@ -381,6 +381,8 @@ class PlantNode:
             "steps": int(self.t),
             "mpc_solves": int(self.solves),
             "mpc_overruns": int(self.overruns),
+            # the re-solve the plant was still waiting for at the end (None: none)
+            "outstanding_solve": None if self.outstanding is None else int(self.outstanding[0]),
             "x_final": self.x.tolist(),
         }
 

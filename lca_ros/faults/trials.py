@@ -1,0 +1,242 @@
+"""The trial kinds of ``lca-ros faults``: each runs the real graph (``launch``) once with one fault.
+
+A trial returns a :class:`Trial`: whether the graph survived as it must (node faults: the launcher
+exits 1 within ``node_timeout`` of the fault naming the node, no process left; hostile input: no
+node dies and the launch returns), whether its answer is the loopback run's (1e-9; None where a
+fault ends the run) and its time penalty (hostile input: the launch's extra wall time over the
+loopback run; node faults: from the fault to the launcher's exit).
+
+:data:`TRIAL_KINDS` is the table: ``name -> (description, function(ctx, rng, index) -> Trial)``.
+Another kind (loss, two hosts) is one more entry.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..nodes import common as c
+
+SCENARIO = "unicycle"
+LAYER_NODES = ("planner", "tracker", "dual")
+ALL_NODES = (*LAYER_NODES, "plant")
+NODE_TIMEOUT_S = 3.0  # the stop trials' node_timeout: a frozen node is named this long after its last heartbeat
+MPC_STEPS = 60
+
+
+@dataclass
+class Trial:
+    survived: bool
+    identical: bool | None
+    penalty_s: float | None
+    detail: str = ""
+
+
+@dataclass
+class Context:
+    """The loopback runs every trial is compared with (computed once per report)."""
+
+    scenario: str = SCENARIO
+    baseline: dict = field(default_factory=dict)  # launch()'s answer without a fault
+    baseline_s: float = 0.0
+    iterations: int = 0
+    log_root: str | None = None
+
+    @classmethod
+    def create(cls, scenario: str = SCENARIO, log_root: str | None = None) -> "Context":
+        from ..launch import launch
+
+        t0 = time.monotonic()
+        out = launch(scenario, verbose=False)
+        return cls(scenario, out, time.monotonic() - t0, int(out["admm_iterations"]), log_root)
+
+    def log_dir(self, name: str, index: int) -> str | None:
+        return None if self.log_root is None else os.path.join(self.log_root, f"{name}-{index}")
+
+
+def same_answer(out: dict, ref: dict, atol: float = 1e-9) -> bool:
+    """The graph's answer equals the loopback run's: iterations, oracle calls and x, u, r to ``atol``."""
+    if out.get("admm_iterations") != ref["admm_iterations"] or out.get("oracle_calls") != ref["oracle_calls"]:
+        return False
+    return all(np.allclose(out[k], ref[k], atol=atol, rtol=0) for k in ("x", "u", "r"))
+
+
+def alive(pid: int) -> bool:
+    """``pid`` exists and is not a zombie."""
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except (OSError, IndexError):
+        return False
+
+
+# ---- node faults --------------------------------------------------------------------------------
+class _Trigger:
+    """Watches the graph from a node of its own and fires ``action()`` once a Dual of iteration
+    ``iteration`` (any solve) or a PlantState of step ``step`` arrives."""
+
+    def __init__(self, action, iteration: int | None = None, step: int | None = None) -> None:
+        self.action, self.iteration, self.step = action, iteration, step
+        self.fired_at = None
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._run, daemon=True)
+
+    def _fire(self) -> None:
+        if self.fired_at is None:
+            self.fired_at = time.monotonic()
+            self.action()
+
+    def _run(self) -> None:
+        from ..graph.node import RosNode
+
+        node = RosNode("/lca_faults/trigger")
+        try:
+            if self.iteration is not None:
+                node.create_subscription(c.Dual, c.T_DUAL, lambda m: self._fire()
+                                         if m.iteration >= self.iteration else None, c.QOS_PROTOCOL_READER)
+            if self.step is not None:
+                node.create_subscription(c.PlantState, c.T_STATE, lambda m: self._fire()
+                                         if m.step >= self.step else None)
+            while not self.stop.is_set():
+                node.spin_once(0.02)
+        finally:
+            node.shutdown()
+
+
+def node_fault(ctx: Context, rng, index: int, sig: int, mpc: bool, name: str | None = None,
+               record: str | None = None) -> Trial:
+    """SIGKILL or SIGSTOP of one node (the trial index picks it, cycling) at a random ADMM
+    iteration of the first solve, or with ``mpc`` at a random plant step of the closed loop."""
+    from ..launch import GraphError, launch
+
+    name = name or ALL_NODES[index % len(ALL_NODES)]
+    if mpc and name == "plant" and index % 2:  # the plant's two faults during MPC alternate with the layers'
+        name = LAYER_NODES[index % 3]
+    pids: dict = {}
+    target = {}
+
+    def fault():
+        os.kill(pids[c.NODE_NAMES[name]], sig)
+
+    if mpc:
+        target["step"] = int(rng.integers(5, MPC_STEPS - 10))
+    else:
+        target["iteration"] = int(rng.integers(1, max(2, ctx.iterations)))
+    trigger = _Trigger(fault, **target)
+    trigger.thread.start()
+    overrides = {"node_timeout": NODE_TIMEOUT_S, **({"mpc_steps": MPC_STEPS} if mpc else {})}
+    if not mpc and name == "plant":  # the plant idles during the solve: stretch its closed loop
+        overrides["plant_rate_hz"] = 5.0
+    err = None
+    try:
+        launch(ctx.scenario, mpc=mpc, overrides=overrides, verbose=False, on_started=pids.update,
+               log_dir=ctx.log_dir(f"{'mpc' if mpc else 'admm'}-{signal.Signals(sig).name}-{name}", index),
+               record=record)
+    except GraphError as e:
+        err = e
+    finally:
+        trigger.stop.set()
+        trigger.thread.join(timeout=10)
+    t_end = time.monotonic()
+    left = [p for p in pids.values() if alive(p)]
+    where = f"{name} at {'step' if mpc else 'iteration'} {next(iter(target.values()))}"
+    if trigger.fired_at is None:
+        return Trial(False, None, None, f"{where}: the fault never fired")
+    latency = t_end - trigger.fired_at
+    limit = NODE_TIMEOUT_S + (1.0 if sig == signal.SIGSTOP else 0.0) + 2.0  # + heartbeat age, _stop's grace
+    ok = (err is not None and err.code == 1 and err.node == c.NODE_NAMES[name] and not left
+          and latency <= limit + 5.0)
+    detail = f"{where}: " + (str(err).splitlines()[0] if err else "no error") + (f"; left: {left}" if left else "")
+    return Trial(ok, None, latency, detail)
+
+
+def launcher_kill(ctx: Context, rng, index: int) -> Trial:
+    """SIGKILL of ``lca-ros launch --mpc`` itself at a random time of its closed loop: every node
+    must notice (its parent is gone) and exit on its own within ``node_timeout``."""
+    import re
+
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    cmd = [sys.executable, "-m", "lca_ros", "launch", ctx.scenario, "--mpc", "--set", f"node_timeout={NODE_TIMEOUT_S}",
+           "--set", f"mpc_steps={10 * MPC_STEPS}"]
+    proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            text=True, env=env, start_new_session=True)
+    pids = []
+    try:
+        for line in proc.stderr:
+            m = re.search(r"started /lca/\w+ \(pid (\d+)\)", line)
+            if m:
+                pids.append(int(m.group(1)))
+            if "solving" in line:
+                break
+        time.sleep(float(rng.uniform(0.2, 2.0)))
+        t_fault = time.monotonic()
+        proc.kill()
+        proc.wait()
+        deadline = t_fault + NODE_TIMEOUT_S
+        while time.monotonic() < deadline and any(alive(p) for p in pids):
+            time.sleep(0.05)
+        latency = time.monotonic() - t_fault
+        left = [p for p in pids if alive(p)]
+        return Trial(len(pids) == 4 and not left, None, latency,
+                     f"{len(pids)} nodes, {len(left)} left after {latency:.1f} s")
+    finally:
+        for p in pids:  # what did not go on its own (a failed trial) is stopped here
+            try:
+                os.killpg(p, signal.SIGKILL)
+            except (ProcessLookupError, PermissionError):
+                pass
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        proc.stderr.close()
+
+
+# ---- hostile input --------------------------------------------------------------------------------
+def hostile_input(ctx: Context, rng, index: int, kind: str, count: int = 1000) -> Trial:
+    """``count`` hostile samples of ``kind`` per topic the nodes read (:mod:`.hostile`), sent by a
+    foreign participant once the first solve starts: no node may die, and the answer is the
+    loopback run's."""
+    from .. import api
+    from ..launch import GraphError, launch
+    from .hostile import Injector, hostile_batches
+
+    problem = api.resolve(ctx.scenario, 0, 0).problem
+    batches = hostile_batches(kind, problem, count, seed=int(rng.integers(2**31)))
+    t0 = time.monotonic()
+    try:
+        with Injector(batches) as inj:
+            out = launch(ctx.scenario, verbose=False, overrides={"node_timeout": 20.0},
+                         log_dir=ctx.log_dir(f"input-{kind}", index))
+    except GraphError as e:
+        return Trial(False, False, None, f"{kind}: {str(e).splitlines()[0]}")
+    wall = time.monotonic() - t0
+    return Trial(True, same_answer(out, ctx.baseline), wall - ctx.baseline_s,
+                 f"{kind}: {inj.sent} sent in {((inj.ended_at or 0) - (inj.started_at or 0)):.2f} s")
+
+
+def _kinds() -> dict:
+    from .hostile import KINDS
+
+    out = {
+        "kill": ("SIGKILL of a node at an ADMM iteration",
+                 lambda ctx, rng, i: node_fault(ctx, rng, i, signal.SIGKILL, False)),
+        "stop": ("SIGSTOP of a node at an ADMM iteration",
+                 lambda ctx, rng, i: node_fault(ctx, rng, i, signal.SIGSTOP, False)),
+        "kill-mpc": ("SIGKILL of a node during MPC", lambda ctx, rng, i: node_fault(ctx, rng, i, signal.SIGKILL, True)),
+        "stop-mpc": ("SIGSTOP of a node during MPC", lambda ctx, rng, i: node_fault(ctx, rng, i, signal.SIGSTOP, True)),
+        "kill-launcher": ("SIGKILL of the launcher (MPC)", launcher_kill),
+    }
+    for kind, what in KINDS.items():
+        out[f"input-{kind}"] = (what, (lambda k: lambda ctx, rng, i: hostile_input(ctx, rng, i, k))(kind))
+    return out
+
+
+#: trial kind -> (what it does, function(ctx, rng, trial index) -> Trial)
+TRIAL_KINDS = _kinds()

@@ -1,0 +1,179 @@
+"""Issue 8, items 4 and 5 on real node processes: node faults (SIGKILL / SIGSTOP of each node at an
+ADMM iteration and during MPC, SIGKILL of the launcher) and hostile input from a foreign
+participant; one or two trials of each kind of ``lca-ros faults`` (lca_ros.faults.trials), plus
+the exact attacks of the issue text."""
+
+from __future__ import annotations
+
+import json
+import signal
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from lca_ros import api
+from lca_ros.faults import trials as T
+from lca_ros.faults.hostile import KINDS, hostile_batches
+from lca_ros.graph.bag import read_bag
+from lca_ros.graph.ratelog import RateLimitedLog
+from lca_ros.launch import launch
+from lca_ros.nodes import common as c
+from lca_ros.nodes.summary import checked_summary
+
+pytestmark = [pytest.mark.graph, pytest.mark.timeout(600)]
+
+
+@pytest.fixture(scope="module")
+def ctx(tmp_path_factory):
+    return T.Context.create(log_root=str(tmp_path_factory.mktemp("faults")))
+
+
+# ---- pure parts ------------------------------------------------------------------------------------
+class _Logger:
+    def __init__(self):
+        self.lines = []
+
+    def warn(self, text):
+        self.lines.append(text)
+
+
+def test_rate_limited_log_one_line_per_topic_and_reason():
+    now = [0.0]
+    log = RateLimitedLog(_Logger(), period=10.0, max_per_s=3, clock=lambda: now[0])
+    for _ in range(1000):
+        log.warn("/lca/dual", "Dual.v: expected 63 values")
+    assert log.logger.lines == ["rejected a sample on /lca/dual: Dual.v: expected 63 values"]
+    for i in range(10):  # many reasons at once: at most max_per_s lines in a second
+        log.warn("/lca/reference", f"reason {i}")
+    assert len(log.logger.lines) == 1 + 2
+    now[0] = 11.0
+    log.warn("/lca/dual", "Dual.v: expected 63 values")
+    assert log.logger.lines[-1].endswith("(and 999 more since)")
+    assert log.total == 1000 + 10 + 1
+
+
+@pytest.mark.parametrize("text, why", [
+    ("this is not {json", "not JSON"), ("[1, 2]", "not a JSON object"), ('{"steps": 1}', "no terminal_error"),
+    ("[" * 100_000, "not JSON"), ('{"terminal_error": NaN}', "no success"),
+])
+def test_bad_summaries_are_refused(text, why):
+    with pytest.raises(ValueError, match=why):
+        checked_summary(text)
+
+
+def test_a_real_summary_is_taken():
+    s = {"terminal_error": None, "success": False, "rms_tracking_error": 0.1, "constraint_violations": 0,
+         "max_violation": 0.0, "steps": 20, "mpc_solves": 1, "mpc_overruns": 0, "x_final": [0.0, None, 1.0]}
+    assert checked_summary(json.dumps(s)) == s
+    with pytest.raises(ValueError, match="steps is bool"):
+        checked_summary(json.dumps({**s, "steps": True}))
+
+
+def test_hostile_batches_hold_1000_per_topic():
+    p = api.resolve("unicycle", 0, 0).problem
+    per_topic = {}
+    for topic, _, _, _ in hostile_batches("nonfinite", p, 1000):
+        per_topic[topic] = per_topic.get(topic, 0) + 1
+    assert set(per_topic.values()) == {1000} and c.T_DUAL in per_topic and c.T_GOAL in per_topic
+    assert len(hostile_batches("request_flood", p)) == 10_000
+
+
+# ---- node faults (item 4) --------------------------------------------------------------------------
+@pytest.mark.parametrize("name", T.ALL_NODES)
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGSTOP])
+def test_node_fault_at_an_admm_iteration(ctx, name, sig):
+    """The launcher exits 1 within node_timeout of the fault, naming the node and what it was
+    doing; no process is left."""
+    r = T.node_fault(ctx, np.random.default_rng(hash((name, sig)) % 2**32), 0, sig, mpc=False, name=name)
+    assert r.survived, r.detail
+    assert f"/lca/{name}" in r.detail and ("during solve 1" in r.detail or name == "plant"), r.detail
+
+
+@pytest.mark.parametrize("name", ["planner", "dual"])
+def test_layer_node_killed_during_mpc_the_plant_keeps_the_last_plan(ctx, name):
+    r = T.node_fault(ctx, np.random.default_rng(7), 0, signal.SIGKILL, mpc=True, name=name)
+    assert r.survived, r.detail
+    assert "the plant kept executing the last plan (solve" in r.detail, r.detail
+
+
+def test_stop_of_the_tracker_during_mpc(ctx):
+    r = T.node_fault(ctx, np.random.default_rng(8), 0, signal.SIGSTOP, mpc=True, name="tracker")
+    assert r.survived, r.detail
+
+
+def test_a_bag_being_recorded_is_closed_and_readable_up_to_the_fault(ctx, tmp_path):
+    bag = tmp_path / "bag"
+    r = T.node_fault(ctx, np.random.default_rng(3), 0, signal.SIGKILL, mpc=False, name="tracker", record=str(bag))
+    assert r.survived, r.detail
+    k_fault = int(r.detail.split("iteration ")[1].split(":")[0])
+    duals = [m.iteration for t, _, m in read_bag(bag, [c.T_DUAL])]
+    assert duals[0] == 0 and max(duals) >= k_fault  # the Duals up to the fault
+    assert sorted(duals) == list(range(max(duals) + 1))
+
+
+def test_sigkill_of_the_launcher_nodes_exit_on_their_own(ctx):
+    r = T.launcher_kill(ctx, np.random.default_rng(1), 0)
+    assert r.survived, r.detail
+    assert r.penalty_s <= T.NODE_TIMEOUT_S
+
+
+# ---- hostile input (item 5) ------------------------------------------------------------------------
+@pytest.mark.parametrize("kind", list(KINDS))
+def test_hostile_input_is_survived_with_the_loopback_answer(ctx, kind):
+    """1,000 samples per topic the nodes read (10,000 for the floods): no node dies, the answer
+    is the loopback run's."""
+    r = T.hostile_input(ctx, np.random.default_rng(11), 0, kind)
+    assert r.survived, r.detail
+    assert r.identical, r.detail
+
+
+def test_bad_samples_are_logged_once_per_topic_and_reason(ctx):
+    log_dir = ctx.log_dir("input-length", 99)
+    r = T.hostile_input(ctx, np.random.default_rng(12), 99, "length")
+    assert r.survived and r.identical, r.detail
+    with open(f"{log_dir}/tracker.log") as fh:
+        text = fh.read()
+    lines = [l for l in text.splitlines() if "rejected a sample on /lca/reference" in l and "Reference.r" in l]
+    assert len(lines) == 1, lines  # 1,000 References one value short: one line (rate limited, within 10 s)
+
+
+def test_future_solve_id_does_not_hijack_mpc(tmp_path):
+    """The attack of the issue: one SolveRequest with solve id 2**64-2 during MPC made every
+    later real request stale and re-planning stopped. Now re-solves go on."""
+    p = api.resolve("unicycle", 0, 0).problem
+    state = {}
+
+    def inject(stop):
+        from lca_ros.graph.node import RosNode
+
+        node = RosNode("/lca_foreign/hijacker")
+        pub = node.create_publisher(c.SolveRequest, c.T_REQUEST, c.QOS_PROTOCOL)
+        node.create_subscription(c.PlantState, c.T_STATE, lambda m: state.setdefault("step", m.step)
+                                 if m.step >= 10 else None)
+        while not stop.is_set() and "step" not in state:
+            node.spin_once(0.02)
+        for sid in (2**64 - 2, 2**64 - 2, 2**63):  # a duplicate too
+            pub.publish(c.request_msg(sid, np.asarray(p.x0, dtype=float) + 0.3, p.m))
+        state["sent"] = time.monotonic()
+        while not stop.is_set():
+            node.spin_once(0.05)
+        node.shutdown()
+
+    stop = threading.Event()
+    th = threading.Thread(target=inject, args=(stop,), daemon=True)
+    th.start()
+    try:
+        out = launch("unicycle", mpc=True, overrides={"mpc_steps": 100, "node_timeout": 20}, log_dir=tmp_path,
+                     verbose=False)
+    finally:
+        stop.set()
+        th.join(timeout=10)
+    assert "sent" in state
+    cl = out["closed_loop"]
+    # re-planning went on after the attack (at step >= 10): real solves beyond the first 3 boundaries
+    real = [s for s in out["graph"]["solves"] if s < 2**32]
+    assert max(real) >= 10 and cl["mpc_solves"] >= 10, (real, cl)
+    assert cl["steps"] == 100 and cl["success"], cl
+    assert "duplicate solve id" in (tmp_path / "planner.log").read_text()
