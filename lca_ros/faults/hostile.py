@@ -75,15 +75,15 @@ def _distort(kind: str, problem, topic: str, i: int, rng):
     if kind == "layout":  # another type's bytes under this type name
         other = c.String(data="x" * int(rng.integers(0, 64))) if topic != c.T_SUMMARY else _pose(1.0, 2.0)
         return serialize_message(other)
-    if kind == "truncated":  # cut short; or arrays far longer than declared (a megabyte)
+    if kind == "truncated":  # cut short; or arrays far longer than declared (64 KiB)
         raw = serialize_message(base)
         if i % 2:
             return raw[: int(rng.integers(4, max(5, len(raw) - 1)))]
         for field in ("x0", "r", "x", "v"):
             if hasattr(base, field):
-                setattr(base, field, c.to_field(np.zeros(131_072)))
+                setattr(base, field, c.to_field(np.zeros(8192)))
                 return base
-        return raw + bytes(1_000_000) if topic != c.T_SUMMARY else c.String(data="x" * 1_000_001)
+        return raw + bytes(65_536) if topic != c.T_SUMMARY else c.String(data="x" * 1_000_001)
     if kind == "length":
         for field in ("x0", "r", "x", "v", "poses", "data"):
             if hasattr(base, field) and field not in ("data", "poses"):

@@ -53,6 +53,7 @@ class Context:
     def create(cls, scenario: str = SCENARIO, log_root: str | None = None) -> "Context":
         from ..launch import launch
 
+        launch(scenario, verbose=False)  # warm (JIT caches), then the timed loopback run
         t0 = time.monotonic()
         out = launch(scenario, verbose=False)
         return cls(scenario, out, time.monotonic() - t0, int(out["admm_iterations"]), log_root)

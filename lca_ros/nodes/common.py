@@ -628,7 +628,11 @@ class SolverNode:
         if key in getattr(self, buffer):  # the first sample of an iteration wins
             reject(self, msg, "duplicate iteration")
             return
-        buffer_put(getattr(self, buffer), key, value, keep=lambda key: s is not None and key[0] == s.solve_id)
+        waiting = None if self.waiting is None else int(self.waiting.solve_id)
+        # entries of the solve under way and of the waiting request are kept; early messages of
+        # solves not requested (bounded) go first
+        buffer_put(getattr(self, buffer), key, value,
+                   keep=lambda key: (s is not None and key[0] == s.solve_id) or key[0] == waiting)
         k = None if s is None else s.k
         self.advance()
         if s is not None and s.k != k:
