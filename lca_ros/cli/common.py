@@ -13,7 +13,7 @@ from ..api import jsonsafe
 
 EXIT_OK, EXIT_ERROR, EXIT_INPUT, EXIT_NOT_CONVERGED = 0, 1, 2, 3
 #: the commands that create a ROS node (and so need a valid ROS_DOMAIN_ID)
-GRAPH_COMMANDS = ("launch", "run", "topic", "node", "param")
+GRAPH_COMMANDS = ("launch", "run", "topic", "node", "param", "faults")
 
 
 class CliError(Exception):

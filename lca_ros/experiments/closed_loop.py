@@ -23,7 +23,7 @@ process noise (``noise_std`` on every state coordinate each step, one realisatio
 whose state violates the constraint of its step are counted.
 
 With ``graph_ics > 0`` the MPC row of each system at the nominal plant also runs through the
-node graph (:func:`lca_ros.launch.launch` with ``--mpc``, shrinking, the plant's deadline rules)
+node graph (:func:`lca_ros.api.launcher.launch` with ``--mpc``, shrinking, the plant's deadline rules)
 from the first ``graph_ics`` starts; its success count is set beside the in-process one on the
 same starts.
 """

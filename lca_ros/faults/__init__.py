@@ -1,4 +1,4 @@
-"""Fault injection for the node graph: network namespaces, veth links, nftables loss, split solves.
-
-May import the standard library and lca_ros's launcher and graph helpers; nothing imports it back.
+"""Fault injection on real node processes: node faults and hostile input (:mod:`.trials`, :mod:`.hostile`), two hosts
+as network namespaces with nftables loss (:mod:`.netns`, :mod:`.split`), the report of ``lca-ros faults`` (:mod:`.report`).
+It may import the API (the launcher), the nodes' message helpers and the transport; nothing but the CLI imports it.
 """

@@ -34,9 +34,10 @@ class PlannerNode(c.SolverNode):
         self.pub_ref = node.create_publisher(c.Reference, c.T_REFERENCE, c.QOS_PROTOCOL)
         self.pub_path = node.create_publisher(c.Path, c.T_REF_PATH)
         self.pub_ready = node.create_publisher(c.String, c.T_READY, c.QOS_READY)
-        self.sub_req = node.create_subscription(c.SolveRequest, c.T_REQUEST, self.on_request, c.QOS_PROTOCOL)
-        self.sub_dual = node.create_subscription(c.Dual, c.T_DUAL, self.on_dual, c.QOS_PROTOCOL)
-        self.sub_traj = node.create_subscription(c.Trajectory, c.T_TRAJECTORY, self.on_trajectory, c.QOS_PROTOCOL)
+        self.sub_req = node.create_subscription(c.SolveRequest, c.T_REQUEST, self.on_request, c.QOS_PROTOCOL_READER)
+        self.sub_dual = node.create_subscription(c.Dual, c.T_DUAL, self.on_dual, c.QOS_PROTOCOL_READER)
+        self.sub_traj = node.create_subscription(c.Trajectory, c.T_TRAJECTORY, self.on_trajectory,
+                                                 c.QOS_PROTOCOL_READER)
         self.pub_markers = node.create_publisher(c.MarkerArray, c.T_CONSTRAINTS, c.QOS_LATCHED)
         self.warm_up()
         self.publish_markers(spec.problem, None, log_skipped=True)
@@ -69,14 +70,10 @@ class PlannerNode(c.SolverNode):
         return self._planners[(key, start)]
 
     @c.guarded
-    def on_request(self, msg) -> None:
-        if self.begin(msg) is not None:
-            self.advance()
-
-    @c.guarded
     def on_dual(self, msg) -> None:
         v, w = c.parse_dual(msg, self.spec.problem)
-        self.keep("duals", msg, (v, w, msg))
+        if self.in_window(msg):
+            self.keep("duals", msg, (v, w, msg))
 
 
     def advance(self) -> None:
@@ -91,9 +88,9 @@ class PlannerNode(c.SolverNode):
             self.trajs.pop((s.solve_id, s.k), None)
             s.x, s.u, _ = t
             if msg.converged or msg.finished:
-                s.active = False
                 self.publish_path(s, final=True)
                 self.publish_markers(s.problem, self.last_r)
+                self.end(s)
                 return
             p = s.problem
             C = np.asarray(p.C, dtype=float)

@@ -43,7 +43,7 @@ and refuses a time-indexed problem (:func:`check_mpc`).
 
 A PoseStamped on ``/lca/goal`` starts a new solve to that goal from the current state; a goal that
 is not finite, outside the problem's workspace, or (without a workspace) beyond
-:data:`MAX_GOAL_ABS` in any coordinate is logged and ignored (:func:`goal_rejected`). The
+:data:`~.common.MAX_GOAL_ABS` in any coordinate is logged and ignored (:func:`~.common.goal_rejected`). The
 summary is valid JSON (:mod:`lca_ros.api.jsonsafe`: a non-finite value is ``null``).
 """
 
@@ -139,39 +139,10 @@ def violation(problem, x, step: int) -> float:
     return worst
 
 
-#: A goal this far from the origin (any coordinate) is implausible where the problem has no
-#: workspace to check it against: the closed loop would run off to infinity.
-MAX_GOAL_ABS = 1e3
-
-
-def goal_rejected(problem, goal) -> str | None:
-    """Why the plant ignores ``goal`` (in the coordinates ``problem.goal_index``), or None.
-
-    Refused: a non-finite value; with a workspace (bounds of the reference ``C x``), a goal whose
-    reference coordinates, those rows of ``C`` that read only goal coordinates, fall outside it;
-    without one, any coordinate beyond :data:`MAX_GOAL_ABS`."""
-    goal = np.asarray(goal, dtype=float)
-    if not np.all(np.isfinite(goal)):
-        return "not finite"
-    if problem.workspace is not None:
-        C = np.asarray(problem.C, dtype=float)
-        idx = list(problem.goal_index)
-        others = [j for j in range(C.shape[1]) if j not in idx]
-        rows = [i for i in range(C.shape[0]) if not np.any(C[i, others])] if others else list(range(C.shape[0]))
-        if rows:
-            x = np.zeros(C.shape[1])
-            x[idx] = goal
-            r = (C @ x)[rows]
-            lo, hi = (np.asarray(b, dtype=float)[rows] for b in problem.workspace)
-            if np.any(r < lo) or np.any(r > hi):
-                return f"outside the workspace {lo.tolist()} .. {hi.tolist()}"
-            return None
-    if np.any(np.abs(goal) > MAX_GOAL_ABS):
-        return f"implausible (a coordinate beyond {MAX_GOAL_ABS:g}; the problem has no workspace)"
-    return None
-
-
 class PlantNode:
+    read_topics = {"Reference": c.T_SOLUTION_REFERENCE, "Trajectory": c.T_SOLUTION_TRAJECTORY,
+                   "PoseStamped": c.T_GOAL}  # for the rejection log
+
     def __init__(self, spec, cache: c.ProblemCache, node) -> None:
         self.spec, self.cache, self.node = spec, cache, node
         p = self.problem = spec.problem
@@ -205,6 +176,8 @@ class PlantNode:
             hold_law(p, p.x0)
         self.x = np.asarray(p.x0, dtype=float)
         self.goal = None
+        self.requested_goal = None  # the goal of the last request
+        self.goals_seen = 0
         self.t = 0  # steps executed
         self.solve_id = 0
         self.outstanding = None  # (solve_id, the step its plan starts at, the step it was requested at)
@@ -226,9 +199,9 @@ class PlantNode:
         self.pub_summary = node.create_publisher(c.String, c.T_SUMMARY, c.QOS_SUMMARY)
         self.sub_ready = node.create_subscription(c.String, c.T_READY, self.on_ready, c.QOS_READY)
         self.sub_ref = node.create_subscription(c.Reference, c.T_SOLUTION_REFERENCE, self.on_reference,
-                                                c.QOS_SOLUTION)
+                                                c.QOS_LATCHED_READER)
         self.sub_traj = node.create_subscription(c.Trajectory, c.T_SOLUTION_TRAJECTORY, self.on_trajectory,
-                                                 c.QOS_SOLUTION)
+                                                 c.QOS_LATCHED_READER)
         self.sub_goal = node.create_subscription(c.PoseStamped, c.T_GOAL, self.on_goal)
         self.start_timer = node.create_timer(0.05, self.try_start)
         self.timer = node.create_timer(1.0 / float(prm["plant_rate_hz"]), self.tick)
@@ -257,21 +230,31 @@ class PlantNode:
         self.solve_id += 1
         start_step = self.t + ahead - self.task_start if self.shrinking else 0
         self.outstanding = (self.solve_id, self.t + ahead, self.t, start_step)
+        self.requested_goal = None if self.goal is None else self.goal.copy()
         x0 = self.x if x0 is None else x0
         self.pub_req.publish(c.request_msg(self.solve_id, x0, self.problem.m, u_init, self.goal, shift,
                                            max_iterations, deadline, start_step))
 
     # ---- the solution ------------------------------------------------------------------------
+    def awaited(self, msg) -> bool:
+        """A solution message of the outstanding solve (others are logged, rate limited, and dropped)."""
+        if self.outstanding is not None and int(msg.solve_id) == self.outstanding[0]:
+            return True
+        c.reject(self, msg, "not the outstanding solve" if self.outstanding else "no solve outstanding")
+        return False
+
     @c.guarded
     def on_reference(self, msg) -> None:
-        r, _, _ = c.parse_reference(msg, self.problem)
-        self.refs[(int(msg.solve_id), int(msg.iteration))] = r
-        self.try_adopt()
+        if self.awaited(msg):
+            r, _, _ = c.parse_reference(msg, self.problem)
+            self.refs[(int(msg.solve_id), int(msg.iteration))] = r
+            self.try_adopt()
 
     @c.guarded
     def on_trajectory(self, msg) -> None:
-        self.trajs[(int(msg.solve_id), int(msg.iteration))] = c.parse_trajectory(msg, self.problem)
-        self.try_adopt()
+        if self.awaited(msg):
+            self.trajs[(int(msg.solve_id), int(msg.iteration))] = c.parse_trajectory(msg, self.problem)
+            self.try_adopt()
 
     def try_adopt(self) -> None:
         """Run the outstanding solve's solution once its Reference and Trajectory (same iteration)
@@ -297,21 +280,35 @@ class PlantNode:
         self.plan, self.plan_t = plan, self.t - t_start
         if self.done:  # a goal solve after the loop ended: run it again
             self.done, self.t, self.errors, self.violations = False, 0, [], []
+        self.solve_newer_goal()
 
+    def solve_newer_goal(self) -> None:
+        """A goal that arrived while a solve was outstanding: request it now (with mpc the next
+        boundary's request carries it anyway)."""
+        if self.mpc or self.outstanding is not None or self.goal is None:
+            return
+        if self.requested_goal is None or not np.array_equal(self.requested_goal, self.goal):
+            self.request()
+
+    @c.guarded
     def on_goal(self, msg) -> None:
+        """A new goal. A flood coalesces: the latest goal wins, at most one solve is outstanding (a
+        goal that came while one was is requested once it is adopted), the log is rate limited."""
         goal = np.array(self.goal if self.goal is not None else self.problem.goal, dtype=float)
         pos = [msg.pose.position.x, msg.pose.position.y, msg.pose.position.z]
         k = min(len(goal), 3)
         goal[:k] = pos[:k]
-        reason = goal_rejected(self.problem, goal)
+        reason = c.goal_rejected(self.problem, goal)
         if reason is not None:
-            self.node.get_logger().warn(f"ignored goal {goal.tolist()}: {reason}")
+            c.rejection_log(self).warn(c.T_GOAL, reason, line=f"ignored goal {goal.tolist()}: {reason}")
             return
         self.goal = goal
         self.task_start = 0 if self.done else self.t  # shrinking: the new task's final time is N steps from now
         if self.shrinking:
             self.total = self.task_start + self.problem.N + self.hold
-        self.node.get_logger().info(f"new goal {goal.tolist()}: new solve from the current state")
+        self.goals_seen += 1
+        c.rejection_log(self).warn(c.T_GOAL, "new goal", line=f"new goal {goal.tolist()}: new solve from the "
+                                   f"current state ({self.goals_seen} goal(s) so far)")
         if self.outstanding is None:
             self.request()
 
@@ -386,6 +383,8 @@ class PlantNode:
             "steps": int(self.t),
             "mpc_solves": int(self.solves),
             "mpc_overruns": int(self.overruns),
+            # the re-solve the plant was still waiting for at the end (None: none)
+            "outstanding_solve": None if self.outstanding is None else int(self.outstanding[0]),
             "x_final": self.x.tolist(),
         }
 

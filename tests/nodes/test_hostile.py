@@ -20,7 +20,7 @@ from lca_ros.api import jsonsafe
 from lca_ros.graph.node import RosNode
 from lca_ros.api.launcher import launch
 from lca_ros.nodes import common as c
-from lca_ros.nodes.plant import MAX_GOAL_ABS, goal_rejected
+from lca_ros.nodes.common import MAX_GOAL_ABS, goal_rejected
 
 pytestmark = [pytest.mark.graph, pytest.mark.timeout(400)]
 
