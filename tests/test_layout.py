@@ -44,6 +44,23 @@ def module_name(path: Path) -> str:
 MODULES = {module_name(p): p for p in sorted(PACKAGE.rglob("*.py"))}
 
 
+def _targets(name: str):
+    """``(line, imported module)`` of every import in module ``name`` (relative ones resolved)."""
+    path = MODULES[name]
+    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom) and node.level:
+            base = package.split(".")[: len(package.split(".")) - node.level + 1]
+            yield node.lineno, ".".join(base + ([node.module] if node.module else []))
+
+
+@pytest.mark.parametrize("name", sorted(MODULES))
+def test_every_relative_import_resolves(name):
+    """A lazy ``from .x import y`` that names no module fails only when it runs: caught here."""
+    bad = [(line, target) for line, target in _targets(name) if target not in MODULES]
+    assert not bad, f"{name} imports modules that do not exist: {bad}"
+
+
 def imports_of(name: str) -> set[str]:
     """The lca_ros modules ``name`` imports anywhere in its body (``from pkg import sub`` -> ``pkg.sub``)."""
     path = MODULES[name]

@@ -212,12 +212,12 @@ class _Collector:
     def on_summary(self, m) -> None:
         """The plant's JSON summary, once it is one (:func:`checked_summary`) and solve 1 has ended;
         anything else on the topic is logged (rate limited) and ignored."""
-        from .nodes.summary import checked_summary
+        from ..nodes.summary import checked_summary
 
         try:
             s = checked_summary(m.data)
         except ValueError as e:
-            from .graph.ratelog import RateLimitedLog
+            from ..graph.ratelog import RateLimitedLog
 
             self.bad_summaries = getattr(self, "bad_summaries", None) or RateLimitedLog(self.node.get_logger())
             self.bad_summaries.warn(c.T_SUMMARY, str(e))
