@@ -133,7 +133,8 @@ def node_fault(ctx: Context, rng, index: int, sig: int, mpc: bool, name: str | N
         target["iteration"] = int(rng.integers(1, max(2, ctx.iterations)))
     trigger = _Trigger(fault, **target)
     trigger.thread.start()
-    overrides = {"node_timeout": NODE_TIMEOUT_S, **({"mpc_steps": MPC_STEPS} if mpc else {})}
+    # receding: a closed loop of MPC_STEPS steps (a shrinking one ends after the horizon and the hold)
+    overrides = {"node_timeout": NODE_TIMEOUT_S, **({"mpc_mode": "receding", "mpc_steps": MPC_STEPS} if mpc else {})}
     if not mpc and name == "plant":  # the plant idles during the solve: stretch its closed loop
         overrides["plant_rate_hz"] = 5.0
     err = None
@@ -166,7 +167,7 @@ def launcher_kill(ctx: Context, rng, index: int) -> Trial:
 
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     cmd = [sys.executable, "-m", "lca_ros", "launch", ctx.scenario, "--mpc", "--set", f"node_timeout={NODE_TIMEOUT_S}",
-           "--set", f"mpc_steps={10 * MPC_STEPS}"]
+           "--mpc-mode", "receding", "--set", f"mpc_steps={10 * MPC_STEPS}"]
     proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                             text=True, env=env, start_new_session=True)
     pids = []

@@ -165,8 +165,8 @@ def test_future_solve_id_does_not_hijack_mpc(tmp_path):
     th = threading.Thread(target=inject, args=(stop,), daemon=True)
     th.start()
     try:
-        out = launch("unicycle", mpc=True, overrides={"mpc_steps": 100, "node_timeout": 20}, log_dir=tmp_path,
-                     verbose=False)
+        out = launch("unicycle", mpc=True, overrides={"mpc_mode": "receding", "mpc_steps": 100, "node_timeout": 20},
+                     log_dir=tmp_path, verbose=False)
     finally:
         stop.set()
         th.join(timeout=10)
