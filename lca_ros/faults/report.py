@@ -60,7 +60,8 @@ def format_table(report: dict) -> str:
     out = [fmt(head), fmt(["-" * w for w in width]), *(fmt(l) for l in lines)]
     out.append(f"{report['scenario']}: loopback run {report['loopback_run_s']:.1f} s, "
                f"{report['loopback_iterations']} ADMM iterations; {report['total_s'] / 60:.1f} min in all. "
-               "Penalty: hostile input, extra wall time over the loopback run; node faults, fault to exit.")
+               "Penalty: hostile input, extra wall time over the loopback run; node faults, fault to exit; "
+               "two hosts and loss, the graph's solve time over the loopback one's.")
     for r in report["rows"]:
         for f in r["failures"]:
             out.append(f"  failed: {r['kind']}: {f}")

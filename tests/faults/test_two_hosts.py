@@ -108,3 +108,22 @@ def test_reliable_delivery_under_udp_loss(hosts, loopback, percent, tmp_path):
     assert run.dropped > 0  # the rule took its share of the run's packets
     _same_answer(run.summary, ref)
     _report(f"two hosts, {percent} % UDP loss into B", run, ref_s, ref["graph"]["solve_time_s"])
+
+
+def test_the_report_runs_the_two_host_trial(netns_missing):
+    """``lca-ros faults --kind two-hosts``: one split solve, survived with the loopback answer."""
+    if netns_missing:
+        pytest.skip(netns_missing)
+    from lca_ros.faults.report import run_report
+
+    row, = run_report(1, kinds=["two-hosts"], progress=False)["rows"]
+    assert (row["trials"], row["survived"], row["identical"], row["skipped"]) == (1, 1, 1, []), row
+    assert row["median_penalty_s"] is not None
+
+
+def test_split_trials_are_skipped_with_the_reason_where_namespaces_are_missing(monkeypatch):
+    from lca_ros.faults import trials
+
+    monkeypatch.setattr(netns, "missing", lambda: "network namespaces need root")
+    t = trials.split_trial(trials.Context(), np.random.default_rng(0), 0, 10)
+    assert t.skipped and "need root" in t.detail
