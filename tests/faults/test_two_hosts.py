@@ -14,6 +14,7 @@ import time
 import numpy as np
 import pytest
 
+from answers import assert_same_answer
 from lca_ros.faults import netns
 from lca_ros.faults.split import solve_split
 
@@ -22,19 +23,6 @@ pytestmark = [pytest.mark.graph, pytest.mark.timeout(300)]
 SCENARIO = "unicycle"
 #: a loss repair may take several of Fast DDS's heartbeat periods: a generous node_timeout
 OPTIONS = {"node_timeout": 60}
-
-
-def _same_answer(split: dict, loopback: dict) -> None:
-    assert split["converged"] == loopback["converged"]
-    assert split["admm_iterations"] == loopback["admm_iterations"]
-    assert split["oracle_calls"] == loopback["oracle_calls"]
-    for key in ("x", "u", "r"):
-        np.testing.assert_allclose(split[key], loopback[key], atol=1e-9, rtol=0)
-    assert split["rho"] == pytest.approx(loopback["rho"], rel=1e-12)
-    cl, ref = split["closed_loop"], loopback["closed_loop"]
-    assert cl["steps"] == ref["steps"]
-    for key in ("terminal_error", "rms_tracking_error", "max_violation"):
-        assert cl[key] == pytest.approx(ref[key], abs=1e-9), key
 
 
 @pytest.fixture(scope="module")
@@ -76,7 +64,7 @@ def test_split_solve_gives_the_loopback_answer(split_run, loopback):
     run, _ = split_run
     ref, ref_s = loopback
     assert run.returncode == 0
-    _same_answer(run.summary, ref)
+    assert_same_answer(run.summary, ref, closed_loop=True)
     _report("two hosts", run, ref_s, ref["graph"]["solve_time_s"])
 
 
@@ -106,7 +94,7 @@ def test_reliable_delivery_under_udp_loss(hosts, loopback, percent, tmp_path):
     run = solve_split(hosts, SCENARIO, overrides=OPTIONS, loss=percent, log_dir=tmp_path)
     assert run.returncode == 0
     assert run.dropped > 0  # the rule took its share of the run's packets
-    _same_answer(run.summary, ref)
+    assert_same_answer(run.summary, ref, closed_loop=True)
     _report(f"two hosts, {percent} % UDP loss into B", run, ref_s, ref["graph"]["solve_time_s"])
 
 

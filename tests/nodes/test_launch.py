@@ -13,6 +13,7 @@ import time
 import numpy as np
 import pytest
 
+from answers import assert_same_answer
 from lca_ros import api
 from lca_ros.graph.bag import bag_topics, read_bag
 from lca_ros.graph.node import RosNode
@@ -27,16 +28,6 @@ def _reference(target, overrides=None):
     return api.summary(spec, api.solve(spec))
 
 
-def _same_answer(graph: dict, ref: dict) -> None:
-    assert graph["converged"] == ref["converged"]
-    assert graph["admm_iterations"] == ref["admm_iterations"]
-    assert graph["oracle_calls"] == ref["oracle_calls"]
-    for key in ("x", "u", "r"):
-        np.testing.assert_allclose(graph[key], ref[key], atol=1e-9, rtol=0)
-    assert graph["rho"] == pytest.approx(ref["rho"], rel=1e-12)
-    assert graph["primal_residual"] == pytest.approx(ref["primal_residual"], rel=1e-6, abs=1e-12)
-
-
 @pytest.fixture(scope="module")
 def linear2d(tmp_path_factory):
     bag = tmp_path_factory.mktemp("bag") / "linear2d"
@@ -47,7 +38,7 @@ def test_linear2d_matches_in_process(linear2d):
     out, _ = linear2d
     ref = _reference("linear2d")
     assert ref["converged"]
-    _same_answer(out, ref)
+    assert_same_answer(out, ref)
     cl = out["closed_loop"]
     assert cl["steps"] == 20 and cl["mpc_solves"] == 1 and cl["success"]
     # linear, noise-free, model = plant: the closed loop retraces the plan
@@ -84,7 +75,7 @@ def test_cartpole_matches_in_process(variant):
     in the tracker and dual nodes, and the paper's loop."""
     ov = {"max_iters": 20, "variant": variant}
     out = launch("cartpole", overrides=ov, verbose=False)
-    _same_answer(out, _reference("cartpole", ov))
+    assert_same_answer(out, _reference("cartpole", ov))
     assert out["closed_loop"]["steps"] == 40
 
 
@@ -94,7 +85,7 @@ def test_corridor_matches_in_process(target):
     same iterations, same states."""
     out = launch(target, verbose=False)
     ref = _reference(target)
-    _same_answer(out, ref)
+    assert_same_answer(out, ref)
     assert out["stop_reason"] == ref["stop_reason"]
 
 
@@ -123,7 +114,7 @@ def test_malformed_message_is_logged_and_dropped(tmp_path):
     finally:
         stop.set()
         th.join(timeout=5)
-    _same_answer(out, _reference("unicycle"))
+    assert_same_answer(out, _reference("unicycle"))
     log = (tmp_path / "tracker.log").read_text()
     assert "[WARN]" in log and "rejected a sample on /lca/reference: Reference" in log and "Reference.r" in log
 
