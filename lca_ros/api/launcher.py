@@ -155,7 +155,7 @@ class _Collector:
             node.create_subscription(c.Trajectory, c.T_SOLUTION_TRAJECTORY, self.on_trajectory,
                                      c.QOS_LATCHED_READER),
             node.create_subscription(c.Dual, c.T_DUAL, self.on_dual, c.QOS_LATCHED_READER),
-            node.create_subscription(c.String, c.T_SUMMARY, self.on_summary, c.QOS_SUMMARY),
+            node.create_subscription(c.String, c.T_SUMMARY, self.on_summary, c.QOS_LATCHED_READER),
             node.create_subscription(c.PlantState, c.T_STATE, self.on_state),
         ]
         self.pub_ready = node.create_publisher(c.String, c.T_READY, c.QOS_READY)
