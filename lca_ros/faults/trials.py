@@ -130,7 +130,9 @@ def node_fault(ctx: Context, rng, index: int, sig: int, mpc: bool, name: str | N
     if mpc:
         target["step"] = int(rng.integers(5, MPC_STEPS - 10))
     else:
-        target["iteration"] = int(rng.integers(1, max(2, ctx.iterations)))
+        # at most the third-last iteration: a fault later may come after the node's last message of
+        # the solve, which then ends first (the launcher rightly says "with no solve under way")
+        target["iteration"] = int(rng.integers(1, max(2, ctx.iterations - 2)))
     trigger = _Trigger(fault, **target)
     trigger.thread.start()
     # receding: a closed loop of MPC_STEPS steps (a shrinking one ends after the horizon and the hold)
