@@ -236,10 +236,11 @@ class _Collector:
         """What the graph was doing when ``node`` failed: the solve under way (its id, latest ADMM
         iteration, whether it is an MPC re-solve) or none, and the plant's step and the solve whose
         plan it executes (with ``mpc``, the plant keeps executing that plan when a layer node fails)."""
-        waiting = [s for s in self.requests if s not in self.final]
+        # a solve is under way from its request or, if the request was not taken yet, its first Dual
+        waiting = [s for s in {**self.requests, **dict.fromkeys(self.iteration)} if s not in self.final]
         out = {"node": node, "plant_step": self.steps, "plant_executing_solve": self.plan_solve}
         if waiting:
-            s = max(waiting, key=self.requests.get)
+            s = max(waiting, key=lambda s: self.requests.get(s, float("inf")))
             out.update(solve=s, iteration=self.iteration.get(s, 0), mpc_resolve=bool(mpc and s > 1))
         text = (f"during solve {out['solve']}{' (an MPC re-solve)' if out['mpc_resolve'] else ''} at ADMM "
                 f"iteration {out['iteration']}" if waiting else "with no solve under way")

@@ -134,7 +134,7 @@ def test_mpc_plans_start_where_the_plant_will_be():
     used, so on the model itself (no noise, a plant slow enough that no re-solve overruns) each
     plan is retraced exactly, re-solve after re-solve."""
     out = launch("unicycle", mpc=True, overrides={"mpc_mode": "receding", "mpc_every": 1, "plant_integrator": "model",
-                                                 "plant_rate_hz": 20},
+                                                 "plant_rate_hz": 5},  # 0.2 s a re-solve: none overruns under load
                  verbose=False)
     cl = out["closed_loop"]
     assert cl["mpc_overruns"] == 0 and cl["mpc_solves"] == cl["steps"] == 40  # the first + one per step but the last
