@@ -171,7 +171,12 @@ class _Collector:
     def _progress(self, kind: str) -> None:
         self.last, self.last_kind = time.monotonic(), kind
 
+    graph_id = 0  # the launch's (0: every request is the graph's)
+
     def on_request(self, m) -> None:
+        """The graph's own requests (its plant's: ``graph_id``); a foreign one is no progress of the graph."""
+        if self.graph_id and int(m.graph_id) != self.graph_id:
+            return
         self.requests.setdefault(int(m.solve_id), time.monotonic())
         self._progress("request")
 
@@ -198,6 +203,8 @@ class _Collector:
         self.duals.setdefault(int(m.solve_id), []).append(m)
         self.iteration[int(m.solve_id)] = max(self.iteration.get(int(m.solve_id), 0), int(m.iteration))
         self.oracle[int(m.solve_id)] = int(m.oracle_calls)
+        if not 1 <= int(m.solve_id) <= max(self.requests, default=0) + 1:
+            return  # not a solve of the graph's plant (its ids count from 1): no progress
         if m.converged or m.finished:
             self.final.setdefault(int(m.solve_id), (int(m.iteration), time.monotonic()))
             self._progress("final")
@@ -237,7 +244,10 @@ class _Collector:
         iteration, whether it is an MPC re-solve) or none, and the plant's step and the solve whose
         plan it executes (with ``mpc``, the plant keeps executing that plan when a layer node fails)."""
         # a solve is under way from its request or, if the request was not taken yet, its first Dual
-        waiting = [s for s in {**self.requests, **dict.fromkeys(self.iteration)} if s not in self.final]
+        # (of the plant's next solve id: the ids of foreign Duals are not the graph's)
+        nxt = max(self.requests, default=0) + 1
+        under_way = {**self.requests, **dict.fromkeys(s for s in self.iteration if 1 <= s <= nxt)}
+        waiting = [s for s in under_way if s not in self.final]
         out = {"node": node, "plant_step": self.steps, "plant_executing_solve": self.plan_solve}
         if waiting:
             s = max(waiting, key=lambda s: self.requests.get(s, float("inf")))
@@ -371,7 +381,9 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
     """
 
     t_enter = time.monotonic()
-    overrides = dict(overrides or {})
+    # a graph id of this launch for every node it starts (and, in the commands it logs, for those
+    # started elsewhere): the plant's requests carry it, and the solver nodes serve them first
+    overrides = {"graph_id": c.new_graph_id(), **dict(overrides or {})}
     problem_overrides, graph_params = c.split_overrides(overrides)
     spec = resolve(target, ic=ic, seed=seed, overrides=problem_overrides)
     node_timeout = check_node_timeout(graph_params.get("node_timeout", DEFAULT_NODE_TIMEOUT))
@@ -431,6 +443,7 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
             recorder = BagRecorder(record, topics=RECORD_TOPICS).start()
         col = _Collector(node, verbose, recorder)
         col.problem = spec.problem
+        col.graph_id = int(prm["graph_id"])
         for name, command in remote_commands(nodes, target, ic, seed, overrides, mpc).items():
             if verbose:
                 log.info(f"awaiting {c.NODE_NAMES[name]} from elsewhere: {command}")

@@ -35,7 +35,12 @@ TOPICS = {
     c.T_GOAL: (c.PoseStamped, c.QOS_PROTOCOL), c.T_SUMMARY: (c.String, c.QOS_SUMMARY),
     c.T_STATE: (c.PlantState, c.QOS_PROTOCOL),
 }
-
+#: the readers of each topic in ``lca-ros launch`` (the nodes and the launcher): the injector
+#: sends once its writer has matched them all, so that every one of them gets the samples
+READERS = {
+    c.T_REQUEST: 4, c.T_REFERENCE: 2, c.T_TRAJECTORY: 2, c.T_DUAL: 3,  # planner, tracker, dual, launcher
+    c.T_SOLUTION_REFERENCE: 2, c.T_SOLUTION_TRAJECTORY: 2, c.T_GOAL: 1, c.T_SUMMARY: 1, c.T_STATE: 1,
+}
 
 def _pose(x: float, y: float):
     return c.PoseStamped(header=c.make_header(c.FRAME), pose=c.Pose(
@@ -146,12 +151,15 @@ def hostile_batches(kind: str, problem, count: int = 1000, seed: int = 0) -> lis
 
 
 class Injector:
-    """A foreign participant (its own node, this process, a thread): once its publishers are
-    matched and the graph's first SolveRequest is seen, it publishes ``batches`` as fast as it
-    can (the floods within about a second) and records when it began and ended."""
+    """A foreign participant (its own node, this process, a thread): once each of its publishers
+    has matched the topic's ``readers`` (default :data:`READERS`) and the graph's first
+    SolveRequest is seen, it publishes ``batches`` as fast as it can (the floods within about a
+    second) and records when it began and ended."""
 
-    def __init__(self, batches: list[tuple], node_name: str = "/lca_foreign/injector") -> None:
+    def __init__(self, batches: list[tuple], node_name: str = "/lca_foreign/injector",
+                 readers: dict[str, int] | None = None) -> None:
         self.batches, self.node_name = batches, node_name
+        self.readers = dict(READERS if readers is None else readers)
         self.stop, self.done = threading.Event(), threading.Event()
         self.sent = 0
         self.started_at = self.ended_at = None
@@ -176,8 +184,10 @@ class Injector:
                     pubs[topic] = node.create_publisher(typ, topic, qos)
             seen = threading.Event()
             node.create_subscription(c.SolveRequest, c.T_REQUEST, lambda m: seen.set(), c.QOS_PROTOCOL_READER)
+            # (its own request reader is matched too)
+            need = {t: self.readers.get(t, 1) + (t == c.T_REQUEST) for t in pubs}
             while not self.stop.is_set() and not (seen.is_set() and all(
-                    p.get_subscription_count() >= 1 for p in pubs.values())):
+                    p.get_subscription_count() >= need[t] for t, p in pubs.items())):
                 node.spin_once(0.02)
             self.started_at = time.monotonic()
             for topic, _, _, payload in self.batches:

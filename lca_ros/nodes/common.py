@@ -96,7 +96,7 @@ QOS_SOLUTION_ALL = QoSProfile(depth=64, transient_local=True)
 #: ``--set`` keys that are node parameters, not problem/option overrides (see :func:`split_overrides`).
 GRAPH_KEYS = ("node_timeout", "plant_integrator", "plant_substeps", "mismatch", "noise", "noise_std",
               "noise_seed", "mpc_every", "mpc_steps", "mpc_max_iters", "mpc_deadline", "plant_rate_hz",
-              "wait_launcher", "watch_parent", "mpc_mode", "mpc_hold")
+              "wait_launcher", "watch_parent", "mpc_mode", "mpc_hold", "graph_id")
 
 
 # ---- ROS parameters ------------------------------------------------------------------------
@@ -152,6 +152,21 @@ PLANT_PARAMS = {
 }
 
 
+#: What every node of one graph shares: the id its launcher draws (:func:`new_graph_id`).
+GRAPH_PARAMS = {
+    "graph_id": Param("the graph this node belongs to: the plant stamps its SolveRequests with it, the solver "
+                      "nodes serve their own graph's requests first (0: every request is the graph's own)",
+                      (0, 2**63 - 1), True),
+}
+
+
+def new_graph_id() -> int:
+    """A random graph id in ``[1, 2**63)`` (a launch's; see ``SolveRequest.graph_id``)."""
+    import secrets
+
+    return 1 + secrets.randbelow(2**63 - 1)
+
+
 def _fmt(v) -> str:
     if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
         return repr(v)
@@ -169,7 +184,8 @@ def check_value(name: str, value, like, param: Param | None = None):
             raise ValueError(f"{name} must be true or false, got {value!r}")
         return bool(value)
     if isinstance(like, int):
-        if not (number and np.isfinite(value) and float(value) == int(value)
+        integral = number and (isinstance(value, (int, np.integer)) or (np.isfinite(value) and float(value).is_integer()))
+        if not (integral
                 and (lo is None or int(value) >= lo) and (hi is None or int(value) <= hi)):
             where = f" in [{lo}, {hi}]" if lo is not None else ""
             raise ValueError(f"{name} must be an integer{where}, got {_fmt(value)}")
@@ -205,13 +221,13 @@ PLANT_DEFAULTS = plant_defaults()
 
 
 def check_params(params: dict, declared: dict | None = None, defaults: dict | None = None) -> dict:
-    """The node parameters in ``params`` that ``declared`` (default :data:`PLANT_PARAMS`, with
-    the plant's defaults) knows, checked by :func:`check_value` against their declared type and
+    """The node parameters in ``params`` that ``declared`` (default :data:`PLANT_PARAMS` and
+    :data:`GRAPH_PARAMS`, with the plant's defaults) knows, checked by :func:`check_value` against their declared type and
     range before any node starts; others pass through unchecked. ValueError naming the first bad one."""
     if declared is None:
-        declared = PLANT_PARAMS
+        declared = {**PLANT_PARAMS, **GRAPH_PARAMS}
     if defaults is None:
-        defaults = PLANT_DEFAULTS
+        defaults = {**PLANT_DEFAULTS, "graph_id": 0}
     out = dict(params)
     for k, v in params.items():
         if k in declared and k in defaults:
@@ -379,9 +395,9 @@ def parse_trajectory(msg, problem):
 
 # ---- arrays -> message -----------------------------------------------------------------------
 def request_msg(solve_id: int, x0, m: int, u_init=None, goal=None, warm_shift: int | None = None,
-                max_iterations: int = 0, deadline: float = 0.0, start_step: int = 0):
-    """``start_step``: the original time step the plan starts at (shrinking horizon; 0: none);
-    ``warm_shift``: steps the previous plan advanced, to warm-start the duals (None: cold);
+                max_iterations: int = 0, deadline: float = 0.0, start_step: int = 0, graph_id: int = 0):
+    """``graph_id``: the requesting graph's (0: none); ``start_step``: the original time step the
+    plan starts at (shrinking horizon; 0: none); ``warm_shift``: steps the previous plan advanced, to warm-start the duals (None: cold);
     ``max_iterations``: this solve's ADMM budget (0: the options' ``max_iters``); ``deadline``:
     its time budget in seconds from the stamp (0: none)."""
     x0 = np.asarray(x0, dtype=float)
@@ -389,7 +405,7 @@ def request_msg(solve_id: int, x0, m: int, u_init=None, goal=None, warm_shift: i
                         input_dim=int(m), u_init=to_field(u_init), goal=to_field(goal),
                         warm_start=warm_shift is not None, shift=int(warm_shift or 0),
                         max_iterations=int(max_iterations), deadline=float(deadline),
-                        start_step=int(start_step))
+                        start_step=int(start_step), graph_id=int(graph_id))
 
 
 def reference_msg(solve_id: int, k: int, r, a, rho: float):
@@ -459,6 +475,7 @@ class SolveState:
     key: object = None  # goal key of the layer objects
     start: int = 0  # shrinking horizon: the original step the plan starts at (0: the problem as it is)
     progress_at: float = 0.0  # time.monotonic() of its last new iteration
+    own: bool = True  # requested by this node's graph (see SolverNode)
 
 
 class ProblemCache:
@@ -579,8 +596,12 @@ class SolverNode:
     request whose id was seen already is a duplicate (ignored). One solve runs at a time; a
     request that comes while one runs waits and starts when it ends (the latest waiting request
     wins: a flood is coalesced); a solve without progress for :data:`ABANDON_AFTER_S` while a
-    request waits is abandoned. Protocol messages are buffered only for the solve in progress
-    within its iteration window, or as early messages of a solve not yet requested (bounded)."""
+    request waits is abandoned. The graph's own requests (``SolveRequest.graph_id`` equal to
+    the node's ``graph_id`` parameter; every request, for a node without one) come first: one
+    preempts a solve of a foreign request at once, and a foreign request neither displaces a
+    waiting own one nor abandons an own solve. Protocol messages are buffered only for the solve
+    in progress within its iteration window, or as early messages of a solve not yet requested
+    (bounded)."""
 
     buffers: tuple[str, ...] = ()
     first_iteration = 0  # the iteration whose input the node waits for first
@@ -590,6 +611,7 @@ class SolverNode:
         self.solve: SolveState | None = None
         self.waiting = None  # the latest SolveRequest that came while a solve was running
         self.seen: dict[int, None] = {}  # request ids seen, oldest first (bounded)
+        self.graph_id = int(declare(node, GRAPH_PARAMS, {"graph_id": 0}, {"graph_id": 0})["graph_id"])
         for name in self.buffers:
             setattr(self, name, {})
         node.create_timer(0.5, self.abandon_stalled)
@@ -602,6 +624,10 @@ class SolverNode:
     def running(self) -> bool:
         return self.solve is not None and self.solve.active
 
+    def own(self, msg) -> bool:
+        """Whether SolveRequest ``msg`` is this node's graph's (every request is, without a graph_id)."""
+        return self.graph_id == 0 or int(msg.graph_id) == self.graph_id
+
     @guarded
     def on_request(self, msg) -> None:
         """SolveRequest: start it now, or let it wait for the solve in progress (see the class)."""
@@ -613,10 +639,17 @@ class SolverNode:
         self.seen[sid] = None
         while len(self.seen) > SEEN_IDS:
             del self.seen[next(iter(self.seen))]
-        if self.running():
-            self.waiting = msg  # the latest wins
-            return
-        self.begin(msg)
+        s, own = self.solve, self.own(msg)
+        if not self.running():
+            self.begin(msg)
+        elif own and not s.own:  # the graph's own request preempts a foreign solve at once
+            self.node.get_logger().info(f"preempted solve {s.solve_id} (not this graph's request) for solve {sid}")
+            self.waiting = msg
+            self.end(s)
+        elif own or self.waiting is None or not self.own(self.waiting):
+            self.waiting = msg  # the latest wins, but never a foreign request over an own one
+        else:
+            reject(self, msg, "not this graph's request, and one of its own waits")
 
     def begin(self, msg) -> "SolveState":
         """Start the solve of SolveRequest ``msg`` and run what its buffered inputs allow."""
@@ -631,7 +664,8 @@ class SolverNode:
         key, problem = self.cache.for_request(x0, goal, start)
         x, u = initial_guess(problem, u_init)
         sid = int(msg.solve_id)
-        self.solve = SolveState(sid, problem, x0, x, u, k=self.first_iteration, key=key, start=start)
+        self.solve = SolveState(sid, problem, x0, x, u, k=self.first_iteration, key=key, start=start,
+                                own=self.own(msg))
         self.solve.progress_at = time.monotonic()
         for name in self.buffers:  # what is left of other solves that were requested is stale
             buf = getattr(self, name)
@@ -655,7 +689,7 @@ class SolverNode:
         import time
 
         s = self.solve
-        if self.waiting is not None and s is not None and s.active \
+        if self.waiting is not None and s is not None and s.active and (self.own(self.waiting) or not s.own) \
                 and time.monotonic() - s.progress_at > ABANDON_AFTER_S:
             self.node.get_logger().warn(f"abandoned solve {s.solve_id} at iteration {s.k} (no input for "
                                         f"{ABANDON_AFTER_S:g} s) for solve {self.waiting.solve_id}")

@@ -147,6 +147,7 @@ class PlantNode:
         self.spec, self.cache, self.node = spec, cache, node
         p = self.problem = spec.problem
         prm = c.declare(node, c.PLANT_PARAMS, DEFAULTS, DEFAULTS)
+        self.graph_id = int(c.declare(node, c.GRAPH_PARAMS, {"graph_id": 0}, {"graph_id": 0})["graph_id"])
         self.mpc = bool(prm["mpc"])
         self.shrinking = self.mpc and prm["mpc_mode"] == "shrinking"
         if self.mpc and not self.shrinking:
@@ -233,7 +234,7 @@ class PlantNode:
         self.requested_goal = None if self.goal is None else self.goal.copy()
         x0 = self.x if x0 is None else x0
         self.pub_req.publish(c.request_msg(self.solve_id, x0, self.problem.m, u_init, self.goal, shift,
-                                           max_iterations, deadline, start_step))
+                                           max_iterations, deadline, start_step, self.graph_id))
 
     # ---- the solution ------------------------------------------------------------------------
     def awaited(self, msg) -> bool:

@@ -28,3 +28,8 @@ float64 deadline
 # (lca_ros.core.shrinking.advance: costs and constraints at their original steps, the steps past
 # the final time masked) and warm-start the duals at the same original steps.
 uint32 start_step
+# The graph this request is for: its launcher's graph_id (a random number it gives every node it
+# starts), 0 = none. A solver node with a graph_id serves its own graph's requests first: one of
+# them preempts a solve of any other request, and no other request displaces or abandons its own
+# (a foreign participant cannot take the graph's place; rclpy hands a subscription no publisher id).
+uint64 graph_id
