@@ -3,7 +3,8 @@
 Host A runs the launcher with the planner and the dual (``lca-ros launch --nodes planner,dual``),
 host B the tracker and the plant (``lca-ros run``, the plant waiting for the launcher), as on two
 machines: discovery on loopback plus the other host as the one static peer
-(``ROS_STATIC_PEERS``), Fast DDS on UDPv4 only (no shared memory, which would bypass the link).
+(``ROS_STATIC_PEERS``). Between the namespaces the samples go over UDP across the veth (the tests
+check its counters and a capture; within one host Fast DDS uses shared memory).
 :func:`solve_split` returns the launcher's JSON summary with the wall times and what crossed the
 veth; a loss rule (``loss`` %, into host B) may be on for the whole run.
 """
@@ -49,7 +50,8 @@ class SplitRun:
 
 def host_env(host: Host, hosts: TwoHosts, base: Mapping[str, str] | None = None) -> dict[str, str]:
     """The environment of the graph's processes on ``host``: ``base`` (default ``os.environ``) with
-    discovery on loopback plus the other host as static peer, and Fast DDS on UDPv4 only."""
+    discovery on loopback plus the other host as static peer (``FASTDDS_BUILTIN_TRANSPORTS=UDPv4`` as
+    env.py sets it; within one namespace Fast DDS still uses shared memory)."""
     env = dict(os.environ if base is None else base)
     env.update(ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_STATIC_PEERS=hosts.peer(host).address,
                FASTDDS_BUILTIN_TRANSPORTS="UDPv4", PYTHONUNBUFFERED="1")

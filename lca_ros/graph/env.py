@@ -5,7 +5,8 @@ becomes ``LOCALHOST``, so rmw (Fast DDS) discovers and sends on loopback only; `
 ``ROS_STATIC_PEERS`` widen it only when the user sets them. ``ROS_DOMAIN_ID`` is checked (0..232)
 before any participant exists. Fast DDS runs on UDP only (``FASTDDS_BUILTIN_TRANSPORTS=UDPv4``
 unless set): its shared-memory transport let a stopped reader block the writers of other nodes;
-and announces participants faster (``fastdds.xml``, unless a profiles file is set).
+and announces participants and heartbeats faster (``fastdds.xml``, unless a profiles file is
+set).
 """
 
 from __future__ import annotations
@@ -46,8 +47,11 @@ def ros_environment(env: Mapping[str, str] | None = None) -> dict[str, str]:
     out.setdefault("FASTDDS_BUILTIN_TRANSPORTS", "UDPv4")
     # faster participant announcements (fastdds.xml): without them a late node or a CLI tool
     # waited up to a 3 s announcement period to be discovered (seen: a launch ready after 7.2 s, not 4.4)
+    # and heartbeats every 0.1 s, not 3 s (a sample lost on the network waited for the next one).
+    # Fast DDS 2.14 (Jazzy's) reads FASTRTPS_DEFAULT_PROFILES_FILE only; Fast DDS 3 the FASTDDS_ one
     if not (out.get("FASTDDS_DEFAULT_PROFILES_FILE") or out.get("FASTRTPS_DEFAULT_PROFILES_FILE")):
-        out["FASTDDS_DEFAULT_PROFILES_FILE"] = str(Path(__file__).with_name("fastdds.xml"))
+        profile = str(Path(__file__).with_name("fastdds.xml"))
+        out["FASTRTPS_DEFAULT_PROFILES_FILE"] = out["FASTDDS_DEFAULT_PROFILES_FILE"] = profile
     return out
 
 

@@ -54,3 +54,93 @@ def test_no_dds_packet_leaves_loopback(tmp_path, run_cli):
         data = pcap.read_bytes()
         assert data[:4] in (b"\xd4\xc3\xb2\xa1", b"\xa1\xb2\xc3\xd4"), f"no capture file from {iface}"
         assert b"RTPS" not in data, f"a DDS packet went out on {iface}"
+
+
+# ---- the project's Fast DDS profile is in effect ---------------------------------------------------
+def _pcap_packets(path: Path):
+    """The frames of a pcap file (either byte order)."""
+    import struct
+
+    data = path.read_bytes()
+    e = "<" if data[:4] == b"\xd4\xc3\xb2\xa1" else ">"
+    off = 24
+    while off + 16 <= len(data):
+        incl = struct.unpack(e + "I", data[off + 8:off + 12])[0]
+        yield data[off + 16:off + 16 + incl]
+        off += 16 + incl
+
+
+def spdp_lease_durations(frames) -> list[float]:
+    """The lease duration (s) in every SPDP announcement (RTPS DATA from the writer 0x000100c2) of
+    ``frames``: PID_PARTICIPANT_LEASE_DURATION (0x0002) of its parameter list (RTPS 2.3, 9.4.5.3 and
+    9.6.2.2)."""
+    import struct
+
+    out = []
+    for frame in frames:
+        i = frame.find(b"RTPS")
+        j = i + 20  # past the RTPS header
+        while 0 <= i and j + 4 <= len(frame):
+            sid, flags = frame[j], frame[j + 1]
+            e = "<" if flags & 1 else ">"
+            length = struct.unpack(e + "H", frame[j + 2:j + 4])[0]
+            if sid == 0x15 and frame[j + 12:j + 16] == b"\x00\x01\x00\xc2":  # DATA of the SPDP writer
+                try:
+                    out += _lease(frame[j + 4:j + 4 + length], flags, e)
+                except (IndexError, struct.error):
+                    pass  # a frame cut short by the capture
+            if length == 0:
+                break
+            j += 4 + length
+    return out
+
+
+def _lease(body: bytes, flags: int, e: str) -> list[float]:
+    import struct
+
+    k = 4 + struct.unpack(e + "H", body[2:4])[0]  # octetsToInlineQos: past the ids and the SN
+    if flags & 0x02:  # inline QoS: skip its parameter list
+        while struct.unpack(e + "H", body[k:k + 2])[0] != 1:
+            k += 4 + struct.unpack(e + "H", body[k + 2:k + 4])[0]
+        k += 4
+    pe = "<" if body[k + 1] & 1 else ">"  # the payload's encapsulation (PL_CDR_LE: 0x0003)
+    k += 4
+    while k + 4 <= len(body):
+        pid, plen = struct.unpack(pe + "HH", body[k:k + 4])
+        if pid == 1:  # PID_SENTINEL
+            break
+        if pid == 2 and plen == 8:
+            sec, frac = struct.unpack(pe + "iI", body[k + 4:k + 12])
+            return [sec + frac / 2**32]
+        k += 4 + plen
+    return []
+
+
+@pytest.mark.skipif(shutil.which("tcpdump") is None, reason="tcpdump is not installed (.ci/run installs it)")
+@pytest.mark.skipif(os.geteuid() != 0, reason="capturing needs root")
+def test_nodes_run_with_the_projects_fast_dds_profile(tmp_path):
+    """``lca_ros/graph/fastdds.xml`` is what Fast DDS uses (Jazzy's Fast DDS 2.14 reads
+    FASTRTPS_DEFAULT_PROFILES_FILE only; the FASTDDS_ variable alone was ignored): a node process
+    announces the profile's 10 s lease, not Fast DDS's default 20 s."""
+    import sys
+
+    from lca_ros.graph.env import domain_id, ros_environment
+
+    base = 7400 + 250 * domain_id()
+    pcap = tmp_path / "lo.pcap"
+    cap = subprocess.Popen(["tcpdump", "-i", "lo", "-nn", "-U", "-w", str(pcap), "udp", "portrange",
+                            f"{base}-{base + 249}"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    env = {k: v for k, v in os.environ.items() if not k.endswith("_DEFAULT_PROFILES_FILE")}
+    try:
+        time.sleep(1.0)
+        assert cap.poll() is None, cap.stderr.read().decode()[-300:]
+        node = ("from lca_ros.graph.node import RosNode; import time; n = RosNode('/lca_test/profile'); "
+                "t = time.monotonic()\nwhile time.monotonic() - t < 1.5: n.spin_once(0.05)\nn.shutdown()")
+        subprocess.run([sys.executable, "-c", node], env=ros_environment(env), check=True, timeout=120)
+        time.sleep(0.3)
+    finally:
+        cap.send_signal(signal.SIGINT)
+        cap.wait(timeout=10)
+        cap.stderr.close()
+    leases = spdp_lease_durations(_pcap_packets(pcap))
+    assert leases and set(leases) == {10.0}, sorted(set(leases))

@@ -57,10 +57,14 @@ def test_fast_dds_runs_on_udp_with_faster_announcements_unless_set():
 
     env = ros_environment({})
     assert env["FASTDDS_BUILTIN_TRANSPORTS"] == "UDPv4"
-    profile = Path(env["FASTDDS_DEFAULT_PROFILES_FILE"])
-    assert profile.is_file() and "leaseAnnouncement" in profile.read_text()
-    mine = ros_environment({"FASTDDS_BUILTIN_TRANSPORTS": "SHM", "FASTDDS_DEFAULT_PROFILES_FILE": "/x.xml"})
-    assert mine["FASTDDS_BUILTIN_TRANSPORTS"] == "SHM" and mine["FASTDDS_DEFAULT_PROFILES_FILE"] == "/x.xml"
+    profile = Path(env["FASTRTPS_DEFAULT_PROFILES_FILE"])  # what Jazzy's Fast DDS 2.14 reads
+    assert env["FASTDDS_DEFAULT_PROFILES_FILE"] == str(profile)  # Fast DDS 3's
+    assert profile.is_file() and "leaseAnnouncement" in profile.read_text() and "heartbeatPeriod" in profile.read_text()
+    for var in ("FASTDDS_DEFAULT_PROFILES_FILE", "FASTRTPS_DEFAULT_PROFILES_FILE"):  # the user's file wins
+        mine = ros_environment({"FASTDDS_BUILTIN_TRANSPORTS": "SHM", var: "/x.xml"})
+        assert mine["FASTDDS_BUILTIN_TRANSPORTS"] == "SHM" and mine[var] == "/x.xml"
+        assert all(mine.get(v) in (None, "/x.xml") for v in ("FASTDDS_DEFAULT_PROFILES_FILE",
+                                                             "FASTRTPS_DEFAULT_PROFILES_FILE"))
 
 
 @pytest.mark.parametrize("domain", ["999", "abc", "-1"])
