@@ -43,6 +43,9 @@ RECORD_TOPICS = {topic: TYPE_NAMES[kind] for topic, kind in (
     (c.T_EXEC_PATH, "Path"), (c.T_READY, "String"), (c.T_GOAL, "PoseStamped"),
     (c.T_SOLUTION_REFERENCE, "Reference"), (c.T_SOLUTION_TRAJECTORY, "Trajectory"),
     (c.T_CONSTRAINTS, "MarkerArray"))}
+#: the recorded topics whose writers are transient local (read so by the recorder)
+RECORD_LATCHED = (c.T_REQUEST, c.T_REFERENCE, c.T_TRAJECTORY, c.T_DUAL, c.T_SUMMARY, c.T_READY,
+                  c.T_SOLUTION_REFERENCE, c.T_SOLUTION_TRAJECTORY, c.T_CONSTRAINTS)
 # what the launcher waits to see a publisher of (with its recorder) before it says it is ready
 _AWAITED_TOPICS = (c.T_REQUEST, c.T_REFERENCE, c.T_TRAJECTORY, c.T_DUAL, c.T_SUMMARY, c.T_STATE,
                    c.T_SOLUTION_REFERENCE, c.T_SOLUTION_TRAJECTORY, c.T_CONSTRAINTS)
@@ -440,7 +443,7 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
         if record is not None:
             from ..graph.bag import BagRecorder
 
-            recorder = BagRecorder(record, topics=RECORD_TOPICS).start()
+            recorder = BagRecorder(record, topics=RECORD_TOPICS, transient_local=RECORD_LATCHED).start()
         col = _Collector(node, verbose, recorder)
         col.problem = spec.problem
         col.graph_id = int(prm["graph_id"])

@@ -29,6 +29,11 @@ LAYER_NODES = ("planner", "tracker", "dual")
 ALL_NODES = (*LAYER_NODES, "plant")
 NODE_TIMEOUT_S = 3.0  # the stop trials' node_timeout: a frozen node is named this long after its last heartbeat
 MPC_STEPS = 60
+#: The solve of the node-fault trials at an ADMM iteration: a small fixed rho (no balancing) takes
+#: the unicycle 146 ADMM iterations (about 0.5 s through the graph), so a fault drawn in the first
+#: half lands while the solve runs, whatever the trigger's lag. With the default 9 iterations
+#: (about 30 ms) a SIGSTOP at iteration 1 once landed after the solve had ended (CI).
+FAULT_SOLVE = {"rho": 0.01, "balance_rho": False}
 
 
 @dataclass
@@ -49,15 +54,18 @@ class Context:
     baseline_s: float = 0.0
     iterations: int = 0
     log_root: str | None = None
+    fault_iterations: int = 0  # ADMM iterations of the node-fault trials' solve (FAULT_SOLVE)
 
     @classmethod
     def create(cls, scenario: str = SCENARIO, log_root: str | None = None) -> "Context":
+        from .. import api
         from ..api.launcher import launch
 
         launch(scenario, verbose=False)  # warm (JIT caches), then the timed loopback run
         t0 = time.monotonic()
         out = launch(scenario, verbose=False)
-        return cls(scenario, out, time.monotonic() - t0, int(out["admm_iterations"]), log_root)
+        slow = api.solve(api.resolve(scenario, 0, 0, overrides=FAULT_SOLVE))  # in process: the graph's answer
+        return cls(scenario, out, time.monotonic() - t0, int(out["admm_iterations"]), log_root, int(slow.iterations))
 
     def log_dir(self, name: str, index: int) -> str | None:
         return None if self.log_root is None else os.path.join(self.log_root, f"{name}-{index}")
@@ -130,13 +138,14 @@ def node_fault(ctx: Context, rng, index: int, sig: int, mpc: bool, name: str | N
     if mpc:
         target["step"] = int(rng.integers(5, MPC_STEPS - 10))
     else:
-        # at most the third-last iteration: a fault later may come after the node's last message of
-        # the solve, which then ends first (the launcher rightly says "with no solve under way")
-        target["iteration"] = int(rng.integers(1, max(2, ctx.iterations - 2)))
+        # in the first half of a long solve: a fault late in it may land after the node's last
+        # message of the solve, which then ends first (the launcher rightly says "with no solve under way")
+        target["iteration"] = int(rng.integers(1, max(2, ctx.fault_iterations // 2)))
     trigger = _Trigger(fault, **target)
     trigger.thread.start()
     # receding: a closed loop of MPC_STEPS steps (a shrinking one ends after the horizon and the hold)
-    overrides = {"node_timeout": NODE_TIMEOUT_S, **({"mpc_mode": "receding", "mpc_steps": MPC_STEPS} if mpc else {})}
+    overrides = {"node_timeout": NODE_TIMEOUT_S,
+                 **({"mpc_mode": "receding", "mpc_steps": MPC_STEPS} if mpc else FAULT_SOLVE)}
     if not mpc and name == "plant":  # the plant idles during the solve: stretch its closed loop
         overrides["plant_rate_hz"] = 5.0
     err = None

@@ -56,11 +56,17 @@ def type_hash(type_name: str) -> str:
 
 class BagRecorder:
     """Record ``topics`` (``topic -> pkg/msg/Name``) into a new bag directory ``path`` (must not exist):
-    :meth:`start`, :meth:`matched`, :meth:`stop` (returns messages written per topic)."""
+    :meth:`start`, :meth:`matched`, :meth:`stop` (returns messages written per topic).
 
-    def __init__(self, path: str | Path, topics: Mapping[str, str]) -> None:
+    Readers are reliable KEEP_ALL; those of ``transient_local`` topics (whose writers are transient
+    local) are transient local too: a writer that matches the recorder only after its first samples
+    (discovery is not symmetric: the recorder's reader may see the writer before the writer sees
+    it) still hands them over. A volatile reader lost them (seen in CI: a bag with no Trajectory)."""
+
+    def __init__(self, path: str | Path, topics: Mapping[str, str], transient_local: Sequence[str] = ()) -> None:
         self.path = Path(path)
         self.typed = dict(topics)
+        self.transient_local = set(transient_local)
         self.counts = {t: 0 for t in self.typed}
         self._writer = Writer(self.path, version=9, storage_plugin=StoragePlugin.MCAP)
         self._lock = threading.Lock()
@@ -82,7 +88,7 @@ class BagRecorder:
             conn = self._writer.add_connection(topic, tname, msgdef=msgdef, rihs01=type_hash(tname))
             self._subs[topic] = self._node.create_subscription(
                 message_class(tname), topic, lambda raw, t=topic, cn=conn: self._write(t, cn, raw),
-                QoSProfile(depth=0), raw=True)
+                QoSProfile(depth=0, transient_local=topic in self.transient_local), raw=True)
         self._thread = threading.Thread(target=self._run, name="bag-recorder", daemon=True)
         self._thread.start()
         return self

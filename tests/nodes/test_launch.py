@@ -69,6 +69,32 @@ def test_bag_has_every_topic(linear2d):
     np.testing.assert_array_equal(sol[c.T_SOLUTION_TRAJECTORY].x, np.ravel(out["x"]))
 
 
+def test_recorder_gets_what_a_transient_local_writer_sent_before_it_matched(tmp_path):
+    """The recorder reads the transient-local topics transient local: samples written before the
+    writer has matched it still reach the bag (discovery is not symmetric: once the recorder's
+    reader had matched the tracker, the tracker's writer had not yet matched the reader, and a
+    bag of a whole solve held no Trajectory, seen in CI)."""
+    from lca_ros.api.launcher import RECORD_LATCHED
+    from lca_ros.graph.bag import BagRecorder
+
+    assert c.T_TRAJECTORY in RECORD_LATCHED and c.T_STATE not in RECORD_LATCHED
+    node = RosNode("/lca_test/early_writer")
+    try:
+        pub = node.create_publisher(c.String, "/lca_test/early", c.QOS_PROTOCOL)
+        for i in range(3):  # nobody reads the topic yet
+            pub.publish(c.String(data=f"sample {i}"))
+        rec = BagRecorder(tmp_path / "bag", {"/lca_test/early": "std_msgs/msg/String"},
+                          transient_local=["/lca_test/early"]).start()
+        deadline = time.monotonic() + 20
+        while rec.counts["/lca_test/early"] < 3 and time.monotonic() < deadline:
+            node.spin_once(0.05)
+        counts = rec.stop()
+    finally:
+        node.shutdown()
+    assert counts["/lca_test/early"] == 3
+    assert [m.data for _, _, m in read_bag(tmp_path / "bag")] == ["sample 0", "sample 1", "sample 2"]
+
+
 @pytest.mark.parametrize("variant", ["ours", "paper"])
 def test_cartpole_matches_in_process(variant):
     """Both variants: over-relaxation and the spectral rule (two rho updates in 20 iterations)
