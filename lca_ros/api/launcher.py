@@ -132,8 +132,9 @@ class _Collector:
 
     read_topics = {"Reference": c.T_SOLUTION_REFERENCE, "Trajectory": c.T_SOLUTION_TRAJECTORY, "Dual": c.T_DUAL}
 
-    def __init__(self, node, verbose: bool = True, recorder=None) -> None:
+    def __init__(self, node, verbose: bool = True, recorder=None, graph_id: int = 0) -> None:
         self.node = node
+        self.graph_id = graph_id  # the launch's (0: every request is the graph's)
         self.t0 = time.monotonic()
         self.last = self.t0
         self.last_kind = None
@@ -173,8 +174,6 @@ class _Collector:
 
     def _progress(self, kind: str) -> None:
         self.last, self.last_kind = time.monotonic(), kind
-
-    graph_id = 0  # the launch's (0: every request is the graph's)
 
     def on_request(self, m) -> None:
         """The graph's own requests (its plant's: ``graph_id``); a foreign one is no progress of the graph."""
@@ -444,9 +443,8 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
             from ..graph.bag import BagRecorder
 
             recorder = BagRecorder(record, topics=RECORD_TOPICS, transient_local=RECORD_LATCHED).start()
-        col = _Collector(node, verbose, recorder)
+        col = _Collector(node, verbose, recorder, graph_id=int(prm["graph_id"]))
         col.problem = spec.problem
-        col.graph_id = int(prm["graph_id"])
         for name, command in remote_commands(nodes, target, ic, seed, overrides, mpc).items():
             if verbose:
                 log.info(f"awaiting {c.NODE_NAMES[name]} from elsewhere: {command}")

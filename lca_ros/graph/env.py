@@ -3,10 +3,10 @@
 An unset, ``SYSTEM_DEFAULT`` or ``OFF`` (or any unknown) ``ROS_AUTOMATIC_DISCOVERY_RANGE``
 becomes ``LOCALHOST``, so rmw (Fast DDS) discovers and sends on loopback only; ``SUBNET`` or
 ``ROS_STATIC_PEERS`` widen it only when the user sets them. ``ROS_DOMAIN_ID`` is checked (0..232)
-before any participant exists. Fast DDS runs on UDP only (``FASTDDS_BUILTIN_TRANSPORTS=UDPv4``
-unless set): its shared-memory transport let a stopped reader block the writers of other nodes;
-and announces participants and heartbeats faster (``fastdds.xml``, unless a profiles file is
-set).
+before any participant exists. Fast DDS takes the project's profile (``fastdds.xml``: faster
+participant announcements and heartbeats) unless a profiles file is set.
+``FASTDDS_BUILTIN_TRANSPORTS=UDPv4`` is also set (unless already set), but within one host Fast
+DDS still carries the samples over shared memory (measured; see the README's *Network*).
 """
 
 from __future__ import annotations
@@ -42,13 +42,12 @@ def ros_environment(env: Mapping[str, str] | None = None) -> dict[str, str]:
     domain_id(out)  # raises with the reason
     wanted = out.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "").strip().upper()
     out["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "SUBNET" if wanted == "SUBNET" else "LOCALHOST"
-    # Fast DDS's shared-memory transport: a stopped (SIGSTOP) reader's full segment blocked its
-    # writers' publish, so one frozen node froze the others; UDP on loopback is as fast here
+    # asks for UDP only; within one host rmw_fastrtps/Fast DDS 2.14 use shared memory regardless
     out.setdefault("FASTDDS_BUILTIN_TRANSPORTS", "UDPv4")
-    # faster participant announcements (fastdds.xml): without them a late node or a CLI tool
-    # waited up to a 3 s announcement period to be discovered (seen: a launch ready after 7.2 s, not 4.4)
-    # and heartbeats every 0.1 s, not 3 s (a sample lost on the network waited for the next one).
-    # Fast DDS 2.14 (Jazzy's) reads FASTRTPS_DEFAULT_PROFILES_FILE only; Fast DDS 3 the FASTDDS_ one
+    # the profile (fastdds.xml): participant announcements every 0.5 s, not 3 s (a late node or a CLI
+    # tool waits less to be discovered), and heartbeats every 0.1 s, not 3 s (a sample lost on the
+    # network waited for the next one). Fast DDS 2.14 (Jazzy's) reads FASTRTPS_DEFAULT_PROFILES_FILE
+    # only, Fast DDS 3 the FASTDDS_ one
     if not (out.get("FASTDDS_DEFAULT_PROFILES_FILE") or out.get("FASTRTPS_DEFAULT_PROFILES_FILE")):
         profile = str(Path(__file__).with_name("fastdds.xml"))
         out["FASTRTPS_DEFAULT_PROFILES_FILE"] = out["FASTDDS_DEFAULT_PROFILES_FILE"] = profile

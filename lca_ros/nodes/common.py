@@ -153,6 +153,7 @@ PLANT_PARAMS = {
 
 
 #: What every node of one graph shares: the id its launcher draws (:func:`new_graph_id`).
+GRAPH_DEFAULTS = {"graph_id": 0}
 GRAPH_PARAMS = {
     "graph_id": Param("the graph this node belongs to: the plant stamps its SolveRequests with it, the solver "
                       "nodes serve their own graph's requests first (0: every request is the graph's own)",
@@ -184,9 +185,9 @@ def check_value(name: str, value, like, param: Param | None = None):
             raise ValueError(f"{name} must be true or false, got {value!r}")
         return bool(value)
     if isinstance(like, int):
+        # an int as it is (a float compare loses integers above 2**53), a float only if integral
         integral = number and (isinstance(value, (int, np.integer)) or (np.isfinite(value) and float(value).is_integer()))
-        if not (integral
-                and (lo is None or int(value) >= lo) and (hi is None or int(value) <= hi)):
+        if not (integral and (lo is None or int(value) >= lo) and (hi is None or int(value) <= hi)):
             where = f" in [{lo}, {hi}]" if lo is not None else ""
             raise ValueError(f"{name} must be an integer{where}, got {_fmt(value)}")
         return int(value)
@@ -222,12 +223,13 @@ PLANT_DEFAULTS = plant_defaults()
 
 def check_params(params: dict, declared: dict | None = None, defaults: dict | None = None) -> dict:
     """The node parameters in ``params`` that ``declared`` (default :data:`PLANT_PARAMS` and
-    :data:`GRAPH_PARAMS`, with the plant's defaults) knows, checked by :func:`check_value` against their declared type and
-    range before any node starts; others pass through unchecked. ValueError naming the first bad one."""
+    :data:`GRAPH_PARAMS`, with their defaults) knows, checked by :func:`check_value` against their
+    declared type and range before any node starts; others pass through unchecked. ValueError
+    naming the first bad one."""
     if declared is None:
         declared = {**PLANT_PARAMS, **GRAPH_PARAMS}
     if defaults is None:
-        defaults = {**PLANT_DEFAULTS, "graph_id": 0}
+        defaults = {**PLANT_DEFAULTS, **GRAPH_DEFAULTS}
     out = dict(params)
     for k, v in params.items():
         if k in declared and k in defaults:
@@ -397,8 +399,8 @@ def parse_trajectory(msg, problem):
 def request_msg(solve_id: int, x0, m: int, u_init=None, goal=None, warm_shift: int | None = None,
                 max_iterations: int = 0, deadline: float = 0.0, start_step: int = 0, graph_id: int = 0):
     """``graph_id``: the requesting graph's (0: none); ``start_step``: the original time step the
-    plan starts at (shrinking horizon; 0: none); ``warm_shift``: steps the previous plan advanced, to warm-start the duals (None: cold);
-    ``max_iterations``: this solve's ADMM budget (0: the options' ``max_iters``); ``deadline``:
+    plan starts at (shrinking horizon; 0: none); ``warm_shift``: steps the previous plan
+    advanced, to warm-start the duals (None: cold); ``max_iterations``: this solve's ADMM budget (0: the options' ``max_iters``); ``deadline``:
     its time budget in seconds from the stamp (0: none)."""
     x0 = np.asarray(x0, dtype=float)
     return SolveRequest(header=make_header(FRAME), solve_id=int(solve_id), state_dim=x0.size, x0=to_field(x0),
@@ -611,7 +613,7 @@ class SolverNode:
         self.solve: SolveState | None = None
         self.waiting = None  # the latest SolveRequest that came while a solve was running
         self.seen: dict[int, None] = {}  # request ids seen, oldest first (bounded)
-        self.graph_id = int(declare(node, GRAPH_PARAMS, {"graph_id": 0}, {"graph_id": 0})["graph_id"])
+        self.graph_id = int(declare(node, GRAPH_PARAMS, GRAPH_DEFAULTS, GRAPH_DEFAULTS)["graph_id"])
         for name in self.buffers:
             setattr(self, name, {})
         node.create_timer(0.5, self.abandon_stalled)

@@ -147,7 +147,7 @@ class PlantNode:
         self.spec, self.cache, self.node = spec, cache, node
         p = self.problem = spec.problem
         prm = c.declare(node, c.PLANT_PARAMS, DEFAULTS, DEFAULTS)
-        self.graph_id = int(c.declare(node, c.GRAPH_PARAMS, {"graph_id": 0}, {"graph_id": 0})["graph_id"])
+        self.graph_id = int(c.declare(node, c.GRAPH_PARAMS, c.GRAPH_DEFAULTS, c.GRAPH_DEFAULTS)["graph_id"])
         self.mpc = bool(prm["mpc"])
         self.shrinking = self.mpc and prm["mpc_mode"] == "shrinking"
         if self.mpc and not self.shrinking:
