@@ -199,14 +199,19 @@ class _Collector:
             c.reject(self, m, str(e))
             return False
 
+    def plants_solve(self, solve_id: int) -> bool:
+        """Whether ``solve_id`` can be one of the graph's plant's solves: its ids count from 1, and
+        a Dual may come before the launcher has taken its request (the next id); foreign ones are not."""
+        return 1 <= solve_id <= max(self.requests, default=0) + 1
+
     def on_dual(self, m) -> None:
         if not self.parses(c.parse_dual, m):
             return
         self.duals.setdefault(int(m.solve_id), []).append(m)
         self.iteration[int(m.solve_id)] = max(self.iteration.get(int(m.solve_id), 0), int(m.iteration))
         self.oracle[int(m.solve_id)] = int(m.oracle_calls)
-        if not 1 <= int(m.solve_id) <= max(self.requests, default=0) + 1:
-            return  # not a solve of the graph's plant (its ids count from 1): no progress
+        if not self.plants_solve(int(m.solve_id)):
+            return  # no progress of the graph
         if m.converged or m.finished:
             self.final.setdefault(int(m.solve_id), (int(m.iteration), time.monotonic()))
             self._progress("final")
@@ -246,9 +251,7 @@ class _Collector:
         iteration, whether it is an MPC re-solve) or none, and the plant's step and the solve whose
         plan it executes (with ``mpc``, the plant keeps executing that plan when a layer node fails)."""
         # a solve is under way from its request or, if the request was not taken yet, its first Dual
-        # (of the plant's next solve id: the ids of foreign Duals are not the graph's)
-        nxt = max(self.requests, default=0) + 1
-        under_way = {**self.requests, **dict.fromkeys(s for s in self.iteration if 1 <= s <= nxt)}
+        under_way = {**self.requests, **dict.fromkeys(s for s in self.iteration if self.plants_solve(s))}
         waiting = [s for s in under_way if s not in self.final]
         out = {"node": node, "plant_step": self.steps, "plant_executing_solve": self.plan_solve}
         if waiting:
