@@ -13,6 +13,8 @@ from pathlib import Path
 
 import jax
 
+__all__ = ["configure"]
+
 
 def _cache_dir() -> str | None:
     override = os.environ.get("LCA_ROS_JAX_CACHE")

@@ -18,7 +18,7 @@ MIDDLEWARE = ("rclpy", "rcl_interfaces", "lca_msgs", "std_msgs", "nav_msgs", "ge
 #: folder -> the lca_ros folders (and loose modules) it may import, besides itself
 ALLOWED = {
     "_jax": set(),
-    "core": {"_jax"},
+    "core": {"_jax", "systems"},  # systems: the integrators the plant runs a problem's ODE with
     "systems": {"_jax"},
     "scenarios": {"core", "systems"},
     "graph": set(),
@@ -151,3 +151,53 @@ def test_the_top_level_is_the_design():
         assert (root / name).exists(), f"{name} missing at the top level"
     loose = sorted(p.name for p in PACKAGE.glob("*.py") if p.name not in ("__init__.py", "__main__.py", "_jax.py"))
     assert not loose, f"modules loose at lca_ros/'s root: {loose}"
+
+
+def _docstrings(tree) -> set[int]:
+    """ids of the string constants that are docstrings (module, class, function)."""
+    out = set()
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.Module, ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)) and node.body:
+            first = node.body[0]
+            if isinstance(first, ast.Expr) and isinstance(first.value, ast.Constant):
+                out.add(id(first.value))
+    return out
+
+
+def test_topic_and_node_names_are_written_once():
+    """Every name of the graph (``/lca/...``) comes from the topic table, ``graph/topics.py``."""
+    found = []
+    for name, path in MODULES.items():
+        if name == "lca_ros.graph.topics":
+            continue
+        tree = ast.parse(path.read_text())
+        docs = _docstrings(tree)
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Constant) and isinstance(node.value, str) and id(node) not in docs \
+                    and node.value.startswith("/lca/"):
+                found.append(f"{name}:{node.lineno} {node.value!r}")
+    assert not found, found
+
+
+@pytest.mark.parametrize("name", sorted(n for n, p in MODULES.items() if p.name not in ("__init__.py", "__main__.py")))
+def test_every_module_says_what_it_exports(name):
+    """An explicit ``__all__`` of names (not one computed from ``dir()``), each defined in the module."""
+    tree = ast.parse(MODULES[name].read_text())
+    assigned = [n for n in tree.body if isinstance(n, ast.Assign) and any(
+        isinstance(t, ast.Name) and t.id == "__all__" for t in n.targets)]
+    if not assigned:
+        return  # nothing exported (a module run as a script or read by name only)
+    value = assigned[0].value
+    assert isinstance(value, (ast.List, ast.Tuple)) and all(
+        isinstance(e, ast.Constant) and isinstance(e.value, str) for e in value.elts), f"{name}: __all__ is computed"
+    defined = {n.name for n in tree.body if isinstance(n, (ast.FunctionDef, ast.ClassDef, ast.AsyncFunctionDef))}
+    for n in tree.body:
+        if isinstance(n, (ast.Assign, ast.AnnAssign)):
+            for t in (n.targets if isinstance(n, ast.Assign) else [n.target]):
+                for e in ast.walk(t):
+                    if isinstance(e, ast.Name):
+                        defined.add(e.id)
+        elif isinstance(n, (ast.Import, ast.ImportFrom)):
+            defined.update((a.asname or a.name).split(".")[0] for a in n.names)
+    missing = [e.value for e in value.elts if e.value not in defined]
+    assert not missing, f"{name}: __all__ names {missing}, which it does not define"

@@ -62,11 +62,14 @@ def test_the_corridor_rows_are_those_of_the_file():
 
 
 def test_plant_defaults_come_from_sim():
-    from lca_ros.nodes import common, plant
+    import dataclasses
+
+    from lca_ros.core.plant import PlantSettings
+    from lca_ros.scenarios.data import plant_defaults, plant_settings
 
     on_disk = yaml.safe_load((SIM / "plant.yaml").read_text())
-    assert common.PLANT_DEFAULTS == on_disk == plant.DEFAULTS
-    assert set(on_disk) == set(common.PLANT_PARAMS)
+    assert plant_defaults() == on_disk == dataclasses.asdict(plant_settings())
+    assert set(on_disk) == {f.name for f in dataclasses.fields(PlantSettings)}
 
 
 def test_experiments_come_from_sim():

@@ -6,10 +6,11 @@ scenarios); only :mod:`.launcher` imports the nodes and the ROS 2 transport, and
 
 from .problems import resolve
 from .solve import executed_terminal_error, sequential_reason, solve, solve_batch, summary, with_x0
-from .spec import BUILD_KEYS, METHODS, OPTION_KEYS, InputError, Spec
+from .spec import BUILD_KEYS, METHODS, NODE_KEYS, OPTION_KEYS, GraphSettings, InputError, Spec, split_overrides
 
-__all__ = ["BUILD_KEYS", "METHODS", "OPTION_KEYS", "InputError", "Spec", "executed_terminal_error", "launch",
-           "resolve", "sequential_reason", "solve", "solve_batch", "summary", "with_x0"]
+__all__ = ["BUILD_KEYS", "METHODS", "NODE_KEYS", "OPTION_KEYS", "GraphSettings", "InputError", "Spec",
+           "executed_terminal_error", "launch", "resolve", "sequential_reason", "solve", "solve_batch",
+           "split_overrides", "summary", "with_x0"]
 
 
 def launch(*args, **kwargs):

@@ -35,6 +35,7 @@ from ..core.admm import ADMMOptions
 from ..core.problem import Problem
 from .spec import OPTION_KEYS, InputError, Spec, check_build, merge_options, split_overrides
 
+__all__ = ["load_python", "load_yaml", "resolve"]
 
 
 def _first_line(e: BaseException) -> str:
@@ -49,7 +50,10 @@ def _err(path, msg):
 def resolve(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = None) -> Spec:
     """The :class:`Spec` for ``target`` with initial state ``ic`` of ``seed`` and ``overrides``."""
     overrides = dict(overrides or {})
-    opts, build, params = split_overrides(overrides)
+    opts, build, node, params = split_overrides(overrides)
+    if node:
+        raise InputError(f"{', '.join(sorted(node))}: node setting(s) of the graph (lca-ros launch / run), "
+                         f"not of the problem")
     try:
         if target.endswith((".yaml", ".yml")):
             return load_yaml(target, ic=ic, seed=seed, overrides=overrides)
@@ -98,7 +102,7 @@ def load_yaml(path: str, ic: int = 0, seed: int = 0, overrides: dict | None = No
         kwargs = check_build({k: data[k] for k in ("horizon", "x0", "goal", "cost_form") if data.get(k) is not None})
     except InputError as e:
         raise _err(path, str(e)) from None
-    opts, build, params = split_overrides(dict(overrides or {}))
+    opts, build, _, params = split_overrides(dict(overrides or {}))
     kwargs = check_build({**kwargs, **build})
     if "scenario" in data:
         base = scenarios.get(str(data["scenario"]))
@@ -157,7 +161,7 @@ def load_python(target: str, overrides: dict | None = None):
     problem, options = (out if isinstance(out, tuple) else (out, ADMMOptions()))
     if not isinstance(problem, Problem) or not isinstance(options, ADMMOptions):
         raise _err(target, "the factory must return a Problem or (Problem, ADMMOptions)")
-    opts, build, params = split_overrides(dict(overrides or {}))
+    opts, build, _, params = split_overrides(dict(overrides or {}))
     if "x0" in build:
         problem = problem.replace(x0=check_build({"x0": build.pop("x0")}, problem.n)["x0"])
     if build or params:

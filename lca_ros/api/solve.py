@@ -11,6 +11,8 @@ from ..core.problem import Problem
 from ..core.rollout import rollout
 from .spec import METHODS, InputError, Spec
 
+__all__ = ["executed_terminal_error", "sequential_reason", "solve", "solve_batch", "summary", "with_x0"]
+
 
 def solve(spec: Spec, method: str = "admm", **kwargs) -> SolveResult:
     """Solve a resolved problem with ADMM (the layered controller) or the iLQR baseline."""

@@ -1,24 +1,53 @@
 """What a resolved problem is, and the checks every way of naming one shares.
 
-A :class:`Spec` is a problem with its ADMM options; ``overrides`` (the ``--set KEY=VALUE``
-pairs) split into ADMM options, build keys (``horizon``, ``x0``, ``cost_form``, ``goal``) and
-system parameters. :class:`InputError` is bad input from the user: the CLI's exit 2.
+A :class:`Spec` is a problem with its ADMM options. The ``--set KEY=VALUE`` pairs split
+(:func:`split_overrides`) into ADMM options (:class:`~lca_ros.core.options.ADMMOptions`' fields),
+build keys (``horizon``, ``x0``, ``cost_form``, ``goal``), node settings (the plant's,
+:class:`~lca_ros.core.plant.PlantSettings`, and the graph's, :class:`GraphSettings`) and the rest,
+the system's parameters. :class:`InputError` is bad input from the user: the CLI's exit 2.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import secrets
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
-from ..core.admm import ADMMOptions
+from ..core.options import ADMMOptions
+from ..core.plant import PlantSettings
 from ..core.problem import Problem
+from ..core.settings import Setting, check_value, setting, settings_of, show
+
+__all__ = ["BUILD_KEYS", "METHODS", "NODE_KEYS", "OPTION_KEYS", "GraphSettings", "InputError", "Overrides", "Spec",
+           "check_build", "merge_options", "new_graph_id", "split_overrides"]
 
 METHODS = ("admm", "ilqr")
-OPTION_KEYS = ("tol", "rho", "max_iters", "tracker_iters", "tracker_tol", "balance_rho", "mu", "tau", "rho_max", "stall_iters", "fused",
-               "relax", "rho_rule", "spectral_every", "spectral_cor", "spectral_step", "variant")
+
+
+@dataclass(frozen=True)
+class GraphSettings:
+    """What the nodes of one graph share and how long its launcher waits for them."""
+
+    graph_id: int = setting(0, "the graph this node belongs to: the plant stamps its SolveRequests with it, the "
+                            "solver nodes serve their own graph's requests first (0: every request is the "
+                            "graph's own; lca-ros launch draws one)", "[0, 9223372036854775807]", owner="all",
+                            read_only=True)
+    node_timeout: float = setting(30.0, "seconds the launcher waits for a silent graph before it names the node",
+                                  "(0, inf)", owner="launcher", unit="seconds")
+
+    def __post_init__(self):
+        for name, s in settings_of(self).items():
+            object.__setattr__(self, name, check_value(s, getattr(self, name)))
+
+
+OPTION_KEYS = tuple(settings_of(ADMMOptions))
 BUILD_KEYS = ("horizon", "x0", "cost_form", "goal")
+#: ``--set`` keys that are node settings (the plant's and the graph's), not problem overrides
+NODE_KEYS = (*settings_of(PlantSettings), *settings_of(GraphSettings))
+HORIZON = Setting("the horizon N", "[1, inf)", name="horizon", kind=int)
 
 
 class InputError(ValueError):
@@ -35,15 +64,34 @@ class Spec:
     baseline_iters: int = 200
 
 
-def split_overrides(overrides: dict) -> tuple[dict, dict, dict]:
-    opts = {k: v for k, v in overrides.items() if k in OPTION_KEYS}
-    build = {k: v for k, v in overrides.items() if k in BUILD_KEYS}
-    params = {k: v for k, v in overrides.items() if k not in OPTION_KEYS and k not in BUILD_KEYS}
-    return opts, build, params
+class Overrides(NamedTuple):
+    """``--set`` pairs by what they set (see the module docstring)."""
+
+    options: dict
+    build: dict
+    node: dict
+    system: dict
+
+    @property
+    def problem(self) -> dict:
+        """Everything that resolves the problem (options, build keys, system parameters)."""
+        return {**self.options, **self.build, **self.system}
 
 
-def _show(v) -> str:
-    return f"{v:g}" if isinstance(v, float) else repr(v) if not isinstance(v, int) or isinstance(v, bool) else str(v)
+def split_overrides(overrides: dict | None) -> Overrides:
+    """The ``--set`` pairs as :class:`Overrides`."""
+    overrides = dict(overrides or {})
+    groups: dict[str, dict] = {"options": {}, "build": {}, "node": {}, "system": {}}
+    for k, v in overrides.items():
+        group = ("options" if k in OPTION_KEYS else "build" if k in BUILD_KEYS else "node" if k in NODE_KEYS
+                 else "system")
+        groups[group][k] = v
+    return Overrides(**groups)
+
+
+def new_graph_id() -> int:
+    """A random graph id in ``[1, 2**63)`` (a launch's; see ``SolveRequest.graph_id``)."""
+    return 1 + secrets.randbelow(2**63 - 1)
 
 
 def check_build(build: dict, n: int | None = None) -> dict:
@@ -51,11 +99,10 @@ def check_build(build: dict, n: int | None = None) -> dict:
     ``x0``/``goal`` finite numbers (``x0`` of ``n`` entries when given); InputError naming the key."""
     out = dict(build)
     if out.get("horizon") is not None:
-        h = out["horizon"]
-        ok = isinstance(h, (int, float, np.integer, np.floating)) and not isinstance(h, bool)
-        if not (ok and np.isfinite(h) and float(h) == int(h) and int(h) >= 1):
-            raise InputError(f"horizon must be an integer >= 1, got {_show(h)}")
-        out["horizon"] = int(h)
+        try:
+            out["horizon"] = check_value(HORIZON, out["horizon"])
+        except ValueError as e:
+            raise InputError(str(e)) from None
     for key in ("x0", "goal"):
         if out.get(key) is None:
             continue
@@ -65,7 +112,7 @@ def check_build(build: dict, n: int | None = None) -> dict:
                 raise ValueError
             a = np.asarray(v, dtype=float)
         except (TypeError, ValueError):
-            raise InputError(f"{key} must be a list of numbers, got {v!r}") from None
+            raise InputError(f"{key} must be a list of numbers, got {show(v)}") from None
         if not np.all(np.isfinite(a)):
             raise InputError(f"{key} must be finite numbers, got {a.tolist()}")
         if key == "x0" and n is not None and a.shape != (n,):
@@ -79,5 +126,3 @@ def merge_options(base: ADMMOptions, opts: dict) -> ADMMOptions:
         return dataclasses.replace(base, **opts)
     except (TypeError, ValueError) as e:
         raise InputError(str(e)) from None
-
-

@@ -6,6 +6,8 @@ import sys
 
 from .common import EXIT_INPUT, EXIT_OK
 
+__all__ = ["add_commands", "cmd_bag_plot"]
+
 
 def cmd_bag_plot(args) -> int:
     """``lca-ros bag plot``: the PNG's path on stdout; a bad bag or --out is one line on stderr, exit 2."""

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+__all__ = ["add_commands", "cmd_bench"]
+
 
 def cmd_bench(args) -> int:
     from ..experiments.bench import main as bench_main

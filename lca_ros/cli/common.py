@@ -11,6 +11,9 @@ import sys
 
 from ..api import jsonsafe
 
+__all__ = ["GRAPH_COMMANDS", "add_problem_args", "ArgumentParser", "CliError", "emit_summary", "load_starts",
+           "parse_ic", "parse_set", "print_summary"]
+
 EXIT_OK, EXIT_ERROR, EXIT_INPUT, EXIT_NOT_CONVERGED = 0, 1, 2, 3
 #: the commands that create a ROS node (and so need a valid ROS_DOMAIN_ID)
 GRAPH_COMMANDS = ("launch", "run", "topic", "node", "param", "faults")

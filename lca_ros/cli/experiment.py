@@ -13,6 +13,8 @@ from pathlib import Path
 
 from .common import EXIT_INPUT, EXIT_OK
 
+__all__ = ["add_commands", "cmd_closed_loop", "cmd_experiment"]
+
 
 def add_commands(sub) -> None:
     """Add the ``experiment`` subcommand to an ``argparse`` subparsers object."""

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from .common import CliError
 
+__all__ = ["add_commands", "cmd_faults"]
+
 
 def cmd_faults(args) -> int:
     """The ``faults`` command: 0 when every trial survived, 1 otherwise."""

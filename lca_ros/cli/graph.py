@@ -10,6 +10,9 @@ import sys
 
 from .common import CliError, add_problem_args, emit_summary, parse_set
 
+__all__ = ["MPC_MODES", "add_commands", "add_mpc_mode", "cmd_launch", "cmd_node", "cmd_param", "cmd_run",
+           "cmd_topic", "foxglove_options", "with_mpc_mode"]
+
 
 MPC_MODES = ("shrinking", "receding")
 
@@ -26,18 +29,18 @@ def add_mpc_mode(p) -> None:
 
 
 def cmd_run(args) -> int:
-    from ..nodes import run_node
-    from ..nodes.common import check_params, split_overrides
+    from ..api.spec import split_overrides
+    from ..nodes.params import node_settings
+    from ..nodes.run import run_node
 
     params = dict(args.ros_params or {})
     if args.mpc:
         params.setdefault("mpc", True)
     overrides = with_mpc_mode(parse_set(args.set), args.mpc_mode)
-    if args.node == "plant":  # its parameters, checked before rclpy starts (--ros-args win over --set)
-        try:
-            check_params({**split_overrides(overrides)[1], **params})
-        except ValueError as e:
-            raise CliError(f"bad node parameter: {e}") from None
+    try:  # the node settings, checked before rclpy starts (--ros-args win over --set)
+        node_settings({**split_overrides(overrides).node, **params})
+    except ValueError as e:
+        raise CliError(f"bad node parameter: {e}") from None
     return run_node(args.node, args.scenario, ic=args.ic, seed=args.seed, overrides=overrides, params=params)
 
 
@@ -129,12 +132,10 @@ def cmd_param(args) -> int:
 
 def add_commands(sub) -> None:
     """Add ``run``, ``launch``, ``topic``, ``node`` to the ``lca-ros`` sub-parsers."""
-    from ..nodes import NODES
-    from ..nodes.common import GRAPH_KEYS
+    from ..graph.topics import NODES
 
-    internal = ("wait_launcher", "watch_parent")
-    node_params = ("--set also takes the node parameters "
-                   + ", ".join(k for k in GRAPH_KEYS if k not in internal) + " (see the README)")
+    node_params = ("--set also takes the node settings: the plant's (plant_rate_hz, mpc_every, noise_std, ...) and "
+                   "the graph's (node_timeout, graph_id); docs/ros2.md lists them all")
     p = sub.add_parser("run", help="run one node of the graph (planner, tracker, dual, plant)",
                        epilog=node_params + "; ROS parameters as in ROS: --ros-args -p NAME:=VALUE (wins over --set)")
     p.add_argument("node", choices=NODES)

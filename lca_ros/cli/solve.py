@@ -7,6 +7,8 @@ import sys
 from ..api import jsonsafe
 from .common import EXIT_NOT_CONVERGED, EXIT_OK, CliError, add_problem_args, emit_summary, load_starts, parse_ic, parse_set
 
+__all__ = ["add_commands", "cmd_scenarios", "cmd_solve", "solve_many"]
+
 
 def cmd_scenarios(args) -> int:
     from ..scenarios import SCENARIOS

@@ -1,5 +1,6 @@
 """The math of lca_ros: the OCP, the three ADMM layers and the loop that composes them.
-It imports numpy, JAX, SciPy and cvxpy only: no middleware, nothing else of lca_ros.
+It imports numpy, JAX, SciPy and cvxpy, and the integrators of lca_ros.systems (the plant runs a
+problem's ODE with them): no middleware, nothing else of lca_ros.
 
 Layers (paper eq. 6):
 

@@ -34,7 +34,7 @@ import time
 import numpy as np
 
 from . import fused
-from .dual import DualLayer, relax_at, relaxed
+from .dual import DualLayer, DualSettings, relax_at, relaxed
 from .options import VARIANTS, ADMMOptions, stall_iters
 from .planner import Planner
 from .problem import Problem
@@ -47,19 +47,15 @@ __all__ = ["VARIANTS", "ADMMOptions", "DualStart", "SolveResult", "initial_guess
 
 def make_dual_layer(problem: Problem, options: ADMMOptions, x0_traj, u0, start: DualStart | None = None) -> DualLayer:
     """The dual layer at iteration 0: ``v^0 = w^0 = 0`` and ``rho^0 = options.rho`` (or the warm
-    ``start``), residuals measured from ``r^0 = C x^0`` (and ``a^0 = u^0``), the options'
-    rho rule, rho bounds, stall rule and relaxation."""
+    ``start``), residuals measured from ``r^0 = C x^0`` (and ``a^0 = u^0``), every setting from
+    ``options`` (:meth:`~.dual.DualSettings.of`)."""
     use_a = problem.has_input_reference
     u0 = np.asarray(u0, dtype=float)
     v0 = np.zeros((problem.N + 1, problem.q)) if start is None else start.v
     w0 = (np.zeros_like(u0) if start is None or start.w is None else start.w) if use_a else None
     return DualLayer(v0, w0, options.rho if start is None else start.rho,
-                     np.asarray(x0_traj) @ np.asarray(problem.C, dtype=float).T,
-                     u0 if use_a else None, tol=options.tol, balance=options.balance_rho, mu=options.mu,
-                     tau=options.tau, rho_bounds=(DualLayer.DEFAULT_RHO_BOUNDS[0], options.rho_max),
-                     stall_iters=stall_iters(problem, options), relax=float(options.relax),
-                     rho_rule=options.rho_rule, spectral_every=int(options.spectral_every),
-                     spectral_cor=float(options.spectral_cor), spectral_step=float(options.spectral_step))
+                     np.asarray(x0_traj) @ np.asarray(problem.C, dtype=float).T, u0 if use_a else None,
+                     DualSettings.of(options, stall_iters(problem, options)))
 
 
 def make_tracker(problem: Problem, options: ADMMOptions):

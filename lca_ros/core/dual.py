@@ -51,15 +51,25 @@ Definitions used by every output and check of the project:
 - either rule's rho is clipped to ``rho_bounds`` and the scaled duals are rescaled by
   ``rho_old / rho_new`` so the unscaled multiplier ``rho v`` is unchanged.
 
-The functions use array operators only, so they run on NumPy arrays (the layered path and the
-dual node) and inside ``jax.jit`` (the fused loop) alike; ``xp`` picks ``where``.
+The step itself is one pure function, :func:`dual_step` (named state :class:`DualState` in, new
+state out), written once with the array module as an argument: NumPy in the layered loop and the
+dual node (:class:`DualLayer` holds the state; no JAX dispatch per iteration), ``jax.numpy`` inside
+the fused loop's ``jax.jit``; the same operations in the same order, so the two cannot drift.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
+import jax
 import numpy as np
+
+from .options import ADMMOptions
+
+__all__ = ["RHO_MIN", "STALL_FACTOR", "STALL_NEVER", "balanced_rho", "dual_residual", "dual_step", "DualLayer",
+           "DualOutcome", "DualSettings", "DualState", "DualUpdate", "primal_residual", "relax_at", "relaxed",
+           "spectral_rho", "SpectralMemory"]
 
 
 STALL_FACTOR = 0.99
@@ -122,13 +132,149 @@ def spectral_rho(rho, dh, dlh, dg, dl, eps_cor=0.2, fallback=None, xp=np):
     return xp.where(a_ok & b_ok, both, xp.where(a_ok, a, xp.where(b_ok, b, rho if fallback is None else fallback)))
 
 
-RHO_RULES = ("balance", "spectral")
-
-
 def balanced_rho(rho, primal_sq, dual_sq, mu=10.0, tau=2.0, xp=np):
     """Boyd et al. eq. (3.13) on the unsquared residual norms; returns the new rho."""
     rp, s = xp.sqrt(primal_sq), xp.sqrt(dual_sq)
     return xp.where(rp > mu * s, rho * tau, xp.where(s > mu * rp, rho / tau, rho))
+
+
+
+STALL_NEVER = 2**30
+"""``stall_iters`` of :class:`DualSettings` where the stall rule is off."""
+RHO_MIN = 1e-4
+"""Lower bound of rho under either rule (the upper one is ``ADMMOptions.rho_max``)."""
+
+
+class DualSettings(NamedTuple):
+    """What the dual step reads of :class:`~.options.ADMMOptions` (:meth:`of`); Python scalars in
+    the layered loop, arrays (traced) in the fused one."""
+
+    tol: float
+    balance: bool
+    spectral: bool
+    mu: float
+    tau: float
+    rho_lo: float
+    rho_hi: float
+    stall_iters: int
+    relax: float
+    spectral_every: int
+    spectral_cor: float
+    spectral_step: float
+
+    @classmethod
+    def of(cls, options: ADMMOptions, stall_iters: int | None = None) -> "DualSettings":
+        """The settings of ``options``; ``stall_iters`` None: no stall rule (see ``options.stall_iters``)."""
+        return cls(float(options.tol), bool(options.balance_rho), options.rho_rule == "spectral", float(options.mu),
+                   float(options.tau), RHO_MIN, float(options.rho_max),
+                   STALL_NEVER if stall_iters is None else int(stall_iters), float(options.relax),
+                   int(options.spectral_every), float(options.spectral_cor), float(options.spectral_step))
+
+
+class SpectralMemory(NamedTuple):
+    """The spectral rule's ``(r, lambda_hat, C x, lambda)`` at its last update ``k0``, each a
+    stack: ``(r_part,)`` or ``(r_part, a_part)`` with an input reference."""
+
+    r: tuple
+    lam_hat: tuple
+    cx: tuple
+    lam: tuple
+
+
+class DualState(NamedTuple):
+    """The dual layer after ``k`` iterations: scaled duals ``v: [N+1, q]``, ``w: [N, m]`` (None
+    without an input reference), ``rho``; the last ``r``, ``a`` (the dual residual's reference)
+    and ``C x``, ``u`` (the relaxation's); the stall rule's best primal residual and the
+    iterations since; the spectral rule's memory."""
+
+    k: int
+    v: np.ndarray
+    w: np.ndarray | None
+    rho: float
+    r_prev: np.ndarray
+    a_prev: np.ndarray | None
+    cx_prev: np.ndarray
+    u_prev: np.ndarray | None
+    best: float
+    since: int
+    k0: SpectralMemory
+
+    @classmethod
+    def initial(cls, v0, w0, rho, r0, a0=None) -> "DualState":
+        """Iteration 0: duals ``v0``, ``w0``, penalty ``rho``; ``r0 = C x^0`` (and ``a0 = u^0``) are
+        also the ``C x^0``, ``u^0`` of the first relaxation."""
+        lam0 = _stack(v0, w0, rho)
+        ref0 = _stack(r0, a0)
+        return cls(0, v0, w0, rho, r0, a0, r0, a0, np.inf, 0, SpectralMemory(ref0, lam0, ref0, lam0))
+
+
+class DualOutcome(NamedTuple):
+    """One step's residuals (at the old rho) and stop flags."""
+
+    primal_residual: float
+    dual_residual: float
+    converged: bool
+    stalled: bool
+
+
+def _stack(a, b, scale=1.0):
+    return (scale * a,) if b is None else (scale * a, scale * b)
+
+
+def _if(cond, then, other, xp):
+    """``then()`` where ``cond`` holds, else ``other()``: a Python branch on NumPy (one side runs),
+    ``where`` of both sides, leaf by leaf, under ``jax.numpy``."""
+    if xp is np:
+        return then() if cond else other()
+    return jax.tree_util.tree_map(lambda a, b: xp.where(cond, a, b), then(), other())
+
+
+def dual_step(s: DualState, Cx, r, u, a, cfg: DualSettings, xp=np) -> tuple[DualState, DualOutcome]:
+    """Eq. (6c) for iteration ``k = s.k + 1``, over-relaxed from ``k = 2`` on, then rho's rule
+    (duals rescaled by ``rho_old / rho_new``); see the module docstring.
+
+    Args:
+      s: the state after ``k - 1`` iterations.
+      Cx: ``C x^k [N+1, q]``, r: ``r^k [N+1, q]``; u: ``u^k [N, m]``, a: ``a^k [N, m]`` (both
+        None without an input reference).
+      cfg: :meth:`DualSettings.of` the options.
+      xp: ``numpy`` or ``jax.numpy``.
+
+    Returns:
+      ``(state after k iterations, outcome of iteration k)``.
+    """
+    use_a = s.w is not None
+    k = s.k + 1
+    lam_hat = _stack(s.v + s.cx_prev - r, (s.w + s.u_prev - a) if use_a else None, s.rho)
+    alpha = _if(k <= 1, lambda: 1.0, lambda: cfg.relax, xp)  # relax_at
+    v = s.v + Cx - relaxed(alpha, r, s.cx_prev)
+    w = (s.w + u - relaxed(alpha, a, s.u_prev)) if use_a else None
+    p = primal_residual(Cx, r, u, a) if use_a else primal_residual(Cx, r)
+    d = dual_residual(s.rho, r, s.r_prev, a, s.a_prev) if use_a else dual_residual(s.rho, r, s.r_prev)
+    conv = xp.logical_and(p <= cfg.tol, d <= cfg.tol)
+    progress = p < STALL_FACTOR * s.best
+    best = _if(progress, lambda: p, lambda: s.best, xp)
+    since = _if(progress, lambda: 0 * s.since, lambda: s.since + 1, xp)
+    stalled = xp.logical_and(xp.logical_not(conv), since >= cfg.stall_iters)
+    apply = xp.logical_and(xp.logical_and(cfg.balance, xp.logical_not(conv)),
+                           xp.logical_or(xp.logical_not(cfg.spectral), k % cfg.spectral_every == 0))
+    ref, cx, lam = _stack(r, a if use_a else None), _stack(Cx, u if use_a else None), _stack(v, w, s.rho)
+
+    def spectral():
+        changes = (tuple(x - y for x, y in zip(ref, s.k0.r)), tuple(x - y for x, y in zip(lam_hat, s.k0.lam_hat)),
+                   tuple(y - x for x, y in zip(cx, s.k0.cx)), tuple(x - y for x, y in zip(lam, s.k0.lam)))
+        rho = spectral_rho(s.rho, *changes, cfg.spectral_cor, balanced(), xp=xp)
+        return xp.clip(rho, s.rho / cfg.spectral_step, s.rho * cfg.spectral_step)
+
+    def balanced():
+        return balanced_rho(s.rho, p, d, cfg.mu, cfg.tau, xp=xp)
+
+    new_rho = _if(apply, lambda: xp.clip(_if(cfg.spectral, spectral, balanced, xp), cfg.rho_lo, cfg.rho_hi),
+                  lambda: s.rho, xp)
+    k0 = _if(xp.logical_and(apply, cfg.spectral), lambda: SpectralMemory(ref, lam_hat, cx, lam), lambda: s.k0, xp)
+    scale = s.rho / new_rho
+    state = DualState(k, v * scale, None if w is None else w * scale, new_rho, r, a, Cx, u, best, since, k0)
+    return state, DualOutcome(p, d, conv, stalled)
 
 
 @dataclass(frozen=True)
@@ -145,98 +291,53 @@ class DualUpdate:
 
 
 class DualLayer:
-    """The dual layer's state across iterations (``v``, ``w``, ``rho``, the last ``r``, ``a``).
+    """The dual layer of the layered loop and the dual node: a :class:`DualState` and
+    :func:`dual_step` on NumPy arrays.
 
-    Parameters
-    ----------
-    v0, w0: initial scaled duals (``w0`` None without an input reference).
-    rho: initial penalty.
-    r0, a0: the reference (and input reference) the first dual residual is measured from; they
-        are ``C x^0`` and ``u^0``, so they are also the ``C x^0``, ``u^0`` of the first relaxation.
-    tol: convergence threshold on both squared residuals.
-    stall_iters: iterations without progress of the primal residual that count as a stall
-        (None: never).
-    balance: rho adaptation on/off; ``rho_rule`` which one ("balance": ``mu``, ``tau``;
-        "spectral": ``spectral_every``, ``spectral_cor``, ``spectral_step``); ``rho_bounds`` clip it.
-    relax: the over-relaxation ``alpha`` (1: none).
+    Args:
+      v0, w0: initial scaled duals (``w0`` None without an input reference).
+      rho: initial penalty.
+      r0, a0: ``C x^0`` (and ``u^0``): the reference the first dual residual is measured from and
+        the previous iterate of the first relaxation.
+      settings: :meth:`DualSettings.of` the options (every setting comes from there).
     """
 
-    DEFAULT_RHO_BOUNDS = (1e-4, 1e6)
+    def __init__(self, v0, w0, rho, r0, a0, settings: DualSettings):
+        if not (np.isfinite(rho) and rho > 0):
+            raise ValueError(f"rho must be positive and finite, got {rho}")
+        as_array = lambda x: None if x is None else np.array(x, dtype=float)  # noqa: E731
+        self.state = DualState.initial(as_array(v0), as_array(w0), float(rho), as_array(r0), as_array(a0))
+        self.settings = settings
 
-    def __init__(self, v0, w0, rho, r0, a0=None, *, tol=1e-2, balance=True, mu=10.0, tau=2.0,
-                 rho_bounds=DEFAULT_RHO_BOUNDS, stall_iters=None, relax=1.0, rho_rule="balance",
-                 spectral_every=2, spectral_cor=0.2, spectral_step=np.inf):
-        if rho <= 0:
-            raise ValueError(f"rho must be positive, got {rho}")
-        if tol <= 0:
-            raise ValueError(f"tol must be positive, got {tol}")
-        if rho_rule not in RHO_RULES:
-            raise ValueError(f"rho_rule must be one of {RHO_RULES}, got {rho_rule!r}")
-        self.v = np.array(v0, dtype=float)
-        self.w = None if w0 is None else np.array(w0, dtype=float)
-        self.rho = float(rho)
-        self.r_prev = np.array(r0, dtype=float)
-        self.a_prev = None if a0 is None else np.array(a0, dtype=float)
-        self.cx_prev, self.u_prev = self.r_prev, self.a_prev
-        self.tol, self.balance, self.mu, self.tau = float(tol), bool(balance), float(mu), float(tau)
-        self.rho_bounds = rho_bounds
-        self.stall_iters = stall_iters
-        self.best_primal, self.since_best = np.inf, 0
-        self.relax, self.rho_rule = float(relax), rho_rule
-        self.spectral_every, self.spectral_cor = int(spectral_every), float(spectral_cor)
-        self.spectral_step = float(spectral_step)
-        self.k = 0
-        lam0 = self._stack(self.v, self.w, self.rho)
-        # (r, lambda_hat, C x, lambda) at the last spectral update k0 (iteration 0 at first)
-        self.k0_state = (self._stack(self.r_prev, self.a_prev), lam0, self._stack(self.cx_prev, self.u_prev), lam0)
+    @property
+    def v(self) -> np.ndarray:
+        return self.state.v
 
-    @staticmethod
-    def _stack(a, b, scale=1.0):
-        return (scale * a,) if b is None else (scale * a, scale * b)
+    @property
+    def w(self) -> np.ndarray | None:
+        return self.state.w
+
+    @property
+    def rho(self) -> float:
+        return float(self.state.rho)
+
+    @property
+    def k(self) -> int:
+        return self.state.k
+
+    @property
+    def rho_bounds(self) -> tuple[float, float]:
+        return self.settings.rho_lo, self.settings.rho_hi
 
     def step(self, Cx, r, u=None, a=None) -> DualUpdate:
-        """Eq. (6c) for iterate ``k+1`` (over-relaxed); then rho's rule (duals rescaled)."""
-        Cx, r = np.asarray(Cx, dtype=float), np.asarray(r, dtype=float)
-        use_a = self.w is not None
+        """:func:`dual_step` for the next iteration."""
+        use_a = self.state.w is not None
         if use_a and a is None:
             raise ValueError("this dual layer carries an input reference: pass u and a")
-        u_ = np.asarray(u, dtype=float) if use_a else None
-        a_ = np.asarray(a, dtype=float) if use_a else None
-        self.k += 1
-        lam_hat = self._stack(self.v + self.cx_prev - r, (self.w + self.u_prev - a_) if use_a else None, self.rho)
-        alpha = relax_at(self.relax, self.k)
-        self.v = self.v + Cx - relaxed(alpha, r, self.cx_prev)
-        if use_a:
-            self.w = self.w + u_ - relaxed(alpha, a_, self.u_prev)
-        p = float(primal_residual(Cx, r, u_, a_))
-        d = float(dual_residual(self.rho, r, self.r_prev, a_, self.a_prev))
-        converged = p <= self.tol and d <= self.tol
-        if p < STALL_FACTOR * self.best_primal:
-            self.best_primal, self.since_best = p, 0
-        else:
-            self.since_best += 1
-        stalled = bool(self.stall_iters) and not converged and self.since_best >= self.stall_iters
-        self.r_prev, self.a_prev = r, a_
-        self.cx_prev, self.u_prev = Cx, u_
-        new_rho = self.rho
-        if self.balance and not converged and self.rho_rule == "balance":
-            new_rho = float(np.clip(balanced_rho(self.rho, p, d, self.mu, self.tau), *self.rho_bounds))
-        elif self.balance and not converged and self.k % self.spectral_every == 0:
-            rh, lh0, cx0, l0 = self.k0_state
-            rk, cxk = self._stack(r, a_), self._stack(Cx, u_)
-            lam = self._stack(self.v, self.w, self.rho)
-            spec = spectral_rho(
-                self.rho, tuple(x - y for x, y in zip(rk, rh)), tuple(x - y for x, y in zip(lam_hat, lh0)),
-                tuple(y - x for x, y in zip(cxk, cx0)), tuple(x - y for x, y in zip(lam, l0)),
-                self.spectral_cor, balanced_rho(self.rho, p, d, self.mu, self.tau))
-            spec = np.clip(spec, self.rho / self.spectral_step, self.rho * self.spectral_step)
-            new_rho = float(np.clip(spec, *self.rho_bounds))
-            self.k0_state = (rk, lam_hat, cxk, lam)
-        if new_rho != self.rho:
-            scale = self.rho / new_rho
-            self.v = self.v * scale
-            if use_a:
-                self.w = self.w * scale
-            self.rho = new_rho
-        return DualUpdate(v=self.v.copy(), w=None if self.w is None else self.w.copy(), rho=self.rho,
-                          primal_residual=p, dual_residual=d, converged=converged, stalled=stalled)
+        arr = lambda x: np.asarray(x, dtype=float)  # noqa: E731
+        self.state, out = dual_step(self.state, arr(Cx), arr(r), arr(u) if use_a else None,
+                                    arr(a) if use_a else None, self.settings)
+        s = self.state
+        return DualUpdate(v=s.v.copy(), w=None if s.w is None else s.w.copy(), rho=float(s.rho),
+                          primal_residual=float(out.primal_residual), dual_residual=float(out.dual_residual),
+                          converged=bool(out.converged), stalled=bool(out.stalled))

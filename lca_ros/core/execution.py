@@ -31,6 +31,8 @@ import numpy as np
 from .tracker import LinearGains
 from .tracker.lqr import apply_2dof
 
+__all__ = ["HOLD_RICCATI_STEPS", "hold_law", "make_plan", "plan_input"]
+
 
 def make_plan(x, u, gains, r, end: int | None = None) -> dict:
     """A plan as :func:`plan_input` reads it (``end`` default: the plan's last step ``N``)."""

@@ -2,8 +2,9 @@
 
 When the r-update has a closed form and the tracker is iLQR, all three layers are pure array
 code, so the loop runs inside one ``lax.while_loop``: the same planner (eq. 6a), the same
-:func:`~.tracker.ilqr.ilqr_solve` (eq. 6b), the same over-relaxation, dual update and rho rule
-(residual balancing or spectral, eq. 6c), with no Python between iterations. The closed forms
+:func:`~.tracker.ilqr.ilqr_solve` (eq. 6b), the same dual step (:func:`~.dual.dual_step`: over-relaxation, dual
+update, residuals, stall rule and rho rule, eq. 6c, on ``jax.numpy``), with no Python between
+iterations. The loop's state is :class:`LoopState` and its arguments :class:`LoopArgs`, named. The closed forms
 covered:
 
 - no constraint set: :func:`~.planner.closed_form_r`;
@@ -28,21 +29,23 @@ from __future__ import annotations
 
 import time
 from functools import lru_cache
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
-from .dual import STALL_FACTOR, balanced_rho, dual_residual, primal_residual, relaxed, spectral_rho
-from .planner import _step_boxes, closed_form_r
-from .options import stall_iters
+from .dual import DualSettings, DualState, dual_step, relaxed
+from .options import ADMMOptions, stall_iters
+from .planner.closed_form import axis_boxes, closed_form_r
 from .problem import Problem
-from .result import SolveResult, initial_guess
+from .result import DualStart, SolveResult, initial_guess
+from .tracker import ILQRGains
 from .tracker.ilqr import ilqr_solve
+from .tracker.ilqr import rollout as traced_rollout
 
-NO_STALL = 2**30
-"""``stall_iters`` passed to the loop where the stall rule is off (no constraint set)."""
+__all__ = ["LoopArgs", "LoopState", "compile_batch", "eligible", "planner_bounds", "solve_fused", "solve_fused_batch"]
 
 
 def planner_bounds(problem: Problem):
@@ -57,7 +60,7 @@ def planner_bounds(problem: Problem):
     cons = [(c, s) for c, s in cons if s]
     if not cons:
         return np.full((N, q), -np.inf), np.full((N, q), np.inf)
-    box = _step_boxes(cons, np.asarray(problem.Q, dtype=float), N=N, q=q)
+    box = axis_boxes(cons, np.asarray(problem.Q, dtype=float), N=N, q=q)
     if box is None or not np.all(box[0] <= box[1]):
         return None
     return box
@@ -69,142 +72,144 @@ def eligible(problem: Problem) -> bool:
     return planner_bounds(problem) is not None and not (problem.is_linear and problem.full_order)
 
 
+class LoopArgs(NamedTuple):
+    """What every start of a solve shares (traced): the initial guess ``U0 [N, m]`` and duals
+    ``V0 [N+1, q]``, ``W0 [N, m]`` (None without an input reference), the costs ``Q [N+1, q, q]``,
+    ``g [N+1, q]``, ``R [m, m]``, ``u_ref [m]``, the planner's bounds ``r_lo, r_hi [N, q]``, the
+    input box ``a_lo, a_hi [m]``, ``rho0``, the iteration limits and the dual step's settings."""
+
+    U0: np.ndarray
+    V0: np.ndarray
+    W0: np.ndarray | None
+    Q: np.ndarray
+    g: np.ndarray
+    R: np.ndarray
+    u_ref: np.ndarray
+    r_lo: np.ndarray
+    r_hi: np.ndarray
+    a_lo: np.ndarray
+    a_hi: np.ndarray
+    rho0: float
+    max_iters: int
+    tracker_iters: int
+    tracker_tol: float
+    dual: DualSettings
+
+
+class LoopState(NamedTuple):
+    """The loop after ``dual.k`` iterations: the tracker's ``X [N+1, n]``, ``U [N, m]``, gains
+    ``K [N, m, n]``, the oracle calls, the stop flags, the history ``[4, cap]`` (primal and dual
+    residual, rho, tracker iterations per iteration), the last residuals and the dual layer's state
+    (whose ``r_prev``, ``a_prev`` are the last plan)."""
+
+    X: jnp.ndarray
+    U: jnp.ndarray
+    K: jnp.ndarray
+    oracle: jnp.ndarray
+    conv: jnp.ndarray
+    stalled: jnp.ndarray
+    hist: jnp.ndarray
+    primal: jnp.ndarray
+    dual_res: jnp.ndarray
+    dual: DualState
+
+
+class _Shape(NamedTuple):
+    """What a compile is specialised to (with the history capacity ``cap``)."""
+
+    dynamics: object
+    C: np.ndarray
+    N: int
+    m: int
+    cap: int
+    use_a: bool
+
+
 def _capacity(max_iters: int) -> int:
     """History arrays are sized to the next power of two, so most max_iters share a compile."""
     return max(64, 1 << (int(max_iters) - 1).bit_length())
 
 
+def _init(sh: _Shape, x0, args: LoopArgs) -> LoopState:
+    C = jnp.asarray(sh.C)
+    X0 = traced_rollout(sh.dynamics, x0, args.U0)
+    dual = DualState.initial(args.V0, args.W0 if sh.use_a else None, args.rho0, X0 @ C.T,
+                             args.U0 if sh.use_a else None)
+    dual = dual._replace(k=jnp.int32(0), best=jnp.asarray(jnp.inf), since=jnp.int32(0))
+    f0 = jnp.asarray(0.0)
+    return LoopState(X0, args.U0, jnp.zeros((sh.N, sh.m, sh.C.shape[1])), jnp.int32(0), jnp.asarray(False),
+                     jnp.asarray(False), jnp.full((4, sh.cap), jnp.nan), f0, f0, dual)
+
+
+def _running(args: LoopArgs, s: LoopState):
+    return (s.dual.k < args.max_iters) & ~s.conv & ~s.stalled
+
+
+def _body(sh: _Shape, x0, args: LoopArgs, s: LoopState) -> LoopState:
+    """One ADMM iteration: (6a) the clipped closed form (and ``a = clip(u + w)``), (6b) iLQR
+    toward the over-relaxed target, (6c) :func:`~.dual.dual_step`."""
+    d, m, q = s.dual, sh.m, sh.C.shape[0]
+    C = jnp.asarray(sh.C)
+    r = closed_form_r(args.Q, args.g, d.cx_prev + d.v, d.rho, C @ x0, xp=jnp)                  # (6a)
+    r = jnp.concatenate([r[:1], jnp.clip(r[1:], args.r_lo, args.r_hi)])                         # axis bounds
+    alpha = jnp.where(d.k == 0, 1.0, args.dual.relax)                                           # relax_at
+    h = relaxed(alpha, r, d.cx_prev)                                                            # over-relaxation
+    if sh.use_a:
+        a = jnp.clip(s.U + d.w, args.a_lo, args.a_hi)                                           # (6a), a = u
+        S = args.R + 0.5 * d.rho * jnp.eye(m)
+        c = jnp.linalg.solve(S, (args.R @ args.u_ref + 0.5 * d.rho * (relaxed(alpha, a, s.U) - d.w)).T).T
+    else:
+        a, S, c = None, args.R, jnp.broadcast_to(args.u_ref, (sh.N, m))
+    W = d.rho * jnp.broadcast_to(0.5 * jnp.eye(q), (sh.N + 1, q, q))
+    X, U, K, iters, _ = ilqr_solve(sh.dynamics, sh.C, x0, s.U, W, h - d.v, S, c, args.tracker_iters,   # (6b)
+                                   tol=args.tracker_tol)
+    dual, out = dual_step(d, X @ C.T, r, U if sh.use_a else None, a, args.dual, xp=jnp)         # (6c)
+    hist = s.hist.at[:, d.k].set(jnp.stack([out.primal_residual, out.dual_residual, d.rho, iters.astype(float)]))
+    return LoopState(X, U, K, s.oracle + 1 + iters, out.converged, out.stalled, hist, out.primal_residual,
+                     out.dual_residual, dual)
+
+
+def _masked_body(sh: _Shape, x0, args: LoopArgs, s: LoopState) -> LoopState:
+    """``_body`` for a start still running, the identity for one that stopped: in a batch the
+    loop runs until every start stops, and each keeps its own answer. (The history is left out: a
+    stopped start writes only column ``k``, past its own history.)"""
+    live = _running(args, s)
+    new = _body(sh, x0, args, s)
+    return jax.tree_util.tree_map(lambda n, o: jnp.where(live, n, o), new, s)._replace(hist=new.hist)
+
+
+def _run(sh: _Shape, x0, args: LoopArgs) -> LoopState:
+    return lax.while_loop(lambda s: _running(args, s), lambda s: _masked_body(sh, x0, args, s), _init(sh, x0, args))
+
+
+def _run_batch(sh: _Shape, x0s, state, floor, args: LoopArgs) -> LoopState:
+    """Starts ``x0s [B, n]`` from ``state`` (or from their initial states where it is None), until
+    at most ``floor`` starts still run."""
+    if state is None:
+        state = jax.vmap(lambda x0: _init(sh, x0, args))(x0s)
+    live = jax.vmap(lambda s: _running(args, s))
+    step = jax.vmap(lambda x0, s: _masked_body(sh, x0, args, s))
+    return lax.while_loop(lambda S: jnp.sum(live(S)) > floor, lambda S: step(x0s, S), state)
+
+
 @lru_cache(maxsize=32)
-def _loop(dynamics, C_bytes: bytes, q: int, n: int, m: int, N: int, cap: int, use_a: bool):
-    """The un-jitted loops: ``run(x0, *shared) -> final state`` (one start) and
-    ``run_batch(x0s, state, floor, *shared)`` (starts ``x0s [B, n]``, from ``state``, or from the
-    initial states if it is None, until at most ``floor`` starts are still running)."""
-    C = np.frombuffer(C_bytes, dtype=float).reshape(q, n)
-    Cj = jnp.asarray(C)
-
-    def lane(x0, U0, V0, W0, Q, g, R, u_ref, r_lo, r_hi, a_lo, a_hi, rho0, tol, max_iters, tracker_iters,
-             tracker_tol, balance, mu, tau, rho_lo, rho_hi, stall_iters,
-             relax, spectral, spectral_every, spectral_cor, spectral_step):
-        """One start's loop: ``(init, cond, masked_body)``."""
-        from .tracker.ilqr import rollout
-
-        X0 = rollout(dynamics, x0, U0)
-        r0 = Cj @ x0
-        W_unit = jnp.broadcast_to(0.5 * jnp.eye(q), (N + 1, q, q))
-        c = jnp.broadcast_to(u_ref, (N, m))
-        hist = jnp.full((4, cap), jnp.nan)
-        # state: the loop's original 13 entries, then the input reference's a (= a_prev), w,
-        # the stall rule's best primal residual, iterations since, stalled, and the spectral
-        # rule's (r, a, lambda_hat_r, lambda_hat_a, C x, u, lambda_r, lambda_a) at its last
-        # update (see .dual; flat, so the batch driver and the mask see arrays only; the a-parts
-        # are unused without an input reference)
-        CX0 = X0 @ Cj.T
-        k0_state = (CX0, U0, rho0 * V0, rho0 * W0, CX0, U0, rho0 * V0, rho0 * W0)
-        init = (jnp.int32(0), X0, U0, CX0, V0, rho0, jnp.asarray(False),
-                jnp.int32(0), CX0, jnp.zeros((N, m, n)), jnp.asarray(0.0), jnp.asarray(0.0), hist,
-                U0, W0, jnp.asarray(jnp.inf), jnp.int32(0), jnp.asarray(False)) + k0_state
-
-        def cond(s):
-            k, conv, stalled = s[0], s[CONV], s[STALLED]
-            return (k < max_iters) & ~conv & ~stalled
-
-        def input_reference(U, w, rho):
-            """``a = clip(u + w)`` (the exact a-update) and the tracker's ``S``, ``c`` with it."""
-            a = jnp.clip(U + w, a_lo, a_hi)
-            S = R + 0.5 * rho * jnp.eye(m)
-            c_a = jnp.linalg.solve(S, (R @ u_ref + 0.5 * rho * (a - w)).T).T
-            return a, S, c_a
-
-        def body(s):
-            (k, X, U, r_prev, v, rho, _, oracle, _, _, _, _, hist, a_prev, w, best, since, _,
-             rk0, ak0, lhk0, lhak0, cxk0, uk0, lk0, lwk0) = s
-            CXk, Uk = X @ Cj.T, U
-            r = closed_form_r(Q, g, CXk + v, rho, r0, xp=jnp)                            # (6a)
-            r = jnp.concatenate([r[:1], jnp.clip(r[1:], r_lo, r_hi)])                      # axis bounds
-            alpha = jnp.where(k == 0, 1.0, relax)                                          # relax_at
-            h = relaxed(alpha, r, CXk)                                                     # over-relaxation
-            if use_a:
-                a = jnp.clip(Uk + w, a_lo, a_hi)                                           # (6a), a = u
-                h_a = relaxed(alpha, a, Uk)
-                S = R + 0.5 * rho * jnp.eye(m)
-                c_u = jnp.linalg.solve(S, (R @ u_ref + 0.5 * rho * (h_a - w)).T).T
-            else:
-                a, S, c_u = None, R, c
-            X, U, K, iters, _ = ilqr_solve(dynamics, C, x0, Uk, rho * W_unit, h - v, S, c_u,  # (6b)
-                                           tracker_iters, tol=tracker_tol)
-            CX = X @ Cj.T
-            lam_hat = rho * (v + CXk - r)
-            v = v + CX - h                                                                 # (6c)
-            if use_a:
-                lam_hat_a = rho * (w + Uk - a)
-                w = w + U - h_a
-            p = primal_residual(CX, r, U, a)
-            d = dual_residual(rho, r, r_prev, a, a_prev if use_a else None)
-            conv = (p <= tol) & (d <= tol)
-            progress = p < STALL_FACTOR * best
-            best, since = jnp.where(progress, p, best), jnp.where(progress, 0, since + 1)
-            stalled = ~conv & (since >= stall_iters)
-            spectral_now = spectral & ((k + 1) % spectral_every == 0)
-            bal = balanced_rho(rho, p, d, mu, tau, xp=jnp)
-            if use_a:
-                parts = ((r - rk0, a - ak0), (lam_hat - lhk0, lam_hat_a - lhak0),
-                         (cxk0 - CX, uk0 - U), (rho * v - lk0, rho * w - lwk0))
-            else:
-                parts = ((r - rk0,), (lam_hat - lhk0,), (cxk0 - CX,), (rho * v - lk0,))
-            candidate = jnp.where(spectral, spectral_rho(rho, *parts, spectral_cor, bal, xp=jnp), bal)
-            candidate = jnp.where(spectral, jnp.clip(candidate, rho / spectral_step, rho * spectral_step), candidate)
-            apply = balance & ~conv & (~spectral | spectral_now)
-            new_rho = jnp.where(apply, jnp.clip(candidate, rho_lo, rho_hi), rho)
-            new_k0 = (r, a if use_a else ak0, lam_hat, lam_hat_a if use_a else lhak0,
-                      CX, U if use_a else uk0, rho * v, rho * w if use_a else lwk0)
-            k0_state = tuple(jnp.where(apply & spectral, new, old)
-                             for new, old in zip(new_k0, (rk0, ak0, lhk0, lhak0, cxk0, uk0, lk0, lwk0)))
-            v = v * (rho / new_rho)
-            w = w * (rho / new_rho)
-            hist = hist.at[:, k].set(jnp.stack([p, d, rho, iters.astype(float)]))
-            return (k + 1, X, U, r, v, new_rho, conv, oracle + 1 + iters, r, K, p, d, hist,
-                    a if use_a else a_prev, w, best, since, stalled) + k0_state
-
-        def masked_body(s):
-            """``body`` for a start still running, the identity for one that stopped: in a batch
-            the loop runs until every start stops, and each keeps its own answer. (The history
-            is left out: a stopped start writes only column ``k``, past its own history.)"""
-            live = cond(s)
-            return tuple(new if i == HIST else jnp.where(live, new, old) for i, (new, old) in enumerate(zip(body(s), s)))
-
-        return init, cond, masked_body
-
-    def run(x0, *shared):
-        init, cond, step = lane(x0, *shared)
-        return lax.while_loop(cond, step, init)
-
-    def run_batch(x0s, state, floor, *shared):
-        lanes = lambda f: jax.vmap(lambda x0, s: lane(x0, *shared)[f](s))  # noqa: E731
-        if state is None:
-            state = jax.vmap(lambda x0: lane(x0, *shared)[0])(x0s)
-        return lax.while_loop(lambda S: jnp.sum(lanes(1)(x0s, S)) > floor, lambda S: lanes(2)(x0s, S), state)
-
-    return run, run_batch
-
-
-# indices into the loop's state tuple (``init`` in :func:`_loop`) and into its shared arguments
-# (``_setup``), for the batch driver and the mask: keep them in step with ``init`` / ``_setup``
-# (the spectral rule's k0 state, 8 entries, follows STALLED: STATE_END = STALLED + 1)
-CONV, HIST, STALLED = 6, 12, 17
-STATE_END = 18
-MAX_ITERS_ARG = 13
+def _shape(key) -> _Shape:
+    dynamics, C_bytes, q, n, m, N, cap, use_a = key
+    return _Shape(dynamics, np.frombuffer(C_bytes, dtype=float).reshape(q, n), N, m, cap, use_a)
 
 
 @lru_cache(maxsize=32)
 def _compiled(key):
-    return jax.jit(_loop(*key)[0])
+    sh = _shape(key)
+    return jax.jit(lambda x0, args: _run(sh, x0, args))
 
 
 @lru_cache(maxsize=32)
 def _compiled_batch(key):
     """``(start, resume)``: the batched loop from the initial states, and from a given state."""
-    run_batch = _loop(*key)[1]
-    return (jax.jit(lambda x0s, floor, *shared: run_batch(x0s, None, floor, *shared)), jax.jit(run_batch))
+    sh = _shape(key)
+    return (jax.jit(lambda x0s, floor, args: _run_batch(sh, x0s, None, floor, args)),
+            jax.jit(lambda x0s, state, floor, args: _run_batch(sh, x0s, state, floor, args)))
 
 
 def _next_stage(n: int) -> int:
@@ -221,7 +226,7 @@ def _stages(n: int) -> list[int]:
     return out
 
 
-def _run_batch(key, x0s, args):
+def _run_compacted(key, x0s, args: LoopArgs):
     """The batched loop with compaction: when a quarter of the starts are still running, they
     continue in a smaller batch (padded with stopped starts, which the mask keeps unchanged), so
     a few slow starts do not keep the whole batch's arithmetic running. The same iterates per
@@ -229,25 +234,25 @@ def _run_batch(key, x0s, args):
     start, resume = _compiled_batch(key)
     n = len(x0s)
     floor = _next_stage(n)
-    state = [np.array(a) for a in jax.device_get(start(x0s, np.int32(floor), *args))]
-    max_iters = int(args[MAX_ITERS_ARG])
+    leaves, tree = jax.tree_util.tree_flatten(jax.device_get(start(x0s, np.int32(floor), args)))
+    leaves = [np.array(a) for a in leaves]
     while floor:
-        live = np.flatnonzero((state[0] < max_iters) & ~state[CONV] & ~state[STALLED])
+        state = jax.tree_util.tree_unflatten(tree, leaves)
+        live = np.flatnonzero((state.dual.k < int(args.max_iters)) & ~state.conv & ~state.stalled)
         if len(live) == 0:
             break
         size, floor = floor, _next_stage(floor)
         dead = np.flatnonzero(~np.isin(np.arange(n), live))[0]
         idx = np.concatenate([live, np.full(size - len(live), dead)])
-        out = jax.device_get(resume(x0s[idx], tuple(a[idx] for a in state), np.int32(floor), *args))
-        for a, o in zip(state, out):
+        sub = jax.tree_util.tree_unflatten(tree, [a[idx] for a in leaves])
+        out = jax.tree_util.tree_leaves(jax.device_get(resume(x0s[idx], sub, np.int32(floor), args)))
+        for a, o in zip(leaves, out):
             a[live] = np.asarray(o)[:len(live)]
-    return state
+    return jax.tree_util.tree_unflatten(tree, leaves)
 
 
-def _setup(problem: Problem, options, u_init=None, dual_start=None):
-    """The compile key and the loop's arguments after ``x0``."""
-    from .dual import DualLayer
-
+def _setup(problem: Problem, options: ADMMOptions, u_init=None, dual_start: DualStart | None = None):
+    """The compile key and the loop's :class:`LoopArgs`."""
     if not eligible(problem):
         raise ValueError(f"{problem.name}: the fused path needs a closed-form planner and an iLQR tracker")
     _, U0 = initial_guess(problem, u_init)
@@ -257,37 +262,33 @@ def _setup(problem: Problem, options, u_init=None, dual_start=None):
            _capacity(options.max_iters), bool(use_a))
     lo, hi = planner_bounds(problem)
     box = problem.input_box
-    a_lo = np.full(problem.m, -np.inf) if box is None else np.asarray(box.lower, float)
-    a_hi = np.full(problem.m, np.inf) if box is None else np.asarray(box.upper, float)
-    bounds = DualLayer.DEFAULT_RHO_BOUNDS
+    m = problem.m
     V0 = np.zeros((problem.N + 1, problem.q)) if dual_start is None else np.asarray(dual_start.v, float)
-    W0 = (np.zeros_like(U0) if dual_start is None or dual_start.w is None or not use_a
-          else np.asarray(dual_start.w, float))
-    rho0 = float(options.rho) if dual_start is None else float(dual_start.rho)
-    stall = stall_iters(problem, options)
-    args = (U0, V0, W0, np.asarray(problem.Q, float), np.asarray(problem.goal_ref, float),
-            np.asarray(problem.R, float), np.asarray(problem.u_ref, float), lo, hi, a_lo, a_hi, rho0,
-            float(options.tol), np.int32(options.max_iters), np.int32(options.tracker_iters),
-            float(options.tracker_tol), bool(options.balance_rho), float(options.mu), float(options.tau),
-            float(bounds[0]), float(options.rho_max), np.int32(NO_STALL if stall is None else stall),
-            float(options.relax), options.rho_rule == "spectral", np.int32(options.spectral_every),
-            float(options.spectral_cor), float(options.spectral_step))
+    W0 = None if not use_a else (np.zeros_like(U0) if dual_start is None or dual_start.w is None
+                                 else np.asarray(dual_start.w, float))
+    cfg = DualSettings.of(options, stall_iters(problem, options))
+    dual = DualSettings(*(np.asarray(v, dtype=np.int32 if isinstance(v, int) and not isinstance(v, bool) else None)
+                          for v in cfg))
+    args = LoopArgs(U0, V0, W0, np.asarray(problem.Q, float), np.asarray(problem.goal_ref, float),
+                    np.asarray(problem.R, float), np.asarray(problem.u_ref, float), lo, hi,
+                    np.full(m, -np.inf) if box is None else np.asarray(box.lower, float),
+                    np.full(m, np.inf) if box is None else np.asarray(box.upper, float),
+                    np.float64(options.rho if dual_start is None else dual_start.rho), np.int32(options.max_iters),
+                    np.int32(options.tracker_iters), np.float64(options.tracker_tol), dual)
     return key, args
 
 
-def _result(problem: Problem, out, wall_time_s: float):
-    from .tracker import ILQRGains
-
-    k, X, U, _, v, rho, conv, oracle, r, K, p, d, hist, a, w, _, _, stalled = out[:STATE_END]
-    k = int(k)
-    hist = np.asarray(hist)[:, :k]
+def _result(problem: Problem, out: LoopState, wall_time_s: float) -> SolveResult:
+    d = out.dual
+    k = int(d.k)
+    hist = np.asarray(out.hist)[:, :k]
     use_a = problem.has_input_reference
-    reason = "converged" if bool(conv) else ("stalled" if bool(stalled) else "max_iters")
+    reason = "converged" if bool(out.conv) else ("stalled" if bool(out.stalled) else "max_iters")
     return SolveResult(
-        method="admm", x=np.asarray(X), u=np.asarray(U), r=np.asarray(r), a=np.asarray(a) if use_a else None,
-        v=np.asarray(v), w=np.asarray(w) if use_a else None,
-        converged=bool(conv), iterations=k, oracle_calls=int(oracle), primal_residual=float(p),
-        dual_residual=float(d), rho=float(rho), gains=ILQRGains(K=np.asarray(K)),
+        method="admm", x=np.asarray(out.X), u=np.asarray(out.U), r=np.asarray(d.r_prev),
+        a=np.asarray(d.a_prev) if use_a else None, v=np.asarray(d.v), w=np.asarray(d.w) if use_a else None,
+        converged=bool(out.conv), iterations=k, oracle_calls=int(out.oracle), primal_residual=float(out.primal),
+        dual_residual=float(out.dual_res), rho=float(d.rho), gains=ILQRGains(K=np.asarray(out.K)),
         wall_time_s=wall_time_s,
         history={"primal_residual": hist[0].tolist(), "dual_residual": hist[1].tolist(),
                  "rho": hist[2].tolist(), "tracker_iterations": hist[3].astype(int).tolist(),
@@ -295,48 +296,43 @@ def _result(problem: Problem, out, wall_time_s: float):
     )
 
 
-def solve_fused(problem: Problem, options, u_init=None, dual_start=None):
-    """Run the fused loop; returns the same :class:`~.admm.SolveResult` as ``solve_admm``."""
+def solve_fused(problem: Problem, options: ADMMOptions, u_init=None, dual_start: DualStart | None = None):
+    """Run the fused loop; returns the same :class:`~.result.SolveResult` as ``solve_admm``."""
     start = time.perf_counter()
     key, args = _setup(problem, options, u_init, dual_start)
-    out = jax.device_get(_compiled(key)(np.asarray(problem.x0, float), *args))
+    out = jax.device_get(_compiled(key)(np.asarray(problem.x0, float), args))
     return _result(problem, out, time.perf_counter() - start)
 
 
-def solve_fused_batch(problem: Problem, options, x0s, u_init=None, dual_start=None) -> list:
+def solve_fused_batch(problem: Problem, options: ADMMOptions, x0s, u_init=None, dual_start=None) -> list:
     """The fused loop under ``vmap`` over the initial states ``x0s: [B, n]`` (everything else
-    from ``problem``): one :class:`~.admm.SolveResult` per start, each equal to its single
+    from ``problem``): one :class:`~.result.SolveResult` per start, each equal to its single
     solve's; ``wall_time_s`` is the batch's wall time over ``B``. Compiled once per ``B``."""
     start = time.perf_counter()
     x0s = np.asarray(x0s, dtype=float)
     if x0s.ndim != 2 or x0s.shape[1] != problem.n or x0s.shape[0] < 1:
         raise ValueError(f"x0s has shape {x0s.shape}, expected (B, {problem.n}) with B >= 1")
     if x0s.shape[0] == 1:  # one start: the single solve
-        res = solve_fused(problem.replace(x0=x0s[0]), options, u_init=u_init, dual_start=dual_start)
-        return [res]
+        return [solve_fused(problem.replace(x0=x0s[0]), options, u_init=u_init, dual_start=dual_start)]
     key, args = _setup(problem, options, u_init, dual_start)
-    out = _run_batch(key, x0s, args)
+    out = _run_compacted(key, x0s, args)
     wall = (time.perf_counter() - start) / x0s.shape[0]
-    return [_result(problem, [o[i] for o in out], wall) for i in range(x0s.shape[0])]
+    return [_result(problem, jax.tree_util.tree_map(lambda a, i=i: a[i], out), wall) for i in range(x0s.shape[0])]
 
 
-def compile_batch(problem: Problem, options, batch_size: int) -> None:
+def compile_batch(problem: Problem, options: ADMMOptions, batch_size: int) -> None:
     """Compile :func:`solve_fused_batch` for ``batch_size`` starts (running one iteration; the
     iteration limit is traced), so that a timed call that follows does not compile."""
     key, args = _setup(problem, options)
-    args = list(args)
-    args[MAX_ITERS_ARG] = np.int32(1)
+    args = args._replace(max_iters=np.int32(1))
     if int(batch_size) == 1:
-        jax.block_until_ready(_compiled(key)(np.asarray(problem.x0, float), *args))
+        jax.block_until_ready(_compiled(key)(np.asarray(problem.x0, float), args))
         return
     start, resume = _compiled_batch(key)
     for i, size in enumerate(_stages(int(batch_size))):
-        # the calls _run_batch makes: the state comes back to the host as NumPy arrays (the
+        # the calls _run_compacted makes: the state comes back to the host as NumPy arrays (the
         # compile is keyed on them), then resumes at each later stage's size
         x0s = np.broadcast_to(np.asarray(problem.x0, float), (size, problem.n)).copy()
-        state = tuple(np.array(a) for a in jax.device_get(start(x0s, np.int32(_next_stage(size)), *args)))
+        state = jax.tree_util.tree_map(np.array, jax.device_get(start(x0s, np.int32(_next_stage(size)), args)))
         if i:
-            jax.block_until_ready(resume(x0s, state, np.int32(_next_stage(size)), *args))
-
-
-__all__ = ["compile_batch", "eligible", "planner_bounds", "solve_fused", "solve_fused_batch"]
+            jax.block_until_ready(resume(x0s, state, np.int32(_next_stage(size)), args))

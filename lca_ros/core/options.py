@@ -1,14 +1,17 @@
-"""ADMM's settings (:class:`ADMMOptions`), checked when made, and the presets that name a variant."""
+"""ADMM's settings (:class:`ADMMOptions`), each declared once (:mod:`.settings`), and the
+presets that name a variant."""
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
-import numpy as np
-
-from .dual import RHO_RULES
 from .problem import Problem
+from .settings import check_value, setting, settings_of
 
+__all__ = ["ADMMOptions", "RHO_RULES", "VARIANTS", "stall_iters"]
+
+RHO_RULES = ("balance", "spectral")
 
 VARIANTS = {
     "ours": {},
@@ -18,83 +21,49 @@ VARIANTS = {
 }
 
 
-def _show(v) -> str:
-    """``v`` as a message shows it: numbers plainly (``nan``, ``2.5``), anything else repr'd."""
-    if isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool):
-        return f"{v:g}" if isinstance(v, (float, np.floating)) else str(v)
-    return repr(v)
-
-
-def _is_positive_number(v) -> bool:
-    """A real number (not a bool), finite and > 0."""
-    return (isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
-            and bool(np.isfinite(v)) and v > 0)
-
-
-def _is_count(v, least: int) -> bool:
-    """An integer (``3`` or ``3.0``, not ``2.5`` or a bool) >= ``least``."""
-    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
-        return False
-    return bool(np.isfinite(v)) and float(v) == int(v) and int(v) >= least
-
-
 @dataclass(frozen=True)
 class ADMMOptions:
-    """ADMM settings; the defaults were chosen by measurement over the paper's table rows (README).
+    """ADMM settings; the defaults were chosen by measurement over the paper's table rows
+    (docs/method.md). ``owner`` names the node that serves a setting as a ROS parameter; the
+    others are fixed for a graph. ``variant="paper"`` is the paper's algorithm: it sets the
+    values of ``VARIANTS["paper"]`` whatever else says otherwise (``--set variant=paper``).
+    The rho rules are defined in :mod:`.dual`."""
 
-    ``rho`` is rho0 (the paper's 25; 0.5 here). ``tracker_iters`` caps the warm-started iLQR
-    iterations per (x, u)-update: the paper uses 10; 2 reach the same success with fewer oracle
-    calls. ``relax`` is the over-relaxation ``alpha`` (1: none, the paper's; 1.6 here),
-    ``rho_rule`` the penalty rule: ``"balance"`` (residual balancing, mu = 10, tau = 2, the
-    paper's) or ``"spectral"`` (the default: Xu et al. 2017, every
-    ``spectral_every`` iterations, correlation threshold ``spectral_cor``, at most a factor
-    ``spectral_step`` per update); see :mod:`.dual`.
-    ``balance_rho = False`` keeps rho fixed under either rule.
-    ``stall_iters`` is the stall rule's window (constraint sets only; 150 before this rule set).
-    ``variant="paper"`` is the paper's algorithm: it sets ``relax = 1``, ``rho_rule = "balance"``,
-    ``tracker_iters = 10``, ``rho = 25`` (and ``stall_iters = 150``) whatever else says
-    otherwise (``--set variant=paper``); see ``VARIANTS``.
-    ``fused`` runs the whole loop as one jit where that is possible.
-    """
-
-    rho: float = 0.5
-    tol: float = 1e-2
-    max_iters: int = 1000
-    tracker_iters: int = 2
-    tracker_tol: float = 1e-6
-    balance_rho: bool = True
-    mu: float = 10.0
-    tau: float = 2.0
-    rho_max: float = 1e4
-    stall_iters: int = 50
-    fused: bool = True
-    relax: float = 1.6
-    rho_rule: str = "spectral"
-    spectral_every: int = 10
-    spectral_cor: float = 0.2
-    spectral_step: float = 2.0
-    variant: str = "ours"
+    rho: float = setting(0.5, "initial ADMM penalty rho^0 of each solve (the paper's 25)", "(0, inf)", owner="dual")
+    tol: float = setting(1e-2, "convergence threshold on both squared residuals", "(0, inf)", owner="dual")
+    max_iters: int = setting(1000, "ADMM iteration limit per solve", "[1, inf)", owner="dual")
+    tracker_iters: int = setting(2, "warm-started iLQR iterations per (x, u)-update, eq. (6b) (the paper's 10)",
+                                 "[1, inf)", owner="tracker")
+    tracker_tol: float = setting(1e-6, "iLQR stopping tolerance on the relative cost decrease", "[0, 1e6]",
+                                 owner="tracker")
+    balance_rho: bool = setting(True, "adapt rho by rho_rule (false: rho stays rho^0)", owner="dual")
+    mu: float = setting(10.0, "residual balancing: rescale rho when one residual exceeds mu times the other",
+                        "[1, 1e6]", owner="dual")
+    tau: float = setting(2.0, "residual balancing: the factor rho is multiplied or divided by", "[1, 1e3]",
+                         owner="dual")
+    rho_max: float = setting(1e4, "upper bound of rho under either rule", "(0, inf)", owner="dual")
+    stall_iters: int = setting(50, "iterations without progress of the primal residual that end a constrained "
+                               "solve as stalled (0: never)", "[0, inf)", owner="dual")
+    fused: bool = setting(True, "run the whole loop as one jit where the planner has a closed form (in process)")
+    relax: float = setting(1.6, "over-relaxation alpha, Boyd et al. sec. 3.4.3 (1: none, the paper's)", "(0, 2)")
+    rho_rule: str = setting("spectral", "penalty rule: 'spectral' (Xu et al. 2017, balancing as its fallback) or "
+                            "'balance' (residual balancing, Boyd et al. eq. 3.13)", choices=RHO_RULES, owner="dual")
+    spectral_every: int = setting(10, "spectral rule: iterations between rho updates", "[1, inf)")
+    spectral_cor: float = setting(0.2, "spectral rule: correlation a curvature estimate needs to be used", "[0, 1]")
+    spectral_step: float = setting(2.0, "spectral rule: largest factor of one rho update", "(1, inf)")
+    variant: str = setting("ours", "'ours' (these defaults) or 'paper' (the paper's algorithm)",
+                           choices=tuple(VARIANTS))
 
     def __post_init__(self):
-        if self.variant not in VARIANTS:
-            raise ValueError(f"variant must be one of {list(VARIANTS)}, got {self.variant!r}")
-        for key, value in VARIANTS[self.variant].items():
+        declared = settings_of(self)
+        variant = check_value(declared["variant"], self.variant)
+        for key, value in VARIANTS[variant].items():
             object.__setattr__(self, key, value)
-        if not 0.0 < float(self.relax) < 2.0:
-            raise ValueError(f"relax must be in (0, 2), got {self.relax}")
-        if self.rho_rule not in RHO_RULES:
-            raise ValueError(f"rho_rule must be one of {list(RHO_RULES)}, got {self.rho_rule!r}")
-        if not float(self.spectral_step) > 1.0:
-            raise ValueError(f"spectral_step must be > 1, got {self.spectral_step}")
-        if int(self.spectral_every) < 1:
-            raise ValueError(f"spectral_every must be >= 1, got {self.spectral_every}")
-        for key in ("rho", "tol"):
-            if not _is_positive_number(getattr(self, key)):
-                raise ValueError(f"{key} must be positive and finite, got {_show(getattr(self, key))}")
-        for key in ("max_iters", "tracker_iters"):
-            if not _is_count(getattr(self, key), 1):
-                raise ValueError(f"{key} must be an integer >= 1, got {_show(getattr(self, key))}")
-            object.__setattr__(self, key, int(getattr(self, key)))
+        for name, s in declared.items():
+            object.__setattr__(self, name, check_value(s, getattr(self, name)))
+
+    def replace(self, **changes) -> "ADMMOptions":
+        return dataclasses.replace(self, **changes)
 
 
 def stall_iters(problem: Problem, options: ADMMOptions) -> int | None:

@@ -27,6 +27,8 @@ from typing import Callable, Sequence
 
 import numpy as np
 
+__all__ = ["AffineConstraint", "InputBox", "Problem", "Rectangle", "validate", "wrap_angle"]
+
 Dynamics = Callable[..., object]
 """``f(x, u, t) -> x_next`` for one step, JAX-traceable (``t`` an integer step index)."""
 

@@ -9,6 +9,8 @@ import numpy as np
 from .problem import Problem
 from .rollout import rollout
 
+__all__ = ["DualStart", "initial_guess", "shift_plan", "SolveResult"]
+
 
 @dataclass(frozen=True)
 class SolveResult:

@@ -7,6 +7,8 @@ from functools import lru_cache
 import jax
 import numpy as np
 
+__all__ = ["rollout"]
+
 
 @lru_cache(maxsize=64)
 def _rollout_fn(dynamics):

@@ -22,6 +22,13 @@ import time
 
 import numpy as np
 
+from .. import api
+from ..api.spec import split_overrides
+
+__all__ = ["BATCH_SCENARIOS", "BATCH_SIZES", "DEFAULT_SCENARIOS", "SEQUENTIAL_STARTS", "TRAJAX_MEASURED",
+           "TRAJAX_MS_PER_ITER", "VARIANTS", "bench_batch", "bench_graph", "bench_ilqr_iteration", "bench_scenario",
+           "main", "main_batch"]
+
 DEFAULT_SCENARIOS = ("linear2d", "cartpole", "cartpole-rk4", "unicycle", "unicycle-corridor", "unicycle-loworder",
                      "unicycle-loworder-corridor", "unicycle-loworder-corridor-speed", "quadrotor", "quadrotor-loworder")
 VARIANTS = ("ours", "paper")
@@ -39,7 +46,6 @@ def _timed(fn):
 
 
 def bench_scenario(name: str, ics: int, repeats: int, overrides: dict | None = None) -> dict:
-    from .. import api
 
     overrides = dict(overrides or {})
     specs = [api.resolve(name, ic=i, overrides=overrides) for i in range(ics)]
@@ -70,7 +76,6 @@ def bench_scenario(name: str, ics: int, repeats: int, overrides: dict | None = N
 
 def bench_ilqr_iteration(repeats: int = 30) -> list[dict]:
     """Time per iLQR iteration of the baseline (200 iterations max) after warm-up."""
-    from .. import api
     from ..core.tracker.ilqr import solve_ilqr_baseline
 
     rows = []
@@ -204,9 +209,9 @@ def main(args) -> int:
     print(f"(* trajax: a constant, not measured in this run: trajax's iLQR on cartpole, N = 40, measured {TRAJAX_MEASURED};"
           " no ratio is taken against it)")
     if args.graph:
-        from ..api.launcher import bench_graph, launch
+        from ..api.launcher import launch  # noqa: PLC0415  (rclpy only with --graph)
 
-        from .ring import ring_hop_ms
+        from .ring import ring_hop_ms  # noqa: PLC0415  (rclpy only with --graph)
 
         hop, hop_single = ring_hop_ms(), ring_hop_ms(executor="single")
         goal = 3 * hop + 0.5
@@ -245,3 +250,57 @@ def main(args) -> int:
                   f"{(1e3 * lat if lat else float('nan')):>13.1f}{g.get('mpc_mean_resolve_iterations') or 0:>9.1f}"
                   f"{g['mpc_overruns']:>10d}{'yes' if g['mpc_success'] else 'no':>9}", flush=True)
     return 0
+
+
+def bench_graph(scenario: str, ic: int = 0, seed: int = 0, overrides: dict | None = None, mpc: bool = False,
+                repeats: int = 1, **launch_kwargs) -> dict:
+    """Per-ADMM-iteration wall time of the graph vs the in-process :func:`solve_admm`.
+
+    In-process figures are the best of ``repeats`` solves after a warm-up solve (no JIT in the
+    timing), for the layered loop (``fused=False``: the arithmetic the graph reproduces, so
+    ``graph - inprocess`` is the graph's overhead) and for the default (fused where eligible).
+    The graph figure is solve 1 of :func:`launch` (SolveRequest to the final Dual as the launcher
+    sees them), best of ``repeats`` launches. With ``mpc`` also the re-solve rate: solves after
+    the first per second of closed loop, and their mean latency.
+    """
+
+    from ..api.launcher import launch  # noqa: PLC0415  (rclpy only for the graph's rows)
+
+    problem_overrides = split_overrides(overrides).problem
+
+    def best_inprocess(extra):
+        spec = api.resolve(scenario, ic=ic, seed=seed, overrides={**problem_overrides, **extra})
+        api.solve(spec)
+        return min((api.solve(spec) for _ in range(max(1, repeats))), key=lambda r: r.wall_time_s)
+
+    layered, default = best_inprocess({"fused": False}), best_inprocess({})
+    runs = [launch(scenario, ic, seed, overrides, mpc=mpc, verbose=False, **launch_kwargs)
+            for _ in range(max(1, repeats))]
+    g = min(runs, key=lambda r: r["graph"]["per_iteration_s"])
+    per = lambda r: r.wall_time_s / max(1, r.iterations)  # noqa: E731
+    out = {
+        "scenario": scenario,
+        "admm_iterations": g["admm_iterations"],
+        "inprocess_iterations": int(layered.iterations),
+        "graph_solve_s": g["graph"]["solve_time_s"],
+        "graph_ms_per_iter": 1e3 * g["graph"]["per_iteration_s"],
+        "inprocess_solve_s": layered.wall_time_s,
+        "inprocess_ms_per_iter": 1e3 * per(layered),
+        "inprocess_default_iterations": int(default.iterations),
+        "inprocess_default_ms_per_iter": 1e3 * per(default),
+    }
+    out["graph_over_inprocess"] = out["graph_ms_per_iter"] / max(out["inprocess_ms_per_iter"], 1e-12)
+    if mpc:
+        solves = g["graph"]["solves"]
+        later = {s: v for s, v in solves.items() if s > 1}
+        out.update({
+            "mpc_solves": g["closed_loop"]["mpc_solves"],
+            "mpc_overruns": g["closed_loop"]["mpc_overruns"],
+            "mpc_success": bool(g["closed_loop"]["success"]),
+            "mpc_steps": g["closed_loop"]["steps"],
+            "mpc_rate_hz": len(later) / max(g["graph"]["closed_loop_time_s"], 1e-9),
+            "mpc_mean_resolve_s": float(np.mean([v["solve_time_s"] for v in later.values()])) if later else None,
+            "mpc_mean_resolve_iterations": float(np.mean([v["iterations"] for v in later.values()]))
+            if later else None,
+        })
+    return out

@@ -3,7 +3,7 @@
 For each system of :data:`SYSTEMS`, from ``n`` seeded starts (``initial_states(system, n, seed)``,
 the starts of ``lca-ros solve SYSTEM --ic k --seed S``), the nominal plans are solved in one
 batched call (:func:`lca_ros.api.solve_batch`) and executed in closed loop against the plant of
-the node graph (:func:`lca_ros.nodes.plant.make_step`: RK4 with :data:`PLANT_SUBSTEPS` sub-steps
+the node graph (:func:`lca_ros.core.plant.make_step`: RK4 with :data:`PLANT_SUBSTEPS` sub-steps
 per step; the linear system exactly) by three laws (:func:`lca_ros.core.execution.plan_input`):
 
 - ``ff``: feedforward only, ``u_t = u*_t``;
@@ -17,7 +17,7 @@ Every run lasts ``N`` steps and then holds for :data:`HOLD_S` seconds (the last 
 plan's final state); success is a terminal error (goal coordinates, angles wrapped) within the
 problem's ``success_radius`` after the hold. Two sweeps: model mismatch at zero noise (the plant's
 parameters scaled by :data:`MISMATCH_FACTORS`: :data:`SCALED_PARAMS`; the systems without physical
-parameters get the factor as a gain on every input, :data:`~lca_ros.nodes.plant.INPUT_GAIN`), and
+parameters get the factor as a gain on every input, :data:`~lca_ros.core.plant.INPUT_GAIN`), and
 process noise (``noise_std`` on every state coordinate each step, one realisation per start,
 ``default_rng([seed, ic])``, the same for every law) at no mismatch. For the corridor, steps
 whose state violates the constraint of its step are counted.
@@ -37,6 +37,10 @@ from pathlib import Path
 from typing import Callable
 
 import numpy as np
+
+__all__ = ["GRAPH_ICS", "HOLD_S", "LAWS", "MISMATCH_FACTORS", "MPC_EVERY", "MPC_MAX_ITERS", "NOISE_STDS",
+           "PLANT_SUBSTEPS", "SCALED_PARAMS", "SYSTEMS", "VIOLATION_TOL", "figure", "in_process_row", "markdown",
+           "mismatch_for", "n_runs", "run", "run_graph_row", "run_law", "run_system", "Setting", "settings"]
 
 SYSTEMS = ("linear2d", "cartpole-rk4", "unicycle", "unicycle-corridor", "quadrotor")
 LAWS = {"ff": "feedforward only", "2dof": "feedforward + feedback", "mpc": "shrinking MPC"}
@@ -70,7 +74,7 @@ def settings() -> list[Setting]:
 
 def mismatch_for(system: str, factor: float) -> dict:
     """The plant's ``mismatch`` parameter for ``factor`` (ValueError unless ``factor > 0``)."""
-    from ..nodes.plant import INPUT_GAIN
+    from ..core.plant import INPUT_GAIN
 
     factor = float(factor)
     if not (np.isfinite(factor) and factor > 0):
@@ -87,7 +91,7 @@ def run_law(problem, options, nominal, law: str, step_fn: Callable, noise_std: f
     from ..core.admm import DualStart, shift_plan, solve_admm
     from ..core.execution import hold_law, make_plan, plan_input
     from ..core.shrinking import advance, shifted_duals
-    from ..nodes.plant import violation
+    from ..core.plant import violation
 
     N = problem.N
     plan, start = make_plan(nominal.x, nominal.u, nominal.gains, nominal.r), 0
@@ -132,7 +136,7 @@ def _row(system, law, setting, source, errors, radius, violations, constrained, 
 def run_system(system: str, n_ics: int, seed: int, progress: Callable[[str], None] | None = None) -> list[dict]:
     """The in-process rows of one system: every law under every :func:`settings` plant."""
     from .. import api, scenarios
-    from ..nodes.plant import hold_steps, make_step
+    from ..core.plant import hold_steps, make_step
 
     spec = api.resolve(system, seed=seed)
     x0s = scenarios.initial_states(system, n_ics, seed)

@@ -21,6 +21,9 @@ from matplotlib.patches import Rectangle as RectPatch  # noqa: E402
 
 from .noisy import noisy_closed_loop  # noqa: E402
 
+__all__ = ["COLORS", "FIGURE_ROLLOUTS", "FIGURES", "cartpole", "linear", "make_figures", "obstacle", "pick_ic",
+           "quadrotor", "unicycle"]
+
 FIGURE_ROLLOUTS = 5  # noisy rollouts drawn in the linear figure
 
 COLORS = {"s": "tab:blue", "r": "tab:orange", "x": "tab:green", "ilqr": "tab:red", "box": "tab:blue"}

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
+__all__ = ["noisy_closed_loop"]
+
 
 def noisy_closed_loop(spec, result, seed: int, ic: int, n_rollouts: int = 1, stream: int = 0):
     """``(closed-loop states, open-loop states)``, each ``[n_rollouts, N+1, n]``, with

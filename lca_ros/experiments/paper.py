@@ -8,6 +8,8 @@ from __future__ import annotations
 
 from ..scenarios.data import experiments as _data
 
+__all__ = ["PAPER", "PAPER_N_ICS", "TABLE_NUMBER", "VARIANT_SUFFIX", "format_paper", "paper_row"]
+
 PAPER_N_ICS = int(_data()["paper_n_ics"])
 
 VARIANT_SUFFIX = ", paper's ADMM"

@@ -17,17 +17,18 @@ import time
 
 import numpy as np
 
+from ..graph.node import RosNode
+from ..graph.qos import QOS_PROTOCOL
+from ..nodes import protocol as c
+
 __all__ = ["ring_hop_ms"]
 
 TOPICS = ("/lca_bench/ring/a", "/lca_bench/ring/b", "/lca_bench/ring/c")
 
 
 def _member(role: int, rounds: int, timeout: float = 60.0) -> None:
-    from ..nodes import common as c
-    from ..graph.node import RosNode
-
     node = RosNode(f"/lca_bench/ring{role}")
-    pub = node.create_publisher(c.Dual, TOPICS[(role + 1) % 3], c.QOS_PROTOCOL)
+    pub = node.create_publisher(c.Dual, TOPICS[(role + 1) % 3], QOS_PROTOCOL)
     v = np.zeros((21, 3))
     arrivals: list[float] = []
     token: list[int] = []  # member 0: the probe that made it round first; the others relay all
@@ -44,7 +45,7 @@ def _member(role: int, rounds: int, timeout: float = 60.0) -> None:
                 return
         pub.publish(c.dual_msg(msg.solve_id, msg.iteration + 1, v, None, 1.0))
 
-    sub = node.create_subscription(c.Dual, TOPICS[role], on_message, c.QOS_PROTOCOL)
+    sub = node.create_subscription(c.Dual, TOPICS[role], on_message, QOS_PROTOCOL)
     deadline = time.monotonic() + timeout
     while not (pub.get_subscription_count() >= 1 and sub.get_publisher_count() >= 1):
         node.spin_once(0.01)

@@ -42,6 +42,10 @@ from . import tables
 from .noisy import noisy_closed_loop
 from .paper import VARIANT_SUFFIX
 
+__all__ = ["EXPERIMENTS", "NAMES", "NOISE_SUCCESS_RADIUS", "check_initial_states", "compute_rows", "Experiment",
+           "ExperimentResult", "get", "n_solves", "Row", "row_is_batched", "Run", "run_experiment", "solve_one",
+           "solve_row", "table_notes", "with_paper_variant"]
+
 NOISE_SUCCESS_RADIUS = 0.5
 
 

@@ -21,6 +21,8 @@ import numpy as np
 
 from .paper import format_paper, paper_row
 
+__all__ = ["COLUMNS", "markdown", "parse_markdown", "row_stats"]
+
 COLUMNS = (
     "Method",
     "No. of iterations",

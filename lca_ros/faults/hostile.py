@@ -13,7 +13,14 @@ import time
 
 import numpy as np
 
-from ..nodes import common as c
+from ..graph.qos import QOS_LATCHED, QOS_PROTOCOL, QOS_READER
+from ..graph.topics import TOPICS as GRAPH_TOPICS
+from ..nodes import protocol as c
+
+__all__ = ["KINDS", "READERS", "T", "TOPICS", "hostile_batches", "Injector"]
+
+#: every topic of the graph by its table name, as its full name (in the default namespace)
+T = {name: t.full() for name, t in GRAPH_TOPICS.items()}
 
 #: kind -> what it sends (the report's row names)
 KINDS = {
@@ -29,17 +36,17 @@ KINDS = {
 
 #: the topics the nodes read protocol data from, with the writer QoS a foreign publisher uses
 TOPICS = {
-    c.T_REQUEST: (c.SolveRequest, c.QOS_PROTOCOL), c.T_REFERENCE: (c.Reference, c.QOS_PROTOCOL),
-    c.T_TRAJECTORY: (c.Trajectory, c.QOS_PROTOCOL), c.T_DUAL: (c.Dual, c.QOS_DUAL),
-    c.T_SOLUTION_REFERENCE: (c.Reference, c.QOS_SOLUTION), c.T_SOLUTION_TRAJECTORY: (c.Trajectory, c.QOS_SOLUTION),
-    c.T_GOAL: (c.PoseStamped, c.QOS_PROTOCOL), c.T_SUMMARY: (c.String, c.QOS_SUMMARY),
-    c.T_STATE: (c.PlantState, c.QOS_PROTOCOL),
+    T["solve_request"]: (c.SolveRequest, QOS_PROTOCOL), T["reference"]: (c.Reference, QOS_PROTOCOL),
+    T["trajectory"]: (c.Trajectory, QOS_PROTOCOL), T["dual"]: (c.Dual, QOS_PROTOCOL),
+    T["solution/reference"]: (c.Reference, QOS_LATCHED), T["solution/trajectory"]: (c.Trajectory, QOS_LATCHED),
+    T["goal"]: (c.PoseStamped, QOS_PROTOCOL), T["plant/summary"]: (c.String, QOS_LATCHED),
+    T["plant/state"]: (c.PlantState, QOS_PROTOCOL),
 }
 #: the readers of each topic in ``lca-ros launch`` (the nodes and the launcher): the injector
 #: sends once its writer has matched them all, so that every one of them gets the samples
 READERS = {
-    c.T_REQUEST: 4, c.T_REFERENCE: 2, c.T_TRAJECTORY: 2, c.T_DUAL: 3,  # planner, tracker, dual, launcher
-    c.T_SOLUTION_REFERENCE: 2, c.T_SOLUTION_TRAJECTORY: 2, c.T_GOAL: 1, c.T_SUMMARY: 1, c.T_STATE: 1,
+    T["solve_request"]: 4, T["reference"]: 2, T["trajectory"]: 2, T["dual"]: 3,  # planner, tracker, dual, launcher
+    T["solution/reference"]: 2, T["solution/trajectory"]: 2, T["goal"]: 1, T["plant/summary"]: 1, T["plant/state"]: 1,
 }
 
 def _pose(x: float, y: float):
@@ -52,20 +59,20 @@ def _valid(problem, topic: str, i: int):
     p = problem
     r = np.zeros((p.N + 1, p.q))
     a = np.zeros((p.N, p.m)) if p.has_input_reference else None
-    if topic == c.T_REQUEST:
+    if topic == T["solve_request"]:
         return c.request_msg(1, p.x0, p.m)
-    if topic in (c.T_REFERENCE, c.T_SOLUTION_REFERENCE):
+    if topic in (T["reference"], T["solution/reference"]):
         return c.reference_msg(1, i, r, a, 1.0)
-    if topic == c.T_DUAL:
+    if topic == T["dual"]:
         return c.dual_msg(1, i, r, a, 1.0)
-    if topic in (c.T_TRAJECTORY, c.T_SOLUTION_TRAJECTORY):
+    if topic in (T["trajectory"], T["solution/trajectory"]):
         x = np.zeros((p.N + 1, p.n))
         return c.Trajectory(header=c.make_header(c.FRAME), solve_id=1, iteration=i, horizon=p.N, state_dim=p.n,
                             input_dim=p.m, x=c.to_field(x), u=c.to_field(np.zeros((p.N, p.m))), tracker_iterations=1,
                             gain_type="ilqr", k_fb=c.to_field(np.zeros((p.N, p.m, p.n))), ff_dim=0, k_ff=[], nu=[])
-    if topic == c.T_GOAL:
+    if topic == T["goal"]:
         return _pose(*np.asarray(p.goal, dtype=float)[:2])
-    if topic == c.T_SUMMARY:
+    if topic == T["plant/summary"]:
         return c.String(data='{"steps": 1}')
     return c.PlantState(header=c.make_header(c.FRAME), step=i, solve_id=1, time=0.0, state_dim=p.n, input_dim=p.m,
                         x=c.to_field(np.zeros(p.n)), u=c.to_field(np.zeros(p.m)), tracking_error=0.0,
@@ -78,7 +85,7 @@ def _distort(kind: str, problem, topic: str, i: int, rng):
 
     base = _valid(problem, topic, i)
     if kind == "layout":  # another type's bytes under this type name
-        other = c.String(data="x" * int(rng.integers(0, 64))) if topic != c.T_SUMMARY else _pose(1.0, 2.0)
+        other = c.String(data="x" * int(rng.integers(0, 64))) if topic != T["plant/summary"] else _pose(1.0, 2.0)
         return serialize_message(other)
     if kind == "truncated":  # cut short; or arrays far longer than declared (64 KiB)
         raw = serialize_message(base)
@@ -88,18 +95,18 @@ def _distort(kind: str, problem, topic: str, i: int, rng):
             if hasattr(base, field):
                 setattr(base, field, c.to_field(np.zeros(8192)))
                 return base
-        return raw + bytes(65_536) if topic != c.T_SUMMARY else c.String(data="x" * 1_000_001)
+        return raw + bytes(65_536) if topic != T["plant/summary"] else c.String(data="x" * 1_000_001)
     if kind == "length":
         for field in ("x0", "r", "x", "v", "poses", "data"):
             if hasattr(base, field) and field not in ("data", "poses"):
                 setattr(base, field, list(getattr(base, field))[:-1])
                 return base
-        return None if topic != c.T_SUMMARY else c.String(data="[" * 100_000)
+        return None if topic != T["plant/summary"] else c.String(data="[" * 100_000)
     if kind == "nonfinite":
         bad = [np.nan, np.inf, -np.inf][i % 3]
-        if topic == c.T_GOAL:
+        if topic == T["goal"]:
             return _pose(bad, bad)
-        if topic == c.T_SUMMARY:
+        if topic == T["plant/summary"]:
             return c.String(data='{"terminal_error": NaN, "steps": Infinity}')
         for field in ("x0", "r", "x", "v"):
             if hasattr(base, field):
@@ -117,17 +124,17 @@ def _distort(kind: str, problem, topic: str, i: int, rng):
         base.solve_id = [0, 2**32, 2**64 - 2, 1][i % 4]
         if hasattr(base, "iteration"):
             base.iteration = [0, 1, 10**6 + i, 2**31 - 1][(i // 4) % 4] if base.solve_id != 1 else 10**6 + i
-        elif topic == c.T_REQUEST and base.solve_id == 1:
+        elif topic == T["solve_request"] and base.solve_id == 1:
             pass  # a duplicate of the graph's first request
         return base
     if kind == "goals":
-        if topic != c.T_GOAL:
+        if topic != T["goal"]:
             return None
         return _pose(*[(np.nan, np.nan), (1e6, -1e6), (np.inf, 0.0), (-1e4, 3.0)][i % 4])
     if kind == "goal_flood":
-        return None if topic != c.T_GOAL else _pose(2.0 + (i % 7) * 0.1, 2.5)
+        return None if topic != T["goal"] else _pose(2.0 + (i % 7) * 0.1, 2.5)
     if kind == "request_flood":
-        if topic != c.T_REQUEST:
+        if topic != T["solve_request"]:
             return None
         base.solve_id = int(rng.integers(2, 2**63))
         base.x0 = c.to_field(np.asarray(problem.x0, dtype=float) + rng.normal(0, 0.5, problem.n))
@@ -183,9 +190,9 @@ class Injector:
                 if topic not in pubs:
                     pubs[topic] = node.create_publisher(typ, topic, qos)
             seen = threading.Event()
-            node.create_subscription(c.SolveRequest, c.T_REQUEST, lambda m: seen.set(), c.QOS_PROTOCOL_READER)
+            node.create_subscription(c.SolveRequest, T["solve_request"], lambda m: seen.set(), QOS_READER)
             # (its own request reader is matched too)
-            need = {t: self.readers.get(t, 1) + (t == c.T_REQUEST) for t in pubs}
+            need = {t: self.readers.get(t, 1) + (t == T["solve_request"]) for t in pubs}
             while not self.stop.is_set() and not (seen.is_set() and all(
                     p.get_subscription_count() >= need[t] for t, p in pubs.items())):
                 node.spin_once(0.02)

@@ -10,6 +10,8 @@ import time
 
 import numpy as np
 
+__all__ = ["format_table", "run_report"]
+
 
 def run_report(trials: int = 3, kinds: list[str] | None = None, seed: int = 0, progress: bool = True,
                log_root: str | None = None) -> dict:

@@ -83,7 +83,7 @@ def solve_split(hosts: TwoHosts, scenario: str, ic: int = 0, seed: int = 0, over
 
     log_dir = Path(log_dir or tempfile.mkdtemp(prefix="lca_ros_split_"))
     log_dir.mkdir(parents=True, exist_ok=True)
-    from ..nodes.common import new_graph_id
+    from ..api.spec import new_graph_id
 
     overrides = {"graph_id": new_graph_id(), **dict(overrides or {})}  # one graph id on both hosts
     launcher = [sys.executable, "-m", "lca_ros", "launch", scenario, "--ic", str(ic), "--seed", str(seed),

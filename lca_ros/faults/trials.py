@@ -22,7 +22,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..nodes import common as c
+from ..graph.qos import QOS_READER
+from ..graph.topics import TOPICS, node_name
+from ..nodes import protocol as c
+
+__all__ = ["ALL_NODES", "FAULT_SOLVE", "LAYER_NODES", "MPC_STEPS", "NODE_TIMEOUT_S", "SCENARIO",
+           "SPLIT_NODE_TIMEOUT_S", "T", "TRIAL_KINDS", "alive", "Context", "hostile_input", "launcher_kill",
+           "node_fault", "same_answer", "split_trial", "Trial"]
+
+#: every topic of the graph by its table name, as its full name (in the default namespace)
+T = {name: t.full() for name, t in TOPICS.items()}
 
 SCENARIO = "unicycle"
 LAYER_NODES = ("planner", "tracker", "dual")
@@ -109,10 +118,10 @@ class _Trigger:
         node = RosNode("/lca_faults/trigger")
         try:
             if self.iteration is not None:
-                node.create_subscription(c.Dual, c.T_DUAL, lambda m: self._fire()
-                                         if m.iteration >= self.iteration else None, c.QOS_PROTOCOL_READER)
+                node.create_subscription(c.Dual, T["dual"], lambda m: self._fire()
+                                         if m.iteration >= self.iteration else None, QOS_READER)
             if self.step is not None:
-                node.create_subscription(c.PlantState, c.T_STATE, lambda m: self._fire()
+                node.create_subscription(c.PlantState, T["plant/state"], lambda m: self._fire()
                                          if m.step >= self.step else None)
             while not self.stop.is_set():
                 node.spin_once(0.02)
@@ -133,7 +142,7 @@ def node_fault(ctx: Context, rng, index: int, sig: int, mpc: bool, name: str | N
     target = {}
 
     def fault():
-        os.kill(pids[c.NODE_NAMES[name]], sig)
+        os.kill(pids[node_name(name)], sig)
 
     if mpc:
         target["step"] = int(rng.integers(5, MPC_STEPS - 10))
@@ -165,7 +174,7 @@ def node_fault(ctx: Context, rng, index: int, sig: int, mpc: bool, name: str | N
         return Trial(False, None, None, f"{where}: the fault never fired")
     latency = t_end - trigger.fired_at
     limit = NODE_TIMEOUT_S + (1.0 if sig == signal.SIGSTOP else 0.0) + 2.0  # + heartbeat age, _stop's grace
-    ok = (err is not None and err.code == 1 and err.node == c.NODE_NAMES[name] and not left
+    ok = (err is not None and err.code == 1 and err.node == node_name(name) and not left
           and latency <= limit + 5.0)
     detail = f"{where}: " + (str(err).splitlines()[0] if err else "no error") + (f"; left: {left}" if left else "")
     return Trial(ok, None, latency, detail)

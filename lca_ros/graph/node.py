@@ -6,11 +6,12 @@ rmw) and an executor of its own; the layer nodes use a few methods on it: ``crea
 ``declare_parameter`` (returns the value), ``get_parameter`` (the value), ``add_validator``,
 ``get_logger``, ``spin_once``, ``shutdown``, ``full_name``.
 
-Parameters: :meth:`RosNode.declare_parameter` declares with a ``ParameterDescriptor`` (type,
-description, range, read-only). Its default is the node's ``--set`` value; an ``--ros-args -p``
-value wins (as in ROS); a dict-valued option is a YAML string parameter. A set request at run time
-is checked by rclpy (type, range, read-only) and then by the node's validator; a refusal carries
-the reason in the service's result and changes nothing.
+Parameters: :meth:`RosNode.declare_parameter` declares a value (checked by the caller,
+:mod:`lca_ros.nodes.params`) with a ``ParameterDescriptor`` (type, description, range,
+read-only); a mapping is a YAML string parameter. :meth:`RosNode.override` is the node's
+``--ros-args -p`` value of a parameter, if any. A set request at run time is checked by rclpy
+(type, range, read-only) and then by the node's validators; a refusal carries the reason in the
+service's result and changes nothing.
 """
 
 from __future__ import annotations
@@ -22,10 +23,12 @@ from typing import Any
 import rclpy
 import yaml
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType, SetParametersResult
+from rclpy.exceptions import ParameterException
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node as _RclpyNode
 
 from . import env as ros_env
+from .msgs import message_class
 from .qos import QOS_DEFAULT, to_rclpy
 
 __all__ = ["RosNode", "init", "shutdown", "split_node_name", "parse_ros_args"]
@@ -85,25 +88,6 @@ def _descriptor(name: str, value: Any, description: str, value_range: tuple | No
     return d
 
 
-def coerce(value: Any, like: Any, name: str) -> Any:
-    """``value`` as the type of ``like`` (an int where a float is declared: ``-p rho:=10``)."""
-    if isinstance(like, dict):
-        if isinstance(value, str):
-            value = yaml.safe_load(value) or {}
-        if not isinstance(value, dict):
-            raise ValueError(f"parameter {name!r}: expected a mapping (YAML), got {value!r}")
-        return value
-    if isinstance(like, bool):
-        if not isinstance(value, bool):
-            raise ValueError(f"parameter {name!r}: expected true or false, got {value!r}")
-        return value
-    if isinstance(like, float) and isinstance(value, int) and not isinstance(value, bool):
-        return float(value)
-    if isinstance(like, (int, float, str)) and type(value) is not type(like):
-        raise ValueError(f"parameter {name!r}: expected {type(like).__name__}, got {value!r}")
-    return value
-
-
 class RosNode:
     """See the module docstring. ``parameter_overrides``: the node's ``--set`` / ``--ros-args`` values."""
 
@@ -115,7 +99,6 @@ class RosNode:
         self._executor = _make_executor()
         self._executor.add_node(self._node)
         self._overrides = dict(parameter_overrides or {})
-        self._declared: dict[str, Any] = {}  # name -> its default, for the type of dict options
         self._validators: list[Callable[[dict], str | None]] = []
         self._node.add_on_set_parameters_callback(self._on_set)
         self._shutdown = False
@@ -129,6 +112,10 @@ class RosNode:
     def full_name(self) -> str:
         return self._node.get_fully_qualified_name()
 
+    @property
+    def namespace(self) -> str:
+        return self._node.get_namespace()
+
     def create_publisher(self, msg_type: type, topic: str, qos=None):
         return self._node.create_publisher(msg_type, topic, to_rclpy(qos or QOS_DEFAULT))
 
@@ -138,42 +125,46 @@ class RosNode:
         # a reader that counts a publisher receives what it writes from then on
         return self._node.create_subscription(msg_type, topic, callback, to_rclpy(qos or QOS_DEFAULT), raw=raw)
 
+    def publisher(self, topic):
+        """A publisher of ``topic`` (an entry of :data:`.topics.TOPICS`: its name in the node's
+        namespace, its type, its writer QoS)."""
+        return self.create_publisher(message_class(topic.type), topic.name, topic.writer)
+
+    def subscription(self, topic, callback: Callable[[Any], None], raw: bool = False):
+        """A subscription to ``topic`` (its name in the node's namespace, its type, its reader QoS)."""
+        return self.create_subscription(message_class(topic.type), topic.name, callback, topic.reader, raw=raw)
+
     def create_timer(self, period_s: float, callback: Callable[[], None]):
         if period_s <= 0:
             raise ValueError(f"timer period must be > 0, got {period_s}")
         return self._node.create_timer(period_s, callback)
 
     # ---------------------------------------------------------------- parameters
-    def declare_parameter(self, name: str, default: Any, description: str = "",
-                          value_range: tuple | None = None, read_only: bool = False) -> Any:
-        """Declare ``name`` (default: the override given to the node, else ``default``); returns its value."""
-        value = coerce(self._overrides.get(name, default), default, name)
-        ros_value = yaml.safe_dump(value, default_flow_style=True).strip() if isinstance(default, dict) else value
-        like = "" if isinstance(default, dict) else default
-        from rclpy.exceptions import ParameterException
+    def override(self, name: str, default: Any = None) -> Any:
+        """The node's ``--ros-args -p`` value of parameter ``name``, else ``default``."""
+        return self._overrides.get(name, default)
 
+    def declare_parameter(self, name: str, value: Any, description: str = "",
+                          value_range: tuple | None = None, read_only: bool = False) -> Any:
+        """Declare ``name`` with ``value`` (a mapping becomes a YAML string); returns ``value``."""
+        ros_value = yaml.safe_dump(value, default_flow_style=True).strip() if isinstance(value, dict) else value
         try:
-            self._node.declare_parameter(name, ros_value, _descriptor(name, like, description, value_range, read_only))
+            self._node.declare_parameter(name, ros_value, _descriptor(name, ros_value, description, value_range,
+                                                                      read_only))
         except ParameterException as e:  # out of its range: the user's value, said in one line
             reason = str(e).split("Reason: ", 1)[-1].rsplit(":", 1)[0]
             raise ValueError(f"parameter {name!r}: {reason}") from None
-        self._declared[name] = default
-        return self.get_parameter(name)
+        return value
 
     def get_parameter(self, name: str) -> Any:
-        value = self._node.get_parameter(name).value
-        return coerce(value, self._declared[name], name) if isinstance(self._declared.get(name), dict) else value
+        return self._node.get_parameter(name).value
 
     def add_validator(self, check: Callable[[dict], str | None]) -> None:
         """``check({name: new value})`` returns the reason to refuse a set request, or None."""
         self._validators.append(check)
 
     def _on_set(self, params) -> SetParametersResult:
-        try:
-            values = {p.name: coerce(p.value, self._declared[p.name], p.name) if p.name in self._declared
-                      else p.value for p in params}
-        except ValueError as e:
-            return SetParametersResult(successful=False, reason=str(e))
+        values = {p.name: p.value for p in params}
         for check in self._validators:
             reason = check(values)
             if reason:

@@ -1,10 +1,21 @@
-"""The graph's QoS profiles (a small ROS 2 subset) and their rclpy form."""
+"""The graph's QoS profiles, each named once (a small ROS 2 subset), and their rclpy form.
+
+Which topic uses which is the topic table's (:mod:`.topics`). The protocol topics (request,
+Reference, Trajectory, Dual) keep every sample of a solve (a burst of iterations must not be
+dropped), writers and readers transient local: a reader that has matched a writer may not yet be
+matched by it (the two sides learn of each other separately), and a volatile reader misses what
+was published in that window for good (across two hosts with 30 % loss the planner once missed
+the first SolveRequest so). Writers stay KEEP_LAST, so a slow reader never blocks a publish;
+readers are KEEP_ALL, so a flood from a stranger cannot evict the graph's own samples from the
+reader's cache (a full reader refuses new samples and a reliable writer repairs them later).
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["QoSProfile", "QOS_DEFAULT", "QOS_LATCHED", "QOS_SENSOR", "to_rclpy"]
+__all__ = ["QOS_DEFAULT", "QOS_HEARTBEAT", "QOS_LATCHED", "QOS_PROTOCOL", "QOS_READER", "QOS_READY", "QOS_SENSOR",
+           "QOS_SOLUTION", "QoSProfile", "to_rclpy"]
 
 
 @dataclass(frozen=True)
@@ -23,11 +34,24 @@ QOS_DEFAULT = QoSProfile()
 QOS_LATCHED = QoSProfile(depth=1, transient_local=True)
 #: rmw_qos_profile_sensor_data: best effort, volatile, keep last 5.
 QOS_SENSOR = QoSProfile(depth=5, reliable=False)
+#: Writers of the protocol topics: a late reader gets the writer's last 100 samples.
+QOS_PROTOCOL = QoSProfile(depth=100, transient_local=True)
+#: Readers of the transient-local topics (protocol, solutions, summary, markers): reliable KEEP_ALL.
+QOS_READER = QoSProfile(depth=0, transient_local=True)
+#: The solution writers keep 64: a fast MPC loop's next solution may come before a reader (the
+#: launcher) has taken the last one (with depth 1, solve 1's was once replaced before it was read).
+QOS_SOLUTION = QoSProfile(depth=64, transient_local=True)
+#: The readiness topic is keyless: the reader keeps every writer's announcement.
+QOS_READY = QoSProfile(depth=32, transient_local=True)
+#: A heartbeat's latest sample is all that counts.
+QOS_HEARTBEAT = QoSProfile(depth=1)
 
 
 def to_rclpy(profile: QoSProfile):
     """The ``rclpy.qos.QoSProfile`` of ``profile``."""
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile as RclQoS, ReliabilityPolicy
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy  # noqa: PLC0415  (rclpy only where a node is made)
+    from rclpy.qos import QoSProfile as RclQoS  # noqa: PLC0415
+    from rclpy.qos import ReliabilityPolicy  # noqa: PLC0415
 
     return RclQoS(
         history=HistoryPolicy.KEEP_LAST if profile.depth > 0 else HistoryPolicy.KEEP_ALL,

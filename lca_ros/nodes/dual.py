@@ -1,7 +1,7 @@
 """``/lca/dual``: the coordination layer, paper eq. (6c), one ADMM iteration per Trajectory.
 
-Parameters (ROS, :data:`~lca_ros.nodes.common.DUAL_PARAMS`): ``rho``, ``tol``, ``max_iters`` and the
-residual-balancing settings; a change applies from the next solve. On ``SolveRequest(s)`` it builds the :class:`~lca_ros.core.dual.DualLayer` as
+Parameters (ROS, the ADMM options it owns, :mod:`.params`): ``rho``, ``tol``, ``max_iters`` and the
+rho rule's settings; a change applies from the next solve. On ``SolveRequest(s)`` it builds the :class:`~lca_ros.core.dual.DualLayer` as
 :func:`~lca_ros.core.admm.solve_admm` does (:func:`~lca_ros.core.admm.make_dual_layer`)
 and publishes ``Dual(s, 0)``; a ``warm_start`` request (receding horizon) starts from the previous
 solve's ``v``, ``w``, ``rho`` advanced by ``shift`` steps (with a ``start_step``, shrinking horizon:
@@ -25,32 +25,38 @@ import time
 
 import numpy as np
 
-from ..core.admm import ADMMOptions, DualStart, initial_guess, make_dual_layer
+from ..core.admm import DualStart, initial_guess, make_dual_layer
 from ..core.dual import DualLayer
 from ..core.shrinking import shifted_duals
-from . import common as c
+from ..graph.topics import TOPICS
+from .params import validator, with_params
+from .process import announce_ready
+from .protocol import dual_msg, parse_reference
+from .rejections import guarded
+from .solver import ProblemCache, SolverNode
+
+__all__ = ["DualNode"]
 
 
-class DualNode(c.SolverNode):
+class DualNode(SolverNode):
+    role = "dual"
     buffers = ("refs", "trajs")
     first_iteration = 1
 
-    def __init__(self, spec, cache: c.ProblemCache, node) -> None:
+    def __init__(self, spec, cache: ProblemCache, node) -> None:
         super().__init__(spec, cache, node)
         self.layer: DualLayer | None = None
         self.oracle_calls = 0
-        c.declare(node, c.DUAL_PARAMS, spec.options, ADMMOptions())
-        node.add_validator(c.options_validator(node, spec.options, c.DUAL_PARAMS))
-        self.pub_dual = node.create_publisher(c.Dual, c.T_DUAL, c.QOS_DUAL)
-        self.pub_solution_ref = node.create_publisher(c.Reference, c.T_SOLUTION_REFERENCE, c.QOS_SOLUTION_ALL)
-        self.pub_solution_traj = node.create_publisher(c.Trajectory, c.T_SOLUTION_TRAJECTORY, c.QOS_SOLUTION_ALL)
-        self.pub_ready = node.create_publisher(c.String, c.T_READY, c.QOS_READY)
-        self.sub_req = node.create_subscription(c.SolveRequest, c.T_REQUEST, self.on_request, c.QOS_PROTOCOL_READER)
-        self.sub_ref = node.create_subscription(c.Reference, c.T_REFERENCE, self.on_reference, c.QOS_PROTOCOL_READER)
-        self.sub_traj = node.create_subscription(c.Trajectory, c.T_TRAJECTORY, self.on_trajectory,
-                                                 c.QOS_PROTOCOL_READER)
+        node.add_validator(validator(node, self.role, spec.options))
+        self.pub_dual = node.publisher(TOPICS["dual"])
+        self.pub_solution_ref = node.publisher(TOPICS["solution/reference"])
+        self.pub_solution_traj = node.publisher(TOPICS["solution/trajectory"])
+        self.pub_ready = node.publisher(TOPICS["ready"])
+        self.sub_req = node.subscription(TOPICS["solve_request"], self.on_request)
+        self.sub_ref = node.subscription(TOPICS["reference"], self.on_reference)
+        self.sub_traj = node.subscription(TOPICS["trajectory"], self.on_trajectory)
         initial_guess(spec.problem)  # compile the rollout before announcing readiness
-        c.announce_ready(node, self.pub_ready, [lambda: self.pub_dual.get_subscription_count() >= 2,
+        announce_ready(node, self.pub_ready, [lambda: self.pub_dual.get_subscription_count() >= 2,
                                                 lambda: self.sub_ref.get_publisher_count() >= 1,
                                                 lambda: self.sub_traj.get_publisher_count() >= 1,
                                                 lambda: self.sub_req.get_publisher_count() >= 1])
@@ -63,7 +69,7 @@ class DualNode(c.SolverNode):
             start = DualStart(prev.v, prev.w, prev.rho)
             # shrinking horizon: each multiplier stays at its original step; receding: v_N stays last
             start = shifted_duals(start, msg.shift) if s.start else start.shifted(msg.shift)
-        options = c.options_from_params(self.node, self.spec.options, c.DUAL_PARAMS)  # as set now
+        options = with_params(self.spec.options, self.node, self.role)  # as set now
         self.layer = L = make_dual_layer(p, options, s.x, s.u, start)
         self.oracle_calls = 0
         self.max_iters = int(options.max_iters)
@@ -72,12 +78,12 @@ class DualNode(c.SolverNode):
         stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec  # wall clock, as make_header
         self.deadline = stamp + float(msg.deadline) if msg.deadline > 0 else None
         self.t_iteration = time.time()
-        self.pub_dual.publish(c.dual_msg(self.current, 0, L.v, L.w, L.rho))
+        self.pub_dual.publish(dual_msg(self.current, 0, L.v, L.w, L.rho))
         self.advance()
 
-    @c.guarded
+    @guarded
     def on_reference(self, msg) -> None:
-        r, a, _ = c.parse_reference(msg, self.spec.problem)
+        r, a, _ = parse_reference(msg, self.spec.problem)
         if self.in_window(msg):
             self.keep("refs", msg, (r, a, msg))
 
@@ -96,7 +102,7 @@ class DualNode(c.SolverNode):
                 self.deadline is not None and now + (now - self.t_iteration) > self.deadline)
             self.t_iteration = now
             self.oracle_calls += 1 + int(traj_msg.tracker_iterations)
-            self.pub_dual.publish(c.dual_msg(s.solve_id, s.k, upd.v, upd.w, upd.rho, upd.primal_residual,
+            self.pub_dual.publish(dual_msg(s.solve_id, s.k, upd.v, upd.w, upd.rho, upd.primal_residual,
                                              upd.dual_residual, upd.converged, finished,
                                              traj_msg.tracker_iterations, self.oracle_calls))
             s.k += 1

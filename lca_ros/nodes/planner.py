@@ -17,31 +17,38 @@ import time
 import numpy as np
 
 from ..core.admm import initial_guess
-from ..core.planner import Planner
-from . import common as c
+from ..core.planner import InfeasiblePlanError, Planner
+from ..graph.topics import TOPICS
+from ..viz.markers import marker_array, scene
+from .process import announce_ready
+from .protocol import parse_dual, path_msg, positions, reference_msg, stamp_now
+from .rejections import guarded
+from .solver import ProblemCache, SolverNode
+
+__all__ = ["PATH_PERIOD_S", "PlannerNode"]
 
 
 PATH_PERIOD_S = 0.1  # the reference Path for viewers: 10 Hz during a solve
 
 
-class PlannerNode(c.SolverNode):
+class PlannerNode(SolverNode):
+    role = "planner"
     buffers = ("duals", "trajs")
 
-    def __init__(self, spec, cache: c.ProblemCache, node) -> None:
+    def __init__(self, spec, cache: ProblemCache, node) -> None:
         super().__init__(spec, cache, node)
         self._planners: dict = {}
         self.last_r, self.last_path_t = None, -np.inf
-        self.pub_ref = node.create_publisher(c.Reference, c.T_REFERENCE, c.QOS_PROTOCOL)
-        self.pub_path = node.create_publisher(c.Path, c.T_REF_PATH)
-        self.pub_ready = node.create_publisher(c.String, c.T_READY, c.QOS_READY)
-        self.sub_req = node.create_subscription(c.SolveRequest, c.T_REQUEST, self.on_request, c.QOS_PROTOCOL_READER)
-        self.sub_dual = node.create_subscription(c.Dual, c.T_DUAL, self.on_dual, c.QOS_PROTOCOL_READER)
-        self.sub_traj = node.create_subscription(c.Trajectory, c.T_TRAJECTORY, self.on_trajectory,
-                                                 c.QOS_PROTOCOL_READER)
-        self.pub_markers = node.create_publisher(c.MarkerArray, c.T_CONSTRAINTS, c.QOS_LATCHED)
+        self.pub_ref = node.publisher(TOPICS["reference"])
+        self.pub_path = node.publisher(TOPICS["viz/reference_path"])
+        self.pub_ready = node.publisher(TOPICS["ready"])
+        self.sub_req = node.subscription(TOPICS["solve_request"], self.on_request)
+        self.sub_dual = node.subscription(TOPICS["dual"], self.on_dual)
+        self.sub_traj = node.subscription(TOPICS["trajectory"], self.on_trajectory)
+        self.pub_markers = node.publisher(TOPICS["viz/constraints"])
         self.warm_up()
         self.publish_markers(spec.problem, None, log_skipped=True)
-        c.announce_ready(node, self.pub_ready, [lambda: self.pub_ref.get_subscription_count() >= 2,
+        announce_ready(node, self.pub_ready, [lambda: self.pub_ref.get_subscription_count() >= 2,
                                                 lambda: self.sub_dual.get_publisher_count() >= 1,
                                                 lambda: self.sub_traj.get_publisher_count() >= 1,
                                                 lambda: self.sub_req.get_publisher_count() >= 1])
@@ -49,8 +56,6 @@ class PlannerNode(c.SolverNode):
     def warm_up(self) -> None:
         """Build the cvxpy problem and run the r-update twice (JIT compiles and first-call costs
         before the first request, not in its first iteration); the planner is pure."""
-        from ..core.planner import InfeasiblePlanError
-
         p = self.spec.problem
         x, u = initial_guess(p)
         y = x @ np.asarray(p.C, dtype=float).T
@@ -69,12 +74,11 @@ class PlannerNode(c.SolverNode):
             self._planners[(key, start)] = Planner(problem)
         return self._planners[(key, start)]
 
-    @c.guarded
+    @guarded
     def on_dual(self, msg) -> None:
-        v, w = c.parse_dual(msg, self.spec.problem)
+        v, w = parse_dual(msg, self.spec.problem)
         if self.in_window(msg):
             self.keep("duals", msg, (v, w, msg))
-
 
     def advance(self) -> None:
         """Run every iteration whose inputs have arrived (eq. 6a)."""
@@ -97,7 +101,7 @@ class PlannerNode(c.SolverNode):
             use_a = p.has_input_reference
             plan = self.planner(s.key, s.start).update(s.x @ C.T + v, msg.rho, (s.u + w) if use_a else None, s.x0)
             s.k += 1
-            self.pub_ref.publish(c.reference_msg(s.solve_id, s.k, plan.r, plan.a, msg.rho))
+            self.pub_ref.publish(reference_msg(s.solve_id, s.k, plan.r, plan.a, msg.rho))
             self.last_r = plan.r
             self.publish_path(s)
 
@@ -106,14 +110,12 @@ class PlannerNode(c.SolverNode):
         more than the r-update itself) and always for the final plan."""
         now = time.monotonic()
         if self.last_r is not None and (final or now - self.last_path_t >= PATH_PERIOD_S):
-            self.pub_path.publish(c.path_msg(c.positions(s.problem, self.last_r, reference=True)))
+            self.pub_path.publish(path_msg(positions(s.problem, self.last_r, reference=True)))
             self.last_path_t = now
 
     def publish_markers(self, problem, plan, log_skipped: bool = False) -> None:
         """The constraint sets as a MarkerArray, clipped to a view box around ``plan`` (latched)."""
-        from ..viz.markers import marker_array, scene
-
         sc = scene(problem, plan)
         if log_skipped and sc.not_drawn:
             self.node.get_logger().info("constraint sets not drawn: " + "; ".join(sc.not_drawn))
-        self.pub_markers.publish(marker_array(sc, c.stamp_now()))
+        self.pub_markers.publish(marker_array(sc, stamp_now()))

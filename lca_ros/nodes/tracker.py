@@ -8,7 +8,7 @@ On ``Reference(s, k)`` once ``Dual(s, k-1)`` is also held (buffered by ``(solve_
 (:func:`lca_ros.core.admm.relaxed_track`, as ``solve_admm``: the tracker's target is the
 over-relaxed ``h = relax r^k + (1 - relax) C x^{k-1}`` from ``k = 2`` on; linear gains are rewritten for ``r^k``)
 
-Parameters: ``tracker_iters``, ``tracker_tol`` (:data:`~lca_ros.nodes.common.TRACKER_PARAMS`), from
+Parameters: ``tracker_iters``, ``tracker_tol`` (the ADMM options it owns, :mod:`.params`), from
 the next solve on. With ``u^0`` from ``initial_guess`` (computed on ``SolveRequest(s)``). The tracker is
 :func:`lca_ros.core.admm.make_tracker`'s: exact LQR (gains ``lqr_2dof``) or iLQR (``ilqr``).
 """
@@ -17,28 +17,35 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..core.admm import ADMMOptions, initial_guess, make_tracker, relaxed_track
+from ..core.admm import initial_guess, make_tracker, relaxed_track
 from ..core.dual import relax_at
-from . import common as c
+from ..graph.topics import TOPICS
+from .params import validator, with_params
+from .process import announce_ready
+from .protocol import parse_dual, parse_reference, trajectory_msg
+from .rejections import guarded
+from .solver import ProblemCache, SolverNode
+
+__all__ = ["TrackerNode"]
 
 
-class TrackerNode(c.SolverNode):
+class TrackerNode(SolverNode):
+    role = "tracker"
     buffers = ("refs", "duals")
     first_iteration = 1
 
-    def __init__(self, spec, cache: c.ProblemCache, node) -> None:
+    def __init__(self, spec, cache: ProblemCache, node) -> None:
         super().__init__(spec, cache, node)
         self._trackers: dict = {}
-        c.declare(node, c.TRACKER_PARAMS, spec.options, ADMMOptions())
-        node.add_validator(c.options_validator(node, spec.options, c.TRACKER_PARAMS))
-        self.options = c.options_from_params(node, spec.options, c.TRACKER_PARAMS)
-        self.pub_traj = node.create_publisher(c.Trajectory, c.T_TRAJECTORY, c.QOS_PROTOCOL)
-        self.pub_ready = node.create_publisher(c.String, c.T_READY, c.QOS_READY)
-        self.sub_req = node.create_subscription(c.SolveRequest, c.T_REQUEST, self.on_request, c.QOS_PROTOCOL_READER)
-        self.sub_ref = node.create_subscription(c.Reference, c.T_REFERENCE, self.on_reference, c.QOS_PROTOCOL_READER)
-        self.sub_dual = node.create_subscription(c.Dual, c.T_DUAL, self.on_dual, c.QOS_PROTOCOL_READER)
+        node.add_validator(validator(node, self.role, spec.options))
+        self.options = with_params(spec.options, node, self.role)
+        self.pub_traj = node.publisher(TOPICS["trajectory"])
+        self.pub_ready = node.publisher(TOPICS["ready"])
+        self.sub_req = node.subscription(TOPICS["solve_request"], self.on_request)
+        self.sub_ref = node.subscription(TOPICS["reference"], self.on_reference)
+        self.sub_dual = node.subscription(TOPICS["dual"], self.on_dual)
         self.warm_up()
-        c.announce_ready(node, self.pub_ready, [lambda: self.pub_traj.get_subscription_count() >= 2,
+        announce_ready(node, self.pub_ready, [lambda: self.pub_traj.get_subscription_count() >= 2,
                                                 lambda: self.sub_ref.get_publisher_count() >= 1,
                                                 lambda: self.sub_dual.get_publisher_count() >= 1,
                                                 lambda: self.sub_req.get_publisher_count() >= 1])
@@ -66,18 +73,18 @@ class TrackerNode(c.SolverNode):
                                      np.zeros_like(u) if use_a else None, u_init=u)
 
     def started(self, s, msg) -> None:
-        self.options = c.options_from_params(self.node, self.spec.options, c.TRACKER_PARAMS)  # as set now
+        self.options = with_params(self.spec.options, self.node, self.role)  # as set now
         self.advance()
 
-    @c.guarded
+    @guarded
     def on_reference(self, msg) -> None:
-        ref = c.parse_reference(msg, self.spec.problem)
+        ref = parse_reference(msg, self.spec.problem)
         if self.in_window(msg):
             self.keep("refs", msg, ref)
 
-    @c.guarded
+    @guarded
     def on_dual(self, msg) -> None:
-        v, w = c.parse_dual(msg, self.spec.problem)
+        v, w = parse_dual(msg, self.spec.problem)
         if self.in_window(msg):
             self.keep("duals", msg, (v, w, msg.converged or msg.finished))
 
@@ -97,5 +104,5 @@ class TrackerNode(c.SolverNode):
             track = relaxed_track(self.tracker(s.key), relax_at(self.spec.options.relax, s.k), s.x0, r, a, v, w, rho,
                                   s.x @ np.asarray(s.problem.C, dtype=float).T, s.u)
             s.x, s.u = np.asarray(track.x), np.asarray(track.u)
-            self.pub_traj.publish(c.trajectory_msg(s.solve_id, s.k, track))
+            self.pub_traj.publish(trajectory_msg(s.solve_id, s.k, track))
             s.k += 1

@@ -7,8 +7,14 @@ it); a built wheel carries the same files as package data, ``lca_ros/_sim/``
 
 from __future__ import annotations
 
+import dataclasses
 from functools import lru_cache
 from pathlib import Path
+
+from ..core.plant import PlantSettings
+
+__all__ = ["CLONE", "PACKAGED", "experiments", "plant_defaults", "plant_settings", "read_yaml", "scenario_files",
+           "sim_dir"]
 
 PACKAGED = Path(__file__).resolve().parents[1] / "_sim"
 CLONE = Path(__file__).resolve().parents[2] / "sim"
@@ -40,8 +46,20 @@ def scenario_files() -> dict[str, Path]:
 
 @lru_cache(maxsize=None)
 def plant_defaults() -> dict:
-    """The plant's default settings, ``sim/plant.yaml``."""
+    """The plant's default settings, ``sim/plant.yaml`` (its keys: the fields of
+    :class:`~lca_ros.core.plant.PlantSettings`, checked by :func:`plant_settings`)."""
     return dict(read_yaml(sim_dir() / "plant.yaml"))
+
+
+def plant_settings(overrides: dict | None = None):
+    """:class:`~lca_ros.core.plant.PlantSettings` of ``sim/plant.yaml`` with ``overrides``
+    (ValueError naming a bad value, or a key the file has that is not a setting)."""
+    defaults = plant_defaults()
+    fields = {f.name for f in dataclasses.fields(PlantSettings)}
+    unknown = sorted((set(defaults) | set(overrides or {})) - fields)
+    if unknown:
+        raise ValueError(f"unknown plant setting(s) {unknown}; the settings are {sorted(fields)}")
+    return PlantSettings(**{**defaults, **dict(overrides or {})})
 
 
 @lru_cache(maxsize=None)

@@ -46,6 +46,9 @@ import numpy as np
 from ..core.problem import AffineConstraint, InputBox, Problem, Rectangle
 from ..systems import cartpole, discretize, linear2d, quadrotor, unicycle
 
+__all__ = ["CONSTRAINT_KEYS", "COST_FORMS", "DEFAULT_WORKSPACE", "INPUT_REFERENCES", "KEYS", "SAMPLERS", "SIGNALS",
+           "SYSTEMS", "build", "dynamics_for", "over", "sample_x0", "step_index", "System", "system_of"]
+
 KEYS = {"scenario", "name", "summary", "system", "integrator", "dt", "params", "noise", "horizon", "goal", "track",
         "success", "reference", "costs", "cost_form", "input_reference", "initial_state", "x0", "options",
         "baseline_iters", "constraints"}

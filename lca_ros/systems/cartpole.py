@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
+__all__ = ["PARAMS", "force", "ode"]
+
 PARAMS = {"m_c": 10.0, "m_p": 1.0, "l": 0.5, "g": 9.81, "force_limit": 5.0, "input_gain": 1.0}
 N_STATE, N_INPUT = 4, 1
 

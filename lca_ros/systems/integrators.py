@@ -6,6 +6,8 @@ from typing import Callable
 
 import jax.numpy as jnp
 
+__all__ = ["discretize", "euler_step", "rk4_step"]
+
 
 def euler_step(ode: Callable, x, u, dt: float):
     """Forward Euler: ``x + dt * ode(x, u)`` (the paper's discretisation)."""

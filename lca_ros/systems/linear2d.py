@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
+__all__ = ["A", "B", "H", "reference_signal", "step"]
+
 A = np.array([[1.0, 1.0], [0.0, 1.0]])
 B = np.eye(2)
 H = 0.1 * np.eye(2)

@@ -20,6 +20,8 @@ from __future__ import annotations
 import jax.numpy as jnp
 import numpy as np
 
+__all__ = ["PARAMS", "hover_input", "ode"]
+
 PARAMS = {"m": 0.468, "Ixx": 4.856e-3, "Iyy": 4.856e-3, "Izz": 8.801e-3, "g": 9.81}
 N_STATE, N_INPUT = 12, 4
 

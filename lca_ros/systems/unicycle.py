@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import jax.numpy as jnp
 
+__all__ = ["PARAMS", "ode"]
+
 PARAMS: dict = {}
 N_STATE, N_INPUT = 3, 2
 

@@ -24,7 +24,10 @@ def read_scene(bag) -> dict:
     from rosbags.rosbag2 import ReaderError
 
     from ..graph.bag import read_bag
-    from ..nodes.common import T_CONSTRAINTS, T_EXEC_PATH, T_REF_PATH
+    from ..graph.topics import TOPICS
+
+    T_CONSTRAINTS, T_REF_PATH, T_EXEC_PATH = (TOPICS[k].full() for k in ("viz/constraints", "viz/reference_path",
+                                                                         "viz/executed_path"))
 
     path = Path(bag)
     if not path.exists():

@@ -28,6 +28,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+__all__ = ["FLAT", "FRAME", "GOAL_COLOR", "LINE_WIDTH", "MAX_TARGET_RINGS", "OBSTACLE_COLOR", "PHASE_COLORS",
+           "POLYTOPE_COLOR", "RING_SEGMENTS", "TARGET_COLOR", "TEXT_COLOR", "TEXT_HEIGHT", "box_section",
+           "constraint_markers", "constraint_shapes", "goal_shapes", "halfspaces", "marker_array", "obstacle_shapes",
+           "position_axes", "position_dim", "reference_positions", "ring", "scene", "Scene", "Shape", "shown_steps",
+           "strip_of", "tracks_moving_target", "view_box"]
+
 FRAME = "map"
 MAX_TARGET_RINGS = 50
 RING_SEGMENTS = 48

@@ -3,14 +3,22 @@
 import numpy as np
 import pytest
 
-from lca_ros.core.dual import DualLayer, balanced_rho, dual_residual, primal_residual
+from lca_ros.core.dual import DualLayer, DualSettings, balanced_rho, dual_residual, primal_residual
+from lca_ros.core.options import ADMMOptions
+
+
+def make_layer(v0, w0, rho, r0, a0=None, stall_iters=None, balance=True, **options):
+    """A dual layer whose settings come from ADMMOptions (residual balancing, no relaxation unless
+    asked: the rule these hand-made cases are written for)."""
+    opts = ADMMOptions(**{"rho": rho, "rho_rule": "balance", "relax": 1.0, "balance_rho": balance, **options})
+    return DualLayer(v0, w0, rho, r0, a0, DualSettings.of(opts, stall_iters))
 
 
 def test_update_and_residuals_follow_their_definitions():
     rng = np.random.default_rng(0)
     Cx, r, r_old = rng.normal(size=(3, 6, 2))
     u, a, a_old = rng.normal(size=(3, 5, 2))
-    layer = DualLayer(np.zeros((6, 2)), np.zeros((5, 2)), 4.0, r_old, a_old, balance=False)
+    layer = make_layer(np.zeros((6, 2)), np.zeros((5, 2)), 4.0, r_old, a_old, balance=False)
     upd = layer.step(Cx, r, u, a)
     np.testing.assert_allclose(upd.v, Cx - r)
     np.testing.assert_allclose(upd.w, u - a)
@@ -25,7 +33,7 @@ def test_update_and_residuals_follow_their_definitions():
 
 def test_converged_needs_both_residuals_under_tol():
     r = np.ones((3, 1))
-    layer = DualLayer(np.zeros((3, 1)), None, 1.0, r - 1.0, tol=1e-2, balance=False)
+    layer = make_layer(np.zeros((3, 1)), None, 1.0, r - 1.0, tol=1e-2, balance=False)
     upd = layer.step(r, r)  # primal 0, dual = 3 (r moved by 1 at 3 points)
     assert upd.primal_residual == 0.0 and upd.dual_residual == pytest.approx(3.0)
     assert not upd.converged
@@ -37,7 +45,7 @@ def test_residual_balancing_boyd_3_13_and_dual_rescaling():
     assert balanced_rho(2.0, primal_sq=1.0, dual_sq=11.0**2) == 1.0       # ||s|| > 10 ||r||
     assert balanced_rho(2.0, primal_sq=5.0, dual_sq=5.0) == 2.0
     r_old = np.zeros((2, 1))
-    layer = DualLayer(np.zeros((2, 1)), None, 8.0, r_old, tol=1e-12)
+    layer = make_layer(np.zeros((2, 1)), None, 8.0, r_old, tol=1e-12)
     Cx, r = np.full((2, 1), 10.0), np.zeros((2, 1))  # large primal, zero dual residual
     upd = layer.step(Cx, r)
     assert upd.rho == 16.0
@@ -58,21 +66,21 @@ def test_bad_settings_raise(kwargs, match):
     base = {"rho": 1.0, "tol": 1e-2}
     base.update(kwargs)
     with pytest.raises(ValueError, match=match):
-        DualLayer(np.zeros((2, 1)), None, base["rho"], np.zeros((2, 1)), tol=base["tol"])
+        make_layer(np.zeros((2, 1)), None, base["rho"], np.zeros((2, 1)), tol=base["tol"])
 
 
 def test_input_reference_requires_u_and_a():
-    layer = DualLayer(np.zeros((2, 1)), np.zeros((1, 1)), 1.0, np.zeros((2, 1)), np.zeros((1, 1)))
+    layer = make_layer(np.zeros((2, 1)), np.zeros((1, 1)), 1.0, np.zeros((2, 1)), np.zeros((1, 1)))
     with pytest.raises(ValueError, match="pass u and a"):
         layer.step(np.zeros((2, 1)), np.zeros((2, 1)))
 
 
 def test_stall_is_flagged_after_stall_iters_without_progress():
-    layer = DualLayer(np.zeros((2, 1)), None, 1.0, np.zeros((2, 1)), balance=False, stall_iters=3)
+    layer = make_layer(np.zeros((2, 1)), None, 1.0, np.zeros((2, 1)), balance=False, stall_iters=3)
     Cx, r = np.ones((2, 1)), np.zeros((2, 1))  # a residual that never shrinks
     flags = [layer.step(Cx, r).stalled for _ in range(5)]
     assert flags == [False, False, False, True, True]
-    layer = DualLayer(np.zeros((2, 1)), None, 1.0, np.zeros((2, 1)), balance=False, stall_iters=3)
+    layer = make_layer(np.zeros((2, 1)), None, 1.0, np.zeros((2, 1)), balance=False, stall_iters=3)
     flags = [layer.step(Cx * 0.5**k, r).stalled for k in range(6)]  # halving: progress every step
     assert not any(flags)
 
@@ -83,7 +91,7 @@ def test_over_relaxed_dual_update_matches_its_closed_form_by_hand():
     residuals are measured on the unrelaxed r (tol means the same)."""
     Cx0 = np.array([[1.0], [2.0]])  # r^0 = C x^0
     u0 = np.array([[0.5]])
-    layer = DualLayer(np.zeros((2, 1)), np.zeros((1, 1)), 1.0, Cx0, u0, balance=False, relax=1.6)
+    layer = make_layer(np.zeros((2, 1)), np.zeros((1, 1)), 1.0, Cx0, u0, balance=False, relax=1.6)
     r1, Cx1 = np.array([[1.0], [3.0]]), np.array([[1.0], [2.5]])
     a1, u1 = np.array([[1.5]]), np.array([[1.0]])
     upd = layer.step(Cx1, r1, u1, a1)
@@ -99,7 +107,7 @@ def test_over_relaxed_dual_update_matches_its_closed_form_by_hand():
     np.testing.assert_allclose(upd2.w, [[-0.5 + 2.0 - 4.2]], atol=1e-12)
     assert upd2.primal_residual == pytest.approx(0.5**2 + 1.0**2)  # unrelaxed r, a
     # alpha = 1 is the unrelaxed update exactly
-    plain = DualLayer(np.zeros((2, 1)), None, 1.0, Cx0, balance=False, relax=1.0)
+    plain = make_layer(np.zeros((2, 1)), None, 1.0, Cx0, balance=False, relax=1.0)
     plain.step(Cx1, r1)
     np.testing.assert_array_equal(plain.step(Cx2, r2).v, (Cx1 - r1) + Cx2 - r2)
 
@@ -122,7 +130,7 @@ def test_spectral_rho_by_hand():
 
 
 def test_spectral_layer_updates_every_t_f_iterations_and_rescales_the_duals():
-    layer = DualLayer(np.zeros((2, 1)), None, 8.0, np.zeros((2, 1)), tol=1e-12, rho_rule="spectral",
+    layer = make_layer(np.zeros((2, 1)), None, 8.0, np.zeros((2, 1)), tol=1e-12, rho_rule="spectral",
                       spectral_every=2)
     rhos = []
     for k in range(1, 5):
@@ -134,4 +142,4 @@ def test_spectral_layer_updates_every_t_f_iterations_and_rescales_the_duals():
 
 def test_bad_rho_rule_raises():
     with pytest.raises(ValueError, match="rho_rule"):
-        DualLayer(np.zeros((2, 1)), None, 1.0, np.zeros((2, 1)), rho_rule="magic")
+        make_layer(np.zeros((2, 1)), None, 1.0, np.zeros((2, 1)), rho_rule="magic")

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from lca_ros import api
-from lca_ros.nodes.plant import INPUT_GAIN, make_step
+from lca_ros.core.plant import INPUT_GAIN, make_step
 from lca_ros.experiments import closed_loop as cl
 
 

@@ -19,8 +19,13 @@ from lca_ros.faults.hostile import KINDS, hostile_batches
 from lca_ros.graph.bag import read_bag
 from lca_ros.graph.ratelog import RateLimitedLog
 from lca_ros.api.launcher import launch
-from lca_ros.nodes import common as c
+from lca_ros.nodes import protocol as c
+from lca_ros.graph.topics import TOPICS, node_name
+from lca_ros.graph.qos import QOS_PROTOCOL
 from lca_ros.nodes.summary import checked_summary
+
+#: every topic of the graph by its table name, as its full name (in the default namespace)
+TOP = {name: t.full() for name, t in TOPICS.items()}
 
 pytestmark = [pytest.mark.graph, pytest.mark.timeout(600)]
 
@@ -76,7 +81,7 @@ def test_hostile_batches_hold_1000_per_topic():
     per_topic = {}
     for topic, _, _, _ in hostile_batches("nonfinite", p, 1000):
         per_topic[topic] = per_topic.get(topic, 0) + 1
-    assert set(per_topic.values()) == {1000} and c.T_DUAL in per_topic and c.T_GOAL in per_topic
+    assert set(per_topic.values()) == {1000} and TOP["dual"] in per_topic and TOP["goal"] in per_topic
     assert len(hostile_batches("request_flood", p)) == 10_000
 
 
@@ -108,7 +113,7 @@ def test_a_bag_being_recorded_is_closed_and_readable_up_to_the_fault(ctx, tmp_pa
     r = T.node_fault(ctx, np.random.default_rng(3), 0, signal.SIGKILL, mpc=False, name="tracker", record=str(bag))
     assert r.survived, r.detail
     k_fault = int(r.detail.split("iteration ")[1].split(":")[0])
-    duals = [m.iteration for t, _, m in read_bag(bag, [c.T_DUAL])]
+    duals = [m.iteration for t, _, m in read_bag(bag, [TOP["dual"]])]
     assert duals[0] == 0 and max(duals) >= k_fault  # the Duals up to the fault
     assert sorted(duals) == list(range(max(duals) + 1))
 
@@ -149,8 +154,8 @@ def test_future_solve_id_does_not_hijack_mpc(tmp_path):
         from lca_ros.graph.node import RosNode
 
         node = RosNode("/lca_foreign/hijacker")
-        pub = node.create_publisher(c.SolveRequest, c.T_REQUEST, c.QOS_PROTOCOL)
-        node.create_subscription(c.PlantState, c.T_STATE, lambda m: state.setdefault("step", m.step)
+        pub = node.create_publisher(c.SolveRequest, TOP["solve_request"], QOS_PROTOCOL)
+        node.create_subscription(c.PlantState, TOP["plant/state"], lambda m: state.setdefault("step", m.step)
                                  if m.step >= 10 else None)
         while not stop.is_set() and "step" not in state:
             node.spin_once(0.02)

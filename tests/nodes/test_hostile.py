@@ -19,8 +19,12 @@ from lca_ros import api
 from lca_ros.api import jsonsafe
 from lca_ros.graph.node import RosNode
 from lca_ros.api.launcher import launch
-from lca_ros.nodes import common as c
-from lca_ros.nodes.common import MAX_GOAL_ABS, goal_rejected
+from lca_ros.nodes import protocol as c
+from lca_ros.graph.topics import TOPICS, node_name
+from lca_ros.nodes.protocol import MAX_GOAL_ABS, goal_rejected
+
+#: every topic of the graph by its table name, as its full name (in the default namespace)
+T = {name: t.full() for name, t in TOPICS.items()}
 
 pytestmark = [pytest.mark.graph, pytest.mark.timeout(400)]
 
@@ -93,8 +97,8 @@ def test_non_finite_and_far_goals_are_ignored(tmp_path):
     sent = threading.Event()
 
     def inject(node, stop):
-        pub = node.create_publisher(c.PoseStamped, c.T_GOAL)
-        node.create_subscription(c.PlantState, c.T_STATE, lambda m: sent.set() if m.step >= 5 else None)
+        pub = node.create_publisher(c.PoseStamped, T["goal"])
+        node.create_subscription(c.PlantState, T["plant/state"], lambda m: sent.set() if m.step >= 5 else None)
         while not stop.is_set() and not sent.is_set():
             node.spin_once(0.05)
         for _ in range(3):

@@ -17,8 +17,14 @@ from answers import assert_same_answer
 from lca_ros import api
 from lca_ros.graph.bag import bag_topics, read_bag
 from lca_ros.graph.node import RosNode
-from lca_ros.api.launcher import RECORD_TOPICS, launch
-from lca_ros.nodes import common as c
+from lca_ros.api.launcher import launch
+from lca_ros.graph.topics import recorded
+from lca_ros.nodes import protocol as c
+from lca_ros.graph.topics import TOPICS, node_name
+from lca_ros.graph.qos import QOS_PROTOCOL
+
+#: every topic of the graph by its table name, as its full name (in the default namespace)
+T = {name: t.full() for name, t in TOPICS.items()}
 
 pytestmark = [pytest.mark.graph, pytest.mark.timeout(400)]
 
@@ -50,23 +56,23 @@ def test_bag_has_every_topic(linear2d):
     """The recorder subscribes before any node starts and the plant waits for it: nothing is lost."""
     out, bag = linear2d
     topics = bag_topics(bag)
-    expected = set(RECORD_TOPICS) - {c.T_GOAL}  # nobody publishes a goal in this run
+    expected = set(recorded()) - {T["goal"]}  # nobody publishes a goal in this run
     assert expected <= set(topics), sorted(expected - set(topics))
-    assert topics[c.T_DUAL] == "lca_msgs/msg/Dual"
+    assert topics[T["dual"]] == "lca_msgs/msg/Dual"
     counts = {}
     for topic, _, _ in read_bag(bag):
         counts[topic] = counts.get(topic, 0) + 1
     k = out["admm_iterations"]
-    assert counts[c.T_REQUEST] == 1
-    assert counts[c.T_REFERENCE] == k and counts[c.T_TRAJECTORY] == k and counts[c.T_DUAL] == k + 1
-    assert counts[c.T_STATE] == 20 and counts[c.T_SUMMARY] == 1
+    assert counts[T["solve_request"]] == 1
+    assert counts[T["reference"]] == k and counts[T["trajectory"]] == k and counts[T["dual"]] == k + 1
+    assert counts[T["plant/state"]] == 20 and counts[T["plant/summary"]] == 1
     # the solution topics carry the final iteration's Reference and Trajectory, unchanged
-    assert counts[c.T_SOLUTION_REFERENCE] == 1 and counts[c.T_SOLUTION_TRAJECTORY] == 1
-    last = {t: m for t, _, m in read_bag(bag) if t in (c.T_REFERENCE, c.T_TRAJECTORY) and m.iteration == k}
-    sol = {t: m for t, _, m in read_bag(bag, [c.T_SOLUTION_REFERENCE, c.T_SOLUTION_TRAJECTORY])}
-    assert sol[c.T_SOLUTION_REFERENCE] == last[c.T_REFERENCE]  # generated messages compare field by field
-    assert sol[c.T_SOLUTION_TRAJECTORY] == last[c.T_TRAJECTORY]
-    np.testing.assert_array_equal(sol[c.T_SOLUTION_TRAJECTORY].x, np.ravel(out["x"]))
+    assert counts[T["solution/reference"]] == 1 and counts[T["solution/trajectory"]] == 1
+    last = {t: m for t, _, m in read_bag(bag) if t in (T["reference"], T["trajectory"]) and m.iteration == k}
+    sol = {t: m for t, _, m in read_bag(bag, [T["solution/reference"], T["solution/trajectory"]])}
+    assert sol[T["solution/reference"]] == last[T["reference"]]  # generated messages compare field by field
+    assert sol[T["solution/trajectory"]] == last[T["trajectory"]]
+    np.testing.assert_array_equal(sol[T["solution/trajectory"]].x, np.ravel(out["x"]))
 
 
 def test_recorder_gets_what_a_transient_local_writer_sent_before_it_matched(tmp_path):
@@ -74,13 +80,13 @@ def test_recorder_gets_what_a_transient_local_writer_sent_before_it_matched(tmp_
     writer has matched it still reach the bag (discovery is not symmetric: once the recorder's
     reader had matched the tracker, the tracker's writer had not yet matched the reader, and a
     bag of a whole solve held no Trajectory, seen in CI)."""
-    from lca_ros.api.launcher import RECORD_LATCHED
     from lca_ros.graph.bag import BagRecorder
 
-    assert c.T_TRAJECTORY in RECORD_LATCHED and c.T_STATE not in RECORD_LATCHED
+    durable = {name for name, t in recorded().items() if t.durable}
+    assert T["trajectory"] in durable and T["plant/state"] not in durable
     node = RosNode("/lca_test/early_writer")
     try:
-        pub = node.create_publisher(c.String, "/lca_test/early", c.QOS_PROTOCOL)
+        pub = node.create_publisher(c.String, "/lca_test/early", QOS_PROTOCOL)
         for i in range(3):  # nobody reads the topic yet
             pub.publish(c.String(data=f"sample {i}"))
         rec = BagRecorder(tmp_path / "bag", {"/lca_test/early": "std_msgs/msg/String"},
@@ -124,7 +130,7 @@ def test_malformed_message_is_logged_and_dropped(tmp_path):
 
     def inject():
         node = RosNode("/lca/test_injector")
-        pub = node.create_publisher(c.Reference, c.T_REFERENCE, c.QOS_PROTOCOL)
+        pub = node.create_publisher(c.Reference, T["reference"], QOS_PROTOCOL)
         bad = c.Reference(header=c.make_header("map"), solve_id=1, iteration=1, horizon=p.N, ref_dim=p.q,
                           r=[0.0] * ((p.N + 1) * p.q - 1), input_dim=0, a=[], rho=1.0)
         while not stop.is_set():
@@ -197,8 +203,8 @@ def test_goal_message_starts_a_new_solve(tmp_path):
 
     def send_goal():
         node = RosNode("/lca/test_goal")
-        pub = node.create_publisher(c.PoseStamped, c.T_GOAL)
-        node.create_subscription(c.PlantState, c.T_STATE, lambda m: sent.set() if m.step >= 10 else None)
+        pub = node.create_publisher(c.PoseStamped, T["goal"])
+        node.create_subscription(c.PlantState, T["plant/state"], lambda m: sent.set() if m.step >= 10 else None)
         while not stop.is_set() and not sent.is_set():
             node.spin_once(0.05)
         if sent.is_set():
@@ -222,7 +228,7 @@ def test_goal_message_starts_a_new_solve(tmp_path):
 
 def test_bench_graph_reports_both_sides_of_one_run():
     """The benchmark's figures come from one launch and one in-process solve of the same problem."""
-    from lca_ros.api.launcher import bench_graph
+    from lca_ros.experiments.bench import bench_graph
 
     g = bench_graph("unicycle", mpc=True, overrides={"mpc_mode": "receding", "mpc_every": 5})
     assert g["admm_iterations"] == g["inprocess_iterations"]

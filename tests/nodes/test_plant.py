@@ -8,7 +8,7 @@ from scipy.integrate import solve_ivp
 
 from lca_ros import api
 from lca_ros.api.launcher import launch
-from lca_ros.nodes.plant import make_step
+from lca_ros.core.plant import make_step
 
 
 def test_mismatch_scales_the_parameters_the_plant_integrates():

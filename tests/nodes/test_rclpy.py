@@ -16,6 +16,11 @@ from pathlib import Path
 import pytest
 
 from lca_ros import api
+from lca_ros.graph.qos import QOS_PROTOCOL, QOS_READY
+from lca_ros.graph.topics import TOPICS, node_name
+
+#: every topic of the graph by its table name, as its full name (in the default namespace)
+T = {name: t.full() for name, t in TOPICS.items()}
 
 pytestmark = [pytest.mark.graph, pytest.mark.timeout(300)]
 
@@ -99,15 +104,15 @@ class _Plant:
 
     def __init__(self, spec) -> None:
         from lca_ros.graph.node import RosNode
-        from lca_ros.nodes import common as c
+        from lca_ros.nodes import protocol as c
 
         self.c, self.spec = c, spec
         self.node = RosNode("/lca/test_plant")
         self.duals: dict[int, list] = {}
         self.ready: set[str] = set()
-        self.pub = self.node.create_publisher(c.SolveRequest, c.T_REQUEST, c.QOS_PROTOCOL)
-        self.node.create_subscription(c.Dual, c.T_DUAL, self._on_dual, c.QOS_PROTOCOL)
-        self.node.create_subscription(c.String, c.T_READY, lambda m: self.ready.add(m.data), c.QOS_READY)
+        self.pub = self.node.create_publisher(c.SolveRequest, T["solve_request"], QOS_PROTOCOL)
+        self.node.create_subscription(c.Dual, T["dual"], self._on_dual, QOS_PROTOCOL)
+        self.node.create_subscription(c.String, T["ready"], lambda m: self.ready.add(m.data), QOS_READY)
 
     def _on_dual(self, m) -> None:
         self.duals.setdefault(int(m.solve_id), []).append(m)
@@ -136,7 +141,6 @@ def test_parameters_are_read_and_set_through_the_parameter_services(processes, n
     """``--ros-args -p`` wins over ``--set`` at start; a set rho / tol / tracker_iters applies from
     the next solve (each solve equals the in-process one under those options); a bad value is
     refused with the reason and changes nothing; the plant's configuration is read-only."""
-    from lca_ros.nodes import common as c
     from lca_ros.graph import params
 
     base = [sys.executable, "-m", "lca_ros", "run"]
@@ -145,7 +149,7 @@ def test_parameters_are_read_and_set_through_the_parameter_services(processes, n
     processes.start([*base, "dual", "unicycle", "--set", "rho=5", "--ros-args", "-p", "rho:=10"], env=node_env)
     plant = _Plant(api.resolve("unicycle", 0, 0))
     try:
-        solvers = {c.NODE_NAMES[k] for k in ("planner", "tracker", "dual")}
+        solvers = {node_name(k) for k in ("planner", "tracker", "dual")}
         plant.spin_until(lambda: solvers <= plant.ready, 180, "the solver nodes' readiness")
         assert params.param_get("/lca/dual", "rho") == 10.0  # --ros-args over --set
         assert params.param_get("/lca/tracker", "tracker_iters") == 2

@@ -1,4 +1,4 @@
-"""The solver nodes' request handling (:class:`lca_ros.nodes.common.SolverNode`), without DDS: the
+"""The solver nodes' request handling (:class:`lca_ros.nodes.solver.SolverNode`), without DDS: the
 graph's own requests (``SolveRequest.graph_id``) come before foreign ones, whatever their order.
 
 A foreign participant's requests are well formed and cannot be told from the graph's by sender
@@ -14,7 +14,10 @@ import time
 import pytest
 
 from lca_ros import api
-from lca_ros.nodes import common as c
+from lca_ros.api.spec import new_graph_id
+from lca_ros.nodes import protocol as c
+from lca_ros.nodes.params import node_settings
+from lca_ros.nodes.solver import ABANDON_AFTER_S, ProblemCache, SolverNode
 
 GRAPH = 4242
 
@@ -32,11 +35,16 @@ class _Logger:
 class _Node:
     """What SolverNode asks of its RosNode: parameters, a logger, timers (never fired here)."""
 
+    namespace = "/lca"
+
     def __init__(self, params):
         self.params, self.logger = dict(params), _Logger()
 
-    def declare_parameter(self, name, default, *_):
+    def override(self, name, default):
         return self.params.get(name, default)
+
+    def declare_parameter(self, name, value, *_):
+        return value
 
     def get_logger(self):
         return self.logger
@@ -45,7 +53,9 @@ class _Node:
         return None
 
 
-class _Layer(c.SolverNode):
+class _Layer(SolverNode):
+    role = "planner"
+
     def advance(self):  # no layer math: only which solve runs
         pass
 
@@ -57,7 +67,7 @@ def spec():
 
 def _layer(spec, graph_id=GRAPH):
     node = _Node({"graph_id": graph_id})
-    return _Layer(spec, c.ProblemCache(spec, "unicycle", 0, 0, {}, node.logger), node)
+    return _Layer(spec, ProblemCache(spec, "unicycle", 0, 0, {}, node.logger), node)
 
 
 def _req(spec, sid, graph_id):
@@ -98,7 +108,7 @@ def test_a_stalled_own_solve_is_not_abandoned_for_a_foreign_request(spec):
     n = _layer(spec)
     n.on_request(_req(spec, 1, GRAPH))
     n.on_request(_req(spec, 9, 0))
-    n.solve.progress_at = time.monotonic() - 2 * c.ABANDON_AFTER_S
+    n.solve.progress_at = time.monotonic() - 2 * ABANDON_AFTER_S
     n.abandon_stalled()
     assert n.current == 1 and n.running()
     n.on_request(_req(spec, 2, GRAPH))  # an own request does abandon it
@@ -112,7 +122,7 @@ def test_a_stalled_foreign_solve_is_abandoned_for_another_foreign_request(spec):
     n.on_request(_req(spec, 10, 0))
     n.abandon_stalled()
     assert n.current == 9  # not stalled yet
-    n.solve.progress_at = time.monotonic() - 2 * c.ABANDON_AFTER_S
+    n.solve.progress_at = time.monotonic() - 2 * ABANDON_AFTER_S
     n.abandon_stalled()
     assert n.current == 10
 
@@ -126,7 +136,7 @@ def test_without_a_graph_id_every_request_is_the_graphs(spec):
 
 
 def test_graph_id_is_checked_before_a_node_starts():
-    assert c.check_params({"graph_id": 12})["graph_id"] == 12
+    assert node_settings({"graph_id": 12})[1].graph_id == 12
     with pytest.raises(ValueError, match=r"graph_id must be an integer in \[0, 9223372036854775807\]"):
-        c.check_params({"graph_id": -1})
-    assert 1 <= c.new_graph_id() < 2**63
+        node_settings({"graph_id": -1})
+    assert 1 <= new_graph_id() < 2**63

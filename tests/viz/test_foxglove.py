@@ -31,10 +31,17 @@ os.environ["ROS_DOMAIN_ID"] = str(random.Random(os.getpid() * 31).randint(100, 2
 
 from lca_ros import api  # noqa: E402
 from lca_ros.graph.bag import read_bag  # noqa: E402
-from lca_ros.api.launcher import FOXGLOVE_TOPICS, RECORD_TOPICS  # noqa: E402
-from lca_ros.nodes import common as c  # noqa: E402
+from lca_ros.graph.topics import bridged, recorded  # noqa: E402
+
+FOXGLOVE_TOPICS = set(bridged())
+RECORD_TOPICS = {name: t.type for name, t in recorded().items()}
+from lca_ros.nodes import protocol as c
+from lca_ros.graph.topics import TOPICS, node_name  # noqa: E402
 from lca_ros.viz import foxglove as fx  # noqa: E402
 from lca_ros.viz.markers import constraint_markers  # noqa: E402
+
+#: every topic of the graph by its table name, as its full name (in the default namespace)
+T = {name: t.full() for name, t in TOPICS.items()}
 
 REPO = Path(__file__).resolve().parents[2]
 SCENARIO = "unicycle-corridor"
@@ -145,35 +152,35 @@ def test_channels_are_advertised_with_ros2_schemas(run):
     assert client.subprotocol == fx.SUBPROTOCOL
     by_topic = {ch["topic"]: ch for ch in client.channels.values()}
     assert set(by_topic) == set(FOXGLOVE_TOPICS)  # not the per-iteration topics without --foxglove-all
-    assert c.T_REFERENCE not in by_topic and c.T_TRAJECTORY not in by_topic
+    assert T["reference"] not in by_topic and T["trajectory"] not in by_topic
     for topic, ch in by_topic.items():
         assert ch["encoding"] == "cdr" and ch["schemaEncoding"] == "ros2msg"
         assert ch["schemaName"] == RECORD_TOPICS[topic]
     # the schema is the .msg text rosidl installed, its dependencies after "MSG:" separators
     from lca_ros.graph.bag import _share
 
-    dual = by_topic[c.T_DUAL]["schema"]
+    dual = by_topic[T["dual"]]["schema"]
     declared = [line.split("#")[0].split() for line in (_share("lca_msgs") / "msg" / "Dual.msg").read_text().splitlines()]
     first_block = dual.split("\n=====")[0].splitlines()
     assert [line.split()[:2] for line in first_block if line.strip()] == [d[:2] for d in declared if d]
     assert "MSG: std_msgs/Header" in dual
-    assert "MSG: visualization_msgs/Marker" in by_topic[c.T_CONSTRAINTS]["schema"]
+    assert "MSG: visualization_msgs/Marker" in by_topic[T["viz/constraints"]]["schema"]
     assert out["graph"]["foxglove"]["url"] == client.url
 
 
 def test_dual_and_path_decode_to_what_the_graph_published(run):
     out, bag, client = run
-    recorded = {t: [m for tt, _, m in read_bag(bag, [t])] for t in (c.T_DUAL, c.T_REF_PATH, c.T_EXEC_PATH)}
-    duals = client.decoded(c.T_DUAL)
+    recorded = {t: [m for tt, _, m in read_bag(bag, [t])] for t in (T["dual"], T["viz/reference_path"], T["viz/executed_path"])}
+    duals = client.decoded(T["dual"])
     assert len(duals) == out["admm_iterations"] + 1  # Dual(1, 0..K): subscribed before the first
-    assert duals == recorded[c.T_DUAL]  # field by field, arrays included
+    assert duals == recorded[T["dual"]]  # field by field, arrays included
     final = duals[-1]
     assert final.converged and final.iteration == out["admm_iterations"]
     assert final.primal_residual == out["primal_residual"] and final.rho == out["rho"]
-    for topic in (c.T_REF_PATH, c.T_EXEC_PATH):
+    for topic in (T["viz/reference_path"], T["viz/executed_path"]):
         paths = client.decoded(topic)
         assert paths and paths == recorded[topic]
-    plan = np.array([(p.pose.position.x, p.pose.position.y) for p in client.decoded(c.T_REF_PATH)[-1].poses])
+    plan = np.array([(p.pose.position.x, p.pose.position.y) for p in client.decoded(T["viz/reference_path"])[-1].poses])
     np.testing.assert_allclose(plan, np.asarray(out["r"])[:, :2], rtol=0, atol=1e-12)
 
 
@@ -185,8 +192,8 @@ def _without_stamps(ma):
 
 def test_markers_are_the_constraint_sets_around_the_final_plan(run):
     out, bag, client = run
-    received = client.decoded(c.T_CONSTRAINTS)
-    recorded = [m for _, _, m in read_bag(bag, [c.T_CONSTRAINTS])]
+    received = client.decoded(T["viz/constraints"])
+    recorded = [m for _, _, m in read_bag(bag, [T["viz/constraints"]])]
     assert received and recorded and received[-1] == recorded[-1]
     problem = api.resolve(SCENARIO).problem
     from rclpy.serialization import deserialize_message, serialize_message
@@ -320,10 +327,10 @@ def test_layout_file_is_the_generated_layout_of_served_topics():
 
     path = REPO / "examples" / "foxglove_layout.json"
     committed = json.loads(path.read_text())
-    assert committed == json.loads(fx.layout(c.T_CONSTRAINTS, c.T_REF_PATH, c.T_EXEC_PATH, c.T_DUAL).to_json())
+    assert committed == json.loads(fx.layout(T["viz/constraints"], T["viz/reference_path"], T["viz/executed_path"], T["dual"]).to_json())
     three_d, plot = (item["content"] for item in committed["content"]["items"])
     assert set(three_d["config"]["topics"]) <= set(FOXGLOVE_TOPICS)
-    fields = message_class(RECORD_TOPICS[c.T_DUAL]).get_fields_and_field_types()
+    fields = message_class(RECORD_TOPICS[T["dual"]]).get_fields_and_field_types()
     for series in plot["config"]["paths"]:
         topic, _, field = series["value"].rpartition(".")
         assert topic in FOXGLOVE_TOPICS and field in fields
@@ -333,7 +340,7 @@ def test_foxglove_all_adds_the_per_iteration_topics():
     from lca_ros.api.launcher import foxglove_bridge
 
     default, everything = foxglove_bridge(free_port()), foxglove_bridge(free_port(), everything=True)
-    assert set(everything.typed) - set(default.typed) == {c.T_REFERENCE, c.T_TRAJECTORY, c.T_REQUEST}
-    assert everything.typed[c.T_REFERENCE] == "lca_msgs/msg/Reference"
+    assert set(everything.typed) - set(default.typed) == {T["reference"], T["trajectory"], T["solve_request"]}
+    assert everything.typed[T["reference"]] == "lca_msgs/msg/Reference"
     # latched: exactly the topics whose writers are transient local with depth 1 (solutions, markers, summary)
-    assert default.latched == {c.T_SOLUTION_REFERENCE, c.T_SOLUTION_TRAJECTORY, c.T_CONSTRAINTS, c.T_SUMMARY}
+    assert default.latched == {T["solution/reference"], T["solution/trajectory"], T["viz/constraints"], T["plant/summary"]}

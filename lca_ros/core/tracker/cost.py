@@ -25,6 +25,8 @@ import numpy as np
 
 from ..problem import Problem
 
+__all__ = ["admm_tracking_cost", "ILQRGains", "LinearGains", "objective_cost", "TrackingCost", "TrackResult"]
+
 
 @dataclass(frozen=True)
 class TrackingCost:

@@ -25,8 +25,8 @@ the closed-loop forward pass ``u_t = ubar_t + alpha k_t + K_t (x_t - xbar_t)`` r
 set of step sizes at once (``vmap``) and the one with the lowest cost is taken, if it lowers
 the cost at all.
 
-Pieces, each pure and traceable: :func:`rollout`, :func:`tracking_cost`, :func:`quadratize`,
-:func:`linearize`, :func:`lqr_backward`, :func:`line_search`; the solver :func:`ilqr_solve`
+Pieces, each pure and traceable (:mod:`.ilqr_steps`): :func:`rollout`, :func:`tracking_cost`,
+:func:`quadratize`, :func:`linearize`, :func:`lqr_backward`, :func:`line_search`; the solver :func:`ilqr_solve`
 composes them in a ``lax.while_loop`` and can itself be called inside an outer ``jax.jit`` /
 ``lax.while_loop`` (the fused ADMM loop). :class:`ILQR` holds one ``jax.jit`` of it per
 (dynamics, C, n, m, N); :class:`ILQRTracker` is the ADMM feedback layer and
@@ -37,7 +37,7 @@ when ``dynamics`` returns a 0-d array.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, Sequence
+from typing import Callable, NamedTuple, Sequence
 
 import jax
 import jax.numpy as jnp
@@ -46,6 +46,8 @@ from jax import lax
 
 from ..problem import Problem
 from .cost import ILQRGains, TrackingCost, TrackResult, admm_tracking_cost, objective_cost
+from .ilqr_steps import (DEFAULTS, check_max_iters, check_options, line_search, linearize, lqr_backward, quadratize,
+                         as_step, rollout, shape_error, tracking_cost)
 
 __all__ = [
     "DEFAULTS",
@@ -65,251 +67,8 @@ __all__ = [
     "solve_ilqr_baseline_batch",
 ]
 
-DEFAULTS: dict = {
-    "tol": 1e-6,  # relative cost decrease that counts as converged
-    "atol": 1e-12,  # absolute floor of that test (a cost that reaches 0)
-    "reg_init": 0.0,  # initial Levenberg-Marquardt term mu
-    "reg_min": 1e-6,  # smallest non-zero mu; below it mu drops to 0
-    "reg_max": 1e10,  # no decrease at this mu ends the solve
-    "reg_factor": 10.0,  # mu *= factor on failure, /= factor on success
-    "alphas": tuple(0.5**i for i in range(10)),  # line-search step sizes 1, 0.5, ..., 2^-9
-    "unroll": 1,  # lax.scan unroll of the rollouts and the backward pass
-}
-"""Default options of :func:`ilqr_solve` (one registry; :class:`ILQR` takes the same keys)."""
-
 STATUS = {0: "converged", 1: "max_iters", 2: "no_decrease"}
 """Why :func:`ilqr_solve` stopped (the ``status`` it returns with ``return_status=True``)."""
-
-_SMALL_M = 6  # inputs up to this size use the unrolled Cholesky below (no LAPACK call)
-
-
-# ---- option and shape checks -------------------------------------------------------------
-def _check_options(tol, atol, reg_init, reg_min, reg_max, reg_factor, alphas, unroll) -> tuple:
-    """Validate the static options; return ``alphas`` as a tuple of floats."""
-
-    def concrete(v):
-        try:
-            return float(v)
-        except (TypeError, jax.errors.ConcretizationTypeError):
-            return None  # traced: checked by the caller who made it
-
-    for name, v, ok, allowed in (
-        ("tol", tol, lambda f: f >= 0, ">= 0"),
-        ("atol", atol, lambda f: f >= 0, ">= 0"),
-        ("reg_init", reg_init, lambda f: f >= 0, ">= 0"),
-        ("reg_min", reg_min, lambda f: f > 0, "> 0"),
-        ("reg_max", reg_max, lambda f: f > 0, "> 0"),
-        ("reg_factor", reg_factor, lambda f: f > 1, "> 1"),
-    ):
-        f = concrete(v)
-        if f is not None and not (np.isfinite(f) and ok(f)):
-            raise ValueError(f"{name}={v!r} is not allowed; it must be finite and {allowed}")
-    fmin, fmax = concrete(reg_min), concrete(reg_max)
-    if fmin is not None and fmax is not None and fmax < fmin:
-        raise ValueError(f"reg_max={reg_max!r} is below reg_min={reg_min!r}; need reg_min <= reg_max")
-    try:
-        alphas = tuple(float(a) for a in alphas)
-    except TypeError:
-        raise ValueError(f"alphas={alphas!r} must be a non-empty sequence of step sizes in (0, 1]") from None
-    if not alphas or any(not (0.0 < a <= 1.0) for a in alphas):
-        raise ValueError(f"alphas={alphas!r} must be a non-empty sequence of step sizes in (0, 1]")
-    if not isinstance(unroll, (int, np.integer)) or isinstance(unroll, bool) or unroll < 1:
-        raise ValueError(f"unroll={unroll!r} must be an integer >= 1")
-    return alphas
-
-
-def _check_max_iters(max_iters) -> None:
-    try:
-        k = int(max_iters)
-    except (TypeError, jax.errors.ConcretizationTypeError):
-        return  # traced: the caller's responsibility
-    if np.ndim(max_iters) != 0 or k != max_iters or k < 1:
-        raise ValueError(f"max_iters={max_iters!r} must be an integer >= 1")
-
-
-def _shape_error(what, expected, got) -> ValueError:
-    return ValueError(f"{what} has shape {tuple(got)}, expected {tuple(expected)}")
-
-
-def _as_step(dynamics: Callable, n: int) -> Callable:
-    """``dynamics`` with its output reshaped to ``[n]`` (a scalar system may return 0-d)."""
-
-    def step(x, u, t):
-        out = jnp.asarray(dynamics(x, u, t))
-        if out.size != n:
-            raise ValueError(f"dynamics(x, u, t) returned shape {out.shape}, expected ({n},)")
-        return jnp.reshape(out, (n,))
-
-    return step
-
-
-# ---- the pieces --------------------------------------------------------------------------
-def rollout(dynamics: Callable, x0, U, *, unroll: int = 1):
-    """Open-loop rollout: ``X: [N+1, n]`` with ``x_{t+1} = dynamics(x_t, u_t, t)``.
-
-    ``x0: [n]``, ``U: [N, m]``.
-    """
-    N = U.shape[0]
-
-    def body(x, inp):
-        u, t = inp
-        xn = dynamics(x, u, t)
-        return xn, xn
-
-    _, Xs = lax.scan(body, x0, (U, jnp.arange(N)), unroll=min(unroll, max(N, 1)))
-    return jnp.concatenate([x0[None], Xs], axis=0)
-
-
-def tracking_cost(C, W, y, S, c, X, U):
-    """``J = sum_t (C x_t - y_t)^T W_t (C x_t - y_t) + sum_t (u_t - c_t)^T S (u_t - c_t)``.
-
-    ``C: [q, n]``, ``W: [N+1, q, q]``, ``y: [N+1, q]``, ``S: [m, m]``, ``c: [N, m]``,
-    ``X: [N+1, n]``, ``U: [N, m]``; also works with a leading batch axis on ``X`` and ``U``.
-    """
-    e = X @ C.T - y
-    d = U - c
-    return jnp.einsum("...ti,tij,...tj->...", e, W, e) + jnp.einsum("...ti,ij,...tj->...", d, S, d)
-
-
-def quadratize(C, W, y, S, c, X, U):
-    """The exact derivatives of the tracking cost at ``(X, U)``.
-
-    Returns ``Qxx: [N+1, n, n] = 2 C^T W_t C``, ``qx: [N+1, n] = 2 C^T W_t (C x_t - y_t)``,
-    ``Ruu: [m, m] = 2 S``, ``ru: [N, m] = 2 S (u_t - c_t)`` (``W``, ``S`` symmetrised).
-    """
-    Ws = W + jnp.swapaxes(W, -1, -2)
-    Ss = S + S.T
-    Qxx = jnp.einsum("ai,tab,bj->tij", C, Ws, C)
-    qx = jnp.einsum("ai,tab,tb->ti", C, Ws, X @ C.T - y)
-    ru = (U - c) @ Ss  # Ss symmetric
-    return Qxx, qx, Ss, ru
-
-
-def linearize(dynamics: Callable, X, U):
-    """``A: [N, n, n] = df/dx``, ``B: [N, n, m] = df/du`` at ``(x_t, u_t, t)``, t = 0..N-1.
-
-    One forward-mode Jacobian in the stacked ``(x, u)`` (``n + m`` tangents), vmapped over t.
-    """
-    N, m = U.shape
-    n = X.shape[1]
-
-    def f(z, t):
-        return dynamics(z[:n], z[n:], t)
-
-    Z = jnp.concatenate([X[:-1], U], axis=1)
-    J = jax.vmap(jax.jacfwd(f))(Z, jnp.arange(N))
-    return J[:, :, :n], J[:, :, n:]
-
-
-def _spd_solve(A, B):
-    """Solve ``A X = B`` for symmetric ``A: [m, m]``, ``B: [m, p]`` by Cholesky.
-
-    Returns ``(X, ok)`` with ``ok`` false when ``A`` is not positive definite (``X`` is then
-    finite garbage). Small ``m`` is unrolled into scalar operations (no LAPACK call).
-    """
-    m = A.shape[0]
-    if m > _SMALL_M:
-        L = jnp.linalg.cholesky(A)
-        ok = jnp.all(jnp.isfinite(L))
-        L = jnp.where(ok, L, jnp.eye(m, dtype=A.dtype))
-        return jax.scipy.linalg.cho_solve((L, True), B), ok
-    tiny = jnp.finfo(A.dtype).tiny
-    L = [[None] * m for _ in range(m)]
-    ok = jnp.asarray(True)
-    for j in range(m):
-        s = A[j, j] - sum((L[j][k] ** 2 for k in range(j)), 0.0)
-        ok = ok & (s > 0)
-        d = jnp.sqrt(jnp.where(s > tiny, s, 1.0))
-        L[j][j] = d
-        for i in range(j + 1, m):
-            L[i][j] = (A[i, j] - sum((L[i][k] * L[j][k] for k in range(j)), 0.0)) / d
-    Yr = [None] * m
-    for i in range(m):  # L Y = B
-        Yr[i] = (B[i] - sum((L[i][k] * Yr[k] for k in range(i)), 0.0)) / L[i][i]
-    Xr = [None] * m
-    for i in reversed(range(m)):  # L^T X = Y
-        Xr[i] = (Yr[i] - sum((L[k][i] * Xr[k] for k in range(i + 1, m)), 0.0)) / L[i][i]
-    return jnp.stack(Xr), ok
-
-
-def lqr_backward(A, B, Qxx, qx, Ruu, ru, mu, *, unroll: int = 1):
-    """Backward pass: time-varying LQR on the local model, with ``Q_uu + mu I``.
-
-    Minimises ``sum_t 1/2 dx^T Qxx_t dx + qx_t^T dx + 1/2 du^T Ruu du + ru_t^T du`` (terminal
-    ``1/2 dx^T Qxx_N dx + qx_N^T dx``) subject to ``dx_{t+1} = A_t dx_t + B_t du_t``.
-
-    Args:
-      A: ``[N, n, n]``, B: ``[N, n, m]``, Qxx: ``[N+1, n, n]``, qx: ``[N+1, n]``,
-      Ruu: ``[m, m]``, ru: ``[N, m]``, mu: scalar regularisation ``>= 0``.
-
-    Returns:
-      ``K: [N, m, n]``, ``k: [N, m]`` (the law ``du_t = k_t + K_t dx_t``), ``dV: [2]`` with the
-      model's cost change for a step ``alpha`` being ``alpha dV[0] + alpha^2 dV[1]``, and
-      ``ok``: false when some ``Q_uu + mu I`` was not positive definite.
-    """
-    m = Ruu.shape[0]
-    eye = jnp.eye(m, dtype=Ruu.dtype)
-
-    def body(carry, inp):
-        V, v, dV, ok = carry
-        At, Bt, Qt, qt, rt = inp
-        Qx = qt + At.T @ v
-        Qu = rt + Bt.T @ v
-        VA = V @ At
-        VB = V @ Bt
-        Qxx_ = Qt + At.T @ VA
-        Qux = Bt.T @ VA
-        Quu = Ruu + Bt.T @ VB
-        Quu = 0.5 * (Quu + Quu.T)
-        sol, okt = _spd_solve(Quu + mu * eye, jnp.concatenate([Qu[:, None], Qux], axis=1))
-        kt, Kt = -sol[:, 0], -sol[:, 1:]
-        QuuK = Quu @ Kt
-        Vn = Qxx_ + Kt.T @ QuuK + Kt.T @ Qux + Qux.T @ Kt
-        Vn = 0.5 * (Vn + Vn.T)
-        vn = Qx + Kt.T @ (Quu @ kt) + Kt.T @ Qu + Qux.T @ kt
-        dV = dV + jnp.stack([kt @ Qu, 0.5 * kt @ (Quu @ kt)])
-        return (Vn, vn, dV, ok & okt), (Kt, kt)
-
-    N = A.shape[0]
-    init = (Qxx[-1], qx[-1], jnp.zeros(2, dtype=Qxx.dtype), jnp.asarray(True))
-    (_, _, dV, ok), (K, k) = lax.scan(
-        body, init, (A, B, Qxx[:-1], qx[:-1], ru), reverse=True, unroll=min(unroll, max(N, 1))
-    )
-    return K, k, dV, ok
-
-
-def line_search(dynamics: Callable, cost_fn: Callable, X, U, K, k, alphas, *, unroll: int = 1):
-    """Closed-loop forward passes for all step sizes at once; the lowest-cost one.
-
-    ``u_t = ubar_t + alpha k_t + K_t (x_t - xbar_t)``, ``x_{t+1} = dynamics(x_t, u_t, t)``,
-    ``x_0 = xbar_0``, for every ``alpha`` in ``alphas: [a]`` (vmapped).
-
-    Args:
-      X: ``[N+1, n]``, U: ``[N, m]`` the current trajectory, K: ``[N, m, n]``, k: ``[N, m]``,
-      cost_fn: ``(X [a, N+1, n], U [a, N, m]) -> [a]``.
-
-    Returns:
-      ``(X_new, U_new, J_new, alpha)`` for the step size of lowest cost (non-finite costs count
-      as ``+inf``); whether it is a decrease is the caller's test.
-    """
-    N = U.shape[0]
-
-    def forward(alpha):
-        def body(x, inp):
-            xb, ub, Kt, kt, t = inp
-            u = ub + alpha * kt + Kt @ (x - xb)
-            xn = dynamics(x, u, t)
-            return xn, (xn, u)
-
-        _, (Xs, Us) = lax.scan(body, X[0], (X[:-1], U, K, k, jnp.arange(N)), unroll=min(unroll, max(N, 1)))
-        return jnp.concatenate([X[0][None], Xs], axis=0), Us
-
-    Xa, Ua = jax.vmap(forward)(alphas)
-    Ja = cost_fn(Xa, Ua)
-    Ja = jnp.where(jnp.isfinite(Ja), Ja, jnp.inf)
-    i = jnp.argmin(Ja)
-    return Xa[i], Ua[i], Ja[i], alphas[i]
-
 
 # ---- the solver --------------------------------------------------------------------------
 def _open_loop(f, cost_fn, x0, U, unroll):
@@ -372,84 +131,119 @@ def ilqr_solve(
     Raises:
       ValueError: on a bad option value or inconsistent shapes (checked at trace time).
     """
-    alphas = _check_options(tol, atol, reg_init, reg_min, reg_max, reg_factor, alphas, unroll)
-    _check_max_iters(max_iters)
+    alphas = check_options(tol, atol, reg_init, reg_min, reg_max, reg_factor, alphas, unroll)
+    check_max_iters(max_iters)
+    C, x0, U0, W, y, S, c = _checked_inputs(C, x0, U0, W, y, S, c)
+    N, m = U0.shape
+    n = x0.shape[0]
+    ftype = x0.dtype
+    f = as_step(dynamics, n)
+    Cj = jnp.asarray(C)
+    al = jnp.asarray(alphas, dtype=ftype)
+    tol, atol = jnp.asarray(tol, ftype), jnp.asarray(atol, ftype)
+    reg_min, reg_max, reg_factor = (jnp.asarray(v, ftype) for v in (reg_min, reg_max, reg_factor))
+
+    ctx = _Context(f, lambda X, U: tracking_cost(Cj, W, y, S, c, X, U),
+                   lambda X, U, mu: _backward(f, Cj, W, y, S, c, X, U, mu, unroll), x0, al, tol, atol,
+                   reg_min, reg_max, reg_factor, unroll)
+    # Iteration i = -1 is set-up, run by the loop body so that the backward pass is compiled
+    # once (compile time): its line search with K = 0, k = 0 is the open-loop rollout of U0
+    # (always accepted), its backward pass the one at (rollout(U0), U0).
+    init = _Iterate(jnp.asarray(-1, jnp.int32), jnp.broadcast_to(x0, (N + 1, n)), U0, jnp.asarray(jnp.inf, ftype),
+                    jnp.zeros((N, m, n), ftype), jnp.zeros((N, m), ftype), jnp.asarray(True),
+                    jnp.asarray(reg_init, ftype), jnp.asarray(-1, jnp.int32))
+    out = lax.while_loop(lambda s: (s.status < 0) & (s.i < max_iters), lambda s: _iteration(ctx, s), init)
+    status = jnp.where(out.status < 0, 1, out.status).astype(jnp.int32)
+    if return_status:
+        return out.X, out.U, out.K, out.i, out.J, status
+    return out.X, out.U, out.K, out.i, out.J
+
+
+class _Iterate(NamedTuple):
+    """iLQR's loop state: iteration ``i`` (-1: set-up), the trajectory and its cost, the step
+    ``(K, k)`` of the last backward pass and whether it was valid, ``mu``, and the status (-1:
+    running, else a key of :data:`STATUS`)."""
+
+    i: jnp.ndarray
+    X: jnp.ndarray
+    U: jnp.ndarray
+    J: jnp.ndarray
+    K: jnp.ndarray
+    k: jnp.ndarray
+    ok: jnp.ndarray
+    mu: jnp.ndarray
+    status: jnp.ndarray
+
+
+class _Context(NamedTuple):
+    """What every iteration of one :func:`ilqr_solve` shares."""
+
+    f: Callable
+    cost_fn: Callable
+    backward: Callable
+    x0: jnp.ndarray
+    alphas: jnp.ndarray
+    tol: jnp.ndarray
+    atol: jnp.ndarray
+    reg_min: jnp.ndarray
+    reg_max: jnp.ndarray
+    reg_factor: jnp.ndarray
+    unroll: int
+
+
+def _backward(f, C, W, y, S, c, X, U, mu, unroll):
+    """The backward pass at ``(X, U)``: ``(K, k, predicted decrease of a full step, ok)``."""
+    A, B = linearize(f, X, U)
+    Qxx, qx, Ruu, ru = quadratize(C, W, y, S, c, X, U)
+    K, k, dV, ok = lqr_backward(A, B, Qxx, qx, Ruu, ru, mu, unroll=unroll)
+    return K, k, -(dV[0] + dV[1]), ok
+
+
+def _iteration(ctx: _Context, s: _Iterate) -> _Iterate:
+    """One iteration (rules of :func:`ilqr_solve`): the line search (at set-up, the open-loop
+    rollout of ``U0``), the acceptance test and ``mu``'s update, then the backward pass at the
+    trajectory it leaves."""
+    def small(dec, J):
+        return dec <= ctx.tol * jnp.abs(J) + ctx.atol
+
+    setup = s.i < 0
+    Xn, Un, Jn = lax.cond(
+        setup,
+        lambda: _open_loop(ctx.f, ctx.cost_fn, ctx.x0, s.U, ctx.unroll),
+        lambda: line_search(ctx.f, ctx.cost_fn, s.X, s.U, s.K, s.k, ctx.alphas, unroll=ctx.unroll)[:3],
+    )
+    acc = setup | (s.ok & (Jn < s.J))
+    conv_step = acc & ~setup & small(s.J - Jn, s.J)
+    X, U, J = (jnp.where(acc, new, old) for new, old in ((Xn, s.X), (Un, s.U), (Jn, s.J)))
+    failed = ~acc & (s.mu >= ctx.reg_max)
+    mu_dn = jnp.where(s.mu / ctx.reg_factor < ctx.reg_min, 0.0, s.mu / ctx.reg_factor)
+    mu_up = jnp.minimum(jnp.maximum(s.mu * ctx.reg_factor, ctx.reg_min), ctx.reg_max)
+    mu = jnp.where(setup, s.mu, jnp.where(acc, mu_dn, mu_up))
+    K, k, pred, ok = ctx.backward(X, U, mu)
+    conv = conv_step | (acc & ok & small(pred, J))
+    status = jnp.where(conv, 0, jnp.where(failed, 2, -1)).astype(jnp.int32)
+    return _Iterate(s.i + 1, X, U, J, K, k, ok, mu, status)
+
+
+def _checked_inputs(C, x0, U0, W, y, S, c):
+    """The solver's inputs as float arrays, shapes checked (ValueError naming the first bad one)."""
     C = np.asarray(C, dtype=float)
     if C.ndim != 2:
-        raise _shape_error("C", ("q", "n"), C.shape)
+        raise shape_error("C", ("q", "n"), C.shape)
     q, n = C.shape
     ftype = jnp.result_type(float)
     x0 = jnp.asarray(x0, dtype=ftype)
     U0 = jnp.asarray(U0, dtype=ftype)
     W, y, S, c = (jnp.asarray(a, dtype=ftype) for a in (W, y, S, c))
     if x0.shape != (n,):
-        raise _shape_error("x0", (n,), x0.shape)
+        raise shape_error("x0", (n,), x0.shape)
     if U0.ndim != 2 or U0.shape[0] < 1:
-        raise _shape_error("U0", ("N", "m"), U0.shape)
+        raise shape_error("U0", ("N", "m"), U0.shape)
     N, m = U0.shape
     for what, arr, shape in (("W", W, (N + 1, q, q)), ("y", y, (N + 1, q)), ("S", S, (m, m)), ("c", c, (N, m))):
         if arr.shape != shape:
-            raise _shape_error(what, shape, arr.shape)
-
-    f = _as_step(dynamics, n)
-    Cj = jnp.asarray(C)
-    al = jnp.asarray(alphas, dtype=ftype)
-    tol, atol = jnp.asarray(tol, ftype), jnp.asarray(atol, ftype)
-    reg_min, reg_max, reg_factor = (jnp.asarray(v, ftype) for v in (reg_min, reg_max, reg_factor))
-
-    def cost_fn(X, U):
-        return tracking_cost(Cj, W, y, S, c, X, U)
-
-    def backward(X, U, mu):
-        A, B = linearize(f, X, U)
-        Qxx, qx, Ruu, ru = quadratize(Cj, W, y, S, c, X, U)
-        K, k, dV, ok = lqr_backward(A, B, Qxx, qx, Ruu, ru, mu, unroll=unroll)
-        return K, k, -(dV[0] + dV[1]), ok  # predicted decrease of a full step
-
-    def small(dec, J):
-        return dec <= tol * jnp.abs(J) + atol
-
-    # Iteration i = -1 is set-up, run by the loop body so that the backward pass is compiled
-    # once (compile time): its line search with K = 0, k = 0 is the open-loop rollout of U0
-    # (always accepted), its backward pass the one at (rollout(U0), U0).
-    N_ = U0.shape[0]
-    X = jnp.broadcast_to(x0, (N_ + 1, n))
-    K, k = jnp.zeros((N_, m, n), ftype), jnp.zeros((N_, m), ftype)
-    init = (jnp.asarray(-1, jnp.int32), X, U0, jnp.asarray(jnp.inf, ftype), K, k, jnp.asarray(True),
-            jnp.asarray(reg_init, ftype), jnp.asarray(-1, jnp.int32))
-
-    def cond(s):
-        return (s[-1] < 0) & (s[0] < max_iters)
-
-    def body(s):
-        i, X, U, J, K, k, ok, mu, _ = s
-        setup = i < 0
-        # set-up: the open-loop rollout of U0 (what the line search gives for K = 0, k = 0),
-        # without the line search's other step sizes
-        Xn, Un, Jn = lax.cond(
-            setup,
-            lambda: _open_loop(f, cost_fn, x0, U, unroll),
-            lambda: line_search(f, cost_fn, X, U, K, k, al, unroll=unroll)[:3],
-        )
-        acc = setup | (ok & (Jn < J))
-        conv_step = acc & ~setup & small(J - Jn, J)
-        X = jnp.where(acc, Xn, X)
-        U = jnp.where(acc, Un, U)
-        J = jnp.where(acc, Jn, J)
-        failed = ~acc & (mu >= reg_max)
-        mu_dn = jnp.where(mu / reg_factor < reg_min, 0.0, mu / reg_factor)
-        mu_up = jnp.minimum(jnp.maximum(mu * reg_factor, reg_min), reg_max)
-        mu = jnp.where(setup, mu, jnp.where(acc, mu_dn, mu_up))
-        K, k, pred, ok = backward(X, U, mu)
-        conv = conv_step | (acc & ok & small(pred, J))
-        status = jnp.where(conv, 0, jnp.where(failed, 2, -1)).astype(jnp.int32)
-        return (i + 1, X, U, J, K, k, ok, mu, status)
-
-    i, X, U, J, K, k, ok, mu, status = lax.while_loop(cond, body, init)
-    status = jnp.where(status < 0, 1, status).astype(jnp.int32)
-    if return_status:
-        return X, U, K, i, J, status
-    return X, U, K, i, J
+            raise shape_error(what, shape, arr.shape)
+    return C, x0, U0, W, y, S, c
 
 
 # ---- the compiled solver -----------------------------------------------------------------
@@ -486,9 +280,9 @@ class ILQR:
                 raise ValueError(f"{what}={v!r} must be an integer >= 1")
         C = np.array(C, dtype=float)
         if C.ndim != 2 or C.shape[1] != n:
-            raise _shape_error("C", ("q", n), C.shape)
+            raise shape_error("C", ("q", n), C.shape)
         opts = {**DEFAULTS, **options}
-        opts["alphas"] = _check_options(**{k: opts[k] for k in DEFAULTS})
+        opts["alphas"] = check_options(**{k: opts[k] for k in DEFAULTS})
         self.dynamics, self.C, self.n, self.m, self.N, self.q = dynamics, C, int(n), int(m), int(N), C.shape[0]
         self.options = opts
         self.traces = 0  # how many times the solver was traced (compiled)
@@ -506,7 +300,7 @@ class ILQR:
         n, m, N, q = self.n, self.m, self.N, self.q
         x0 = np.asarray(x0, dtype=float)
         if x0.shape != (n,) and not (n == 1 and x0.shape == ()):
-            raise _shape_error("x0", (n,), x0.shape)
+            raise shape_error("x0", (n,), x0.shape)
         if u_init is None:
             U0 = np.zeros((N, m))
         else:
@@ -514,7 +308,7 @@ class ILQR:
             if m == 1 and U0.shape == (N,):
                 U0 = U0[:, None]
             if U0.shape != (N, m):
-                raise _shape_error("u_init", (N, m), U0.shape)
+                raise shape_error("u_init", (N, m), U0.shape)
         W, y, S, c = (np.asarray(a, dtype=float) for a in (cost.W, cost.y, cost.S, cost.c))
         if q == 1 and y.shape == (N + 1,):
             y = y[:, None]
@@ -522,12 +316,12 @@ class ILQR:
             c = c[:, None]
         for what, arr, shape in (("W", W, (N + 1, q, q)), ("y", y, (N + 1, q)), ("S", S, (m, m)), ("c", c, (N, m))):
             if arr.shape != shape:
-                raise _shape_error(f"cost.{what}", shape, arr.shape)
+                raise shape_error(f"cost.{what}", shape, arr.shape)
         return x0.reshape(n), U0, W, y, S, c
 
     def solve(self, x0, cost: TrackingCost, u_init=None, max_iters: int = 200) -> ILQRResult:
         """Solve from ``x0: [n]`` with initial guess ``u_init: [N, m]`` (default zeros)."""
-        _check_max_iters(max_iters)
+        check_max_iters(max_iters)
         args = self._inputs(x0, cost, u_init)
         X, U, K, it, J, st = self._solve(*args, np.int32(max_iters))
         status = STATUS[int(st)]
@@ -540,10 +334,10 @@ class ILQR:
     def solve_batch(self, x0s, cost: TrackingCost, u_init=None, max_iters: int = 200) -> list[ILQRResult]:
         """:meth:`solve` from each of ``x0s: [B, n]`` in one compiled call (one compile per ``B``);
         one :class:`ILQRResult` per start, equal to its single solve's."""
-        _check_max_iters(max_iters)
+        check_max_iters(max_iters)
         x0s = np.asarray(x0s, dtype=float)
         if x0s.ndim != 2 or x0s.shape[1] != self.n or x0s.shape[0] < 1:
-            raise _shape_error("x0s", ("B", self.n), x0s.shape)
+            raise shape_error("x0s", ("B", self.n), x0s.shape)
         _, *args = self._inputs(x0s[0], cost, u_init)
         out = jax.device_get(self._solve_batch(x0s, *args, np.int32(max_iters)))
         results = []
@@ -593,7 +387,7 @@ class ILQRTracker:
     """
 
     def __init__(self, problem: Problem, max_iters: int = 10, **options):
-        _check_max_iters(max_iters)
+        check_max_iters(max_iters)
         self.problem = problem
         self.max_iters = int(max_iters)
         self.solver = get_ilqr(problem.dynamics, problem.C, problem.n, problem.m, problem.N, **options)

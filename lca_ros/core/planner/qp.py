@@ -1,41 +1,6 @@
-"""Trajectory generation layer: the r-update, paper eq. (6a) with eqs. (21)-(22) of the appendix.
-
-::
-
-    (r, a) = argmin  C_x(r) + rho/2 ||y_r - r||^2  [+ rho/2 ||y_a - a||^2]
-             s.t.    r_t in R_t (t >= 1),  a_t in U,  r_0 = C x0 (pinned)
-
-with ``y_r = C x^k + v^k`` (``[N+1, q]``), ``y_a = u^k + w^k`` (``[N, m]``) and
-``C_x(r) = sum_t (r_t - g_t)^T Q_t (r_t - g_t)``.
-
-Structure used here (all exact, no approximation):
-
-- ``r_0`` is pinned, so the step-0 terms are constants and constraints at step 0 are skipped
-  (a corridor that excludes ``x0`` must not make the problem unsolvable).
-- The problem is separable: ``a`` enters neither ``C_x`` nor a constraint shared with ``r``, so
-  the ``a``-part is the Euclidean projection of ``y_a`` on the box ``U``, i.e. ``clip`` (exact).
-  (``Planner(..., input_in_qp=True)`` puts ``a`` into the QP instead; same answer, slower.)
-  Likewise every set acts on a single step, so feasibility is decided step by step, which is
-  how :class:`InfeasiblePlanError` names the culprit constraints and steps.
-- With no constraint on ``r`` at steps >= 1 the ``r``-part is the closed form
-  :func:`closed_form_r` and no solver is called.
-
-Otherwise one DPP-parametrized cvxpy problem is built at construction (parameters: ``rho/2``,
-the linear term ``-(2 Q_t g_t + rho y_t)``, and ``r_0 = C x0``) and re-solved with warm start on
-every :meth:`Planner.update` (default solver OSQP with polishing, CLARABEL fallback).
-
-Obstacles, two exact methods:
-
-- ``"enumerate"`` (default): since every set acts on one step, the MIQP splits per step into a
-  choice of one outside face per obstacle; one QP holds a copy of ``r_1..r_N`` per face choice
-  (rows only where that choice is feasible, decided once by LP) and per step the cheapest copy
-  wins. Global optimum of the MIQP, ~3-8 ms.
-- ``"bigm"``: the paper's formulation (appendix, Richards & How): 4 binaries per step and
-  obstacle, ``sum <= 3``, big-M derived from the workspace bounds, per face the largest
-  violation possible inside the workspace plus a margin (not the paper's ``1e8``, which with
-  solver tolerances lets points inside the box pass); SCIP (gap 1e-6), then the binaries are
-  rounded and the convex QP re-solved accurately ("polish"). ~0.8-1.3 s per update.
-"""
+"""The r-update of one problem (:class:`Planner`): the closed forms where they apply, else one
+DPP-parametrised cvxpy problem (QP; obstacles by enumeration or big-M MIQP), see the package
+docstring."""
 
 from __future__ import annotations
 
@@ -46,9 +11,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .problem import Problem, Rectangle
+from ..problem import Problem
+from .closed_form import axis_boxes, closed_form_r
+from .sets import InfeasiblePlanError, big_m, diagnose, feasible, outside_faces
 
-__all__ = ["InfeasiblePlanError", "Plan", "Planner", "closed_form_r", "big_m"]
+__all__ = ["Plan", "Planner"]
 
 QP_SOLVER = "OSQP"
 # OSQP with solution polishing (an active-set refinement) is exact to ~1e-10 on the measured
@@ -68,10 +35,6 @@ _MIQP_OK = ("optimal", "optimal_inaccurate")
 SCIP_PARAMS = {"limits/gap": 1e-6}
 
 
-class InfeasiblePlanError(ValueError):
-    """The planning problem is infeasible (or its solver failed); the message names the sets."""
-
-
 @dataclass(frozen=True)
 class Plan:
     """One r-update: ``r [N+1, q]`` (``r[0] = C x0``), ``a [N, m]`` or ``None``."""
@@ -80,101 +43,6 @@ class Plan:
     a: np.ndarray | None
     solve_time_s: float
     status: str
-
-
-def closed_form_r(Q, goal_ref, y, rho, r0, xp=np):
-    """Unconstrained minimiser: ``r_t = (2 Q_t + rho I)^{-1} (2 Q_t g_t + rho y_t)``, ``r_0 = r0``.
-
-    ``Q: [N+1, q, q]``, ``goal_ref, y: [N+1, q]``, ``rho > 0`` scalar (may be traced),
-    ``r0: [q]``. Array ops only, so ``xp=jax.numpy`` traces under ``jax.jit``.
-    """
-    Q = xp.asarray(Q)
-    g = xp.asarray(goal_ref)
-    y = xp.asarray(y)
-    q = Q.shape[-1]
-    Q1 = Q[1:]
-    lhs = 2.0 * Q1 + rho * xp.eye(q, dtype=Q1.dtype)
-    rhs = 2.0 * xp.einsum("tij,tj->ti", Q1, g[1:]) + rho * y[1:]
-    r1 = xp.linalg.solve(lhs, rhs[..., None])[..., 0]
-    r0 = xp.reshape(xp.asarray(r0, dtype=r1.dtype), (1, q))
-    return xp.concatenate([r0, r1], axis=0)
-
-
-def big_m(ob: Rectangle, workspace, margin: float | None = None) -> np.ndarray:
-    """Per-face big-M ``[4]`` for ``ob`` (faces: below xmin, above xmax, below ymin, above ymax).
-
-    Face ``j`` reads ``s_j(r) <= M_j b_j`` with ``s = (r_x - xmin, xmax - r_x, r_y - ymin,
-    ymax - r_y)``; ``M_j`` is the largest ``s_j`` inside the workspace plus ``margin``
-    (default: 1 % of the largest workspace span on the obstacle's axes, at least 1e-3).
-    """
-    lo, hi = (np.asarray(w, dtype=float) for w in workspace)
-    i, j = ob.axes
-    if not np.all(np.isfinite([lo[i], hi[i], lo[j], hi[j]])):
-        raise ValueError(f"{ob.name}: big-M needs finite workspace bounds on axes {ob.axes}")
-    (xmin, ymin), (xmax, ymax) = ob.lower, ob.upper
-    worst = np.array([hi[i] - xmin, xmax - lo[i], hi[j] - ymin, ymax - lo[j]], dtype=float)
-    if margin is None:
-        margin = max(1e-3, 1e-2 * float(max(hi[i] - lo[i], hi[j] - lo[j])))
-    return np.maximum(worst, 0.0) + margin
-
-
-def _step_boxes(cons, Q, N: int, q: int):
-    """Per-step bounds ``(lo, hi)``, each ``[N, q]`` for steps 1..N, when every constraint row is
-    ``+-e_i`` and every ``Q_t`` diagonal; ``None`` otherwise."""
-    if not cons:
-        return None
-    Qs = np.asarray(Q)[1:]
-    if np.any(np.abs(Qs - np.einsum("tii->ti", Qs)[:, :, None] * np.eye(q)) > 0):
-        return None
-    lo, hi = np.full((N, q), -np.inf), np.full((N, q), np.inf)
-    for c, steps in cons:
-        G, h = np.asarray(c.G, dtype=float), np.asarray(c.h, dtype=float)
-        for row, bound in zip(G, h):
-            nz = np.flatnonzero(row)
-            if len(nz) != 1:
-                return None
-            i, coef = nz[0], row[nz[0]]
-            for t in steps:
-                if coef > 0:
-                    hi[t - 1, i] = min(hi[t - 1, i], bound / coef)
-                else:
-                    lo[t - 1, i] = max(lo[t - 1, i], bound / coef)
-    return lo, hi
-
-
-# ---- feasibility diagnosis (per step; the sets never couple steps) --------------------------
-def _ranges(steps) -> str:
-    steps = sorted(steps)
-    out, start, prev = [], steps[0], steps[0]
-    for s in steps[1:] + [None]:
-        if s is not None and s == prev + 1:
-            prev = s
-            continue
-        out.append(f"{start}" if start == prev else f"{start}-{prev}")
-        if s is not None:
-            start = prev = s
-    return ("step " if len(steps) == 1 else "steps ") + ", ".join(out)
-
-
-def _lp_feasible(G: np.ndarray, h: np.ndarray) -> bool:
-    if G.shape[0] == 0:
-        return True
-    from scipy.optimize import linprog
-
-    res = linprog(np.zeros(G.shape[1]), A_ub=G, b_ub=h, bounds=(None, None), method="highs")
-    return res.status != 2  # 2 = infeasible; anything else: not proven empty
-
-
-def _outside_faces(ob: Rectangle, q: int):
-    """The 4 half-planes ``(g, h)`` (``g r <= h``) whose union is the complement of ``ob``."""
-    i, j = ob.axes
-    (xmin, ymin), (xmax, ymax) = ob.lower, ob.upper
-    faces = []
-    for axis, sign, bound in ((i, 1.0, xmin), (i, -1.0, -xmax), (j, 1.0, ymin), (j, -1.0, -ymax)):
-        g = np.zeros(q)
-        g[axis] = sign
-        faces.append((g, bound))
-    return faces
 
 
 class Planner:
@@ -233,7 +101,7 @@ class Planner:
         self.r_closed_form = not (self._cons or self._obstacles)
         # axis-aligned bounds with diagonal weights: the r-update separates per coordinate and
         # its exact solution is the unconstrained minimiser clipped to the bounds (no solver)
-        self._box = None if (self._obstacles or not exact_boxes) else _step_boxes(self._cons, self._Q, N=self.N, q=self.q)
+        self._box = None if (self._obstacles or not exact_boxes) else axis_boxes(self._cons, self._Q, N=self.N, q=self.q)
         if self._box is not None and np.all(self._box[0] <= self._box[1]):
             self.r_closed_form = True
         self.input_in_qp = bool(input_in_qp and box is not None)
@@ -348,7 +216,7 @@ class Planner:
         intersection is non-empty (decided once here by LP: it depends on no parameter). One QP
         solves every copy; per step the cheapest feasible copy is the MIQP's global optimum."""
         N, q = self.N, self.q
-        faces = [_outside_faces(ob, q) for ob in self._obstacles]
+        faces = [outside_faces(ob, q) for ob in self._obstacles]
         self._combos = list(itertools.product(range(4), repeat=len(self._obstacles)))
         feas = np.zeros((N, len(self._combos)), dtype=bool)
         for t in range(1, N + 1):
@@ -356,7 +224,7 @@ class Planner:
             for ci, combo in enumerate(self._combos):
                 Gf = np.vstack([G] + [faces[o][f][0][None, :] for o, f in enumerate(combo)])
                 hf = np.concatenate([h] + [[faces[o][f][1]] for o, f in enumerate(combo)])
-                feas[t - 1, ci] = _lp_feasible(Gf, hf)
+                feas[t - 1, ci] = feasible(Gf, hf)
         self._combo_feasible = feas
         self._R = []
         ecost, econs = 0, []
@@ -517,47 +385,5 @@ class Planner:
 
     def diagnose(self) -> str | None:
         """Why the constraint sets admit no plan, as one line, or ``None`` when every step is
-        feasible. Per step (the sets never couple steps), the smallest group of named sets whose
-        intersection is empty: each set alone, then pairs, ... ; steps with the same culprit
-        group are merged into ranges."""
-        q = self.q
-        culprits: dict[tuple, list[int]] = {}
-        for t in range(1, self.N + 1):
-            sets: list[tuple[str, list]] = []  # (name, list of alternative (G, h))
-            by_name: dict[str, list] = {}
-            for c, steps in self._cons:
-                if t in steps:
-                    by_name.setdefault(c.name, []).append((np.asarray(c.G, float), np.asarray(c.h, float)))
-            for name, parts in by_name.items():
-                sets.append((f"state constraint '{name}'", [(np.vstack([G for G, _ in parts]), np.concatenate([h for _, h in parts]))]))
-            if self._workspace is not None:
-                lo, hi = self._workspace
-                G = np.vstack([np.eye(q), -np.eye(q)])
-                h = np.concatenate([hi, -lo])
-                keep = np.isfinite(h)
-                sets.append(("workspace bounds", [(G[keep], h[keep])]))
-            for ob in self._obstacles:
-                sets.append((f"obstacle '{ob.name}'", [(g[None, :], np.array([hb])) for g, hb in _outside_faces(ob, q)]))
-            found = None
-            for k in range(1, len(sets) + 1):
-                for combo in itertools.combinations(range(len(sets)), k):
-                    alts = itertools.product(*[sets[i][1] for i in combo])
-                    if not any(
-                        _lp_feasible(np.vstack([G for G, _ in alt]), np.concatenate([h for _, h in alt]))
-                        for alt in alts
-                    ):
-                        found = tuple(sets[i][0] for i in combo)
-                        break
-                if found:
-                    break
-            if found:
-                culprits.setdefault(found, []).append(t)
-        if not culprits:
-            return None
-        parts = []
-        for names, steps in culprits.items():
-            if len(names) == 1:
-                parts.append(f"{names[0]} is empty at {_ranges(steps)}")
-            else:
-                parts.append(f"{' together with '.join(names)} is infeasible at {_ranges(steps)}")
-        return f"{self.problem.name}: " + "; ".join(parts)
+        feasible (:func:`.sets.diagnose`)."""
+        return diagnose(self.problem.name, self.N, self.q, self._cons, self._workspace, self._obstacles)

@@ -1,0 +1,105 @@
+"""The graph's names, each written once: its nodes and its topics (:data:`TOPICS`), with type and QoS.
+
+Names are relative to the graph's namespace (:data:`NAMESPACE`, ``/lca`` by default): the nodes
+live in it and create their topics by these relative names, so ``/lca/dual`` is the dual node's
+topic ``dual`` in namespace ``/lca``. Which topics the launcher records, bridges to Foxglove and
+awaits before it starts the plant are fields of the table, not lists of their own.
+
+Per topic: ``writer`` / ``reader`` QoS (:mod:`.qos`); ``durable``: its writers are transient local
+(the recorder and the bridge read it transient local, so a late match still hands over what was
+written); ``latched``: its last sample is the current value (the bridge sends it again to a new
+subscriber); ``recorded``; ``bridged``: ``"default"`` (``--foxglove``), ``"all"``
+(``--foxglove-all`` only) or ``""``; ``awaited``: with a recorder, the launcher waits until it
+hears a publisher of it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from .qos import QOS_DEFAULT, QOS_HEARTBEAT, QOS_LATCHED, QOS_PROTOCOL, QOS_READER, QOS_READY, QOS_SOLUTION, QoSProfile
+
+__all__ = ["FRAME", "LAUNCHER", "NAMESPACE", "NODES", "TOPICS", "Topic", "bridged", "full_name", "node_name",
+           "recorded"]
+
+NAMESPACE = "/lca"
+#: The layer nodes and the plant, by role (their node names in the namespace).
+NODES = ("planner", "tracker", "dual", "plant")
+LAUNCHER = "launcher"
+#: The frame of every stamped message and path.
+FRAME = "map"
+
+
+@dataclass(frozen=True)
+class Topic:
+    """One topic of the graph (see the module docstring)."""
+
+    name: str
+    type: str
+    doc: str
+    writer: QoSProfile = QOS_DEFAULT
+    reader: QoSProfile = QOS_DEFAULT
+    durable: bool = False
+    latched: bool = False
+    recorded: bool = True
+    bridged: str = ""
+    awaited: bool = False
+
+    @property
+    def kind(self) -> str:
+        """The message's short name (``Dual``)."""
+        return self.type.rsplit("/", 1)[-1]
+
+    def full(self, namespace: str = NAMESPACE) -> str:
+        return full_name(self.name, namespace)
+
+
+def _protocol(name: str, type_: str, doc: str, bridged: str = "all") -> Topic:
+    return Topic(name, type_, doc, QOS_PROTOCOL, QOS_READER, durable=True, bridged=bridged, awaited=True)
+
+
+TOPICS = {t.name: t for t in (
+    _protocol("solve_request", "lca_msgs/msg/SolveRequest", "the plant's solve requests (x0, warm start, goal)"),
+    _protocol("reference", "lca_msgs/msg/Reference", "the planner's r (and a) per ADMM iteration, eq. (6a)"),
+    _protocol("trajectory", "lca_msgs/msg/Trajectory", "the tracker's x, u and gains per ADMM iteration, eq. (6b)"),
+    _protocol("dual", "lca_msgs/msg/Dual", "the duals, residuals, rho and status per ADMM iteration, eq. (6c)",
+              bridged="default"),
+    Topic("solution/reference", "lca_msgs/msg/Reference", "each solve's final Reference (latched)", QOS_SOLUTION,
+          QOS_READER, durable=True, latched=True, bridged="default", awaited=True),
+    Topic("solution/trajectory", "lca_msgs/msg/Trajectory", "each solve's final Trajectory (latched)", QOS_SOLUTION,
+          QOS_READER, durable=True, latched=True, bridged="default", awaited=True),
+    Topic("plant/state", "lca_msgs/msg/PlantState", "the plant's state, input and tracking error each step",
+          bridged="default", awaited=True),
+    Topic("plant/summary", "std_msgs/msg/String", "the closed loop's summary as JSON (latched)", QOS_LATCHED,
+          QOS_READER, durable=True, latched=True, bridged="default", awaited=True),
+    Topic("viz/reference_path", "nav_msgs/msg/Path", "the planned reference as a path (10 Hz)", bridged="default"),
+    Topic("viz/executed_path", "nav_msgs/msg/Path", "the path the plant executed (10 Hz)", bridged="default"),
+    Topic("viz/constraints", "visualization_msgs/msg/MarkerArray", "the constraint sets as markers (latched)",
+          QOS_LATCHED, QOS_READER, durable=True, latched=True, bridged="default", awaited=True),
+    Topic("goal", "geometry_msgs/msg/PoseStamped", "a new goal: a new solve from the plant's current state"),
+    Topic("ready", "std_msgs/msg/String", "start-up handshake: each node's name once it is ready (latched)", QOS_READY,
+          QOS_READY, durable=True),
+    Topic("heartbeat", "std_msgs/msg/String", "each node's name from its spin loop, 4 Hz", QOS_HEARTBEAT,
+          recorded=False),
+)}
+
+
+def full_name(name: str, namespace: str = NAMESPACE) -> str:
+    """``name`` (relative) in ``namespace``: ``full_name("dual") == "/lca/dual"``."""
+    return f"{namespace.rstrip('/')}/{name}"
+
+
+def node_name(role: str, namespace: str = NAMESPACE) -> str:
+    """The full name of the node of ``role`` (a value of :data:`NODES` or :data:`LAUNCHER`)."""
+    return full_name(role, namespace)
+
+
+def recorded(namespace: str = NAMESPACE) -> dict[str, Topic]:
+    """``{full name: topic}`` of what ``--record`` writes."""
+    return {t.full(namespace): t for t in TOPICS.values() if t.recorded}
+
+
+def bridged(everything: bool = False, namespace: str = NAMESPACE) -> dict[str, Topic]:
+    """``{full name: topic}`` of what ``--foxglove`` serves (``everything``: ``--foxglove-all``)."""
+    levels = ("default", "all") if everything else ("default",)
+    return {t.full(namespace): t for t in TOPICS.values() if t.bridged in levels}

@@ -1,0 +1,69 @@
+"""What every node process shares: a clean stop on SIGTERM/SIGINT, the spin loop, its heartbeat
+and its readiness announcement."""
+
+from __future__ import annotations
+
+import os
+import signal
+
+from ..graph.topics import TOPICS
+from .protocol import String
+
+__all__ = ["HEARTBEAT_PERIOD_S", "StopFlag", "announce_ready", "install_shutdown", "spin_until", "start_heartbeat"]
+
+HEARTBEAT_PERIOD_S = 0.25
+
+
+class StopFlag:
+    """Set by SIGTERM/SIGINT (or the launcher's disappearance); the spin loop checks it, so
+    entities are never deleted in the middle of a callback."""
+
+    def __init__(self) -> None:
+        self.stop = False
+
+    def set(self, *_) -> None:
+        self.stop = True
+
+
+def install_shutdown(node, watch_parent: bool = False) -> StopFlag:
+    """SIGTERM/SIGINT end the spin loop cleanly; optionally also the launcher's disappearance."""
+    flag = StopFlag()
+    signal.signal(signal.SIGTERM, flag.set)
+    signal.signal(signal.SIGINT, flag.set)
+    if watch_parent:
+        parent = os.getppid()
+
+        def check():
+            if os.getppid() != parent:
+                node.get_logger().warn("launcher gone: shutting down")
+                flag.set()
+
+        node.create_timer(0.5, check)
+    return flag
+
+
+def spin_until(node, flag: StopFlag, period: float = 0.1) -> None:
+    while not flag.stop and not node.is_shutdown:
+        node.spin_once(period)
+
+
+def start_heartbeat(node) -> None:
+    """Publish the node's name every :data:`HEARTBEAT_PERIOD_S` from its own spin loop, so a node
+    that is stopped or stuck in a callback falls silent and the launcher can name it."""
+    topic = TOPICS["heartbeat"]
+    pub = node.create_publisher(String, topic.name, topic.writer)
+    node.create_timer(HEARTBEAT_PERIOD_S, lambda: pub.publish(pub.msg_type(data=node.full_name)))
+
+
+def announce_ready(node, pub_ready, checks, period: float = 0.05, log: bool = True) -> None:
+    """Once every ``check()`` holds, log and publish ``String(node name)`` on the latched topic ``ready``."""
+    timer = None
+
+    def poll():
+        if all(c() for c in checks):
+            timer.cancel()
+            pub_ready.publish(pub_ready.msg_type(data=node.full_name))
+            if log:
+                node.get_logger().info("ready")
+
+    timer = node.create_timer(period, poll)

@@ -1,0 +1,70 @@
+"""Build one node of the graph and spin it (``lca-ros run NODE ...``, ``ros2 run lca_ros NODE ...``)."""
+
+from __future__ import annotations
+
+import os
+
+from ..api.problems import resolve
+from ..api.spec import InputError, split_overrides
+from ..core.planner import InfeasiblePlanError
+from ..graph.node import RosNode
+from ..graph.node import shutdown as rclpy_shutdown
+from ..graph.topics import NODES, node_name
+from .process import install_shutdown, spin_until, start_heartbeat
+from .solver import ProblemCache
+
+__all__ = ["NODES", "build_node", "node_class", "run_node"]
+
+
+def node_class(name: str):
+    """The node class of role ``name`` (imported on use: each process loads only its layer)."""
+    if name == "planner":
+        from .planner import PlannerNode as cls  # noqa: PLC0415  (one layer's code per process)
+    elif name == "tracker":
+        from .tracker import TrackerNode as cls  # noqa: PLC0415
+    elif name == "dual":
+        from .dual import DualNode as cls  # noqa: PLC0415
+    elif name == "plant":
+        from .plant import PlantNode as cls  # noqa: PLC0415
+    else:
+        raise ValueError(f"unknown node {name!r}; expected one of {list(NODES)}")
+    return cls
+
+
+def build_node(name: str, target: str, ic: int = 0, seed: int = 0, overrides: dict | None = None,
+               params: dict | None = None):
+    """Resolve the spec and construct node ``name``; returns ``(RosNode, node object)``.
+
+    ``params`` (``--ros-args -p``) win over the ``--set`` values in ``overrides``.
+    """
+    cls = node_class(name)
+    ov = split_overrides(overrides)
+    spec = resolve(target, ic=ic, seed=seed, overrides=ov.problem)
+    node = RosNode(node_name(name), parameter_overrides={**ov.node, **(params or {})})
+    cache = ProblemCache(spec, target, ic, seed, ov.problem, node.get_logger())
+    try:
+        obj = cls(spec, cache, node)
+    except (ValueError, TypeError) as e:  # the node's parameters are what the user gave
+        node.shutdown()
+        if isinstance(e, InfeasiblePlanError):
+            raise
+        raise InputError(f"{node_name(name)}: {e}") from None
+    start_heartbeat(node)
+    return node, obj
+
+
+def run_node(name: str, target: str, ic: int = 0, seed: int = 0, overrides: dict | None = None,
+             params: dict | None = None) -> int:
+    """Build node ``name`` and spin it until SIGTERM/SIGINT (or the launcher exits)."""
+    node, _ = build_node(name, target, ic, seed, overrides, params)
+    flag = install_shutdown(node, watch_parent=bool(os.environ.get("LCA_ROS_WATCH_PARENT")))
+    node.get_logger().info(f"started ({target}, ic {ic}, seed {seed}, pid {os.getpid()})")
+    try:
+        spin_until(node, flag)
+    except InfeasiblePlanError as e:
+        node.get_logger().error(f"infeasible planning problem: {e}")
+        return 2
+    finally:
+        node.shutdown()
+        rclpy_shutdown()
+    return 0
