@@ -31,10 +31,9 @@ METHODS = ("admm", "ilqr")
 class GraphSettings:
     """What the nodes of one graph share and how long its launcher waits for them."""
 
-    graph_id: int = setting(0, "the graph this node belongs to: the plant stamps its SolveRequests with it, the "
-                            "solver nodes serve their own graph's requests first (0: every request is the "
-                            "graph's own; lca-ros launch draws one)", "[0, 9223372036854775807]", owner="all",
-                            read_only=True)
+    graph_id: int = setting(0, "the graph the node belongs to: the plant stamps its requests with it, the solver "
+                            "nodes serve them first (0: none; lca-ros launch draws one)", "[0, 9223372036854775807]",
+                            owner="all", read_only=True)
     node_timeout: float = setting(30.0, "seconds the launcher waits for a silent graph before it names the node",
                                   "(0, inf)", owner="launcher", unit="seconds")
 

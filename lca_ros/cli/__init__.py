@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import sys
 
-from . import bag, bench, experiment, faults, graph, solve
+from . import bag, bench, docs, experiment, faults, graph, solve
 from .common import EXIT_ERROR, EXIT_INPUT, EXIT_OK, GRAPH_COMMANDS, ArgumentParser, CliError
 
 
@@ -21,6 +21,7 @@ def build_parser() -> ArgumentParser:
     experiment.add_commands(sub)
     bag.add_commands(sub)
     faults.add_commands(sub)
+    docs.add_commands(sub)
     return parser
 
 
