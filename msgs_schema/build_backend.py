@@ -79,7 +79,7 @@ def _sim_files() -> dict[str, Path]:
 # ---------------------------------------------------------------------------------------------
 def _ros_prefix() -> Path:
     """The prefix the ``ros-jazzy-*`` build requirements were installed under (their ``share/``)."""
-    import ament_package  # a build requirement
+    import ament_package  # a build requirement  # noqa: PLC0415  (a build requirement, only where the build runs)
 
     return Path(ament_package.__file__).resolve().parents[4]
 
@@ -105,7 +105,8 @@ def build_interfaces(dest: Path) -> Path:
     """Configure, build and install ``lca_msgs`` into ``dest``; returns ``dest``."""
     prefix = _ros_prefix()
     env = dict(os.environ)
-    path_list = lambda var: os.pathsep.join([str(prefix)] + [p for p in env.get(var, "").split(os.pathsep) if p])  # noqa: E731
+    path_list = lambda var: os.pathsep.join([str(prefix)] + [p for p in env.get(var,
+                                                                                "").split(os.pathsep) if p])  # noqa: E731
     env["AMENT_PREFIX_PATH"] = path_list("AMENT_PREFIX_PATH")
     env["CMAKE_PREFIX_PATH"] = path_list("CMAKE_PREFIX_PATH")
     env["PATH"] = os.pathsep.join([str(Path(sys.executable).parent), env.get("PATH", "")])

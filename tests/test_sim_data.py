@@ -105,7 +105,8 @@ def test_a_built_wheel_carries_sim(tmp_path):
                           "-w", str(wheels), str(ROOT)], env=env, capture_output=True, text=True, timeout=540)
     assert out.returncode == 0, out.stderr[-2000:]
     wheel = next(wheels.glob("lca_ros-*.whl"))
-    out = subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--target", str(target), str(wheel)],
+    out = subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--target", str(target),
+                          str(wheel)],
                          capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr[-2000:]
     assert (target / "lca_ros" / "_sim" / "scenarios" / "unicycle.yaml").is_file()

@@ -223,8 +223,9 @@ def _supervise(col: Collector, node, procs: NodeProcesses, plan: Launch, t_enter
                     node.get_logger().info(f"graph ready after {now - t_enter:.1f} s; solving")
             elif now - t_start > startup_timeout:
                 missing = sorted(set(col.names.values()) - col.ready - {col.names["plant"]})
-                raise GraphError(f"start-up timed out after {startup_timeout:g} s; not ready: "
-                                 f"{', '.join(missing) or col.names['plant']}", node=(missing or [col.names["plant"]])[0])
+                missing = missing or [col.names["plant"]]
+                raise GraphError(f"start-up timed out after {startup_timeout:g} s; not ready: {', '.join(missing)}",
+                                 node=missing[0])
         elif timeout is not None and now - started_at > timeout:
             raise GraphError(f"graph did not finish within {timeout:g} s", node=col.awaited())
     return started_at

@@ -5,7 +5,6 @@ file, or ``module:function``; ``overrides`` are the ``--set KEY=VALUE`` pairs.
 
 YAML: the built-ins' own format (:mod:`lca_ros.scenarios.schema`; copy a file of ``sim/scenarios/``),
 or ``scenario: NAME`` and what the file changes of that built-in, e.g.::
-
     scenario: unicycle-loworder   # the built-in scenario to start from (lca-ros scenarios)
     horizon: 30
     x0: [0.0, 0.0, 0.0]           # omitted: drawn by --ic / --seed from the scenario's distribution
@@ -33,6 +32,7 @@ import numpy as np
 from .. import scenarios
 from ..core.admm import ADMMOptions
 from ..core.problem import Problem
+from ..scenarios.data import read_yaml
 from .spec import OPTION_KEYS, InputError, Spec, check_build, merge_options, split_overrides
 
 __all__ = ["load_python", "load_yaml", "resolve"]
@@ -77,7 +77,6 @@ def load_yaml(path: str, ic: int = 0, seed: int = 0, overrides: dict | None = No
     The file is in the built-ins' format (:mod:`lca_ros.scenarios.schema`): either a whole problem
     (``system: NAME``, e.g. a copy of ``sim/scenarios/unicycle.yaml``), or ``scenario: NAME`` and
     the keys it changes of that built-in (:func:`~lca_ros.scenarios.schema.over`)."""
-    from ..scenarios.data import read_yaml
 
     p = Path(path)
     if not p.is_file():
@@ -87,7 +86,8 @@ def load_yaml(path: str, ic: int = 0, seed: int = 0, overrides: dict | None = No
     except ValueError as e:
         raise InputError(str(e)) from None
     if not isinstance(data, dict) or not ("scenario" in data or "system" in data):
-        raise _err(path, "expected a mapping with 'scenario: NAME' (a built-in to change) or 'system: NAME' (a whole problem)")
+        raise _err(path, "expected a mapping with 'scenario: NAME' (a built-in to change) or 'system: NAME' "
+                         "(a whole problem)")
     unknown = set(data) - scenarios.schema.KEYS
     if unknown:
         raise _err(path, f"unknown key(s) {sorted(unknown)}; allowed: {sorted(scenarios.schema.KEYS)}")
@@ -165,5 +165,6 @@ def load_python(target: str, overrides: dict | None = None):
     if "x0" in build:
         problem = problem.replace(x0=check_build({"x0": build.pop("x0")}, problem.n)["x0"])
     if build or params:
-        raise _err(target, f"only ADMM options and x0 can be --set on a Python problem, not {sorted({**build, **params})}")
+        raise _err(target,
+                   f"only ADMM options and x0 can be --set on a Python problem, not {sorted({**build, **params})}")
     return Spec(target, problem, dataclasses.replace(merge_options(options, opts)), 200)

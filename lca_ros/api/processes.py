@@ -18,10 +18,10 @@ import numpy as np
 from ..graph.topics import NODES, node_name
 from .spec import InputError
 
-__all__ = ["NodeProcesses", "check_nodes", "node_command", "remote_commands"]
+__all__ = ["NodeProcesses", "check_nodes", "node_command", "remote_commands", "set_args"]
 
 
-def _set_args(overrides: dict) -> list[str]:
+def set_args(overrides: dict) -> list[str]:
     out = []
     for k, v in overrides.items():
         out += ["--set", f"{k}={json.dumps(v.tolist() if isinstance(v, np.ndarray) else v)}"]
@@ -32,7 +32,7 @@ def node_command(name: str, target: str, ic: int = 0, seed: int = 0, overrides: 
                  mpc: bool = False) -> list[str]:
     """The command line of node ``name`` (``python -m lca_ros run NAME TARGET ...``)."""
     cmd = [sys.executable, "-m", "lca_ros", "run", name, target, "--ic", str(ic), "--seed", str(seed)]
-    cmd += _set_args(dict(overrides or {}))
+    cmd += set_args(dict(overrides or {}))
     if name == "plant" and mpc:
         cmd.append("--mpc")
     return cmd

@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import dataclasses
+import warnings
 
 import numpy as np
 
+from ..core import batch
 from ..core.admm import SolveResult, solve_admm, solve_ilqr
+from ..core.batch import sequential_reason as reason
 from ..core.problem import Problem
 from ..core.rollout import rollout
 from .spec import METHODS, InputError, Spec
@@ -30,7 +33,6 @@ def with_x0(spec: Spec, x0) -> Spec:
 
 def sequential_reason(spec: Spec, method: str = "admm") -> str | None:
     """None when :func:`solve_batch` runs ``spec``'s starts in one batched call; else why not."""
-    from ..core.batch import sequential_reason as reason
 
     return reason(spec.problem, spec.options, method)
 
@@ -44,7 +46,6 @@ def solve_batch(spec: Spec, x0s, method: str = "admm", note=None) -> list[SolveR
     solved one by one, said once through ``note(message)`` (default: a ``UserWarning``).
     Summarise start ``i`` with ``summary(with_x0(spec, x0s[i]), results[i])``.
     """
-    from ..core import batch
 
     if method not in METHODS:
         raise InputError(f"unknown method {method!r}; expected one of {list(METHODS)}")
@@ -55,8 +56,6 @@ def solve_batch(spec: Spec, x0s, method: str = "admm", note=None) -> list[SolveR
     if method == "ilqr":
         return batch.solve_ilqr_batch(spec.problem, x0s, max_iters=spec.baseline_iters)
     if note is None:
-        import warnings
-
         note = lambda msg: warnings.warn(msg, stacklevel=3)  # noqa: E731
     return batch.solve_admm_batch(spec.problem, spec.options, x0s, note=note)
 

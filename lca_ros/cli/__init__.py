@@ -13,7 +13,9 @@ from .common import EXIT_ERROR, EXIT_INPUT, EXIT_OK, GRAPH_COMMANDS, ArgumentPar
 
 
 def build_parser() -> ArgumentParser:
-    parser = ArgumentParser(prog="lca-ros", description="Optimal control as a layered control architecture (ADMM) on a ROS 2 node graph.")
+    parser = ArgumentParser(prog="lca-ros",
+                            description="Optimal control as a layered control architecture (ADMM) on a ROS 2 "
+                                        "node graph.")
     sub = parser.add_subparsers(dest="command", required=True)
     solve.add_commands(sub)
     bench.add_commands(sub)
@@ -26,7 +28,7 @@ def build_parser() -> ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from ..api import InputError
+    from ..api import InputError  # noqa: PLC0415  (a command loads what it runs)
 
     parser = build_parser()
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -37,7 +39,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         if ros_args:
-            from ..graph.node import parse_ros_args
+            from ..graph.node import parse_ros_args  # noqa: PLC0415  (a command loads what it runs)
 
             if args.command != "run":
                 raise CliError("--ros-args is for `lca-ros run NODE ...`")
@@ -50,7 +52,7 @@ def main(argv: list[str] | None = None) -> int:
         if getattr(args, "seed", 0) < 0:
             raise CliError(f"--seed must be >= 0, got {args.seed}")
         if args.command in GRAPH_COMMANDS:  # before any node (a DDS participant) exists
-            from ..graph.env import domain_id
+            from ..graph.env import domain_id  # noqa: PLC0415  (a command loads what it runs)
 
             try:
                 domain_id()
@@ -70,7 +72,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"lca-ros: error: {e}", file=sys.stderr)
         return EXIT_INPUT
     except ValueError as e:
-        from ..core.planner import InfeasiblePlanError
+        from ..core.planner import InfeasiblePlanError  # noqa: PLC0415  (a command loads what it runs)
 
         if isinstance(e, InfeasiblePlanError):
             print(f"lca-ros: error: infeasible planning problem: {e}", file=sys.stderr)

@@ -11,7 +11,7 @@ __all__ = ["add_commands", "cmd_bag_plot"]
 
 def cmd_bag_plot(args) -> int:
     """``lca-ros bag plot``: the PNG's path on stdout; a bad bag or --out is one line on stderr, exit 2."""
-    from ..viz.bagplot import plot_bag
+    from ..viz.bagplot import plot_bag  # noqa: PLC0415  (a command loads what it runs)
 
     try:
         info = plot_bag(args.bag, args.out)

@@ -6,10 +6,9 @@ __all__ = ["add_commands", "cmd_bench"]
 
 
 def cmd_bench(args) -> int:
-    from ..experiments.bench import main as bench_main
+    from ..experiments.bench import main as bench_main  # noqa: PLC0415  (a command loads what it runs)
 
     return bench_main(args)
-
 
 
 def add_commands(sub) -> None:
@@ -20,6 +19,9 @@ def add_commands(sub) -> None:
     p.add_argument("--ics", type=int, default=5, help="initial states per scenario")
     p.add_argument("--graph", action="store_true", help="also time the node graph against the in-process solve")
     p.add_argument("--batch", action="store_true",
-                   help="instead: batched solves per second at batch 1, 20, 200, 1000 against one-by-one solves, memory per start")
+                   help="instead: batched solves per second at batch 1, 20, 200, 1000 against one-by-one solves, "
+                        "memory per start")
+    p.add_argument("--baseline", default=None, metavar="REF",
+                   help="instead: the in-process rows for git commit REF beside the working tree, in one run")
     p.add_argument("--sizes", type=int, nargs="+", default=None, metavar="B", help="batch sizes for --batch")
     p.set_defaults(func=cmd_bench)

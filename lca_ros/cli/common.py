@@ -9,6 +9,9 @@ from __future__ import annotations
 import argparse
 import sys
 
+import numpy as np
+import yaml
+
 from ..api import jsonsafe
 
 __all__ = ["GRAPH_COMMANDS", "add_problem_args", "ArgumentParser", "CliError", "emit_summary", "load_starts",
@@ -27,8 +30,6 @@ class CliError(Exception):
 
 def parse_set(pairs: list[str] | None) -> dict:
     """``["tol=1e-3", "x0=[0, 1, 0]"]`` -> ``{"tol": 0.001, "x0": [0, 1, 0]}`` (YAML values)."""
-    import yaml
-
     out = {}
     for pair in pairs or []:
         key, sep, value = pair.partition("=")
@@ -66,15 +67,14 @@ def parse_ic(text: str) -> int | range:
     if a < 0:
         raise CliError(f"--ic {text}: the range must start at 0 or later")
     if b <= a:
-        raise CliError(f"--ic {text}: the range is {'empty' if a == b else 'reversed'} (A:B takes starts A..B-1, A < B)")
+        why = "empty" if a == b else "reversed"
+        raise CliError(f"--ic {text}: the range is {why} (A:B takes starts A..B-1, A < B)")
     return range(a, b)
 
 
 def load_starts(path: str, n: int, what: str):
     """The starts ``[B, n]`` of a ``.npy`` or ``.csv`` file (one start per row); CliError naming
     the problem (missing file, wrong dimension, not numbers) otherwise."""
-    import numpy as np
-
     try:
         if path.endswith(".npy"):
             x = np.load(path, allow_pickle=False)
@@ -109,7 +109,8 @@ def add_problem_args(p: argparse.ArgumentParser, ic_range: bool = False) -> None
         p.add_argument("--ic", type=int, default=0, help="index of the seeded initial state (0-based)")
     p.add_argument("--seed", type=int, default=0, help="seed of the initial-state draw")
     p.add_argument("--set", action="append", metavar="KEY=VALUE",
-                   help="override tol, rho, max_iters, tracker_iters, horizon, x0, cost_form, goal, or a system parameter")
+                   help="override tol, rho, max_iters, tracker_iters, horizon, x0, cost_form, goal, or a system "
+                        "parameter")
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
@@ -119,7 +120,8 @@ def print_summary(s: dict, file=sys.stdout) -> None:
         f"{s['scenario']} [{s['method']}]: {status}",
         f"  ADMM iterations {s['admm_iterations']}, oracle calls {s['oracle_calls']}, rho {s['rho']:g}",
         f"  primal residual {s['primal_residual']:.3e}, dual residual {s['dual_residual']:.3e}",
-        f"  cost {s['cost']:.6g}, terminal error {s['terminal_error']:.4f} -> {'success' if s['success'] else 'failure'}",
+        f"  cost {s['cost']:.6g}, terminal error {s['terminal_error']:.4f} -> "
+        f"{'success' if s['success'] else 'failure'}",
         f"  wall time {s['wall_time_s'] * 1e3:.1f} ms",
     ]
     for name, v in s.get("constraint_violation", {}).items():

@@ -8,9 +8,12 @@ defaults of ``sim/plant.yaml``, :class:`~lca_ros.api.spec.GraphSettings`).
 
 from __future__ import annotations
 
+import dataclasses
 import re
 import sys
 from pathlib import Path
+
+from ..graph.topics import NAMESPACE, NODES, TOPICS, node_name
 
 __all__ = ["MARKERS", "add_commands", "cmd_docs", "parameters_table", "readme_block", "topics_table"]
 
@@ -26,8 +29,6 @@ def _qos(q) -> str:
 
 def topics_table() -> str:
     """Markdown: every topic of the graph (in the namespace ``/lca`` by default)."""
-    from ..graph.topics import NAMESPACE, TOPICS  # noqa: PLC0415  (lca-ros --help stays light)
-
     rows = ["| topic | type | writer QoS | what |", "|---|---|---|---|"]
     for t in TOPICS.values():
         rows.append(f"| `{t.full(NAMESPACE)}` | `{t.type}` | {_qos(t.writer)} | {t.doc} |")
@@ -46,11 +47,8 @@ def _default(s, value) -> str:
 
 def parameters_table() -> str:
     """Markdown: each node's ROS parameters, then the settings fixed for a graph (``--set`` only)."""
-    import dataclasses  # noqa: PLC0415  (lca-ros --help stays light)
-
-    from ..graph.topics import NODES, node_name  # noqa: PLC0415
-    from ..nodes.params import DECLARED, owned  # noqa: PLC0415
-    from ..scenarios import plant_settings  # noqa: PLC0415
+    from ..nodes.params import DECLARED, owned  # noqa: PLC0415  (a command loads what it runs)
+    from ..scenarios import plant_settings  # noqa: PLC0415  (a command loads what it runs)
 
     plant = dataclasses.asdict(plant_settings())
     default = {name: plant.get(name, s.default) for name, s in DECLARED.items()}

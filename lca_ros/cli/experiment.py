@@ -18,18 +18,20 @@ __all__ = ["add_commands", "cmd_closed_loop", "cmd_experiment"]
 
 def add_commands(sub) -> None:
     """Add the ``experiment`` subcommand to an ``argparse`` subparsers object."""
-    from ..experiments.studies import NAMES
+    from ..experiments.studies import NAMES  # noqa: PLC0415  (a command loads what it runs)
 
     p = sub.add_parser("experiment", help="run a study of the paper (tables 1-3, figures) over seeded initial states")
     p.add_argument("name", metavar="NAME", help=f"one of {', '.join(NAMES)}, all (the paper's tables), or "
                    "closed-loop (the robustness study of the closed loop, not part of all)")
     p.add_argument("--ics", type=int, default=20, help="initial states per row (default 20, as the paper)")
     p.add_argument("--seed", type=int, default=0, help="seed of the initial-state draw")
-    p.add_argument("--out", default=None, help="output folder (default results/NAME; for all, results/ with one folder per study)")
+    p.add_argument("--out", default=None,
+                   help="output folder (default results/NAME; for all, results/ with one folder per study)")
     p.add_argument("--json", action="store_true", help="print one JSON object with the rows")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.add_argument("--no-batch", action="store_true",
-                   help="solve every initial state on its own (default: a row's starts in one batched call where its solver batches)")
+                   help="solve every initial state on its own (default: a row's starts in one batched call where "
+                        "its solver batches)")
     p.add_argument("--graph-ics", type=int, default=None,
                    help="closed-loop: starts of the node-graph MPC row per system (default: --ics, at most 5; 0: none)")
     p.set_defaults(func=cmd_experiment)
@@ -41,7 +43,8 @@ def _error(msg: str) -> int:
 
 
 def cmd_experiment(args) -> int:
-    from ..experiments import studies as experiments, tables
+    from ..experiments import studies as experiments  # noqa: PLC0415  (a command loads what it runs)
+    from ..experiments import tables  # noqa: PLC0415  (a command loads what it runs)
 
     if args.name == "closed-loop":
         return cmd_closed_loop(args)
@@ -57,7 +60,7 @@ def cmd_experiment(args) -> int:
         base = Path(args.out) if args.out else Path("results") / args.name
         dirs = {args.name: base}
 
-    from tqdm import tqdm
+    from tqdm import tqdm  # noqa: PLC0415  (a command loads what it runs)
 
     bar = tqdm(total=experiments.n_solves(names, args.ics), file=sys.stderr, unit="solve",
                disable=args.no_progress, dynamic_ncols=True)
@@ -87,7 +90,8 @@ def cmd_experiment(args) -> int:
     if args.name == "all":
         base.mkdir(parents=True, exist_ok=True)
         (base / "table.md").write_text(md)
-        (base / "results.json").write_text(json.dumps({"experiments": {n: {"rows": r.rows} for n, r in results.items()}}, indent=1))
+        (base / "results.json").write_text(json.dumps({"experiments": {n: {"rows": r.rows} for n,
+                                                                       r in results.items()}}, indent=1))
 
     lines = [md]
     for n, r in results.items():
@@ -117,9 +121,9 @@ def cmd_experiment(args) -> int:
 def cmd_closed_loop(args) -> int:
     """``lca-ros experiment closed-loop``: the study, its table on stdout (``--json``: the rows),
     ``table.md``, ``results.json`` and the figure in ``--out`` (default ``results/closed-loop``)."""
-    from tqdm import tqdm
+    from tqdm import tqdm  # noqa: PLC0415  (a command loads what it runs)
 
-    from ..experiments.closed_loop import GRAPH_ICS, n_runs, run
+    from ..experiments.closed_loop import GRAPH_ICS, n_runs, run  # noqa: PLC0415  (a command loads what it runs)
 
     if args.ics < 1:
         return _error(f"--ics must be >= 1, got {args.ics}")

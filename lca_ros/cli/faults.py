@@ -9,8 +9,8 @@ __all__ = ["add_commands", "cmd_faults"]
 
 def cmd_faults(args) -> int:
     """The ``faults`` command: 0 when every trial survived, 1 otherwise."""
-    from ..faults.report import format_table, run_report
-    from ..faults.trials import TRIAL_KINDS
+    from ..faults.report import format_table, run_report  # noqa: PLC0415  (a command loads what it runs)
+    from ..faults.trials import TRIAL_KINDS  # noqa: PLC0415  (a command loads what it runs)
 
     if args.trials < 1:
         raise CliError(f"--trials must be an integer >= 1, got {args.trials}")
@@ -20,7 +20,7 @@ def cmd_faults(args) -> int:
     report = run_report(args.trials, kinds=args.kind or None, seed=args.seed, progress=not args.quiet,
                         log_root=args.log_dir)
     if args.json:
-        from ..api import jsonsafe
+        from ..api import jsonsafe  # noqa: PLC0415  (a command loads what it runs)
 
         print(jsonsafe.dumps(report))
     else:

@@ -29,9 +29,9 @@ def add_mpc_mode(p) -> None:
 
 
 def cmd_run(args) -> int:
-    from ..api.spec import split_overrides
-    from ..nodes.params import node_settings
-    from ..nodes.run import run_node
+    from ..api.spec import split_overrides  # noqa: PLC0415  (a command loads what it runs)
+    from ..nodes.params import node_settings  # noqa: PLC0415  (a command loads what it runs)
+    from ..nodes.run import run_node  # noqa: PLC0415  (a command loads what it runs)
 
     params = dict(args.ros_params or {})
     if args.mpc:
@@ -47,7 +47,7 @@ def cmd_run(args) -> int:
 def foxglove_options(args) -> dict:
     """``--foxglove [--foxglove-port PORT] [--foxglove-all]`` as launch() arguments (CliError: a port
     or --foxglove-all without --foxglove)."""
-    from ..viz.foxglove import DEFAULT_PORT
+    from ..viz.foxglove import DEFAULT_PORT  # noqa: PLC0415  (a command loads what it runs)
 
     if not args.foxglove:
         if args.foxglove_port is not None or args.foxglove_all:
@@ -58,10 +58,11 @@ def foxglove_options(args) -> dict:
 
 
 def cmd_launch(args) -> int:
-    from ..api.launcher import GraphError, launch
+    from ..api.launcher import GraphError, launch  # noqa: PLC0415  (a command loads what it runs)
 
     try:
-        s = launch(args.scenario, ic=args.ic, seed=args.seed, overrides=with_mpc_mode(parse_set(args.set), args.mpc_mode),
+        s = launch(args.scenario, ic=args.ic, seed=args.seed, overrides=with_mpc_mode(parse_set(args.set),
+                                                                                      args.mpc_mode),
                    mpc=args.mpc,
                    record=args.record, timeout=args.timeout, startup_timeout=args.startup_timeout,
                    log_dir=args.log_dir, verbose=not args.quiet, nodes=args.nodes, **foxglove_options(args))
@@ -75,7 +76,7 @@ def cmd_launch(args) -> int:
 
 
 def cmd_topic(args) -> int:
-    from ..graph import introspect as tools
+    from ..graph import introspect as tools  # noqa: PLC0415  (a command loads what it runs)
 
     if args.topic_command == "list":
         tools.topic_list(wait=args.wait, show_types=args.show_types, file=sys.stdout)
@@ -97,7 +98,7 @@ def cmd_topic(args) -> int:
 
 
 def cmd_node(args) -> int:
-    from ..graph import introspect as tools
+    from ..graph import introspect as tools  # noqa: PLC0415  (a command loads what it runs)
 
     if args.node_command == "list":
         tools.node_list(wait=args.wait, file=sys.stdout)
@@ -111,7 +112,7 @@ def cmd_node(args) -> int:
 
 
 def cmd_param(args) -> int:
-    from ..graph import params
+    from ..graph import params  # noqa: PLC0415  (a command loads what it runs)
 
     try:
         if args.param_command == "list":
@@ -132,7 +133,7 @@ def cmd_param(args) -> int:
 
 def add_commands(sub) -> None:
     """Add ``run``, ``launch``, ``topic``, ``node`` to the ``lca-ros`` sub-parsers."""
-    from ..graph.topics import NODES
+    from ..graph.topics import NODES  # noqa: PLC0415  (a command loads what it runs)
 
     node_params = ("--set also takes the node settings: the plant's (plant_rate_hz, mpc_every, noise_std, ...) and "
                    "the graph's (node_timeout, graph_id); docs/ros2.md lists them all")
@@ -167,7 +168,8 @@ def add_commands(sub) -> None:
     tsub = p.add_subparsers(dest="topic_command", required=True)
     q = tsub.add_parser("list", help="topics in the graph")
     q.add_argument("-t", "--show-types", action="store_true")
-    q.add_argument("--wait", type=float, default=3.0, help="discovery time (s), at least (then until what it sees settles)")
+    q.add_argument("--wait", type=float, default=3.0,
+                   help="discovery time (s), at least (then until what it sees settles)")
     q = tsub.add_parser("echo", help="print a topic's messages as YAML")
     q.add_argument("topic")
     q.add_argument("--once", action="store_true")
@@ -182,10 +184,12 @@ def add_commands(sub) -> None:
     p = sub.add_parser("node", help="node introspection (list, info)")
     nsub = p.add_subparsers(dest="node_command", required=True)
     q = nsub.add_parser("list", help="nodes in the graph")
-    q.add_argument("--wait", type=float, default=3.0, help="discovery time (s), at least (then until what it sees settles)")
+    q.add_argument("--wait", type=float, default=3.0,
+                   help="discovery time (s), at least (then until what it sees settles)")
     q = nsub.add_parser("info", help="a node's publishers, subscribers and services")
     q.add_argument("name", help="full node name, e.g. /lca/dual")
-    q.add_argument("--wait", type=float, default=3.0, help="discovery time (s), at least (then until what it sees settles)")
+    q.add_argument("--wait", type=float, default=3.0,
+                   help="discovery time (s), at least (then until what it sees settles)")
     p.set_defaults(func=cmd_node)
 
     p = sub.add_parser("param", help="a node's ROS parameters (list, get, set) through its parameter services")

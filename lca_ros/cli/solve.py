@@ -5,13 +5,22 @@ from __future__ import annotations
 import sys
 
 from ..api import jsonsafe
-from .common import EXIT_NOT_CONVERGED, EXIT_OK, CliError, add_problem_args, emit_summary, load_starts, parse_ic, parse_set
+from .common import (
+    EXIT_NOT_CONVERGED,
+    EXIT_OK,
+    CliError,
+    add_problem_args,
+    emit_summary,
+    load_starts,
+    parse_ic,
+    parse_set,
+)
 
 __all__ = ["add_commands", "cmd_scenarios", "cmd_solve", "solve_many"]
 
 
 def cmd_scenarios(args) -> int:
-    from ..scenarios import SCENARIOS
+    from ..scenarios import SCENARIOS  # noqa: PLC0415  (a command loads what it runs)
 
     width = max(map(len, SCENARIOS))
     for name, sc in SCENARIOS.items():
@@ -20,7 +29,7 @@ def cmd_scenarios(args) -> int:
 
 
 def cmd_solve(args) -> int:
-    from .. import api
+    from .. import api  # noqa: PLC0415  (a command loads what it runs)
 
     ic = parse_ic(args.ic)
     overrides = parse_set(args.set)
@@ -33,11 +42,11 @@ def cmd_solve(args) -> int:
 
 def solve_many(args, ic, overrides: dict) -> int:
     """``--ic A:B`` or ``--x0-file``: every start in one batched solve; exit 0 when all converged."""
-    import time
+    import time  # noqa: PLC0415  (a command loads what it runs)
 
-    import numpy as np
+    import numpy as np  # noqa: PLC0415  (a command loads what it runs)
 
-    from .. import api, scenarios
+    from .. import api, scenarios  # noqa: PLC0415  (a command loads what it runs)
 
     if args.x0_file and (isinstance(ic, range) or str(args.ic) != "0"):
         raise CliError("--x0-file and --ic exclude each other")
@@ -73,12 +82,13 @@ def _print_batch(summaries: list[dict], labels: list[int], label: str, elapsed: 
     succ = sum(s["success"] for s in summaries)
     lines = [f"{s0['scenario']} [{s0['method']}]: {len(summaries)} starts, {conv} converged, {succ} successes; "
              f"{elapsed:.2f} s ({1e3 * elapsed / len(summaries):.1f} ms per start)",
-             f"  {label:>6} {'converged':>10} {'ADMM it':>8} {'oracle':>7} {'cost':>12} {'term. err':>10} {'success':>8}"]
+             f"  {label:>6} {'converged':>10} {'ADMM it':>8} {'oracle':>7} {'cost':>12} {'term. err':>10} "
+             f"{'success':>8}"]
     for k, s in zip(labels, summaries):
-        lines.append(f"  {k:>6} {'yes' if s['converged'] else 'NO':>10} {s['admm_iterations']:>8} {s['oracle_calls']:>7}"
+        lines.append(f"  {k:>6} {'yes' if s['converged'] else 'NO':>10} {s['admm_iterations']:>8} "
+                     f"{s['oracle_calls']:>7}"
                      f" {s['cost']:>12.6g} {s['terminal_error']:>10.4f} {'yes' if s['success'] else 'no':>8}")
     print("\n".join(lines), file=file)
-
 
 
 def add_commands(sub) -> None:

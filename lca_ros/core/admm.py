@@ -1,7 +1,6 @@
 """The ADMM loop that composes the three layers, paper eq. (6), and records its history.
 
 One iteration ``k -> k+1``::
-
     (r, a)  = planner.update(C x^k + v^k, rho, u^k + w^k)        # trajectory generation (6a)
     (h, h_a) = (alpha r + (1 - alpha) C x^k, alpha a + (1 - alpha) u^k)   # over-relaxation
     (x, u)  = tracker.track(x0, h, v^k, rho, h_a, w^k, u_init=u^k) # feedback control     (6b)
@@ -30,6 +29,7 @@ Termination, in this order:
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 
 import numpy as np
 
@@ -39,10 +39,15 @@ from .options import VARIANTS, ADMMOptions, stall_iters
 from .planner import Planner
 from .problem import Problem
 from .result import DualStart, SolveResult, initial_guess, shift_plan
-from .tracker import LinearGains, TrackResult
+from .tracker import ILQRGains, LinearGains, TrackResult
+from .tracker.ilqr import ILQRTracker, solve_ilqr_baseline
+from .tracker.lqr import LQRTracker, rebase_2dof
 
 __all__ = ["VARIANTS", "ADMMOptions", "DualStart", "SolveResult", "initial_guess", "make_dual_layer", "make_tracker",
            "relaxed_target", "relaxed_track", "shift_plan", "solve_admm", "solve_ilqr", "stall_iters"]
+
+
+DEFAULT_OPTIONS = ADMMOptions()
 
 
 def make_dual_layer(problem: Problem, options: ADMMOptions, x0_traj, u0, start: DualStart | None = None) -> DualLayer:
@@ -61,10 +66,7 @@ def make_dual_layer(problem: Problem, options: ADMMOptions, x0_traj, u0, start: 
 def make_tracker(problem: Problem, options: ADMMOptions):
     """The exact LQR tracker for linear systems, iLQR otherwise."""
     if problem.is_linear and problem.full_order:
-        from .tracker.lqr import LQRTracker
-
         return LQRTracker(problem)
-    from .tracker.ilqr import ILQRTracker
 
     return ILQRTracker(problem, max_iters=int(options.tracker_iters), tol=float(options.tracker_tol))
 
@@ -86,15 +88,11 @@ def relaxed_track(tracker, alpha, x0, r, a, v, w, rho, Cx, u) -> TrackResult:
     h, h_a = relaxed_target(alpha, r, a, Cx, u)
     track = tracker.track(x0, h, v, rho, h_a, w, u_init=u)
     if float(alpha) != 1.0 and isinstance(track.gains, LinearGains):
-        from dataclasses import replace
-
-        from .tracker.lqr import rebase_2dof
-
         track = replace(track, gains=rebase_2dof(track.gains, h, r))
     return track
 
 
-def solve_admm(problem: Problem, options: ADMMOptions = ADMMOptions(), *, u_init=None,
+def solve_admm(problem: Problem, options: ADMMOptions = DEFAULT_OPTIONS, *, u_init=None,
                dual_start: DualStart | None = None, planner: Planner | None = None, tracker=None,
                callback=None) -> SolveResult:
     """Solve ``problem`` by ADMM, layer by layer (eq. 6). ``callback(k, dual_update)`` per iteration.
@@ -120,7 +118,8 @@ def solve_admm(problem: Problem, options: ADMMOptions = ADMMOptions(), *, u_init
         rho = dual.rho
         Cx = x @ C.T
         plan = planner.update(Cx + dual.v, rho, (u + dual.w) if use_a else None)
-        track = relaxed_track(tracker, relax_at(options.relax, k), problem.x0, plan.r, plan.a, dual.v, dual.w, rho, Cx, u)
+        track = relaxed_track(tracker, relax_at(options.relax, k), problem.x0, plan.r, plan.a, dual.v, dual.w, rho, Cx,
+                              u)
         x, u = track.x, track.u
         upd = dual.step(x @ C.T, plan.r, u, plan.a)
         oracle_calls += 1 + int(track.iterations)
@@ -146,8 +145,6 @@ def solve_admm(problem: Problem, options: ADMMOptions = ADMMOptions(), *, u_init
 
 def solve_ilqr(problem: Problem, max_iters: int = 200, *, u_init=None) -> SolveResult:
     """The paper's baseline: standalone iLQR on the original objective (eq. 1)."""
-    from .tracker import ILQRGains
-    from .tracker.ilqr import solve_ilqr_baseline
 
     start = time.perf_counter()
     res = solve_ilqr_baseline(problem, max_iters=max_iters, u_init=u_init)

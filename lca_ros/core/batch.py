@@ -22,6 +22,8 @@ import numpy as np
 from . import fused
 from .admm import ADMMOptions, SolveResult, solve_admm
 from .problem import Problem
+from .tracker import ILQRGains
+from .tracker.ilqr import solve_ilqr_baseline_batch
 
 __all__ = ["check_starts", "sequential_reason", "solve_admm_batch", "solve_ilqr_batch"]
 
@@ -70,8 +72,6 @@ def solve_admm_batch(problem: Problem, options: ADMMOptions, x0s, *, u_init=None
 
 def solve_ilqr_batch(problem: Problem, x0s, max_iters: int = 200, *, u_init=None) -> list[SolveResult]:
     """The standalone iLQR baseline (eq. 1) from each start of ``x0s``, in one compiled call."""
-    from .tracker import ILQRGains
-    from .tracker.ilqr import solve_ilqr_baseline_batch
 
     x0s = check_starts(problem, x0s)
     start = time.perf_counter()

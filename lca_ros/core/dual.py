@@ -138,7 +138,6 @@ def balanced_rho(rho, primal_sq, dual_sq, mu=10.0, tau=2.0, xp=np):
     return xp.where(rp > mu * s, rho * tau, xp.where(s > mu * rp, rho / tau, rho))
 
 
-
 STALL_NEVER = 2**30
 """``stall_iters`` of :class:`DualSettings` where the stall rule is off."""
 RHO_MIN = 1e-4

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 from functools import lru_cache
 
+import jax
 import numpy as np
 
 from .tracker import LinearGains
@@ -71,7 +72,6 @@ def plan_input(plan: dict, t: int, x, input_box=None, K_lqr=None, feedback: bool
 def _jacobians(dynamics):
     """Jitted ``(x, u) -> (f, df/dx)`` and ``(x, u) -> (f, df/du)`` of ``dynamics`` at step 0,
     as ``(fx, fu)`` with ``fx`` returning ``(df/dx, df/du)``."""
-    import jax
 
     f = lambda x, u: dynamics(x, u, 0)  # noqa: E731
     jac = jax.jit(lambda x, u: (jax.jacobian(f, 0)(x, u), jax.jacobian(f, 1)(x, u)))

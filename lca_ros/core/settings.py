@@ -1,7 +1,6 @@
 """Settings declared once: a dataclass field per setting, with its type, range, doc and owner.
 
 A field made by :func:`setting` carries a :class:`Setting` in its metadata::
-
     rho: float = setting(0.5, "initial ADMM penalty rho^0 of each solve", "(0, inf)", owner="dual")
 
 Everything else is derived from these declarations: the check of a value (:func:`check_value`,
@@ -24,6 +23,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import yaml
 
 __all__ = ["Interval", "Setting", "check_value", "setting", "settings_of", "show"]
 
@@ -66,7 +66,9 @@ class Interval:
     def __str__(self) -> str:
         lo = "-inf" if self.lo is None else show(self.lo)
         hi = "inf" if self.hi is None else show(self.hi)
-        return f"{'(' if self.lo_open or self.lo is None else '['}{lo}, {hi}{')' if self.hi_open or self.hi is None else ']'}"
+        left = "(" if self.lo_open or self.lo is None else "["
+        right = ")" if self.hi_open or self.hi is None else "]"
+        return f"{left}{lo}, {hi}{right}"
 
 
 @dataclass(frozen=True)
@@ -107,7 +109,8 @@ class Setting:
         if b.hi is None and b.lo is not None:
             if b.lo_open and b.lo == 0 and not self.unit:
                 return "positive and finite"
-            return f"a finite number {'>' if b.lo_open else '>='} {show(b.lo)}" + (f" ({self.unit})" if self.unit else "")
+            unit = f" ({self.unit})" if self.unit else ""
+            return f"a finite number {'>' if b.lo_open else '>='} {show(b.lo)}{unit}"
         if b.lo_open or b.hi_open:
             return f"in {b}"
         return f"a number in {b}"
@@ -159,7 +162,6 @@ def _check(s: Setting, v) -> tuple[bool, Any]:
         return isinstance(v, str) and (not s.choices or v in s.choices), v
     if s.kind is dict:
         if isinstance(v, str):  # a mapping is a YAML string where it is a ROS parameter
-            import yaml
 
             try:
                 v = yaml.safe_load(v) or {}

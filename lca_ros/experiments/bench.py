@@ -17,20 +17,27 @@ one in the same run (at most :data:`SEQUENTIAL_STARTS` of them), and the memory 
 
 from __future__ import annotations
 
+import os
 import statistics
+import sys
+import threading
 import time
 
+import jax
 import numpy as np
 
-from .. import api
-from ..api.spec import split_overrides
+from .. import api, scenarios
+from ..api.spec import InputError, split_overrides
+from ..core.fused import compile_batch, eligible
+from ..core.tracker.ilqr import solve_ilqr_baseline
 
 __all__ = ["BATCH_SCENARIOS", "BATCH_SIZES", "DEFAULT_SCENARIOS", "SEQUENTIAL_STARTS", "TRAJAX_MEASURED",
            "TRAJAX_MS_PER_ITER", "VARIANTS", "bench_batch", "bench_graph", "bench_ilqr_iteration", "bench_scenario",
            "main", "main_batch"]
 
 DEFAULT_SCENARIOS = ("linear2d", "cartpole", "cartpole-rk4", "unicycle", "unicycle-corridor", "unicycle-loworder",
-                     "unicycle-loworder-corridor", "unicycle-loworder-corridor-speed", "quadrotor", "quadrotor-loworder")
+                     "unicycle-loworder-corridor", "unicycle-loworder-corridor-speed", "quadrotor",
+                     "quadrotor-loworder")
 VARIANTS = ("ours", "paper")
 TRAJAX_MS_PER_ITER = (0.8, 1.1)  # trajax iLQR on cartpole, N = 40, this 2-core machine (the team's measurement)
 TRAJAX_MEASURED = "2026-12-13, the team's 2-core machine"  # when and where; not re-measured by the bench
@@ -46,25 +53,23 @@ def _timed(fn):
 
 
 def bench_scenario(name: str, ics: int, repeats: int, overrides: dict | None = None) -> dict:
-
     overrides = dict(overrides or {})
     specs = [api.resolve(name, ic=i, overrides=overrides) for i in range(ics)]
     _, first = _timed(lambda: api.solve(specs[0]))  # compile (cache off) + one solve
     fused, layered, oracle, iters, success = [], [], [], [], []
     for spec in specs:
         for _ in range(repeats):
-            res, dt = _timed(lambda: api.solve(spec))
+            res, dt = _timed(lambda spec=spec: api.solve(spec))
             fused.append(dt)
         oracle.append(res.oracle_calls)
         iters.append(res.iterations)
         success.append(api.summary(spec, res)["success"])
-    from ..core.fused import eligible
 
     if eligible(specs[0].problem):
         lay_specs = [api.resolve(name, ic=i, overrides={**overrides, "fused": False}) for i in range(ics)]
         api.solve(lay_specs[0])
         for spec in lay_specs:
-            _, dt = _timed(lambda: api.solve(spec))
+            _, dt = _timed(lambda spec=spec: api.solve(spec))
             layered.append(dt)
     warm = statistics.median(fused)
     return {
@@ -76,7 +81,6 @@ def bench_scenario(name: str, ics: int, repeats: int, overrides: dict | None = N
 
 def bench_ilqr_iteration(repeats: int = 30) -> list[dict]:
     """Time per iLQR iteration of the baseline (200 iterations max) after warm-up."""
-    from ..core.tracker.ilqr import solve_ilqr_baseline
 
     rows = []
     for name in ("cartpole", "unicycle", "quadrotor"):
@@ -84,7 +88,7 @@ def bench_ilqr_iteration(repeats: int = 30) -> list[dict]:
         solve_ilqr_baseline(spec.problem, max_iters=50)
         per_iter = []
         for _ in range(repeats):
-            res, dt = _timed(lambda: solve_ilqr_baseline(spec.problem, max_iters=50))
+            res, dt = _timed(lambda spec=spec: solve_ilqr_baseline(spec.problem, max_iters=50))
             per_iter.append(dt / max(res.iterations, 1))
         rows.append({"scenario": name, "ms_per_iter": 1e3 * statistics.median(per_iter)})
     return rows
@@ -95,9 +99,6 @@ class _PeakRSS:
     2 ms from ``/proc/self/statm``; ``growth`` is the peak minus the resident memory at entry."""
 
     def __enter__(self):
-        import os
-        import threading
-
         self._page = os.sysconf("SC_PAGE_SIZE")
         self.start = self.peak = self._rss()
         self._stop = threading.Event()
@@ -127,22 +128,20 @@ def bench_batch(name: str, sizes=BATCH_SIZES, seed: int = 0) -> list[dict]:
     """Per batch size: solves per second batched and one by one (the same starts, at most
     ``SEQUENTIAL_STARTS``), their ratio, iterations, and memory per start. Each batch size is
     compiled (and run for one iteration) before it is timed."""
-    from .. import api, scenarios
 
     spec = api.resolve(name, ic=0, seed=seed)
     x0s = scenarios.initial_states(name, max(sizes), seed)
-    from ..core.fused import compile_batch
 
     api.solve(spec)  # compile the single solve
     seq_times: list[float] = []
     for k in range(min(SEQUENTIAL_STARTS, max(sizes))):
-        _, dt = _timed(lambda: api.solve(api.with_x0(spec, x0s[k])))
+        _, dt = _timed(lambda k=k: api.solve(api.with_x0(spec, x0s[k])))
         seq_times.append(dt)
     rows = []
     for b in sizes:
         compile_batch(spec.problem, spec.options, b)  # compile this batch size (one iteration)
         with _PeakRSS() as mem:
-            res, dt = _timed(lambda: api.solve_batch(spec, x0s[:b]))
+            res, dt = _timed(lambda b=b: api.solve_batch(spec, x0s[:b]))
         n_seq = min(b, len(seq_times))
         seq_rate = n_seq / sum(seq_times[:n_seq])
         iters = [r.iterations for r in res]
@@ -154,8 +153,6 @@ def bench_batch(name: str, sizes=BATCH_SIZES, seed: int = 0) -> list[dict]:
 
 
 def main_batch(args) -> int:
-    import jax
-
     names = args.scenarios or list(BATCH_SCENARIOS)
     sizes = tuple(args.sizes) if getattr(args, "sizes", None) else BATCH_SIZES
     dev = jax.devices()[0]
@@ -169,7 +166,8 @@ def main_batch(args) -> int:
     for name in names:
         for r in bench_batch(name, sizes):
             print(f"{name:<16}{r['batch']:>6}{r['solves_per_s']:>10.1f}{r['sequential_per_s']:>14.1f}{r['ratio']:>7.2f}"
-                  f"{r['wall_s']:>8.2f}{r['max_iterations']:>8}{r['mean_iterations']:>9.1f}{100 * r['converged']:>5.0f}%"
+                  f"{r['wall_s']:>8.2f}{r['max_iterations']:>8}{r['mean_iterations']:>9.1f}"
+                  f"{100 * r['converged']:>5.0f}%"
                   f"{r['mem_per_start_kib']:>15.1f}", flush=True)
     print("(ratio = batched / sequential solves per second; a batch runs until its slowest start stops (max it), each"
           " start masked after its own stop; mem/start = peak resident memory growth during the call / batch size)")
@@ -177,10 +175,19 @@ def main_batch(args) -> int:
 
 
 def main(args) -> int:
-    import jax
-
     if getattr(args, "batch", False):
         return main_batch(args)
+    if getattr(args, "baseline", None):
+        from . import baseline  # noqa: PLC0415  (only with --baseline)
+
+        try:
+            rows = baseline.measure(args.baseline, args.scenarios or list(DEFAULT_SCENARIOS), args.ics, args.repeats,
+                                    progress=lambda r: print(f"  measured {r['scenario']} ({r['variant']})",
+                                                             file=sys.stderr, flush=True))
+        except ValueError as e:
+            raise InputError(str(e)) from None
+        baseline.print_rows(rows, args.baseline)
+        return 0
     jax.config.update("jax_enable_compilation_cache", False)
     names = args.scenarios or list(DEFAULT_SCENARIOS)
     print(f"lca-ros bench: {args.ics} initial states x {args.repeats} repeats per scenario; medians after warm-up")
@@ -192,8 +199,10 @@ def main(args) -> int:
         for variant in VARIANTS:
             r = bench_scenario(name, args.ics, args.repeats, {"variant": variant})
             lay = r["layered_ms"]
-            lay_s, ratio = (f"{lay:>12.1f}", f"{lay / r['fused_ms']:>7.2f}") if lay else (f"{'(same)':>12}", f"{'-':>7}")
-            print(f"{name if variant == VARIANTS[0] else '':<34}{variant:>8}{r['compile_s']:>10.2f}{r['fused_ms']:>10.1f}"
+            lay_s, ratio = (f"{lay:>12.1f}", f"{lay / r['fused_ms']:>7.2f}") if lay else (f"{'(same)':>12}",
+                                                                                          f"{'-':>7}")
+            label = name if variant == VARIANTS[0] else ""
+            print(f"{label:<34}{variant:>8}{r['compile_s']:>10.2f}{r['fused_ms']:>10.1f}"
                   f"{lay_s}{ratio}{r['oracle_calls']:>8.1f}{r['admm_iterations']:>9.1f}{100 * r['success']:>8.0f}%",
                   flush=True)
     print("(variant: ours = the defaults, paper = --set variant=paper, the paper's algorithm; solve = what"
@@ -206,11 +215,10 @@ def main(args) -> int:
     for r in bench_ilqr_iteration():
         trajax = f"{lo:.1f}-{hi:.1f}" if r["scenario"] == "cartpole" else "-"
         print(f"{r['scenario']:<34}{r['ms_per_iter']:>10.3f}{trajax:>12}")
-    print(f"(* trajax: a constant, not measured in this run: trajax's iLQR on cartpole, N = 40, measured {TRAJAX_MEASURED};"
-          " no ratio is taken against it)")
+    print("(* trajax: a constant, not measured in this run: trajax's iLQR on cartpole, N = 40, measured "
+          f"{TRAJAX_MEASURED}; no ratio is taken against it)")
     if args.graph:
         from ..api.launcher import launch  # noqa: PLC0415  (rclpy only with --graph)
-
         from .ring import ring_hop_ms  # noqa: PLC0415  (rclpy only with --graph)
 
         hop, hop_single = ring_hop_ms(), ring_hop_ms(executor="single")

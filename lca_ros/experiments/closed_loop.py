@@ -38,6 +38,13 @@ from typing import Callable
 
 import numpy as np
 
+from .. import api, scenarios
+from ..core.admm import DualStart, shift_plan, solve_admm
+from ..core.execution import hold_law, make_plan, plan_input
+from ..core.plant import INPUT_GAIN, hold_steps, make_step, violation
+from ..core.shrinking import advance, shifted_duals
+from .figures import _figure, _save
+
 __all__ = ["GRAPH_ICS", "HOLD_S", "LAWS", "MISMATCH_FACTORS", "MPC_EVERY", "MPC_MAX_ITERS", "NOISE_STDS",
            "PLANT_SUBSTEPS", "SCALED_PARAMS", "SYSTEMS", "VIOLATION_TOL", "figure", "in_process_row", "markdown",
            "mismatch_for", "n_runs", "run", "run_graph_row", "run_law", "run_system", "Setting", "settings"]
@@ -74,7 +81,6 @@ def settings() -> list[Setting]:
 
 def mismatch_for(system: str, factor: float) -> dict:
     """The plant's ``mismatch`` parameter for ``factor`` (ValueError unless ``factor > 0``)."""
-    from ..core.plant import INPUT_GAIN
 
     factor = float(factor)
     if not (np.isfinite(factor) and factor > 0):
@@ -88,10 +94,6 @@ def run_law(problem, options, nominal, law: str, step_fn: Callable, noise_std: f
             rng: np.random.Generator, hold: int) -> tuple[np.ndarray, int, int]:
     """One closed loop of ``law`` from ``problem.x0`` with the nominal solve ``nominal``: the
     final state, the steps whose state violated a constraint, and the MPC re-solves."""
-    from ..core.admm import DualStart, shift_plan, solve_admm
-    from ..core.execution import hold_law, make_plan, plan_input
-    from ..core.shrinking import advance, shifted_duals
-    from ..core.plant import violation
 
     N = problem.N
     plan, start = make_plan(nominal.x, nominal.u, nominal.gains, nominal.r), 0
@@ -135,8 +137,6 @@ def _row(system, law, setting, source, errors, radius, violations, constrained, 
 
 def run_system(system: str, n_ics: int, seed: int, progress: Callable[[str], None] | None = None) -> list[dict]:
     """The in-process rows of one system: every law under every :func:`settings` plant."""
-    from .. import api, scenarios
-    from ..core.plant import hold_steps, make_step
 
     spec = api.resolve(system, seed=seed)
     x0s = scenarios.initial_states(system, n_ics, seed)
@@ -163,9 +163,7 @@ def run_system(system: str, n_ics: int, seed: int, progress: Callable[[str], Non
 
 def run_graph_row(system: str, graph_ics: int, seed: int, progress=None) -> dict:
     """The MPC row at the nominal plant through the node graph, from starts ``0 .. graph_ics-1``."""
-    from ..api.launcher import launch
-
-    from ..api.launcher import GraphError
+    from ..api.launcher import GraphError, launch  # noqa: PLC0415  (rclpy only for the graph row)
 
     errors, violations, failures = [], [], []
     for i in range(graph_ics):
@@ -180,7 +178,6 @@ def run_graph_row(system: str, graph_ics: int, seed: int, progress=None) -> dict
         violations.append(int(cl["constraint_violations"]))
         if progress is not None:
             progress(f"{system} mpc graph ic {i}")
-    from .. import api
 
     problem = api.resolve(system, seed=seed).problem
     radius = problem.success_radius
@@ -262,7 +259,6 @@ def markdown(rows: list[dict], n_ics: int, seed: int) -> str:
 def figure(rows: list[dict], path) -> Path:
     """Success rate against the mismatch factor: a panel per system, a line per law (the graph's
     nominal MPC row as a marker)."""
-    from .figures import _figure, _save
 
     systems = list(dict.fromkeys(r["system"] for r in rows))
     fig = _figure(ncols=len(systems), width=3.2, height=3.0)

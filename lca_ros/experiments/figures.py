@@ -320,4 +320,5 @@ def make_figures(res) -> tuple[list[str], dict[str, str]]:
     try:
         return fn(res, out), {}
     except Exception as e:  # noqa: BLE001 - a broken plot must not lose the table
-        return [f for f in res.experiment.figures if (out / f).exists()], {res.experiment.name: f"{type(e).__name__}: {e}"}
+        made = [f for f in res.experiment.figures if (out / f).exists()]
+        return made, {res.experiment.name: f"{type(e).__name__}: {e}"}

@@ -5,13 +5,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..core.stochastic import closed_loop_rollouts, lqr_gain, open_loop_rollouts
+
 __all__ = ["noisy_closed_loop"]
 
 
 def noisy_closed_loop(spec, result, seed: int, ic: int, n_rollouts: int = 1, stream: int = 0):
     """``(closed-loop states, open-loop states)``, each ``[n_rollouts, N+1, n]``, with
     ``K_LQR = lqr_gain(A, B, C^T Q_0 C, R)`` and the noise of ``default_rng([seed, ic, stream])``."""
-    from ..core.stochastic import closed_loop_rollouts, lqr_gain, open_loop_rollouts
 
     p = spec.problem
     C = np.asarray(p.C)

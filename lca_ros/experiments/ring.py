@@ -17,6 +17,7 @@ import time
 
 import numpy as np
 
+from ..graph.env import ros_environment
 from ..graph.node import RosNode
 from ..graph.qos import QOS_PROTOCOL
 from ..nodes import protocol as c
@@ -68,7 +69,6 @@ def _member(role: int, rounds: int, timeout: float = 60.0) -> None:
 def ring_hop_ms(rounds: int = 500, timeout: float = 60.0, executor: str = "events") -> float:
     """Median milliseconds per hop around a three-process ring (see the module docstring); ``executor``
     ``events`` (rclpy's C++ EventsExecutor, the nodes' default) or ``single`` (SingleThreadedExecutor)."""
-    from ..graph.env import ros_environment
 
     cmd = [sys.executable, "-m", "lca_ros.experiments.ring"]
     env = dict(ros_environment(), LCA_ROS_RCLPY_EXECUTOR=executor)

@@ -38,6 +38,7 @@ import numpy as np
 from .. import api
 from .. import scenarios as _scenarios
 from ..scenarios.data import experiments as experiments_data
+from . import figures as _figures
 from . import tables
 from .noisy import noisy_closed_loop
 from .paper import VARIANT_SUFFIX
@@ -89,7 +90,8 @@ def _experiment(name: str, d: dict) -> Experiment:
                       with_paper_variant(rows) if d.get("paper_variant", True) else rows, tuple(d.get("figures", ())))
 
 
-EXPERIMENTS: dict[str, Experiment] = {name: _experiment(name, d) for name, d in experiments_data()["experiments"].items()}
+EXPERIMENTS: dict[str, Experiment] = {name: _experiment(name, d) for name,
+                                      d in experiments_data()["experiments"].items()}
 """The studies of ``sim/experiments.yaml``, in its order."""
 NAMES = tuple(EXPERIMENTS)
 
@@ -296,8 +298,6 @@ def run_experiment(name: str, n_ics: int = 20, seed: int = 0, out_dir: str | Pat
         res.elapsed_s = time.perf_counter() - t0
         _write_json(json_path, res.to_json(complete=False))
     if figures:
-        from . import figures as _figures
-
         res.files, res.figure_errors = _figures.make_figures(res)
     res.elapsed_s = time.perf_counter() - t0
     (out / "table.md").write_text(tables.markdown(exp.name, exp.title, res.rows, n_ics, seed, table_notes(res)))

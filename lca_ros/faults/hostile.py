@@ -12,7 +12,9 @@ import threading
 import time
 
 import numpy as np
+from rclpy.serialization import serialize_message
 
+from ..graph.node import RosNode
 from ..graph.qos import QOS_LATCHED, QOS_PROTOCOL, QOS_READER
 from ..graph.topics import TOPICS as GRAPH_TOPICS
 from ..nodes import protocol as c
@@ -49,6 +51,7 @@ READERS = {
     T["solution/reference"]: 2, T["solution/trajectory"]: 2, T["goal"]: 1, T["plant/summary"]: 1, T["plant/state"]: 1,
 }
 
+
 def _pose(x: float, y: float):
     return c.PoseStamped(header=c.make_header(c.FRAME), pose=c.Pose(
         position=c.Point(x=float(x), y=float(y), z=0.0), orientation=c.Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)))
@@ -81,7 +84,6 @@ def _valid(problem, topic: str, i: int):
 
 def _distort(kind: str, problem, topic: str, i: int, rng):
     """One hostile payload of ``kind`` for ``topic`` (a message, raw bytes, or None: not for this topic)."""
-    from rclpy.serialization import serialize_message
 
     base = _valid(problem, topic, i)
     if kind == "layout":  # another type's bytes under this type name
@@ -181,8 +183,6 @@ class Injector:
         self.thread.join(timeout=30)
 
     def _run(self) -> None:
-        from ..graph.node import RosNode
-
         node = RosNode(self.node_name)
         try:
             pubs = {}

@@ -9,6 +9,9 @@ import sys
 import time
 
 import numpy as np
+from tqdm import tqdm
+
+from .trials import TRIAL_KINDS, Context
 
 __all__ = ["format_table", "run_report"]
 
@@ -16,9 +19,6 @@ __all__ = ["format_table", "run_report"]
 def run_report(trials: int = 3, kinds: list[str] | None = None, seed: int = 0, progress: bool = True,
                log_root: str | None = None) -> dict:
     """Run ``trials`` trials of each kind (all of :data:`TRIAL_KINDS`, or ``kinds``): the rows of the table."""
-    from tqdm import tqdm
-
-    from .trials import TRIAL_KINDS, Context
 
     names = list(TRIAL_KINDS) if kinds is None else kinds
     unknown = [k for k in names if k not in TRIAL_KINDS]
@@ -55,10 +55,12 @@ def _row(name: str, what: str, results: list) -> dict:
 def format_table(report: dict) -> str:
     """The report as a text table."""
     head = ("trial kind", "trials", "survived", "identical", "median penalty s")
-    lines = [[f"{r['kind']}: {r['what']}", str(r["trials"]), str(r["survived"]), "-" if r["identical"] is None else str(r["identical"]),
+    lines = [[f"{r['kind']}: {r['what']}", str(r["trials"]), str(r["survived"]),
+              "-" if r["identical"] is None else str(r["identical"]),
               "-" if r["median_penalty_s"] is None else f"{r['median_penalty_s']:.2f}"] for r in report["rows"]]
     width = [max(len(h), *(len(l[i]) for l in lines)) for i, h in enumerate(head)]
-    fmt = lambda cells: "  ".join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in enumerate(zip(cells, width)))  # noqa: E731
+    fmt = lambda cells: "  ".join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in enumerate(zip(cells,
+                                                                                                      width)))  # noqa: E731
     out = [fmt(head), fmt(["-" * w for w in width]), *(fmt(l) for l in lines)]
     out.append(f"{report['scenario']}: loopback run {report['loopback_run_s']:.1f} s, "
                f"{report['loopback_iterations']} ADMM iterations; {report['total_s'] / 60:.1f} min in all. "

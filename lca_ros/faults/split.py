@@ -22,6 +22,8 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from ..api.processes import remote_commands, set_args
+from ..api.spec import new_graph_id
 from .netns import Host, LinkCounters, TwoHosts
 
 __all__ = ["HOST_A_NODES", "SplitError", "SplitRun", "host_env", "solve_split"]
@@ -79,15 +81,13 @@ def solve_split(hosts: TwoHosts, scenario: str, ic: int = 0, seed: int = 0, over
     ``loss`` % of the UDP packets entering host B dropped (``launcher_args``: more ``lca-ros launch``
     arguments, e.g. ``--record DIR``); SplitError when the launcher fails
     (exit other than 0 or 3) or does not finish within ``timeout`` s."""
-    from ..api.launcher import _set_args, remote_commands
 
     log_dir = Path(log_dir or tempfile.mkdtemp(prefix="lca_ros_split_"))
     log_dir.mkdir(parents=True, exist_ok=True)
-    from ..api.spec import new_graph_id
 
     overrides = {"graph_id": new_graph_id(), **dict(overrides or {})}  # one graph id on both hosts
     launcher = [sys.executable, "-m", "lca_ros", "launch", scenario, "--ic", str(ic), "--seed", str(seed),
-                *_set_args(overrides), "--nodes", ",".join(HOST_A_NODES), "--json",
+                *set_args(overrides), "--nodes", ",".join(HOST_A_NODES), "--json",
                 "--log-dir", str(log_dir / "a"), *launcher_args]
     hosts.set_loss(loss, "b")
     try:

@@ -13,6 +13,7 @@ Another kind (loss, two hosts) is one more entry.
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -22,9 +23,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .. import api
+from ..api.launcher import GraphError, launch
+from ..graph.node import RosNode
 from ..graph.qos import QOS_READER
 from ..graph.topics import TOPICS, node_name
 from ..nodes import protocol as c
+from . import netns
+from .hostile import KINDS, Injector, hostile_batches
+from .split import SplitError, solve_split
 
 __all__ = ["ALL_NODES", "FAULT_SOLVE", "LAYER_NODES", "MPC_STEPS", "NODE_TIMEOUT_S", "SCENARIO",
            "SPLIT_NODE_TIMEOUT_S", "T", "TRIAL_KINDS", "alive", "Context", "hostile_input", "launcher_kill",
@@ -67,9 +74,6 @@ class Context:
 
     @classmethod
     def create(cls, scenario: str = SCENARIO, log_root: str | None = None) -> "Context":
-        from .. import api
-        from ..api.launcher import launch
-
         launch(scenario, verbose=False)  # warm (JIT caches), then the timed loopback run
         t0 = time.monotonic()
         out = launch(scenario, verbose=False)
@@ -113,8 +117,6 @@ class _Trigger:
             self.action()
 
     def _run(self) -> None:
-        from ..graph.node import RosNode
-
         node = RosNode("/lca_faults/trigger")
         try:
             if self.iteration is not None:
@@ -133,7 +135,6 @@ def node_fault(ctx: Context, rng, index: int, sig: int, mpc: bool, name: str | N
                record: str | None = None) -> Trial:
     """SIGKILL or SIGSTOP of one node (the trial index picks it, cycling) at a random ADMM
     iteration of the first solve, or with ``mpc`` at a random plant step of the closed loop."""
-    from ..api.launcher import GraphError, launch
 
     name = name or ALL_NODES[index % len(ALL_NODES)]
     if mpc and name == "plant" and index % 2:  # the plant's two faults during MPC alternate with the layers'
@@ -183,7 +184,6 @@ def node_fault(ctx: Context, rng, index: int, sig: int, mpc: bool, name: str | N
 def launcher_kill(ctx: Context, rng, index: int) -> Trial:
     """SIGKILL of ``lca-ros launch --mpc`` itself at a random time of its closed loop: every node
     must notice (its parent is gone) and exit on its own within ``node_timeout``."""
-    import re
 
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     cmd = [sys.executable, "-m", "lca_ros", "launch", ctx.scenario, "--mpc", "--set", f"node_timeout={NODE_TIMEOUT_S}",
@@ -226,9 +226,6 @@ def hostile_input(ctx: Context, rng, index: int, kind: str, count: int = 1000) -
     """``count`` hostile samples of ``kind`` per topic the nodes read (:mod:`.hostile`), sent by a
     foreign participant once the first solve starts: no node may die, and the answer is the
     loopback run's."""
-    from .. import api
-    from ..api.launcher import GraphError, launch
-    from .hostile import Injector, hostile_batches
 
     problem = api.resolve(ctx.scenario, 0, 0).problem
     batches = hostile_batches(kind, problem, count, seed=int(rng.integers(2**31)))
@@ -253,8 +250,6 @@ def split_trial(ctx: Context, rng, index: int, loss: int) -> Trial:
     namespace, tracker and plant in the other, a veth pair between, static peers, UDP only), with
     ``loss`` % of the UDP packets entering the second dropped at random (nftables): the answer must
     be the loopback run's; the penalty is the graph's solve time over the loopback one's."""
-    from . import netns
-    from .split import SplitError, solve_split
 
     why = netns.missing()
     if why:
@@ -272,8 +267,6 @@ def split_trial(ctx: Context, rng, index: int, loss: int) -> Trial:
 
 
 def _kinds() -> dict:
-    from .hostile import KINDS
-
     out = {
         "kill": ("SIGKILL of a node at an ADMM iteration",
                  lambda ctx, rng, i: node_fault(ctx, rng, i, signal.SIGKILL, False)),
@@ -284,8 +277,10 @@ def _kinds() -> dict:
         "kill-launcher": ("SIGKILL of the launcher (MPC)", launcher_kill),
         "two-hosts": ("the graph split across two hosts (network namespaces, a veth pair)",
                       lambda ctx, rng, i: split_trial(ctx, rng, i, 0)),
-        "loss-10": ("two hosts, 10 % of UDP packets into one dropped", lambda ctx, rng, i: split_trial(ctx, rng, i, 10)),
-        "loss-30": ("two hosts, 30 % of UDP packets into one dropped", lambda ctx, rng, i: split_trial(ctx, rng, i, 30)),
+        "loss-10": ("two hosts, 10 % of UDP packets into one dropped", lambda ctx, rng, i: split_trial(ctx, rng, i,
+                                                                                                       10)),
+        "loss-30": ("two hosts, 30 % of UDP packets into one dropped", lambda ctx, rng, i: split_trial(ctx, rng, i,
+                                                                                                       30)),
     }
     for kind, what in KINDS.items():
         out[f"input-{kind}"] = (what, (lambda k: lambda ctx, rng, i: hostile_input(ctx, rng, i, k))(kind))

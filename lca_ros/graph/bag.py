@@ -12,6 +12,7 @@ with the installed ``lca_msgs`` ``.msg`` files added) and the RIHS01 type hash, 
 from __future__ import annotations
 
 import json
+import sys
 import threading
 import time
 from collections.abc import Iterator, Mapping, Sequence
@@ -19,16 +20,22 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
+from rclpy.serialization import deserialize_message
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+from .msgs import message_class
+from .node import RosNode
+from .qos import QoSProfile
 
 __all__ = ["BagRecorder", "read_bag", "bag_topics", "typestore", "type_hash"]
 
 
 def _share(pkg: str) -> Path:
     """``<prefix>/share/<pkg>`` of an installed interface package."""
-    import sys
 
-    for root in (Path(sys.prefix), *[Path(p) for p in __import__("os").environ.get("AMENT_PREFIX_PATH", "").split(":") if p]):
+    for root in (Path(sys.prefix), *[Path(p) for p in __import__("os").environ.get("AMENT_PREFIX_PATH",
+                                                                                   "").split(":") if p]):
         if (root / "share" / pkg).is_dir():
             return root / "share" / pkg
     raise ValueError(f"interface package {pkg!r} is not installed")
@@ -37,7 +44,6 @@ def _share(pkg: str) -> Path:
 @lru_cache(maxsize=1)
 def typestore():
     """rosbags' ROS 2 Jazzy typestore with ``lca_msgs`` registered from its installed ``.msg`` files."""
-    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
     store = get_typestore(Stores.ROS2_JAZZY)
     types: dict = {}
@@ -76,10 +82,6 @@ class BagRecorder:
         self._subs: dict = {}
 
     def start(self) -> "BagRecorder":
-        from .msgs import message_class
-        from .node import RosNode
-        from .qos import QoSProfile
-
         store = typestore()
         self._writer.open()
         self._node = RosNode("/_lca_recorder")
@@ -132,11 +134,9 @@ def read_bag(path: str | Path, topics: Sequence[str] | None = None, raw: bool = 
              ) -> Iterator[tuple[str, int, Any]]:
     """Yield ``(topic, timestamp_ns, message)`` from a bag in time order, decoded with the
     generated classes (``raw``: the CDR bytes as stored)."""
-    from rclpy.serialization import deserialize_message
-
-    from .msgs import message_class
 
     with Reader(path) as reader:
         conns = [c for c in reader.connections if topics is None or c.topic in topics]
         for conn, stamp, data in reader.messages(connections=conns):
-            yield conn.topic, stamp, bytes(data) if raw else deserialize_message(bytes(data), message_class(conn.msgtype))
+            yield conn.topic, stamp, bytes(data) if raw else deserialize_message(bytes(data),
+                                                                                 message_class(conn.msgtype))

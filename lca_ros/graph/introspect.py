@@ -12,24 +12,29 @@ from __future__ import annotations
 
 import array
 import math
+import statistics
 import sys
 import time
 from collections import deque
 from typing import Any, TextIO
+
+import yaml
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.validate_full_topic_name import validate_full_topic_name
+
+from .msgs import message_class
+from .node import RosNode, split_node_name
 
 __all__ = ["topic_list", "topic_echo", "topic_hz", "node_list", "node_info", "msg_to_dict", "msg_to_yaml",
            "validate_topic"]
 
 
 def _tool_node():
-    from .node import RosNode
-
     return RosNode(f"/_lca_cli_{int(time.time() * 1e3) % 10**9}")
 
 
 def validate_topic(topic: str) -> str:
     """``topic`` if it is a valid absolute or relative ROS topic name, else ValueError with the reason."""
-    from rclpy.validate_full_topic_name import validate_full_topic_name
 
     try:
         validate_full_topic_name(topic if topic.startswith("/") else "/" + topic)
@@ -92,8 +97,6 @@ def msg_to_dict(msg: Any, no_arr: bool = False, field_type: str = "") -> Any:
 
 
 def _dumper():
-    import yaml
-
     class Dumper(yaml.SafeDumper):
         pass
 
@@ -107,7 +110,6 @@ def _dumper():
 
 def msg_to_yaml(msg: Any, no_arr: bool = False) -> str:
     """YAML text of a message, as ``ros2 topic echo`` prints it (without the ``---``)."""
-    import yaml
 
     return yaml.dump(msg_to_dict(msg, no_arr), Dumper=_dumper(), sort_keys=False, default_flow_style=False,
                      allow_unicode=True)
@@ -116,9 +118,6 @@ def msg_to_yaml(msg: Any, no_arr: bool = False) -> str:
 # --------------------------------------------------------------------------- echo / hz
 def _subscribe(node, topic: str, callback, timeout: float | None):
     """A subscription to ``topic`` with the publisher's type and a QoS that matches it."""
-    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-
-    from .msgs import message_class
 
     validate_topic(topic)
     deadline = None if timeout is None else time.monotonic() + timeout
@@ -189,7 +188,6 @@ def topic_hz(topic: str, window: int = 10_000, duration: float | None = 5.0, fil
 
 def _print_rate(stamps: deque[float], file: TextIO | None) -> float | None:
     """Print ``average rate`` and the interval statistics as ``ros2 topic hz`` does; the rate."""
-    import statistics
 
     if len(stamps) < 2:
         if file is not None:
@@ -227,7 +225,6 @@ def node_list(wait: float = 1.0, file: TextIO | None = None) -> list[str]:
 
 def node_info(full_name: str, wait: float = 1.0, file: TextIO | None = None) -> dict[str, dict[str, list[str]]]:
     """Publishers, subscribers and services of node ``full_name``, as ``ros2 node info`` prints them."""
-    from .node import split_node_name
 
     ns, name = split_node_name(full_name)
     node = _tool_node()

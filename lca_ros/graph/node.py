@@ -16,6 +16,7 @@ service's result and changes nothing.
 
 from __future__ import annotations
 
+import os
 import threading
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
@@ -26,6 +27,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.exceptions import ParameterException
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node as _RclpyNode
+from rclpy.signals import SignalHandlerOptions
 
 from . import env as ros_env
 from .msgs import message_class
@@ -41,7 +43,6 @@ def init(args: Sequence[str] | None = None) -> None:
     with _lock:
         if not rclpy.ok():
             ros_env.apply()
-            from rclpy.signals import SignalHandlerOptions
 
             # the process's own SIGINT/SIGTERM handling decides when to stop (lca_ros.nodes.common)
             # never sys.argv: `--ros-args -p` values reach the nodes as declared defaults, typed
@@ -65,11 +66,10 @@ def _make_executor():
     """rclpy's C++ EventsExecutor (Jazzy, ``rclpy.experimental``) where it loads, else the
     SingleThreadedExecutor (``LCA_ROS_RCLPY_EXECUTOR=single`` picks it): the Python executor
     rebuilds its wait set on every ``spin_once``, which costs more than a message hop."""
-    import os
 
     if os.environ.get("LCA_ROS_RCLPY_EXECUTOR", "events") != "single":
         try:
-            from rclpy.experimental import EventsExecutor
+            from rclpy.experimental import EventsExecutor  # noqa: PLC0415  (optional: the SingleThreadedExecutor otherwise)
 
             return EventsExecutor()
         except (ImportError, AttributeError):

@@ -10,6 +10,13 @@ from __future__ import annotations
 import time
 from typing import Any
 
+import yaml
+from rcl_interfaces.msg import ParameterType
+from rclpy.parameter import Parameter, parameter_value_to_python
+from rclpy.parameter_client import AsyncParameterClient
+
+from .introspect import _tool_node
+
 __all__ = ["ParamError", "param_list", "param_get", "param_set", "parse_value"]
 
 
@@ -23,7 +30,6 @@ class ParamError(RuntimeError):
 
 def parse_value(text: str) -> Any:
     """A command-line value as ``ros2 param set`` reads it (YAML: ``10`` int, ``1e-3`` float, ``true``)."""
-    import yaml
 
     value = yaml.safe_load(text)
     if isinstance(value, str):
@@ -36,10 +42,6 @@ def parse_value(text: str) -> Any:
 
 class _Client:
     def __init__(self, node_name: str, timeout: float) -> None:
-        from rclpy.parameter_client import AsyncParameterClient
-
-        from .introspect import _tool_node
-
         self.timeout = timeout
         self.node = _tool_node()
         self.name = node_name
@@ -62,8 +64,6 @@ class _Client:
 
 
 def _value(pv) -> Any:
-    from rclpy.parameter import parameter_value_to_python
-
     return parameter_value_to_python(pv)
 
 
@@ -85,8 +85,6 @@ def param_list(node_name: str, timeout: float = 5.0) -> dict[str, dict]:
 
 
 def param_get(node_name: str, name: str, timeout: float = 5.0) -> Any:
-    from rcl_interfaces.msg import ParameterType
-
     c = _Client(node_name, timeout)
     try:
         values = c.call(c.client.get_parameters([name])).values
@@ -99,9 +97,6 @@ def param_get(node_name: str, name: str, timeout: float = 5.0) -> Any:
 
 def param_set(node_name: str, name: str, value: Any, timeout: float = 5.0) -> None:
     """Set ``name``; ParamError with the node's reason when it refuses."""
-    from rclpy.parameter import Parameter
-
-    from rcl_interfaces.msg import ParameterType
 
     c = _Client(node_name, timeout)
     try:

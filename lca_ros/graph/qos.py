@@ -49,13 +49,11 @@ QOS_HEARTBEAT = QoSProfile(depth=1)
 
 def to_rclpy(profile: QoSProfile):
     """The ``rclpy.qos.QoSProfile`` of ``profile``."""
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy  # noqa: PLC0415  (rclpy only where a node is made)
-    from rclpy.qos import QoSProfile as RclQoS  # noqa: PLC0415
-    from rclpy.qos import ReliabilityPolicy  # noqa: PLC0415
+    from rclpy import qos  # noqa: PLC0415  (rclpy only where a node is made: the table is read without it)
 
-    return RclQoS(
-        history=HistoryPolicy.KEEP_LAST if profile.depth > 0 else HistoryPolicy.KEEP_ALL,
+    return qos.QoSProfile(
+        history=qos.HistoryPolicy.KEEP_LAST if profile.depth > 0 else qos.HistoryPolicy.KEEP_ALL,
         depth=max(1, int(profile.depth)),
-        reliability=ReliabilityPolicy.RELIABLE if profile.reliable else ReliabilityPolicy.BEST_EFFORT,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL if profile.transient_local else DurabilityPolicy.VOLATILE,
+        reliability=qos.ReliabilityPolicy.RELIABLE if profile.reliable else qos.ReliabilityPolicy.BEST_EFFORT,
+        durability=qos.DurabilityPolicy.TRANSIENT_LOCAL if profile.transient_local else qos.DurabilityPolicy.VOLATILE,
     )

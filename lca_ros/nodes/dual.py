@@ -1,7 +1,8 @@
 """``/lca/dual``: the coordination layer, paper eq. (6c), one ADMM iteration per Trajectory.
 
 Parameters (ROS, the ADMM options it owns, :mod:`.params`): ``rho``, ``tol``, ``max_iters`` and the
-rho rule's settings; a change applies from the next solve. On ``SolveRequest(s)`` it builds the :class:`~lca_ros.core.dual.DualLayer` as
+rho rule's settings; a change applies from the next solve. On ``SolveRequest(s)`` it builds the
+:class:`~lca_ros.core.dual.DualLayer` as
 :func:`~lca_ros.core.admm.solve_admm` does (:func:`~lca_ros.core.admm.make_dual_layer`)
 and publishes ``Dual(s, 0)``; a ``warm_start`` request (receding horizon) starts from the previous
 solve's ``v``, ``w``, ``rho`` advanced by ``shift`` steps (with a ``start_step``, shrinking horizon:

@@ -7,7 +7,8 @@ On ``SolveRequest(s)``: ``(x^0, u^0) = initial_guess(problem, u_init)``. On ``Du
 
 until ``Dual(s, k).converged`` or ``.finished``. Also publishes ``r`` as a Path on
 ``/lca/viz/reference_path`` and, latched, the constraint sets as markers on ``/lca/viz/constraints``
-(:mod:`lca_ros.viz.markers`: at start, then around each solve's final plan). An infeasible planning problem is fatal (exit code 2).
+(:mod:`lca_ros.viz.markers`: at start,
+ then around each solve's final plan). An infeasible planning problem is fatal (exit code 2).
 """
 
 from __future__ import annotations

@@ -24,8 +24,17 @@ from ..graph.arrays import to_field
 from ..graph.topics import LAUNCHER, TOPICS, node_name
 from ..scenarios import plant_settings
 from .params import declare
-from .protocol import (PlantState, String, goal_rejected, make_header, parse_reference, parse_trajectory, path_msg,
-                       positions, request_msg)
+from .protocol import (
+    PlantState,
+    String,
+    goal_rejected,
+    make_header,
+    parse_reference,
+    parse_trajectory,
+    path_msg,
+    positions,
+    request_msg,
+)
 from .rejections import guarded, reject, rejection_log
 from .solver import ProblemCache, drop_older
 

@@ -26,7 +26,8 @@ __all__ = ["MAX_GOAL_ABS", "Dual", "Header", "MarkerArray", "Path", "PlantState"
 
 # ---- the message classes (rosidl-generated: lca_msgs, std/geometry/nav/visualization msgs) -------
 _m = messages()
-Reference, Trajectory, Dual, PlantState, SolveRequest = _m.Reference, _m.Trajectory, _m.Dual, _m.PlantState, _m.SolveRequest
+Reference, Trajectory, Dual, PlantState = _m.Reference, _m.Trajectory, _m.Dual, _m.PlantState
+SolveRequest = _m.SolveRequest
 String, Header, Time = _m.String, _m.Header, _m.Time
 PoseStamped, Pose, Point, Quaternion, Path = _m.PoseStamped, _m.Pose, _m.Point, _m.Quaternion, _m.Path
 MarkerArray = _m.MarkerArray
@@ -152,7 +153,8 @@ def request_msg(solve_id: int, x0, m: int, u_init=None, goal=None, warm_shift: i
                 max_iterations: int = 0, deadline: float = 0.0, start_step: int = 0, graph_id: int = 0):
     """``graph_id``: the requesting graph's (0: none); ``start_step``: the original time step the
     plan starts at (shrinking horizon; 0: none); ``warm_shift``: steps the previous plan
-    advanced, to warm-start the duals (None: cold); ``max_iterations``: this solve's ADMM budget (0: the options' ``max_iters``); ``deadline``:
+    advanced, to warm-start the duals (None: cold); ``max_iterations``: this solve's ADMM budget (0: the
+    options' ``max_iters``); ``deadline``:
     its time budget in seconds from the stamp (0: none)."""
     x0 = np.asarray(x0, dtype=float)
     return SolveRequest(header=make_header(FRAME), solve_id=int(solve_id), state_dim=x0.size, x0=to_field(x0),

@@ -35,7 +35,8 @@ def reject(obj, msg, reason: str) -> None:
     name = getattr(obj, "read_topics", READ_TOPICS).get(kind)
     topic = kind if name is None else full_name(name, obj.node.namespace)
     where = f"solve {getattr(msg, 'solve_id', '?')}, iteration {getattr(msg, 'iteration', '?')}"
-    rejection_log(obj).warn(topic, f"{kind}: {reason}", line=f"rejected a sample on {topic}: {kind} ({where}): {reason}")
+    rejection_log(obj).warn(topic, f"{kind}: {reason}",
+                            line=f"rejected a sample on {topic}: {kind} ({where}): {reason}")
 
 
 def guarded(method):

@@ -21,11 +21,11 @@ def node_class(name: str):
     if name == "planner":
         from .planner import PlannerNode as cls  # noqa: PLC0415  (one layer's code per process)
     elif name == "tracker":
-        from .tracker import TrackerNode as cls  # noqa: PLC0415
+        from .tracker import TrackerNode as cls  # noqa: PLC0415  (one layer per process)
     elif name == "dual":
-        from .dual import DualNode as cls  # noqa: PLC0415
+        from .dual import DualNode as cls  # noqa: PLC0415  (one layer per process)
     elif name == "plant":
-        from .plant import PlantNode as cls  # noqa: PLC0415
+        from .plant import PlantNode as cls  # noqa: PLC0415  (one layer per process)
     else:
         raise ValueError(f"unknown node {name!r}; expected one of {list(NODES)}")
     return cls

@@ -253,5 +253,3 @@ class SolverNode:
 
     def advance(self) -> None:  # pragma: no cover - each node defines its layer's step
         raise NotImplementedError
-
-

@@ -21,8 +21,8 @@ import numpy as np
 from ..core.admm import ADMMOptions
 from ..core.problem import Problem
 from . import data as _data
-from .data import plant_settings
 from . import schema
+from .data import plant_settings
 from .schema import COST_FORMS, dynamics_for
 
 __all__ = ["COST_FORMS", "SCENARIOS", "Scenario", "dynamics_for", "get", "initial_state", "initial_states",

@@ -11,6 +11,8 @@ import dataclasses
 from functools import lru_cache
 from pathlib import Path
 
+import yaml
+
 from ..core.plant import PlantSettings
 
 __all__ = ["CLONE", "PACKAGED", "experiments", "plant_defaults", "plant_settings", "read_yaml", "scenario_files",
@@ -30,7 +32,6 @@ def sim_dir() -> Path:
 
 def read_yaml(path: Path):
     """A YAML file's content; ``ValueError`` naming the file where it is not valid YAML."""
-    import yaml
 
     try:
         return yaml.safe_load(Path(path).read_text())

@@ -242,7 +242,8 @@ def build(data: dict, x0=None, horizon=None, cost_form=None, goal=None, **params
         raise ValueError(f"unknown cost_form {cost_form!r}; expected one of {list(COST_FORMS)}")
     success = {"indices": list(range(system.n)), "angles": [], "radius": 0.5, **_mapping(data, "success")}
     index = tuple(int(i) for i in success["indices"])
-    Q = np.concatenate([np.tile(float(costs["stage"]) * np.eye(q), (N, 1, 1)), float(costs["terminal"]) * np.eye(q)[None]])
+    Q = np.concatenate([np.tile(float(costs["stage"]) * np.eye(q), (N, 1, 1)),
+                        float(costs["terminal"]) * np.eye(q)[None]])
     if data.get("track"):
         if goal is not None:
             raise ValueError(f"{data.get('name', sys_name)} tracks the {data['track']} s_t: it takes no goal")

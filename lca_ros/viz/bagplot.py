@@ -12,6 +12,17 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.collections import LineCollection
+from matplotlib.figure import Figure
+from matplotlib.patches import Circle, Rectangle
+from rosbags.rosbag2 import ReaderError
+from visualization_msgs.msg import Marker
+
+from ..graph.bag import read_bag
+from ..graph.topics import TOPICS
+
 __all__ = ["read_scene", "render", "plot_bag"]
 
 PLAN_COLOR, EXECUTED_COLOR = "#3b82f6", "#f97316"
@@ -20,11 +31,6 @@ PLAN_COLOR, EXECUTED_COLOR = "#3b82f6", "#f97316"
 def read_scene(bag) -> dict:
     """``{"markers": [Marker], "plan": [T, 3] or None, "executed": [T, 3] or None}`` from the last
     message of each topic in ``bag``; ValueError (one line) when it is not a bag or has none of them."""
-    import numpy as np
-    from rosbags.rosbag2 import ReaderError
-
-    from ..graph.bag import read_bag
-    from ..graph.topics import TOPICS
 
     T_CONSTRAINTS, T_REF_PATH, T_EXEC_PATH = (TOPICS[k].full() for k in ("viz/constraints", "viz/reference_path",
                                                                          "viz/executed_path"))
@@ -53,9 +59,6 @@ def read_scene(bag) -> dict:
 
 def _draw_marker(ax, m) -> bool:
     """Draw one ADD marker's ``x, y`` footprint; False for a type this plot does not draw."""
-    from matplotlib.collections import LineCollection
-    from matplotlib.patches import Circle, Rectangle
-    from visualization_msgs.msg import Marker
 
     rgba = (m.color.r, m.color.g, m.color.b, m.color.a)
     c, s = m.pose.position, m.scale
@@ -78,9 +81,6 @@ def _draw_marker(ax, m) -> bool:
 
 def render(scene: dict, title: str = ""):
     """A matplotlib Figure (Agg canvas) of :func:`read_scene`'s result; returns ``(figure, axes, drawn)``."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-    from visualization_msgs.msg import Marker
 
     fig = Figure(figsize=(7, 5.5), dpi=100)
     FigureCanvasAgg(fig)

@@ -21,6 +21,14 @@ import threading
 import time
 from collections.abc import Collection, Mapping
 
+import foxglove
+import foxglove.layouts as fl
+
+from ..graph.bag import typestore
+from ..graph.msgs import message_class
+from ..graph.node import RosNode
+from ..graph.qos import QoSProfile
+
 HOST = "127.0.0.1"
 DEFAULT_PORT = 8765
 SUBPROTOCOL = "foxglove.sdk.v1"
@@ -51,7 +59,6 @@ def check_port(port) -> int:
 def ros2msg_schema(type_name: str) -> bytes:
     """The ``ros2msg`` schema of ``pkg/msg/Name``: its ``.msg`` text and every dependency's, each
     after a ``MSG: pkg/Name`` separator (rosbag2's message definition)."""
-    from ..graph.bag import typestore
 
     text, _ = typestore().generate_msgdef(type_name, ros_version=2)
     return text.encode()
@@ -75,11 +82,6 @@ class FoxgloveBridge:
 
     def start(self) -> "FoxgloveBridge":
         """Open the server (RuntimeError if it cannot bind), then subscribe to the topics."""
-        import foxglove
-
-        from ..graph.msgs import message_class
-        from ..graph.node import RosNode
-        from ..graph.qos import QoSProfile
 
         bridge = self
 
@@ -143,7 +145,6 @@ class FoxgloveBridge:
 def layout(constraints: str, reference_path: str, executed_path: str, dual: str):
     """The Foxglove layout of ``examples/foxglove_layout.json``: a 3-D panel (frame ``map``, top
     view) with the constraint markers and the two paths, beside a plot of the residuals and rho."""
-    import foxglove.layouts as fl
 
     paths = {reference_path: "#3b82f6", executed_path: "#f97316"}
     topics = {constraints: fl.BaseRendererRosMarkerTopicSettings(visible=True)}

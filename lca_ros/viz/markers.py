@@ -27,6 +27,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from builtin_interfaces.msg import Duration, Time
+from geometry_msgs.msg import Point, Pose, Quaternion, Vector3
+from std_msgs.msg import ColorRGBA, Header
+from visualization_msgs.msg import Marker, MarkerArray
 
 __all__ = ["FLAT", "FRAME", "GOAL_COLOR", "LINE_WIDTH", "MAX_TARGET_RINGS", "OBSTACLE_COLOR", "PHASE_COLORS",
            "POLYTOPE_COLOR", "RING_SEGMENTS", "TARGET_COLOR", "TEXT_COLOR", "TEXT_HEIGHT", "box_section",
@@ -324,10 +328,6 @@ def scene(problem, plan=None) -> Scene:
 # ---- ROS messages ---------------------------------------------------------------------------
 def marker_array(sc: Scene, stamp=None, frame: str = FRAME):
     """``visualization_msgs/MarkerArray``: a DELETEALL (the previous scene goes), then one ADD per shape."""
-    from builtin_interfaces.msg import Duration, Time
-    from geometry_msgs.msg import Point, Pose, Quaternion, Vector3
-    from std_msgs.msg import ColorRGBA, Header
-    from visualization_msgs.msg import Marker, MarkerArray
 
     kinds = {"cube": Marker.CUBE, "cylinder": Marker.CYLINDER, "line_list": Marker.LINE_LIST,
              "line_strip": Marker.LINE_STRIP, "text": Marker.TEXT_VIEW_FACING}

@@ -96,7 +96,8 @@ def test_fused_path_agrees_with_the_layered_path(name, ic):
     assert fused.converged == layered.converged
     np.testing.assert_allclose(fused.x, layered.x, atol=1e-6)
     np.testing.assert_allclose(fused.u, layered.u, atol=1e-6)
-    np.testing.assert_allclose(fused.history["primal_residual"], layered.history["primal_residual"], rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(fused.history["primal_residual"], layered.history["primal_residual"], rtol=1e-6,
+                               atol=1e-9)
     assert fused.history["stop_reason"] == layered.history["stop_reason"]
     if p.input_box is not None:
         np.testing.assert_allclose(fused.a, layered.a, atol=1e-6)

@@ -61,7 +61,8 @@ def test_functions_trace_under_jax():
     assert float(p) == 6.0 and float(d) == 24.0 and float(rho) == 2.0
 
 
-@pytest.mark.parametrize("kwargs, match", [({"rho": 0.0}, "rho must be positive"), ({"tol": -1.0}, "tol must be positive")])
+@pytest.mark.parametrize("kwargs, match", [({"rho": 0.0}, "rho must be positive"), ({"tol": -1.0},
+                                                                                    "tol must be positive")])
 def test_bad_settings_raise(kwargs, match):
     base = {"rho": 1.0, "tol": 1e-2}
     base.update(kwargs)

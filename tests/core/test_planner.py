@@ -18,8 +18,9 @@ WORKSPACE = (np.array([-1.0, -1.0]), np.array([4.0, 4.0]))
 
 
 def corridor(q, N=N):
-    Gx = np.zeros((2, q)); Gx[0, 0], Gx[1, 0] = 1.0, -1.0
-    Gy = np.zeros((2, q)); Gy[0, 1], Gy[1, 1] = 1.0, -1.0
+    Gx, Gy = np.zeros((2, q)), np.zeros((2, q))
+    Gx[0, 0], Gx[1, 0] = 1.0, -1.0
+    Gy[0, 1], Gy[1, 1] = 1.0, -1.0
     return (
         AffineConstraint(Gx, np.array([1.0, 0.0]), tuple(range(0, N // 2 + 1)), "corridor"),
         AffineConstraint(Gy, np.array([2.5, -1.5]), tuple(range(N // 2 + 1, N + 1)), "corridor"),
@@ -258,7 +259,11 @@ def test_verification_rejects_bad_solver_output(monkeypatch):
     planner = Planner(p, exact_boxes=False)
     planner.update(straight_y(p), RHO)
     # simulate a solver that reports success with a point outside the corridor
-    monkeypatch.setattr(planner, "_solve", lambda prob, solver: (planner._r.__setattr__("value", np.full((N + 1, 2), 9.0)), "optimal")[1])
+    def bad_solve(prob, solver):
+        planner._r.value = np.full((N + 1, 2), 9.0)
+        return "optimal"
+
+    monkeypatch.setattr(planner, "_solve", bad_solve)
     with pytest.raises(InfeasiblePlanError, match="violates 'corridor'"):
         planner.update(straight_y(p), RHO)
 

@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 
 from lca_ros import scenarios
-from lca_ros.experiments import studies as experiments, tables
-from lca_ros.experiments.paper import VARIANT_SUFFIX
 from lca_ros.cli import main as sim_main
+from lca_ros.experiments import studies as experiments
+from lca_ros.experiments import tables
+from lca_ros.experiments.paper import VARIANT_SUFFIX
 
 N_ICS = 2
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -41,7 +42,8 @@ def test_all_exits_zero_and_prints_json(all_result):
         assert labels == [row.label for row in experiments.EXPERIMENTS[name].rows]
         for r in exp["rows"]:
             assert r["n_ics"] == N_ICS
-            for key in ("success_rate", "converged_rate", "oracle_calls_mean", "oracle_calls_std", "wall_time_median_s"):
+            for key in ("success_rate", "converged_rate", "oracle_calls_mean", "oracle_calls_std",
+                        "wall_time_median_s"):
                 assert key in r
 
 

@@ -14,14 +14,14 @@ import numpy as np
 import pytest
 
 from lca_ros import api
+from lca_ros.api.launcher import launch
 from lca_ros.faults import trials as T
 from lca_ros.faults.hostile import KINDS, hostile_batches
 from lca_ros.graph.bag import read_bag
-from lca_ros.graph.ratelog import RateLimitedLog
-from lca_ros.api.launcher import launch
-from lca_ros.nodes import protocol as c
-from lca_ros.graph.topics import TOPICS, node_name
 from lca_ros.graph.qos import QOS_PROTOCOL
+from lca_ros.graph.ratelog import RateLimitedLog
+from lca_ros.graph.topics import TOPICS
+from lca_ros.nodes import protocol as c
 from lca_ros.nodes.summary import checked_summary
 
 #: every topic of the graph by its table name, as its full name (in the default namespace)

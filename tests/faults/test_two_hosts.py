@@ -8,13 +8,13 @@ penalty is printed (`pytest -s`), not asserted. Needs root, ``ip netns`` and nft
 from __future__ import annotations
 
 import shutil
-from pathlib import Path
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
-
 from answers import assert_same_answer
+
 from lca_ros.faults import netns
 from lca_ros.faults.split import solve_split
 

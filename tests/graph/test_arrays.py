@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from lca_msgs.msg import Dual, PlantState, Reference, SolveRequest, Trajectory
+
 from lca_ros.graph.arrays import check_dims, from_field, to_field
 
 

@@ -124,7 +124,8 @@ def test_silent_node_is_named_after_node_timeout(cli, pid_alive, wait_stderr):
 def test_frozen_node_is_named_during_mpc(cli, run_cli, pid_alive, wait_stderr, frozen):
     """A stopped layer node is a fault even while the plant keeps stepping (its PlantState
     messages are no answer from the solvers): named after node_timeout, every process stopped."""
-    graph = cli("launch", "unicycle", "--mpc", "--mpc-mode", "receding", "--set", "mpc_steps=3000", "--set", "node_timeout=3")
+    graph = cli("launch", "unicycle", "--mpc", "--mpc-mode", "receding", "--set", "mpc_steps=3000", "--set",
+                "node_timeout=3")
     lines, pids = _until_ready(graph, wait_stderr)
     echo = run_cli("topic", "echo", "/lca/plant/state", "--once", "--timeout", "60")
     assert echo.returncode == 0, echo.stderr  # the closed loop runs: the first solve is done

@@ -17,10 +17,10 @@ import pytest
 
 from lca_ros import api
 from lca_ros.api import jsonsafe
-from lca_ros.graph.node import RosNode
 from lca_ros.api.launcher import launch
+from lca_ros.graph.node import RosNode
+from lca_ros.graph.topics import TOPICS
 from lca_ros.nodes import protocol as c
-from lca_ros.graph.topics import TOPICS, node_name
 from lca_ros.nodes.protocol import MAX_GOAL_ABS, goal_rejected
 
 #: every topic of the graph by its table name, as its full name (in the default namespace)
@@ -107,7 +107,8 @@ def test_non_finite_and_far_goals_are_ignored(tmp_path):
             time.sleep(0.1)
         time.sleep(1.0)
 
-    out = _with_injector(inject, "unicycle", mpc=True, overrides={"mpc_mode": "receding", "mpc_steps": 120}, log_dir=tmp_path,
+    out = _with_injector(inject, "unicycle", mpc=True, overrides={"mpc_mode": "receding", "mpc_steps": 120},
+                         log_dir=tmp_path,
                          verbose=False)
     assert sent.is_set()
     log = (tmp_path / "plant.log").read_text()

@@ -12,16 +12,15 @@ import time
 
 import numpy as np
 import pytest
-
 from answers import assert_same_answer
+
 from lca_ros import api
+from lca_ros.api.launcher import launch
 from lca_ros.graph.bag import bag_topics, read_bag
 from lca_ros.graph.node import RosNode
-from lca_ros.api.launcher import launch
-from lca_ros.graph.topics import recorded
-from lca_ros.nodes import protocol as c
-from lca_ros.graph.topics import TOPICS, node_name
 from lca_ros.graph.qos import QOS_PROTOCOL
+from lca_ros.graph.topics import TOPICS, recorded
+from lca_ros.nodes import protocol as c
 
 #: every topic of the graph by its table name, as its full name (in the default namespace)
 T = {name: t.full() for name, t in TOPICS.items()}
@@ -152,7 +151,8 @@ def test_malformed_message_is_logged_and_dropped(tmp_path):
 
 
 def test_mpc_unicycle_with_noise_reaches_goal():
-    out = launch("unicycle", overrides={"mpc_mode": "receding", "noise_std": 0.02, "noise_seed": 3}, mpc=True, verbose=False)
+    out = launch("unicycle", overrides={"mpc_mode": "receding", "noise_std": 0.02, "noise_seed": 3}, mpc=True,
+                 verbose=False)
     cl = out["closed_loop"]
     assert cl["steps"] == 40
     assert cl["mpc_solves"] >= 2
@@ -187,7 +187,8 @@ def test_mpc_refuses_a_time_varying_problem():
 def test_mpc_re_solves_keep_to_their_budget(budget, most):
     """``mpc_max_iters`` caps each re-solve, ``mpc_deadline`` ends it at the last iteration that
     fits its time (here none fits: one iteration); the first solve converges."""
-    out = launch("cartpole", mpc=True, overrides={"mpc_mode": "receding", "mpc_every": 4, "plant_integrator": "model", "plant_rate_hz": 20,
+    out = launch("cartpole", mpc=True, overrides={"mpc_mode": "receding", "mpc_every": 4, "plant_integrator": "model",
+                                                  "plant_rate_hz": 20,
                                                   "mpc_steps": 24, "mpc_deadline": 0, **budget}, verbose=False)
     solves = out["graph"]["solves"]
     assert out["converged"] and solves[1]["iterations"] == out["admm_iterations"] > 2
@@ -216,7 +217,8 @@ def test_goal_message_starts_a_new_solve(tmp_path):
     th = threading.Thread(target=send_goal, daemon=True)
     th.start()
     try:
-        out = launch("unicycle", mpc=True, overrides={"mpc_mode": "receding", "mpc_steps": 250}, log_dir=tmp_path, verbose=False)
+        out = launch("unicycle", mpc=True, overrides={"mpc_mode": "receding", "mpc_steps": 250}, log_dir=tmp_path,
+                     verbose=False)
     finally:
         stop.set()
         th.join(timeout=5)

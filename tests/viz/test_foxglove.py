@@ -35,8 +35,7 @@ from lca_ros.graph.topics import bridged, recorded  # noqa: E402
 
 FOXGLOVE_TOPICS = set(bridged())
 RECORD_TOPICS = {name: t.type for name, t in recorded().items()}
-from lca_ros.nodes import protocol as c
-from lca_ros.graph.topics import TOPICS, node_name  # noqa: E402
+from lca_ros.graph.topics import TOPICS  # noqa: E402
 from lca_ros.viz import foxglove as fx  # noqa: E402
 from lca_ros.viz.markers import constraint_markers  # noqa: E402
 
@@ -160,7 +159,8 @@ def test_channels_are_advertised_with_ros2_schemas(run):
     from lca_ros.graph.bag import _share
 
     dual = by_topic[T["dual"]]["schema"]
-    declared = [line.split("#")[0].split() for line in (_share("lca_msgs") / "msg" / "Dual.msg").read_text().splitlines()]
+    text = (_share("lca_msgs") / "msg" / "Dual.msg").read_text()
+    declared = [line.split("#")[0].split() for line in text.splitlines()]
     first_block = dual.split("\n=====")[0].splitlines()
     assert [line.split()[:2] for line in first_block if line.strip()] == [d[:2] for d in declared if d]
     assert "MSG: std_msgs/Header" in dual
@@ -170,7 +170,8 @@ def test_channels_are_advertised_with_ros2_schemas(run):
 
 def test_dual_and_path_decode_to_what_the_graph_published(run):
     out, bag, client = run
-    recorded = {t: [m for tt, _, m in read_bag(bag, [t])] for t in (T["dual"], T["viz/reference_path"], T["viz/executed_path"])}
+    recorded = {t: [m for tt, _, m in read_bag(bag, [t])] for t in (T["dual"], T["viz/reference_path"],
+                                                                    T["viz/executed_path"])}
     duals = client.decoded(T["dual"])
     assert len(duals) == out["admm_iterations"] + 1  # Dual(1, 0..K): subscribed before the first
     assert duals == recorded[T["dual"]]  # field by field, arrays included
@@ -278,7 +279,8 @@ def test_port_in_use_exits_2_before_any_node(tmp_path):
 def test_foxglove_options_need_foxglove(tmp_path):
     res = subprocess.run([sys.executable, "-m", "lca_ros", "launch", "unicycle", "--foxglove-port", "9000"], cwd=REPO,
                          env=child_env(), capture_output=True, text=True, timeout=120)
-    assert res.returncode == 2 and res.stderr.strip() == "lca-ros: error: --foxglove-port and --foxglove-all need --foxglove"
+    assert res.returncode == 2
+    assert res.stderr.strip() == "lca-ros: error: --foxglove-port and --foxglove-all need --foxglove"
 
 
 def test_bag_plot_draws_the_bag(run, tmp_path):
@@ -327,7 +329,8 @@ def test_layout_file_is_the_generated_layout_of_served_topics():
 
     path = REPO / "examples" / "foxglove_layout.json"
     committed = json.loads(path.read_text())
-    assert committed == json.loads(fx.layout(T["viz/constraints"], T["viz/reference_path"], T["viz/executed_path"], T["dual"]).to_json())
+    assert committed == json.loads(fx.layout(T["viz/constraints"], T["viz/reference_path"], T["viz/executed_path"],
+                                             T["dual"]).to_json())
     three_d, plot = (item["content"] for item in committed["content"]["items"])
     assert set(three_d["config"]["topics"]) <= set(FOXGLOVE_TOPICS)
     fields = message_class(RECORD_TOPICS[T["dual"]]).get_fields_and_field_types()
@@ -343,4 +346,5 @@ def test_foxglove_all_adds_the_per_iteration_topics():
     assert set(everything.typed) - set(default.typed) == {T["reference"], T["trajectory"], T["solve_request"]}
     assert everything.typed[T["reference"]] == "lca_msgs/msg/Reference"
     # latched: exactly the topics whose writers are transient local with depth 1 (solutions, markers, summary)
-    assert default.latched == {T["solution/reference"], T["solution/trajectory"], T["viz/constraints"], T["plant/summary"]}
+    assert default.latched == {T["solution/reference"], T["solution/trajectory"], T["viz/constraints"],
+                               T["plant/summary"]}

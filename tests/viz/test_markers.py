@@ -46,7 +46,8 @@ def test_which_scenarios_have_a_position(name):
     assert mk.position_dim(build(name)) == POSITIONED.get(name, 0)
 
 
-@pytest.mark.parametrize("name", ["unicycle-corridor", "unicycle-loworder-corridor", "unicycle-loworder-corridor-speed"])
+@pytest.mark.parametrize("name", ["unicycle-corridor", "unicycle-loworder-corridor",
+                                  "unicycle-loworder-corridor-speed"])
 def test_corridor_phases_are_strips_on_their_bounds(name):
     p = build(name)
     sc = mk.scene(p)
@@ -61,7 +62,8 @@ def test_corridor_phases_are_strips_on_their_bounds(name):
         c, s = np.array(cube.center), np.array(cube.scale)
         assert c[axis] - s[axis] / 2 == pytest.approx(lower) and c[axis] + s[axis] / 2 == pytest.approx(upper)
         other = 1 - axis  # the strip spans the view box along the other axis
-        assert c[other] - s[other] / 2 == pytest.approx(lo[other]) and c[other] + s[other] / 2 == pytest.approx(hi[other])
+        assert c[other] - s[other] / 2 == pytest.approx(lo[other])
+        assert c[other] + s[other] / 2 == pytest.approx(hi[other])
         (edges,) = shapes(sc, f"constraint/{k}", "line_list")
         r = to_reference(p, edges.points)
         # every edge point satisfies one row with equality and every row within tolerance

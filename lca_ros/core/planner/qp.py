@@ -10,6 +10,7 @@ import warnings
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.sparse as sp
 
 from ..problem import Problem
 from .closed_form import axis_boxes, closed_form_r
@@ -101,7 +102,8 @@ class Planner:
         self.r_closed_form = not (self._cons or self._obstacles)
         # axis-aligned bounds with diagonal weights: the r-update separates per coordinate and
         # its exact solution is the unconstrained minimiser clipped to the bounds (no solver)
-        self._box = None if (self._obstacles or not exact_boxes) else axis_boxes(self._cons, self._Q, N=self.N, q=self.q)
+        self._box = None if (self._obstacles or not exact_boxes) else axis_boxes(self._cons, self._Q, N=self.N,
+                                                                                 q=self.q)
         if self._box is not None and np.all(self._box[0] <= self._box[1]):
             self.r_closed_form = True
         self.input_in_qp = bool(input_in_qp and box is not None)
@@ -121,7 +123,6 @@ class Planner:
         """``sum_{t>=1} (r_t-g_t)^T Q_t (r_t-g_t) + rho/2 ||y_t - r_t||^2`` up to a constant, for
         ``R [N, q]`` holding ``r_1..r_N`` (DPP: ``rho/2`` times a parameter-free square, plus a
         parameter-linear term)."""
-        import scipy.sparse as sp
 
         z = cp.vec(R, order="C")
         Qbig = sp.block_diag(list(self._Q[1:]), format="csc")
@@ -165,7 +166,7 @@ class Planner:
         return cons
 
     def _build(self) -> None:
-        import cvxpy as cp
+        import cvxpy as cp  # noqa: PLC0415  (cvxpy only where the r-update needs a solver: never on the batched path)
 
         N, q, m = self.N, self.q, self.m
         self._rho_half = cp.Parameter(nonneg=True, name="rho_half")
@@ -317,7 +318,7 @@ class Planner:
         return Plan(r, a, time.perf_counter() - t_start, status)
 
     def _solve(self, prob, solver: str) -> str:
-        import cvxpy as cp
+        import cvxpy as cp  # noqa: PLC0415  (cvxpy only where the r-update needs a solver: never on the batched path)
 
         opts = dict(QP_OPTS.get(solver, {}))
         if solver == self.qp_solver:

@@ -7,6 +7,7 @@ from __future__ import annotations
 import itertools
 
 import numpy as np
+from scipy.optimize import linprog
 
 from ..problem import Rectangle
 
@@ -51,7 +52,6 @@ def _ranges(steps) -> str:
 def feasible(G: np.ndarray, h: np.ndarray) -> bool:
     if G.shape[0] == 0:
         return True
-    from scipy.optimize import linprog
 
     res = linprog(np.zeros(G.shape[1]), A_ub=G, b_ub=h, bounds=(None, None), method="highs")
     return res.status != 2  # 2 = infeasible; anything else: not proven empty

@@ -5,7 +5,7 @@
 Both return a :class:`TrackResult`; both build their cost with :mod:`.cost`.
 """
 
-from .cost import TrackingCost, TrackResult, LinearGains, ILQRGains, admm_tracking_cost, objective_cost
+from .cost import ILQRGains, LinearGains, TrackingCost, TrackResult, admm_tracking_cost, objective_cost
 
 __all__ = [
     "TrackingCost",

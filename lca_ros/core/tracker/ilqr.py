@@ -10,7 +10,6 @@ Notation (that of :mod:`lca_ros.core.problem`):
 - ``C: [q, n]`` the reference map ``r = C x``.
 - the cost is the tracking form of :class:`~lca_ros.core.tracker.cost.TrackingCost`,
   ``W: [N+1, q, q]``, ``y: [N+1, q]``, ``S: [m, m]``, ``c: [N, m]``::
-
       J(X, U) = sum_{t=0..N} (C x_t - y_t)^T W_t (C x_t - y_t)
               + sum_{t=0..N-1} (u_t - c_t)^T S (u_t - c_t)
 
@@ -46,8 +45,19 @@ from jax import lax
 
 from ..problem import Problem
 from .cost import ILQRGains, TrackingCost, TrackResult, admm_tracking_cost, objective_cost
-from .ilqr_steps import (DEFAULTS, check_max_iters, check_options, line_search, linearize, lqr_backward, quadratize,
-                         as_step, rollout, shape_error, tracking_cost)
+from .ilqr_steps import (
+    DEFAULTS,
+    as_step,
+    check_max_iters,
+    check_options,
+    line_search,
+    linearize,
+    lqr_backward,
+    quadratize,
+    rollout,
+    shape_error,
+    tracking_cost,
+)
 
 __all__ = [
     "DEFAULTS",
@@ -69,6 +79,7 @@ __all__ = [
 
 STATUS = {0: "converged", 1: "max_iters", 2: "no_decrease"}
 """Why :func:`ilqr_solve` stopped (the ``status`` it returns with ``return_status=True``)."""
+
 
 # ---- the solver --------------------------------------------------------------------------
 def _open_loop(f, cost_fn, x0, U, unroll):
@@ -106,7 +117,6 @@ def ilqr_solve(
     positive definite (it is for every cost of :mod:`.cost`); ``W`` positive semidefinite.
 
     Termination, checked after every iteration (one backward pass + one line search):
-
     1. converged: the accepted step lowered the cost by at most ``tol |J| + atol``, or the
        decrease the local model predicts for a full step from the new trajectory is at most
        that (a stationary point: the gradient in ``U`` vanishes);
@@ -329,7 +339,6 @@ class ILQR:
             x=np.asarray(X), u=np.asarray(U), K=np.asarray(K), iterations=int(it), cost=float(J),
             converged=status == "converged", status=status,
         )
-
 
     def solve_batch(self, x0s, cost: TrackingCost, u_init=None, max_iters: int = 200) -> list[ILQRResult]:
         """:meth:`solve` from each of ``x0s: [B, n]`` in one compiled call (one compile per ``B``);

@@ -259,5 +259,3 @@ def line_search(dynamics: Callable, cost_fn: Callable, X, U, K, k, alphas, *, un
     Ja = jnp.where(jnp.isfinite(Ja), Ja, jnp.inf)
     i = jnp.argmin(Ja)
     return Xa[i], Ua[i], Ja[i], alphas[i]
-
-
