@@ -2,7 +2,7 @@
 
 The CLI, the nodes and the experiments call this. It imports the math (core, systems,
 scenarios); only :mod:`.launcher` imports the nodes and the ROS 2 transport. The names below are
-loaded on first use (``lca_ros.api.solve`` imports JAX, ``launch`` rclpy), so that a module of
+loaded on first use (``solve`` imports JAX, ``launch`` rclpy), so that a module of
 the package, e.g. :mod:`.jsonsafe`, can be imported without either (``lca-ros --help``).
 """
 
@@ -17,7 +17,7 @@ __all__ = ["BUILD_KEYS", "METHODS", "NODE_KEYS", "OPTION_KEYS", "GraphSettings",
 #: where each name lives
 _HOME = {"resolve": "problems", "launch": "launcher",
          **dict.fromkeys(("executed_terminal_error", "sequential_reason", "solve", "solve_batch", "summary",
-                          "with_x0"), "solve"),
+                          "with_x0"), "solving"),
          **dict.fromkeys(("BUILD_KEYS", "METHODS", "NODE_KEYS", "OPTION_KEYS", "GraphSettings", "InputError", "Spec",
                           "split_overrides"), "spec")}
 

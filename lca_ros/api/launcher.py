@@ -39,7 +39,7 @@ from ..nodes.params import node_settings
 from .collector import Collector, first_solve
 from .problems import resolve
 from .processes import NodeProcesses, check_nodes, node_command, remote_commands
-from .solve import summary
+from .solving import summary
 from .spec import GraphSettings, InputError, Spec, new_graph_id, split_overrides
 
 __all__ = ["DEFAULT_STARTUP_TIMEOUT", "GraphError", "Launch", "foxglove_bridge", "launch", "preflight"]

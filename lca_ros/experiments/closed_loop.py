@@ -41,7 +41,8 @@ import numpy as np
 from .. import api, scenarios
 from ..core.admm import DualStart, shift_plan, solve_admm
 from ..core.execution import hold_law, make_plan, plan_input
-from ..core.plant import INPUT_GAIN, hold_steps, make_step, violation
+from ..core.mpc import MPCSchedule
+from ..core.plant import INPUT_GAIN, ProcessNoise, hold_steps, make_step, violation
 from ..core.shrinking import advance, shifted_duals
 from .figures import _figure, _save
 
@@ -95,27 +96,27 @@ def run_law(problem, options, nominal, law: str, step_fn: Callable, noise_std: f
     """One closed loop of ``law`` from ``problem.x0`` with the nominal solve ``nominal``: the
     final state, the steps whose state violated a constraint, and the MPC re-solves."""
 
-    N = problem.N
+    schedule = MPCSchedule(problem.N, MPC_EVERY, hold, shrinking=True, steps=problem.N)  # the plant's, in process
+    noise = ProcessNoise(problem, False, noise_std, rng)
     plan, start = make_plan(nominal.x, nominal.u, nominal.gains, nominal.r), 0
     duals = DualStart(nominal.v, nominal.w, nominal.rho)
     mpc_options = dataclasses.replace(options, max_iters=MPC_MAX_ITERS)
     x = np.asarray(problem.x0, dtype=float)
     violations = resolves = 0
-    for t in range(N + hold):
-        if law == "mpc" and 0 < t < N and t % MPC_EVERY == 0:
+    for t in range(schedule.total()):
+        if law == "mpc" and t > 0 and schedule.due(t):  # (the nominal solve is the plan of step 0)
             shift = t - start
             res = solve_admm(advance(problem, t, x), mpc_options, u_init=shift_plan(plan["u"], shift),
                              dual_start=shifted_duals(duals, shift))
-            plan, start = make_plan(res.x, res.u, res.gains, res.r, end=N - t), t
+            plan, start = make_plan(res.x, res.u, res.gains, res.r, end=schedule.last() - t), t
             duals = DualStart(res.v, res.w, res.rho)
             resolves += 1
-        if t == N:  # the final time: hold the plan's final state
+        if t == schedule.last():  # the final time: hold the plan's final state
             plan["hold"] = hold_law(problem, plan["x"][plan["end"]])
         u = plan_input(plan, t - start, x, problem.input_box, feedback=law != "ff")
-        x = np.asarray(step_fn(x, u), dtype=float)
-        if noise_std > 0:
-            x = x + noise_std * rng.standard_normal(x.shape[0])
-        if (problem.state_constraints or problem.obstacles) and violation(problem, x, min(t + 1, N)) > VIOLATION_TOL:
+        x = noise(step_fn(x, u))
+        if (problem.state_constraints or problem.obstacles) and \
+                violation(problem, x, min(t + 1, problem.N)) > VIOLATION_TOL:
             violations += 1
     return x, violations, resolves
 

@@ -99,6 +99,7 @@ class RosNode:
         self._executor = _make_executor()
         self._executor.add_node(self._node)
         self._overrides = dict(parameter_overrides or {})
+        self._mappings: set[str] = set()  # parameters that hold a mapping (a YAML string in ROS)
         self._validators: list[Callable[[dict], str | None]] = []
         self._node.add_on_set_parameters_callback(self._on_set)
         self._shutdown = False
@@ -144,10 +145,15 @@ class RosNode:
         """The node's ``--ros-args -p`` value of parameter ``name``, else ``default``."""
         return self._overrides.get(name, default)
 
-    def declare_parameter(self, name: str, value: Any, description: str = "",
+    def declare_parameter(self, name: str, default: Any, description: str = "",
                           value_range: tuple | None = None, read_only: bool = False) -> Any:
-        """Declare ``name`` with ``value`` (a mapping becomes a YAML string); returns ``value``."""
+        """Declare ``name`` with its override (:meth:`override`) or ``default``, typed as ``default``
+        (an integer for a real parameter is that number; a mapping is a YAML string parameter);
+        returns the value. Checking it is the caller's (:mod:`lca_ros.nodes.params`)."""
+        value = self._typed(self.override(name, default), default)
         ros_value = yaml.safe_dump(value, default_flow_style=True).strip() if isinstance(value, dict) else value
+        if isinstance(default, dict):
+            self._mappings.add(name)
         try:
             self._node.declare_parameter(name, ros_value, _descriptor(name, ros_value, description, value_range,
                                                                       read_only))
@@ -156,8 +162,18 @@ class RosNode:
             raise ValueError(f"parameter {name!r}: {reason}") from None
         return value
 
+    @staticmethod
+    def _typed(value: Any, like: Any) -> Any:
+        if isinstance(like, float) and isinstance(value, int) and not isinstance(value, bool):
+            return float(value)
+        if isinstance(like, dict) and isinstance(value, str):
+            parsed = yaml.safe_load(value)
+            return parsed if isinstance(parsed, dict) else value
+        return value
+
     def get_parameter(self, name: str) -> Any:
-        return self._node.get_parameter(name).value
+        value = self._node.get_parameter(name).value
+        return self._typed(value, {}) if name in self._mappings else value
 
     def add_validator(self, check: Callable[[dict], str | None]) -> None:
         """``check({name: new value})`` returns the reason to refuse a set request, or None."""

@@ -57,9 +57,15 @@ def declare(node, role: str, values: Mapping | object) -> dict:
     get = values.get if isinstance(values, Mapping) else (lambda k, d: getattr(values, k, d))
     out = {}
     for name, s in owned(role).items():
-        value = check_value(s, node.override(name, get(name, s.default)))
-        node.declare_parameter(name, value, s.doc, ros_range(s), s.read_only)
-        out[name] = value
+        default = check_value(s, get(name, s.default))
+        raw = node.override(name, default)
+        try:
+            check_value(s, raw)
+        except ValueError as e:  # the user's --ros-args: said as ROS says it, with what it must be
+            kind = "out of range" if isinstance(raw, (int, float)) and not isinstance(raw, bool) else \
+                f"expected {s.kind.__name__}"
+            raise ValueError(f"parameter {name!r}: {kind} ({e})") from None
+        out[name] = node.declare_parameter(name, default, s.doc, ros_range(s), s.read_only)
     return out
 
 

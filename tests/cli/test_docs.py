@@ -59,7 +59,8 @@ class _Node:
     def override(self, name, default):
         return self.overrides.get(name, default)
 
-    def declare_parameter(self, name, value, description, value_range, read_only):
+    def declare_parameter(self, name, default, description, value_range, read_only):
+        value = self.overrides.get(name, default)
         self.declared[name] = (value, description, value_range, read_only)
         return value
 

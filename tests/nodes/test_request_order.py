@@ -43,8 +43,8 @@ class _Node:
     def override(self, name, default):
         return self.params.get(name, default)
 
-    def declare_parameter(self, name, value, *_):
-        return value
+    def declare_parameter(self, name, default, *_):
+        return self.params.get(name, default)
 
     def get_logger(self):
         return self.logger
