@@ -11,11 +11,11 @@ from __future__ import annotations
 import importlib
 
 __all__ = ["BUILD_KEYS", "METHODS", "NODE_KEYS", "OPTION_KEYS", "GraphSettings", "InputError", "Spec",
-           "executed_terminal_error", "launch", "resolve", "sequential_reason", "solve", "solve_batch",
+           "closed_loop", "executed_terminal_error", "launch", "resolve", "sequential_reason", "solve", "solve_batch",
            "split_overrides", "summary", "with_x0"]
 
 #: where each name lives
-_HOME = {"resolve": "problems", "launch": "launcher",
+_HOME = {"resolve": "problems", "launch": "launcher", "closed_loop": "solving",
          **dict.fromkeys(("executed_terminal_error", "sequential_reason", "solve", "solve_batch", "summary",
                           "with_x0"), "solving"),
          **dict.fromkeys(("BUILD_KEYS", "METHODS", "NODE_KEYS", "OPTION_KEYS", "GraphSettings", "InputError", "Spec",

@@ -118,21 +118,32 @@ def preflight(target: str, ic: int, seed: int, overrides: dict | None, mpc: bool
     return Launch(spec, target, ic, seed, overrides, plant, graph, check_nodes(nodes), mpc, log_dir, env)
 
 
+class _Stop:
+    """Set by SIGTERM or SIGINT (also where SIGINT was inherited ignored: a job a script started in
+    the background); the launcher's loops raise KeyboardInterrupt at their next check, never from
+    inside one of the launcher node's callbacks (where the executor would carry it)."""
+
+    def __init__(self) -> None:
+        self.signal = None
+
+    def set(self, sig, _frame) -> None:
+        self.signal = sig
+
+    def check(self) -> None:
+        if self.signal is not None:
+            raise KeyboardInterrupt(signal.Signals(self.signal).name)
+
+
 @contextlib.contextmanager
 def _signals():
-    """SIGTERM ends the launch as Ctrl-C does (KeyboardInterrupt); SIGINT does so even where it was
-    inherited ignored (a job a script started in the background: Python then installs no handler)."""
+    """The launch's :class:`_Stop`, its handlers installed for the ``with`` block (main thread only)."""
+    stop = _Stop()
     if threading.current_thread() is not threading.main_thread():
-        yield
+        yield stop
         return
-
-    def on_term(*_):
-        raise KeyboardInterrupt("SIGTERM")
-
-    old = {signal.SIGTERM: signal.signal(signal.SIGTERM, on_term),
-           signal.SIGINT: signal.signal(signal.SIGINT, signal.default_int_handler)}
+    old = {sig: signal.signal(sig, stop.set) for sig in (signal.SIGTERM, signal.SIGINT)}
     try:
-        yield
+        yield stop
     finally:
         for sig, handler in old.items():
             if handler is not None:  # None: not set from Python, nothing to restore
@@ -208,12 +219,13 @@ def _check(col: Collector, procs: NodeProcesses, plan: Launch, started_at: float
 
 
 def _supervise(col: Collector, node, procs: NodeProcesses, plan: Launch, t_enter: float, startup_timeout: float,
-               timeout: float | None, verbose: bool) -> float:
+               timeout: float | None, verbose: bool, stop: _Stop) -> float:
     """Spin until the plant's summary: start-up (until the first request), then the fault checks;
     returns when the graph was ready."""
     t_start, started_at = time.monotonic(), None
     while col.summary is None:
         node.spin_once(0.05)
+        stop.check()
         _check(col, procs, plan, started_at)
         now = time.monotonic()
         if started_at is None:
@@ -231,7 +243,7 @@ def _supervise(col: Collector, node, procs: NodeProcesses, plan: Launch, t_enter
     return started_at
 
 
-def _finish(col: Collector, node, plan: Launch, started_at: float) -> float:
+def _finish(col: Collector, node, plan: Launch, started_at: float, stop: _Stop) -> float:
     """After the summary: the re-solve the plant still waited for, then solve 1's final Dual and
     solution messages (other writers, no ordering; a reliable writer's repair of a lost sample can
     take its heartbeat period). Returns when the plant was done."""
@@ -239,6 +251,7 @@ def _finish(col: Collector, node, plan: Launch, started_at: float) -> float:
     deadline = time.monotonic() + plan.graph.node_timeout + 1.0
     while isinstance(pending, int) and pending not in col.final and time.monotonic() < deadline:
         node.spin_once(0.05)
+        stop.check()
         who = col.frozen(plan.graph.node_timeout, started_at)
         if who is not None:
             raise _fault(col, who, f"node {who} did not answer within {plan.graph.node_timeout:g} s (no heartbeat)",
@@ -251,6 +264,7 @@ def _finish(col: Collector, node, plan: Launch, started_at: float) -> float:
     deadline = t_done + min(plan.graph.node_timeout, 10.0)
     while not have_solution() and time.monotonic() < deadline:
         node.spin_once(0.05)
+        stop.check()
     dual = col.names["dual"]
     if 1 not in col.final:
         raise GraphError("the plant finished but the first solve's final Dual was not received", node=dual)
@@ -320,13 +334,13 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
     """
     t_enter = time.monotonic()
     plan = preflight(target, ic, seed, overrides, mpc, nodes, log_dir, foxglove_port)
-    with _signals(), _listeners(plan, record, foxglove_port, foxglove_all, verbose) as (node, col, bridge), \
+    with _signals() as stop, _listeners(plan, record, foxglove_port, foxglove_all, verbose) as (node, col, bridge), \
             NodeProcesses(plan.log_dir, plan.env) as procs:
         _start_nodes(plan, procs, node.get_logger(), verbose)
         if on_started is not None:
             on_started(procs.pids())
         t_start = time.monotonic()
-        ready = _supervise(col, node, procs, plan, t_enter, startup_timeout, timeout, verbose)
-        done = _finish(col, node, plan, ready)
+        ready = _supervise(col, node, procs, plan, t_enter, startup_timeout, timeout, verbose, stop)
+        done = _finish(col, node, plan, ready, stop)
         return _answer(plan, col, {"enter": t_enter, "start": t_start, "ready": ready, "done": done}, bridge,
                        foxglove_port)

@@ -10,11 +10,14 @@ import numpy as np
 from ..core import batch
 from ..core.admm import SolveResult, solve_admm, solve_ilqr
 from ..core.batch import sequential_reason as reason
+from ..core.mpc import PlantLoop
 from ..core.problem import Problem
 from ..core.rollout import rollout
+from ..scenarios import plant_settings
 from .spec import METHODS, InputError, Spec
 
-__all__ = ["executed_terminal_error", "sequential_reason", "solve", "solve_batch", "summary", "with_x0"]
+__all__ = ["closed_loop", "executed_terminal_error", "non_finite", "sequential_reason", "solve", "solve_batch",
+           "summary", "with_x0"]
 
 
 def solve(spec: Spec, method: str = "admm", **kwargs) -> SolveResult:
@@ -66,6 +69,31 @@ def executed_terminal_error(problem: Problem, u: np.ndarray) -> float:
     return problem.terminal_error(x[-1])
 
 
+def non_finite(problem: Problem, result: SolveResult) -> dict | None:
+    """Where a solve's answer stopped being a number: ``{"where": "solve", "iteration"}`` when its
+    iterates did, ``{"where": "executed rollout", "step", "last_finite_state"}`` when the rollout
+    of its inputs did; None when neither."""
+    if result.history.get("stop_reason") == "non_finite" or not (np.all(np.isfinite(result.x))
+                                                                  and np.all(np.isfinite(result.u))):
+        return {"where": "solve", "iteration": int(result.iterations)}
+    x = rollout(problem.dynamics, problem.x0, result.u)
+    bad = np.flatnonzero(~np.all(np.isfinite(x), axis=1))
+    if bad.size:
+        return {"where": "executed rollout", "step": int(bad[0]), "last_finite_state": x[bad[0] - 1].tolist()}
+    return None
+
+
+def closed_loop(spec: Spec, result: SolveResult, plant: dict | None = None) -> dict:
+    """The plant's one-shot closed loop of ``result`` in process: what the graph's plant runs on the
+    same solution with the same settings (``plant``: over ``sim/plant.yaml``), its summary."""
+    loop = PlantLoop(spec.problem, plant_settings(plant))
+    loop.ask()
+    loop.adopt(result.x, result.u, result.gains, result.r)
+    while (step := loop.tick()) is not None and not step.done:
+        pass
+    return loop.summary()
+
+
 def summary(spec: Spec, result: SolveResult) -> dict:
     """The JSON object of ``lca-ros solve --json`` (see the README for the definitions)."""
     p = spec.problem
@@ -90,6 +118,7 @@ def summary(spec: Spec, result: SolveResult) -> dict:
         "x": np.asarray(result.x).tolist(),
         "u": np.asarray(result.u).tolist(),
         "r": np.asarray(result.r).tolist(),
+        "non_finite": non_finite(p, result),
     }
     if result.a is not None:
         out["a"] = np.asarray(result.a).tolist()

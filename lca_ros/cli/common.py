@@ -17,7 +17,7 @@ from ..api import jsonsafe
 __all__ = ["GRAPH_COMMANDS", "add_problem_args", "ArgumentParser", "CliError", "emit_summary", "load_starts",
            "parse_ic", "parse_set", "print_summary"]
 
-EXIT_OK, EXIT_ERROR, EXIT_INPUT, EXIT_NOT_CONVERGED = 0, 1, 2, 3
+EXIT_OK, EXIT_ERROR, EXIT_INPUT, EXIT_NOT_CONVERGED, EXIT_NON_FINITE = 0, 1, 2, 3, 4
 #: the commands that create a ROS node (and so need a valid ROS_DOMAIN_ID)
 GRAPH_COMMANDS = ("launch", "run", "topic", "node", "param", "faults")
 
@@ -135,9 +135,31 @@ def print_summary(s: dict, file=sys.stdout) -> None:
 
 
 def emit_summary(s: dict, as_json: bool) -> int:
-    """Print a solve summary (JSON or readable) and return its exit code (0 or 3)."""
+    """Print a solve summary (JSON or readable) and return its exit code: 0 converged, 3 not, 4 when
+    the answer or its closed loop went non-finite (then one line on stderr says where)."""
     if as_json:
         print(jsonsafe.dumps(s))  # valid JSON: a non-finite value is null
     else:
         print_summary(s)
+    why = non_finite_line(s)
+    if why is not None:
+        print(f"lca-ros: error: {why}", file=sys.stderr)
+        return EXIT_NON_FINITE
     return EXIT_OK if s["converged"] else EXIT_NOT_CONVERGED
+
+
+def non_finite_line(s: dict) -> str | None:
+    """One line naming where a summary's answer or closed loop went non-finite, or None."""
+    cl = s.get("closed_loop") or {}
+    if cl.get("stop_reason") == "non_finite":
+        bad = cl.get("non_finite") or {}
+        what = "state" if bad.get("input_finite", True) else "input"
+        return (f"the closed loop stopped at step {bad.get('step')}: the plant's {what} went non-finite (node "
+                f"{bad.get('node', '/lca/plant')}); last finite state {bad.get('last_finite_state')}")
+    bad = s.get("non_finite")
+    if bad is None:
+        return None
+    if bad["where"] == "solve":
+        return f"the solve diverged: its iterates went non-finite by ADMM iteration {bad['iteration']}"
+    return (f"the executed rollout of the answer went non-finite at step {bad['step']}; last finite state "
+            f"{bad['last_finite_state']}")

@@ -20,7 +20,8 @@ Termination, in this order:
    ``stall_iters`` iterations (the constraints are incompatible with the dynamics from this
    initial state): ``converged =
    False``, ``history["stop_reason"] = "stalled"``;
-3. ``max_iters`` iterations done: ``converged = False`` (no exception; the answer is returned).
+3. non-finite residuals (the iterates diverged): ``converged = False``, ``stop_reason = "non_finite"``;
+4. ``max_iters`` iterations done: ``converged = False`` (no exception; the answer is returned).
 
 ``oracle_calls`` is the paper's count, ``sum_k (1 + i_k)`` with ``i_k`` the tracker iterations
 (1 for the exact linear solve). The node graph runs the same three layer objects, one per process.
@@ -38,13 +39,14 @@ from .dual import DualLayer, DualSettings, relax_at, relaxed
 from .options import VARIANTS, ADMMOptions, stall_iters
 from .planner import Planner
 from .problem import Problem
-from .result import DualStart, SolveResult, initial_guess, shift_plan
+from .result import DualStart, SolveResult, initial_guess, shift_plan, stop_reason
 from .tracker import ILQRGains, LinearGains, TrackResult
 from .tracker.ilqr import ILQRTracker, solve_ilqr_baseline
 from .tracker.lqr import LQRTracker, rebase_2dof
 
 __all__ = ["VARIANTS", "ADMMOptions", "DualStart", "SolveResult", "initial_guess", "make_dual_layer", "make_tracker",
-           "relaxed_target", "relaxed_track", "shift_plan", "solve_admm", "solve_ilqr", "stall_iters"]
+           "relaxed_target", "relaxed_track", "shift_plan", "solve_admm", "solve_ilqr", "stall_iters",
+           "stop_reason"]
 
 
 DEFAULT_OPTIONS = ADMMOptions()
@@ -132,9 +134,9 @@ def solve_admm(problem: Problem, options: ADMMOptions = DEFAULT_OPTIONS, *, u_in
         if upd.converged:
             converged = True
             break
-        if upd.stalled:
+        if upd.stalled or upd.non_finite:
             break
-    hist["stop_reason"] = "converged" if converged else ("stalled" if upd.stalled else "max_iters")
+    hist["stop_reason"] = stop_reason(converged, upd.stalled, upd.non_finite)
     return SolveResult(
         method="admm", x=x, u=u, r=plan.r, a=plan.a, v=dual.v, w=dual.w, converged=converged,
         iterations=k, oracle_calls=oracle_calls, primal_residual=upd.primal_residual,

@@ -208,12 +208,14 @@ class DualState(NamedTuple):
 
 
 class DualOutcome(NamedTuple):
-    """One step's residuals (at the old rho) and stop flags."""
+    """One step's residuals (at the old rho) and stop flags (``non_finite``: a residual is NaN or
+    infinite: the iterates diverged, the solve ends)."""
 
     primal_residual: float
     dual_residual: float
     converged: bool
     stalled: bool
+    non_finite: bool
 
 
 def _stack(a, b, scale=1.0):
@@ -273,7 +275,8 @@ def dual_step(s: DualState, Cx, r, u, a, cfg: DualSettings, xp=np) -> tuple[Dual
     k0 = _if(xp.logical_and(apply, cfg.spectral), lambda: SpectralMemory(ref, lam_hat, cx, lam), lambda: s.k0, xp)
     scale = s.rho / new_rho
     state = DualState(k, v * scale, None if w is None else w * scale, new_rho, r, a, Cx, u, best, since, k0)
-    return state, DualOutcome(p, d, conv, stalled)
+    bad = xp.logical_not(xp.logical_and(xp.isfinite(p), xp.isfinite(d)))
+    return state, DualOutcome(p, d, conv, stalled, bad)
 
 
 @dataclass(frozen=True)
@@ -287,6 +290,7 @@ class DualUpdate:
     dual_residual: float
     converged: bool
     stalled: bool = False
+    non_finite: bool = False
 
 
 class DualLayer:
@@ -339,4 +343,5 @@ class DualLayer:
         s = self.state
         return DualUpdate(v=s.v.copy(), w=None if s.w is None else s.w.copy(), rho=float(s.rho),
                           primal_residual=float(out.primal_residual), dual_residual=float(out.dual_residual),
-                          converged=bool(out.converged), stalled=bool(out.stalled))
+                          converged=bool(out.converged), stalled=bool(out.stalled),
+                          non_finite=bool(out.non_finite))

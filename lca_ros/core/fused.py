@@ -40,7 +40,7 @@ from .dual import DualSettings, DualState, dual_step, relaxed
 from .options import ADMMOptions, stall_iters
 from .planner.closed_form import axis_boxes, closed_form_r
 from .problem import Problem
-from .result import DualStart, SolveResult, initial_guess
+from .result import DualStart, SolveResult, initial_guess, stop_reason
 from .tracker import ILQRGains
 from .tracker.ilqr import ilqr_solve
 from .tracker.ilqr import rollout as traced_rollout
@@ -76,7 +76,8 @@ class LoopArgs(NamedTuple):
     """What every start of a solve shares (traced): the initial guess ``U0 [N, m]`` and duals
     ``V0 [N+1, q]``, ``W0 [N, m]`` (None without an input reference), the costs ``Q [N+1, q, q]``,
     ``g [N+1, q]``, ``R [m, m]``, ``u_ref [m]``, the planner's bounds ``r_lo, r_hi [N, q]``, the
-    input box ``a_lo, a_hi [m]``, ``rho0``, the iteration limits and the dual step's settings."""
+    input box ``a_lo, a_hi [m]``, ``rho0``, the iteration limits, the dual step's settings, and the
+    problem's cost on its free states ``Qx [N+1, n, n]``, ``x_ref [n]`` (None: none)."""
 
     U0: np.ndarray
     V0: np.ndarray
@@ -94,13 +95,15 @@ class LoopArgs(NamedTuple):
     tracker_iters: int
     tracker_tol: float
     dual: DualSettings
+    Qx: np.ndarray | None = None
+    x_ref: np.ndarray | None = None
 
 
 class LoopState(NamedTuple):
     """The loop after ``dual.k`` iterations: the tracker's ``X [N+1, n]``, ``U [N, m]``, gains
-    ``K [N, m, n]``, the oracle calls, the stop flags, the history ``[4, cap]`` (primal and dual
-    residual, rho, tracker iterations per iteration), the last residuals and the dual layer's state
-    (whose ``r_prev``, ``a_prev`` are the last plan)."""
+    ``K [N, m, n]``, the oracle calls, the stop flags (``bad``: non-finite residuals), the history
+    ``[4, cap]`` (primal and dual residual, rho, tracker iterations per iteration), the last
+    residuals and the dual layer's state (whose ``r_prev``, ``a_prev`` are the last plan)."""
 
     X: jnp.ndarray
     U: jnp.ndarray
@@ -108,6 +111,7 @@ class LoopState(NamedTuple):
     oracle: jnp.ndarray
     conv: jnp.ndarray
     stalled: jnp.ndarray
+    bad: jnp.ndarray
     hist: jnp.ndarray
     primal: jnp.ndarray
     dual_res: jnp.ndarray
@@ -137,12 +141,13 @@ def _init(sh: _Shape, x0, args: LoopArgs) -> LoopState:
                              args.U0 if sh.use_a else None)
     dual = dual._replace(k=jnp.int32(0), best=jnp.asarray(jnp.inf), since=jnp.int32(0))
     f0 = jnp.asarray(0.0)
-    return LoopState(X0, args.U0, jnp.zeros((sh.N, sh.m, sh.C.shape[1])), jnp.int32(0), jnp.asarray(False),
-                     jnp.asarray(False), jnp.full((4, sh.cap), jnp.nan), f0, f0, dual)
+    no = jnp.asarray(False)
+    return LoopState(X0, args.U0, jnp.zeros((sh.N, sh.m, sh.C.shape[1])), jnp.int32(0), no, no, no,
+                     jnp.full((4, sh.cap), jnp.nan), f0, f0, dual)
 
 
 def _running(args: LoopArgs, s: LoopState):
-    return (s.dual.k < args.max_iters) & ~s.conv & ~s.stalled
+    return (s.dual.k < args.max_iters) & ~s.conv & ~s.stalled & ~s.bad
 
 
 def _body(sh: _Shape, x0, args: LoopArgs, s: LoopState) -> LoopState:
@@ -162,11 +167,11 @@ def _body(sh: _Shape, x0, args: LoopArgs, s: LoopState) -> LoopState:
         a, S, c = None, args.R, jnp.broadcast_to(args.u_ref, (sh.N, m))
     W = d.rho * jnp.broadcast_to(0.5 * jnp.eye(q), (sh.N + 1, q, q))
     X, U, K, iters, _ = ilqr_solve(sh.dynamics, sh.C, x0, s.U, W, h - d.v, S, c, args.tracker_iters,   # (6b)
-                                   tol=args.tracker_tol)
+                                   tol=args.tracker_tol, P=args.Qx, z=args.x_ref)
     dual, out = dual_step(d, X @ C.T, r, U if sh.use_a else None, a, args.dual, xp=jnp)         # (6c)
     hist = s.hist.at[:, d.k].set(jnp.stack([out.primal_residual, out.dual_residual, d.rho, iters.astype(float)]))
-    return LoopState(X, U, K, s.oracle + 1 + iters, out.converged, out.stalled, hist, out.primal_residual,
-                     out.dual_residual, dual)
+    return LoopState(X, U, K, s.oracle + 1 + iters, out.converged, out.stalled, out.non_finite, hist,
+                     out.primal_residual, out.dual_residual, dual)
 
 
 def _masked_body(sh: _Shape, x0, args: LoopArgs, s: LoopState) -> LoopState:
@@ -238,7 +243,7 @@ def _run_compacted(key, x0s, args: LoopArgs):
     leaves = [np.array(a) for a in leaves]
     while floor:
         state = jax.tree_util.tree_unflatten(tree, leaves)
-        live = np.flatnonzero((state.dual.k < int(args.max_iters)) & ~state.conv & ~state.stalled)
+        live = np.flatnonzero((state.dual.k < int(args.max_iters)) & ~state.conv & ~state.stalled & ~state.bad)
         if len(live) == 0:
             break
         size, floor = floor, _next_stage(floor)
@@ -274,7 +279,9 @@ def _setup(problem: Problem, options: ADMMOptions, u_init=None, dual_start: Dual
                     np.full(m, -np.inf) if box is None else np.asarray(box.lower, float),
                     np.full(m, np.inf) if box is None else np.asarray(box.upper, float),
                     np.float64(options.rho if dual_start is None else dual_start.rho), np.int32(options.max_iters),
-                    np.int32(options.tracker_iters), np.float64(options.tracker_tol), dual)
+                    np.int32(options.tracker_iters), np.float64(options.tracker_tol), dual,
+                    None if problem.Qx is None else np.asarray(problem.Qx, float),
+                    None if problem.x_ref is None else np.asarray(problem.x_ref, float))
     return key, args
 
 
@@ -283,7 +290,7 @@ def _result(problem: Problem, out: LoopState, wall_time_s: float) -> SolveResult
     k = int(d.k)
     hist = np.asarray(out.hist)[:, :k]
     use_a = problem.has_input_reference
-    reason = "converged" if bool(out.conv) else ("stalled" if bool(out.stalled) else "max_iters")
+    reason = stop_reason(bool(out.conv), bool(out.stalled), bool(out.bad))
     return SolveResult(
         method="admm", x=np.asarray(out.X), u=np.asarray(out.U), r=np.asarray(d.r_prev),
         a=np.asarray(d.a_prev) if use_a else None, v=np.asarray(d.v), w=np.asarray(d.w) if use_a else None,

@@ -23,6 +23,14 @@ advanced to that step, :func:`.shrinking.advance`); no re-solve starts at or pas
 all). ``receding`` re-solves the same horizon from every state (``mpc_steps`` steps, default
 ``2 N``) and refuses a time-indexed problem (:func:`.plant.check_mpc`). A new goal starts a new
 solve from the current state (shrinking: a new task, its final time ``N`` steps from now).
+
+``mpc_lockstep`` runs the loop in simulated time instead: at each boundary :meth:`PlantLoop.due`
+asks for the plan from the state now and the loop does not step until it is adopted (no
+deadline, no overrun, no look-ahead): the same closed loop however loaded the machine is.
+
+A state or input that becomes NaN or infinite ends the run at that step (``stop_reason:
+non_finite`` in the summary, with the step and the last finite state): nothing after it means
+anything, and a run that blew up is never reported as finished.
 """
 
 from __future__ import annotations
@@ -101,7 +109,8 @@ class SolveAsk:
 class PlantStep:
     """One executed step: the step count after it, the state reached, the input applied, the
     tracking error against the plan, the worst constraint violation, the solve whose plan ran,
-    the solve asked for at this step (or None) and whether the run has ended."""
+    the solve asked for at this step (or None) and whether the run has ended (``non_finite``: it
+    ended because the state or the input went NaN or infinite)."""
 
     t: int
     x: np.ndarray
@@ -111,6 +120,7 @@ class PlantStep:
     executing: int
     ask: SolveAsk | None
     done: bool
+    non_finite: bool = False
 
 
 class PlantLoop:
@@ -147,6 +157,7 @@ class PlantLoop:
         self.errors, self.violations = [], []
         self.solves = self.overruns = 0
         self.done = False
+        self.non_finite = None  # {"step", "input_finite", "last_finite_state"} once the run blew up
         self._last_boundary = -1
 
     # ---- solves ------------------------------------------------------------------------------
@@ -219,9 +230,20 @@ class PlantLoop:
             x = self.predict(x, self.control(x, j))
         return np.asarray(x, dtype=float)
 
+    def due(self) -> SolveAsk | None:
+        """Lockstep: the re-solve of a boundary reached, from the state now (the loop then waits for
+        it: :meth:`tick` does nothing while it is outstanding); None otherwise."""
+        if not (self.settings.mpc_lockstep and self.plan is not None and not self.done) or self.outstanding:
+            return None
+        if self.plan_t == 0 or not self.schedule.due(self.t, 0, self.task_start) or self.t == self._last_boundary:
+            return None  # (a plan adopted at this very step is this step's re-solve)
+        self._last_boundary = self.t
+        return self.ask(max_iterations=self.settings.mpc_max_iters)
+
     def _due_ask(self, u) -> SolveAsk | None:
         """At an MPC boundary: the re-solve (or an overrun, while one is outstanding)."""
-        if not self.schedule.due(self.t, self.ahead, self.task_start) or self.t == self._last_boundary:
+        if self.settings.mpc_lockstep or not self.schedule.due(self.t, self.ahead, self.task_start) \
+                or self.t == self._last_boundary:
             return None
         self._last_boundary = self.t
         if self.outstanding is not None:
@@ -234,8 +256,8 @@ class PlantLoop:
                         deadline=self.deadline)
 
     def tick(self) -> PlantStep | None:
-        """One plant step (None: no plan yet, or the run has ended)."""
-        if self.plan is None or self.done:
+        """One plant step (None: no plan yet, the run has ended, or, lockstep, a re-solve is awaited)."""
+        if self.plan is None or self.done or (self.settings.mpc_lockstep and self.outstanding is not None):
             return None
         if self.waiting is not None and self.t >= self.waiting[1]:
             (self.plan, start), self.waiting = self.waiting, None
@@ -245,20 +267,29 @@ class PlantLoop:
             self.plan["hold"] = hold_law(p, self.plan["x"][self.plan["end"]])  # past the final time: hold
         u = self.control(self.x)
         ask = self._due_ask(u)
-        self.x = self.noise(self.step_fn(self.x, u))
+        with np.errstate(over="ignore", invalid="ignore"):  # a blow-up is measured, and said below
+            x = self.noise(self.step_fn(self.x, u))
+            err = float(np.linalg.norm(x - self.plan["x"][min(self.plan_t + 1, self.plan["end"])]))
+            viol = violation(p, x, min(self.t + 1, p.N))
+        if self.non_finite is None and not (np.all(np.isfinite(x)) and np.all(np.isfinite(u))):
+            self.non_finite = {"step": self.t + 1, "input_finite": bool(np.all(np.isfinite(u))),
+                               "last_finite_state": self.x.tolist()}
+        self.x = x
         self.t += 1
         self.plan_t += 1
-        err = float(np.linalg.norm(self.x - self.plan["x"][min(self.plan_t, self.plan["end"])]))
-        viol = violation(p, self.x, min(self.t, p.N))
         self.errors.append(err)
         self.violations.append(viol)
-        self.done = self.t >= self.total
+        self.done = self.t >= self.total or self.non_finite is not None
         executing = self.solve_id - (self.outstanding is not None or self.waiting is not None)
-        return PlantStep(self.t, self.x, u, err, viol, executing, ask, self.done)
+        return PlantStep(self.t, self.x, u, err, viol, executing, ask, self.done, self.non_finite is not None)
 
     def summary(self) -> dict:
         """The closed loop's figures (terminal error against the goal's problem, its success)."""
         p = self.problem if self.goal is None else self.for_goal(self.goal)
+        with np.errstate(over="ignore", invalid="ignore"):
+            return self._summary(p)
+
+    def _summary(self, p: Problem) -> dict:
         err = p.terminal_error(self.x)
         viol = np.asarray(self.violations) if self.violations else np.zeros(1)
         return {
@@ -272,5 +303,7 @@ class PlantLoop:
             "mpc_overruns": int(self.overruns),
             # the re-solve the plant was still waiting for at the end (None: none)
             "outstanding_solve": None if self.outstanding is None else int(self.outstanding[0]),
+            "stop_reason": "non_finite" if self.non_finite is not None else "finished",
+            "non_finite": self.non_finite,
             "x_final": self.x.tolist(),
         }

@@ -48,6 +48,9 @@ class PlantSettings:
                                  read_only=True)
     mpc_deadline: float = setting(_, "a re-solve's time budget, as a fraction of the time to the next boundary "
                                   "(0: none)", "[0, 1]", owner="plant", read_only=True)
+    mpc_lockstep: bool = setting(_, "simulated time: at each re-solve the plant waits for its plan, planned from the "
+                                 "state now (false: wall clock, a late re-solve is an overrun)", owner="plant",
+                                 read_only=True)
     plant_rate_hz: float = setting(_, "plant steps per second (wall clock)", "[0.001, 10000]", owner="plant",
                                    read_only=True)
     plant_integrator: str = setting(_, "'rk4' (plant_substeps per step) or 'model' (the solver's discretisation)",

@@ -105,6 +105,9 @@ class Problem:
         the integrator that discretised it (``"euler"``, ``"rk4"``, or ``"exact"`` for a
         discrete-time system, ``ode`` None); the plant integrates ``ode`` with RK4 sub-steps.
     params: the system parameters ``ode`` takes (model mismatch scales them).
+    Qx, x_ref: a cost ``sum_t (x_t - x_ref)^T Qx_t (x_t - x_ref)`` on the state itself, ``Qx: [N+1, n, n]``
+        (None: none): where a low-order reference leaves state coordinates free (a quadrotor's attitude
+        and body rates), a small weight there keeps the problem well posed; it is the tracker's (6b).
     """
 
     name: str
@@ -132,6 +135,8 @@ class Problem:
     ode: Callable | None = None
     integrator: str = "exact"
     params: dict = field(default_factory=dict)
+    Qx: np.ndarray | None = None
+    x_ref: np.ndarray | None = None
 
     # ---- derived sizes -------------------------------------------------------------------
     @property
@@ -197,9 +202,17 @@ class Problem:
         d = np.asarray(u) - self.u_ref
         return float(np.einsum("ti,ij,tj->", d, self.R, d))
 
+    def free_state_cost(self, x: np.ndarray) -> float:
+        """``sum_t (x_t - x_ref)^T Qx_t (x_t - x_ref)`` (0 without ``Qx``)."""
+        if self.Qx is None:
+            return 0.0
+        d = np.asarray(x) - self.x_ref
+        return float(np.einsum("ti,tij,tj->", d, self.Qx, d))
+
     def cost(self, x: np.ndarray, u: np.ndarray) -> float:
-        """The original objective ``C_x(C x) + C_u(u)`` (eq. 1)."""
-        return self.state_cost(np.asarray(x) @ np.asarray(self.C).T) + self.input_cost(u)
+        """The original objective ``C_x(C x) + C_u(u)`` (eq. 1), with the free states' cost where the
+        problem has one."""
+        return self.state_cost(np.asarray(x) @ np.asarray(self.C).T) + self.input_cost(u) + self.free_state_cost(x)
 
     def terminal_error(self, x_final: np.ndarray) -> float:
         """Distance of a final state to the goal in the goal's coordinates, angles wrapped."""
@@ -256,6 +269,10 @@ def validate(p: Problem) -> None:
     ]
     if p.A is not None:
         checks += [("A", p.A, (n, n)), ("B", p.B, (n, m))]
+    if (p.Qx is None) != (p.x_ref is None):
+        raise ValueError("Qx and x_ref go together: give both or neither")
+    if p.Qx is not None:
+        checks += [("Qx", p.Qx, (N + 1, n, n)), ("x_ref", p.x_ref, (n,))]
     if p.H is not None:
         checks.append(("H", p.H, (n, np.asarray(p.H).shape[1] if np.ndim(p.H) == 2 else -1)))
     for what, arr, shape in checks:

@@ -9,7 +9,7 @@ import numpy as np
 from .problem import Problem
 from .rollout import rollout
 
-__all__ = ["DualStart", "initial_guess", "shift_plan", "SolveResult"]
+__all__ = ["DualStart", "initial_guess", "shift_plan", "SolveResult", "stop_reason"]
 
 
 @dataclass(frozen=True)
@@ -69,3 +69,8 @@ def initial_guess(problem: Problem, u_init=None) -> tuple[np.ndarray, np.ndarray
     if u0.shape != (N, m):
         raise ValueError(f"u_init has shape {u0.shape}, expected {(N, m)}")
     return rollout(problem.dynamics, problem.x0, u0), u0
+
+
+def stop_reason(converged: bool, stalled: bool, non_finite: bool) -> str:
+    """Why a solve ended (the termination rules of :mod:`.admm`, in their order)."""
+    return "converged" if converged else "non_finite" if non_finite else "stalled" if stalled else "max_iters"

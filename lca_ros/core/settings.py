@@ -141,6 +141,16 @@ def settings_of(cls) -> dict[str, Setting]:
     return out
 
 
+def _yaml_number(v):
+    """A YAML 1.1 string such as ``1e-3`` (which YAML reads as a string) as the number it means."""
+    if isinstance(v, str):
+        try:
+            return float(v)
+        except ValueError:
+            return v
+    return v
+
+
 def _number(v) -> bool:
     return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, (bool, np.bool_))
 
@@ -167,7 +177,10 @@ def _check(s: Setting, v) -> tuple[bool, Any]:
                 v = yaml.safe_load(v) or {}
             except yaml.YAMLError:
                 return False, v
-        if not isinstance(v, dict) or not all(_number(x) and math.isfinite(x) for x in v.values()):
+        if not isinstance(v, dict):
+            return False, v
+        v = {k: _yaml_number(x) for k, x in v.items()}
+        if not all(_number(x) and math.isfinite(x) for x in v.values()):
             return False, v
         return True, {str(k): float(x) for k, x in v.items()}
     if not _number(v) or not math.isfinite(v):

@@ -9,7 +9,8 @@ stays at its original time step:
 - ``Q'_j = Q_{k+j}``, ``g'_j = g_{k+j}`` for ``j <= N - k``;
 - a state constraint that held at original step ``t`` holds at ``j = t - k`` (steps ``t < k`` have
   elapsed and are dropped);
-- the ``k`` steps past the final time (``j > N - k``) are masked: ``Q'_j = 0``, no constraint, so
+- the ``k`` steps past the final time (``j > N - k``) are masked: ``Q'_j = 0`` (and ``Qx'_j = 0``), no
+  constraint, so
   they cost nothing but the input cost pulling their inputs to ``u_ref`` and do not change the
   optimal plan of steps ``0 .. N - k``.
 
@@ -58,7 +59,11 @@ def advance(problem: Problem, k: int, x0=None) -> Problem:
     g[last + 1:] = np.asarray(problem.goal_ref, dtype=float)[-1]
     cons = tuple(type(c)(G=c.G, h=c.h, steps=tuple(sorted(t - k for t in c.steps if t >= k)), name=c.name)
                  for c in problem.state_constraints)
-    return problem.replace(x0=x0, Q=Q, goal_ref=g, state_constraints=cons)
+    Qx = None
+    if problem.Qx is not None:
+        Qx = np.zeros_like(np.asarray(problem.Qx, dtype=float))
+        Qx[: last + 1] = np.asarray(problem.Qx, dtype=float)[k:]
+    return problem.replace(x0=x0, Q=Q, goal_ref=g, state_constraints=cons, Qx=Qx)
 
 
 def shifted_duals(start: DualStart, steps: int) -> DualStart:

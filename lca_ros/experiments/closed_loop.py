@@ -94,7 +94,8 @@ def mismatch_for(system: str, factor: float) -> dict:
 def run_law(problem, options, nominal, law: str, step_fn: Callable, noise_std: float,
             rng: np.random.Generator, hold: int) -> tuple[np.ndarray, int, int]:
     """One closed loop of ``law`` from ``problem.x0`` with the nominal solve ``nominal``: the
-    final state, the steps whose state violated a constraint, and the MPC re-solves."""
+    final state (non-finite where the run blew up: it stops there), the steps whose state violated
+    a constraint, and the MPC re-solves."""
 
     schedule = MPCSchedule(problem.N, MPC_EVERY, hold, shrinking=True, steps=problem.N)  # the plant's, in process
     noise = ProcessNoise(problem, False, noise_std, rng)
@@ -115,6 +116,8 @@ def run_law(problem, options, nominal, law: str, step_fn: Callable, noise_std: f
             plan["hold"] = hold_law(problem, plan["x"][plan["end"]])
         u = plan_input(plan, t - start, x, problem.input_box, feedback=law != "ff")
         x = noise(step_fn(x, u))
+        if not np.all(np.isfinite(x)):  # it blew up: nothing after this step means anything
+            break
         if (problem.state_constraints or problem.obstacles) and \
                 violation(problem, x, min(t + 1, problem.N)) > VIOLATION_TOL:
             violations += 1
@@ -129,6 +132,8 @@ def _row(system, law, setting, source, errors, radius, violations, constrained, 
         "factor": setting.factor, "noise_std": setting.noise_std, "source": source,
         "n_ics": int(errors.size), "starts": list(starts), "n_success": int(ok.sum()),
         "success": ok.tolist(), "terminal_errors": [float(e) if np.isfinite(e) else None for e in errors],
+        # runs whose state went NaN/Inf (stop_reason non_finite: a failure, and the study goes on)
+        "n_non_finite": int(np.sum(~np.isfinite(errors))),
         "success_rate": float(ok.mean()),
         "mean_terminal_error": float(np.mean(errors)) if np.all(np.isfinite(errors)) else None,
         "mean_violating_steps": float(np.mean(violations)) if constrained else None,

@@ -153,6 +153,7 @@ def _run(row: Row, ic: int, seed: int, spec, result, s: dict) -> Run:
         admm_iterations=s["admm_iterations"], terminal_error=s["terminal_error"], cost=s["cost"],
         primal_residual=s["primal_residual"], dual_residual=s["dual_residual"],
         constraint_violation=s["constraint_violation"], wall_time_s=s["wall_time_s"], error=None,
+        stop_reason=s["stop_reason"], non_finite=s["non_finite"],
     )
     run = Run(row, ic, entry, spec, result)
     if row.noise:

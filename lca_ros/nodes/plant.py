@@ -136,6 +136,7 @@ class PlantNode:
 
     # ---- the closed loop ---------------------------------------------------------------------
     def tick(self) -> None:
+        self.request(self.loop.due())
         step = self.loop.tick()
         if step is None:
             return
@@ -152,9 +153,17 @@ class PlantNode:
             self.finish()
 
     def summary(self) -> dict:
-        return self.loop.summary()
+        s = self.loop.summary()
+        if s["non_finite"] is not None:
+            s["non_finite"] = {**s["non_finite"], "node": self.node.full_name}
+        return s
 
     def finish(self) -> None:
+        bad = self.loop.non_finite
+        if bad is not None:
+            what = "state" if bad["input_finite"] else "input"
+            self.node.get_logger().error(f"closed loop stopped at step {bad['step']}: the {what} went non-finite "
+                                         f"(node {self.node.full_name}); last finite state {bad['last_finite_state']}")
         text = jsonsafe.dumps(self.summary())  # valid JSON: a state driven to infinity is null, not Infinity
         self.pub_summary.publish(String(data=text))
         self.node.get_logger().info(f"closed loop done: {text}")

@@ -23,6 +23,8 @@ SUMMARY_FIELDS = {
     "steps": (int,),
     "mpc_solves": (int,),
     "mpc_overruns": (int,),
+    "stop_reason": (str,),
+    "non_finite": (dict, type(None)),
     "x_final": (list,),
 }
 

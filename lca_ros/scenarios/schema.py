@@ -15,6 +15,7 @@ built-in with ``scenario: NAME`` and change any of them)::
     success: {indices: [0, 1], angles: [], radius: 0.5}   # ||wrap(x_N[indices] - goal[indices])|| <= radius
     reference: all | [0, 1]       # r = C x: the state coordinates the planner plans (all: C = I)
     costs: {stage: 0.1, terminal: 1000, input: 0.01}      # Q_t = stage I (t < N), Q_N = terminal I, R = input I
+                                  # free: w -> a cost w |x_t - goal|^2 on the coordinates the reference leaves free
     cost_form: goal | authors     # authors: stage targets at the origin, only the terminal one at the goal
     input_reference: zero | hover # the input the cost is centred on (INPUT_REFERENCES)
     initial_state: {distribution: normal | uniform (low, high) | zeros}
@@ -228,6 +229,20 @@ def system_of(data: dict) -> tuple[str, System]:
     return name, SYSTEMS[name]
 
 
+def _free_state_cost(weight: float, C: np.ndarray, N: int, state_goal) -> dict:
+    """``costs.free``: the weight of a cost toward the goal state on the state coordinates the
+    reference leaves free (no row of ``C`` reads them), at every step: ``Qx``, ``x_ref``."""
+    if not weight:
+        return {}
+    if not (np.isfinite(weight) and weight > 0):
+        raise ValueError(f"costs.free must be a number > 0, got {weight:g}")
+    if state_goal is None:
+        raise ValueError("costs.free needs a goal state (a tracked signal gives none)")
+    free = ~np.any(np.asarray(C) != 0, axis=0)
+    Qx = np.tile(weight * np.diag(free.astype(float)), (N + 1, 1, 1))
+    return {"Qx": Qx, "x_ref": np.asarray(state_goal, dtype=float)}
+
+
 def build(data: dict, x0=None, horizon=None, cost_form=None, goal=None, **params) -> Problem:
     """The :class:`~lca_ros.core.problem.Problem` a file describes, with the build overrides
     (``x0``, ``horizon``, ``cost_form``, ``goal``, system ``params``) over its own values."""
@@ -258,11 +273,12 @@ def build(data: dict, x0=None, horizon=None, cost_form=None, goal=None, **params
             g[:N] = 0.0
         final = state_goal[list(index)]
     u_ref = INPUT_REFERENCES[data.get("input_reference") or "zero"](system, p)
+    free = _free_state_cost(float(costs.get("free", 0.0)), C, N, None if data.get("track") else state_goal)
     fields = dict(
         name=str(data.get("name", sys_name)), x0=_x0(x0, system.n, sys_name), horizon=N, m=system.m, C=C, Q=Q,
         goal_ref=g, R=float(costs["input"]) * np.eye(system.m), u_ref=u_ref, goal=final, goal_index=index,
         angle_index=tuple(int(i) for i in success["angles"]), success_radius=float(success["radius"]),
-        dt=float(data.get("dt", 0.1)), **_constraints(_mapping(data, "constraints"), q, system.m, N),
+        dt=float(data.get("dt", 0.1)), **_constraints(_mapping(data, "constraints"), q, system.m, N), **free,
     )
     if system.ode is None:  # a discrete linear system: exact step, A and B (and H with noise)
         noise = data.get("noise")

@@ -9,6 +9,7 @@ import signal
 import subprocess
 import time
 
+import numpy as np
 import pytest
 
 pytestmark = [pytest.mark.graph, pytest.mark.timeout(300)]
@@ -118,6 +119,19 @@ def test_silent_node_is_named_after_node_timeout(cli, pid_alive, wait_stderr):
     assert "node /lca/tracker did not answer within 3 s" in err
     time.sleep(0.5)
     assert not [name for name, pid in pids.items() if pid_alive(pid)], "a node process was left running"
+
+
+def test_a_closed_loop_that_goes_non_finite_exits_4_with_the_json(run_cli):
+    """An input gain of 1e200 drives the plant's state to infinity in two steps: the run stops there,
+    the JSON keeps what was computed, one line names the step, the node and the last finite state."""
+    out = run_cli("launch", "unicycle", "--quiet", "--json", "--set", "mismatch={u_gain: 1e200}", timeout=300)
+    assert out.returncode == 4, out.stderr[-2000:]
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and "the closed loop stopped at step 2" in lines[0] and "/lca/plant" in lines[0], lines
+    cl = json.loads(out.stdout)["closed_loop"]
+    assert cl["stop_reason"] == "non_finite" and cl["steps"] == 2 and cl["non_finite"]["step"] == 2
+    assert cl["terminal_error"] is None and cl["success"] is False
+    assert all(np.isfinite(cl["non_finite"]["last_finite_state"]))
 
 
 @pytest.mark.parametrize("frozen", ["/lca/planner", "/lca/dual"])

@@ -240,14 +240,15 @@ def test_bench_graph_reports_both_sides_of_one_run():
     assert g["mpc_mean_resolve_iterations"] >= 1
 
 
-# with noise the plant runs at 25 Hz: at 50 Hz it ends at 0.10-0.14 here, but once at 0.51 under
-# CI load, when the deadline rules cut the re-solves short (the same noise draws: seeded)
-@pytest.mark.parametrize("plant", [{}, {"mismatch": {"m_p": 1.1}}, {"noise_std": 0.01, "plant_rate_hz": 25.0}],
+# nominal: in real time at 50 Hz, with the deadline rules; with model error or noise in lockstep
+# (simulated time: each re-solve awaited), so that the answer does not depend on the machine's load
+# (in real time at 25 Hz the noisy case once ended at 1.2, its re-solves cut short under CI load)
+@pytest.mark.parametrize("plant", [{}, {"mismatch": {"m_p": 1.1}, "mpc_lockstep": True},
+                                   {"noise_std": 0.01, "mpc_lockstep": True}],
                          ids=["nominal", "m_p x1.1", "noise 0.01"])
 def test_shrinking_mpc_swings_the_cart_pole_up_against_the_rk4_plant(plant):
-    """``--mpc`` (shrinking, the default) against the 10-substep RK4 plant at 50 Hz (25 Hz with
-    noise), with the deadline rules: at the final time N = 40, then after the 1 s hold, within the
-    success radius."""
+    """``--mpc`` (shrinking, the default) against the 10-substep RK4 plant: at the final time
+    N = 40, then after the 1 s hold, within the success radius."""
     out = launch("cartpole-rk4", mpc=True, overrides={"plant_substeps": 10, **plant}, verbose=False)
     cl = out["closed_loop"]
     assert cl["steps"] == 40 + 10 and cl["mpc_solves"] >= 3, cl

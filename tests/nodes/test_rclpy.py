@@ -184,12 +184,32 @@ def test_parameters_are_read_and_set_through_the_parameter_services(processes, n
 
 
 def test_plant_parameters_are_read_only_and_logs_reach_rosout(cli, run_cli, wait_stderr):
+    """The plant's configuration is read-only; a node's log lines reach /rosout, where `topic echo`
+    reads them. The test causes the line it waits for: once the echo's reader is on /rosout, a goal
+    far outside any workspace, which the plant logs as ignored."""
+    from lca_ros.graph.node import RosNode
+    from lca_ros.nodes import protocol as c
+
     graph = cli("launch", "unicycle", "--mpc", "--mpc-mode", "receding", "--set", "mpc_steps=3000")
     wait_stderr(graph, r"graph ready")
     out = run_cli("param", "set", "/lca/plant", "mpc_every", "3")
     assert out.returncode == 2 and "read-only" in out.stderr, out.stderr
-    log = run_cli("topic", "echo", "/rosout", "--once", "--timeout", "30")
-    assert log.returncode == 0 and "name: lca." in log.stdout, log.stdout + log.stderr
+    probe = RosNode("/lca_test/rosout_probe")
+    try:
+        goals = probe.create_publisher(c.PoseStamped, T["goal"])
+        echo = cli("topic", "echo", "/rosout", "--once", "--timeout", "120")
+        deadline = time.monotonic() + 120
+        while probe.rclpy_node.count_subscribers("/rosout") < 1 and time.monotonic() < deadline:
+            probe.spin_once(0.05)  # the echo's reader is discovered
+        far = c.PoseStamped(header=c.make_header(), pose=c.Pose(position=c.Point(x=1e6, y=0.0, z=0.0),
+                                                                 orientation=c.Quaternion(w=1.0)))
+        while echo.poll() is None and time.monotonic() < deadline:
+            goals.publish(far)  # logged as ignored (the first at once, then at most every 10 s)
+            probe.spin_once(0.5)
+        log, err = echo.communicate(timeout=30)
+    finally:
+        probe.shutdown()
+    assert echo.returncode == 0 and "name: lca." in log, log + err
     info = run_cli("node", "info", "/lca/dual", "--wait", "3")
     assert info.returncode == 0 and "/lca/dual/set_parameters" in info.stdout, info.stdout + info.stderr
 

@@ -10,6 +10,9 @@ redundant input ``a = u`` (eq. 22), is::
 Up to a constant that is the tracking form (:class:`TrackingCost`)::
 
     sum_{t=0..N} (C x_t - y_t)^T W_t (C x_t - y_t) + sum_{t<N} (u_t - c_t)^T S (u_t - c_t)
+                 [+ sum_{t=0..N} (x_t - z)^T P_t (x_t - z)]
+
+the last term the problem's cost on its free states (``P = Qx``, ``z = x_ref``; absent without one).
 
 with ``W_t = rho/2 I``, ``y = r - v``, ``S = R [+ rho/2 I]``, ``c_t = S^{-1}(R u_ref [+ rho/2 (a_t - w_t)])``.
 The standalone iLQR baseline minimises the original objective (eq. 1), the same form with
@@ -30,17 +33,24 @@ __all__ = ["admm_tracking_cost", "ILQRGains", "LinearGains", "objective_cost", "
 
 @dataclass(frozen=True)
 class TrackingCost:
-    """``W: [N+1, q, q]``, ``y: [N+1, q]``, ``S: [m, m]``, ``c: [N, m]`` (see module docstring)."""
+    """``W: [N+1, q, q]``, ``y: [N+1, q]``, ``S: [m, m]``, ``c: [N, m]``, and ``P: [N+1, n, n]``,
+    ``z: [n]`` or None (see module docstring)."""
 
     W: np.ndarray
     y: np.ndarray
     S: np.ndarray
     c: np.ndarray
+    P: np.ndarray | None = None
+    z: np.ndarray | None = None
 
     def value(self, x: np.ndarray, u: np.ndarray, C: np.ndarray) -> float:
         e = np.asarray(x) @ np.asarray(C).T - self.y
         d = np.asarray(u) - self.c
-        return float(np.einsum("ti,tij,tj->", e, self.W, e) + np.einsum("ti,ij,tj->", d, self.S, d))
+        out = np.einsum("ti,tij,tj->", e, self.W, e) + np.einsum("ti,ij,tj->", d, self.S, d)
+        if self.P is not None:
+            f = np.asarray(x) - self.z
+            out = out + np.einsum("ti,tij,tj->", f, self.P, f)
+        return float(out)
 
 
 def admm_tracking_cost(
@@ -63,7 +73,14 @@ def admm_tracking_cost(
         S = R + 0.5 * rho * np.eye(m)
         rhs = base + 0.5 * rho * (np.asarray(a, dtype=float) - np.asarray(w, dtype=float))
     c = np.linalg.solve(S, rhs.T).T
-    return TrackingCost(W=np.array(W), y=y, S=np.array(S), c=np.array(c))
+    return TrackingCost(W=np.array(W), y=y, S=np.array(S), c=np.array(c), **_free(problem))
+
+
+def _free(problem: Problem) -> dict:
+    """The free states' cost of the tracking form (none where the problem has none)."""
+    if problem.Qx is None:
+        return {}
+    return {"P": np.asarray(problem.Qx, dtype=float), "z": np.asarray(problem.x_ref, dtype=float)}
 
 
 def objective_cost(problem: Problem) -> TrackingCost:
@@ -74,6 +91,7 @@ def objective_cost(problem: Problem) -> TrackingCost:
         y=np.asarray(problem.goal_ref, dtype=float),
         S=np.asarray(problem.R, dtype=float),
         c=np.broadcast_to(np.asarray(problem.u_ref, dtype=float), (N, m)).copy(),
+        **_free(problem),
     )
 
 

@@ -107,12 +107,15 @@ def ilqr_solve(
     alphas: Sequence[float] = DEFAULTS["alphas"],
     unroll: int = DEFAULTS["unroll"],
     return_status: bool = False,
+    P=None,
+    z=None,
 ):
     """Minimise the tracking cost (module docstring) by iLQR; pure and traceable.
 
     ``dynamics``, ``C`` (a concrete ``[q, n]`` array), ``alphas``, ``unroll`` and
     ``return_status`` are static; ``x0: [n]``, ``U0: [N, m]`` (initial guess), ``W: [N+1, q, q]``,
-    ``y: [N+1, q]``, ``S: [m, m]``, ``c: [N, m]``, ``max_iters`` and the float options may be
+    ``y: [N+1, q]``, ``S: [m, m]``, ``c: [N, m]``, ``P: [N+1, n, n]`` and ``z: [n]`` (a cost on the
+    state itself, or None), ``max_iters`` and the float options may be
     traced, so changing any of them does not retrace an enclosing ``jit``. ``S`` should be
     positive definite (it is for every cost of :mod:`.cost`); ``W`` positive semidefinite.
 
@@ -144,6 +147,8 @@ def ilqr_solve(
     alphas = check_options(tol, atol, reg_init, reg_min, reg_max, reg_factor, alphas, unroll)
     check_max_iters(max_iters)
     C, x0, U0, W, y, S, c = _checked_inputs(C, x0, U0, W, y, S, c)
+    if P is not None:
+        P, z = jnp.asarray(P, dtype=x0.dtype), jnp.asarray(z, dtype=x0.dtype)
     N, m = U0.shape
     n = x0.shape[0]
     ftype = x0.dtype
@@ -153,8 +158,8 @@ def ilqr_solve(
     tol, atol = jnp.asarray(tol, ftype), jnp.asarray(atol, ftype)
     reg_min, reg_max, reg_factor = (jnp.asarray(v, ftype) for v in (reg_min, reg_max, reg_factor))
 
-    ctx = _Context(f, lambda X, U: tracking_cost(Cj, W, y, S, c, X, U),
-                   lambda X, U, mu: _backward(f, Cj, W, y, S, c, X, U, mu, unroll), x0, al, tol, atol,
+    ctx = _Context(f, lambda X, U: tracking_cost(Cj, W, y, S, c, X, U, P, z),
+                   lambda X, U, mu: _backward(f, Cj, W, y, S, c, P, z, X, U, mu, unroll), x0, al, tol, atol,
                    reg_min, reg_max, reg_factor, unroll)
     # Iteration i = -1 is set-up, run by the loop body so that the backward pass is compiled
     # once (compile time): its line search with K = 0, k = 0 is the open-loop rollout of U0
@@ -201,10 +206,10 @@ class _Context(NamedTuple):
     unroll: int
 
 
-def _backward(f, C, W, y, S, c, X, U, mu, unroll):
+def _backward(f, C, W, y, S, c, P, z, X, U, mu, unroll):
     """The backward pass at ``(X, U)``: ``(K, k, predicted decrease of a full step, ok)``."""
     A, B = linearize(f, X, U)
-    Qxx, qx, Ruu, ru = quadratize(C, W, y, S, c, X, U)
+    Qxx, qx, Ruu, ru = quadratize(C, W, y, S, c, X, U, P, z)
     K, k, dV, ok = lqr_backward(A, B, Qxx, qx, Ruu, ru, mu, unroll=unroll)
     return K, k, -(dV[0] + dV[1]), ok
 
@@ -297,14 +302,14 @@ class ILQR:
         self.options = opts
         self.traces = 0  # how many times the solver was traced (compiled)
 
-        def solve_fn(x0, U0, W, y, S, c, max_iters):
+        def solve_fn(x0, U0, W, y, S, c, max_iters, P=None, z=None):
             self.traces += 1
-            return ilqr_solve(dynamics, C, x0, U0, W, y, S, c, max_iters, return_status=True, **opts)
+            return ilqr_solve(dynamics, C, x0, U0, W, y, S, c, max_iters, return_status=True, P=P, z=z, **opts)
 
         self._solve = jax.jit(solve_fn)
         # many initial states in one call (the cost and the initial guess shared); each start
         # stops on its own: vmap of a while_loop keeps a stopped start's carry unchanged
-        self._solve_batch = jax.jit(jax.vmap(solve_fn, in_axes=(0,) + (None,) * 6))
+        self._solve_batch = jax.jit(jax.vmap(solve_fn, in_axes=(0,) + (None,) * 8))
 
     def _inputs(self, x0, cost: TrackingCost, u_init):
         n, m, N, q = self.n, self.m, self.N, self.q
@@ -329,11 +334,20 @@ class ILQR:
                 raise shape_error(f"cost.{what}", shape, arr.shape)
         return x0.reshape(n), U0, W, y, S, c
 
+    def _free(self, cost: TrackingCost) -> tuple:
+        """The cost on the state itself, ``(P, z)`` (``(None, None)``: none)."""
+        if cost.P is None:
+            return None, None
+        P, z = np.asarray(cost.P, dtype=float), np.asarray(cost.z, dtype=float)
+        if P.shape != (self.N + 1, self.n, self.n) or z.shape != (self.n,):
+            raise shape_error("cost.P / cost.z", ((self.N + 1, self.n, self.n), (self.n,)), (P.shape, z.shape))
+        return P, z
+
     def solve(self, x0, cost: TrackingCost, u_init=None, max_iters: int = 200) -> ILQRResult:
         """Solve from ``x0: [n]`` with initial guess ``u_init: [N, m]`` (default zeros)."""
         check_max_iters(max_iters)
         args = self._inputs(x0, cost, u_init)
-        X, U, K, it, J, st = self._solve(*args, np.int32(max_iters))
+        X, U, K, it, J, st = self._solve(*args, np.int32(max_iters), *self._free(cost))
         status = STATUS[int(st)]
         return ILQRResult(
             x=np.asarray(X), u=np.asarray(U), K=np.asarray(K), iterations=int(it), cost=float(J),
@@ -348,7 +362,7 @@ class ILQR:
         if x0s.ndim != 2 or x0s.shape[1] != self.n or x0s.shape[0] < 1:
             raise shape_error("x0s", ("B", self.n), x0s.shape)
         _, *args = self._inputs(x0s[0], cost, u_init)
-        out = jax.device_get(self._solve_batch(x0s, *args, np.int32(max_iters)))
+        out = jax.device_get(self._solve_batch(x0s, *args, np.int32(max_iters), *self._free(cost)))
         results = []
         for X, U, K, it, J, st in zip(*out):
             status = STATUS[int(st)]

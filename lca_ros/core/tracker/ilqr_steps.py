@@ -110,27 +110,38 @@ def rollout(dynamics: Callable, x0, U, *, unroll: int = 1):
     return jnp.concatenate([x0[None], Xs], axis=0)
 
 
-def tracking_cost(C, W, y, S, c, X, U):
-    """``J = sum_t (C x_t - y_t)^T W_t (C x_t - y_t) + sum_t (u_t - c_t)^T S (u_t - c_t)``.
+def tracking_cost(C, W, y, S, c, X, U, P=None, z=None):
+    """``J = sum_t (C x_t - y_t)^T W_t (C x_t - y_t) + sum_t (u_t - c_t)^T S (u_t - c_t)``
+    ``[+ sum_t (x_t - z)^T P_t (x_t - z)]``.
 
     ``C: [q, n]``, ``W: [N+1, q, q]``, ``y: [N+1, q]``, ``S: [m, m]``, ``c: [N, m]``,
-    ``X: [N+1, n]``, ``U: [N, m]``; also works with a leading batch axis on ``X`` and ``U``.
+    ``X: [N+1, n]``, ``U: [N, m]``, ``P: [N+1, n, n]`` and ``z: [n]`` or None; also works with a
+    leading batch axis on ``X`` and ``U``.
     """
     e = X @ C.T - y
     d = U - c
-    return jnp.einsum("...ti,tij,...tj->...", e, W, e) + jnp.einsum("...ti,ij,...tj->...", d, S, d)
+    J = jnp.einsum("...ti,tij,...tj->...", e, W, e) + jnp.einsum("...ti,ij,...tj->...", d, S, d)
+    if P is not None:
+        f = X - z
+        J = J + jnp.einsum("...ti,tij,...tj->...", f, P, f)
+    return J
 
 
-def quadratize(C, W, y, S, c, X, U):
+def quadratize(C, W, y, S, c, X, U, P=None, z=None):
     """The exact derivatives of the tracking cost at ``(X, U)``.
 
-    Returns ``Qxx: [N+1, n, n] = 2 C^T W_t C``, ``qx: [N+1, n] = 2 C^T W_t (C x_t - y_t)``,
-    ``Ruu: [m, m] = 2 S``, ``ru: [N, m] = 2 S (u_t - c_t)`` (``W``, ``S`` symmetrised).
+    Returns ``Qxx: [N+1, n, n] = 2 C^T W_t C [+ 2 P_t]``, ``qx: [N+1, n] = 2 C^T W_t (C x_t - y_t)
+    [+ 2 P_t (x_t - z)]``, ``Ruu: [m, m] = 2 S``, ``ru: [N, m] = 2 S (u_t - c_t)`` (``W``, ``S``,
+    ``P`` symmetrised).
     """
     Ws = W + jnp.swapaxes(W, -1, -2)
     Ss = S + S.T
     Qxx = jnp.einsum("ai,tab,bj->tij", C, Ws, C)
     qx = jnp.einsum("ai,tab,tb->ti", C, Ws, X @ C.T - y)
+    if P is not None:
+        Ps = P + jnp.swapaxes(P, -1, -2)
+        Qxx = Qxx + Ps
+        qx = qx + jnp.einsum("tij,tj->ti", Ps, X - z)
     ru = (U - c) @ Ss  # Ss symmetric
     return Qxx, qx, Ss, ru
 

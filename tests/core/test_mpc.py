@@ -1,0 +1,99 @@
+"""The plant's closed loop (lca_ros.core.mpc), without DDS: a run that blows up stops there and says
+so; lockstep MPC waits for each re-solve and is the closed-loop study's MPC exactly."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from lca_ros import api
+from lca_ros.core.admm import DualStart, solve_admm
+from lca_ros.core.mpc import MPCSchedule, PlantLoop
+from lca_ros.core.shrinking import advance, shifted_duals
+from lca_ros.experiments import closed_loop as study
+from lca_ros.scenarios import plant_settings
+
+
+@pytest.fixture(scope="module")
+def unicycle():
+    spec = api.resolve("unicycle", 0, 0, overrides={"fused": False})
+    return spec, api.solve(spec)
+
+
+def _run(loop: PlantLoop, solve=None) -> list:
+    """Tick to the end; ``solve(ask) -> (x, u, gains, r)`` answers every re-solve at once."""
+    steps = []
+    while not loop.done:
+        ask = loop.due()
+        if ask is not None:
+            loop.adopt(*solve(ask))
+        step = loop.tick()
+        if step is None:
+            break
+        steps.append(step)
+    return steps
+
+
+def test_a_state_that_goes_non_finite_ends_the_run_at_that_step(unicycle):
+    spec, res = unicycle
+    loop = PlantLoop(spec.problem, plant_settings({"mismatch": {"u_gain": 1e200}}))
+    loop.ask()
+    loop.adopt(res.x, res.u, res.gains, res.r)
+    steps = _run(loop)
+    s = loop.summary()
+    assert s["stop_reason"] == "non_finite" and s["steps"] == len(steps) < spec.problem.N
+    assert steps[-1].done and steps[-1].non_finite and not np.all(np.isfinite(steps[-1].x))
+    bad = s["non_finite"]
+    assert bad["step"] == len(steps) and np.all(np.isfinite(bad["last_finite_state"]))
+    assert bad["last_finite_state"] == steps[-2].x.tolist() if len(steps) > 1 else spec.problem.x0.tolist()
+    assert s["success"] is False and not np.isfinite(s["terminal_error"])
+
+
+def test_a_finite_run_says_it_finished(unicycle):
+    spec, res = unicycle
+    s = api.closed_loop(spec, res)
+    assert s["stop_reason"] == "finished" and s["non_finite"] is None and s["steps"] == spec.problem.N
+    assert np.all(np.isfinite(s["x_final"])) and s["success"]
+
+
+def test_the_schedule_of_a_shrinking_horizon():
+    sch = MPCSchedule(N=20, every=5, hold=10, shrinking=True, steps=20)
+    assert sch.total() == 30 and sch.last() == 20 and sch.total(task_start=4) == 34
+    assert [t for t in range(30) if sch.due(t)] == [0, 5, 10, 15]
+    assert [t for t in range(30) if sch.due(t, ahead=5)] == [0, 5, 10]  # a plan must start before N
+    assert sch.start_step(12, task_start=4) == 8
+    receding = MPCSchedule(N=20, every=5, hold=10, shrinking=False, steps=40)
+    assert receding.total() == 40 and receding.start_step(12) == 0 and receding.due(35)
+
+
+def test_lockstep_mpc_is_the_closed_loop_studys_mpc():
+    """In lockstep the plant asks at each boundary for the plan from the state now and waits for
+    it; answered by the solver nodes' rule (the problem advanced to the start step, the plan and the
+    duals shifted), its closed loop is the in-process study's MPC law, step for step."""
+    name = "unicycle-corridor"
+    spec = api.resolve(name, 0, 0)
+    p = spec.problem
+    nominal = solve_admm(p, spec.options)
+    opts = dataclasses.replace(spec.options, max_iters=study.MPC_MAX_ITERS)
+    hold = study.HOLD_S
+    settings = plant_settings({"mpc": True, "mpc_lockstep": True, "mpc_every": study.MPC_EVERY,
+                               "mpc_max_iters": study.MPC_MAX_ITERS, "mpc_hold": hold,
+                               "plant_substeps": study.PLANT_SUBSTEPS})
+    loop = PlantLoop(p, settings)
+    loop.ask()
+    loop.adopt(nominal.x, nominal.u, nominal.gains, nominal.r)
+    duals = {"now": DualStart(nominal.v, nominal.w, nominal.rho)}
+
+    def solve(ask):
+        res = solve_admm(advance(p, ask.start_step, ask.x0), dataclasses.replace(opts, max_iters=ask.max_iterations),
+                         u_init=ask.u_init, dual_start=shifted_duals(duals["now"], ask.shift))
+        duals["now"] = DualStart(res.v, res.w, res.rho)
+        return res.x, res.u, res.gains, res.r
+
+    steps = _run(loop, solve)
+    x_study, _, resolves = study.run_law(p, spec.options, nominal, "mpc", loop.step_fn, 0.0,
+                                         np.random.default_rng(0), loop.schedule.hold)
+    assert len(steps) == loop.schedule.total() and loop.solves - 1 == resolves == 3
+    np.testing.assert_array_equal(steps[-1].x, x_study)
