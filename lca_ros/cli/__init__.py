@@ -33,22 +33,15 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     argv = list(sys.argv[1:] if argv is None else argv)
     ros_args: list[str] = []
-    if "--ros-args" in argv:  # ROS arguments go to the node, as in `ros2 run`
-        i = argv.index("--ros-args")
-        argv, ros_args = argv[:i], argv[i + 1:]
-    args = parser.parse_args(argv)
-    try:
-        if ros_args:
-            from ..graph.node import parse_ros_args  # noqa: PLC0415  (a command loads what it runs)
+    if "--ros-args" in argv:  # ROS arguments go to rcl in the node, as in `ros2 run`
+        from ..graph.node import split_ros_args  # noqa: PLC0415  (a command loads what it runs)
 
-            if args.command != "run":
-                raise CliError("--ros-args is for `lca-ros run NODE ...`")
-            try:
-                args.ros_params = parse_ros_args(["--ros-args", *ros_args])
-            except ValueError as e:
-                raise CliError(f"--ros-args: {e}") from None
-        else:
-            args.ros_params = {}
+        argv, ros_args = split_ros_args(argv)
+    args = parser.parse_args(argv)
+    args.ros_args = ros_args
+    try:
+        if ros_args and args.command not in ("run", "launch"):
+            raise CliError("--ros-args is for `lca-ros run NODE ...` and `lca-ros launch ...` (every node)")
         if getattr(args, "seed", 0) < 0:
             raise CliError(f"--seed must be >= 0, got {args.seed}")
         if args.command in GRAPH_COMMANDS:  # before any node (a DDS participant) exists

@@ -1,4 +1,4 @@
-"""The nodes' handle on ROS 2: an ``rclpy.node.Node`` with its executor, and ``--ros-args`` parsing.
+"""The nodes' handle on ROS 2: an ``rclpy.node.Node`` with its executor, and the ``--ros-args``.
 
 :class:`RosNode` owns a real rclpy node (parameter services, ``/rosout``, type descriptions, any
 rmw) and an executor of its own; the layer nodes use a few methods on it: ``create_publisher``,
@@ -6,17 +6,25 @@ rmw) and an executor of its own; the layer nodes use a few methods on it: ``crea
 ``declare_parameter`` (returns the value), ``get_parameter`` (the value), ``add_validator``,
 ``get_logger``, ``spin_once``, ``shutdown``, ``full_name``.
 
+ROS arguments: :func:`init` hands the process's ``--ros-args ...`` to ``rclpy.init``, so rcl applies
+them as in any rclpy node: ``-r`` remaps (topics, ``__node``, ``__ns``), ``-p`` and
+``--params-file`` (wildcards, per-node sections; later ones win), ``--log-level``, ``--enclave``.
+:func:`split_ros_args` takes them out of a command line, as rcl delimits them.
+
 Parameters: :meth:`RosNode.declare_parameter` declares a value (checked by the caller,
 :mod:`lca_ros.nodes.params`) with a ``ParameterDescriptor`` (type, description, range,
-read-only); a mapping is a YAML string parameter. :meth:`RosNode.override` is the node's
-``--ros-args -p`` value of a parameter, if any. A set request at run time is checked by rclpy
-(type, range, read-only) and then by the node's validators; a refusal carries the reason in the
+read-only); a mapping is a YAML string parameter. :meth:`RosNode.override` is the node's value of
+a parameter from its ROS arguments (what rcl resolved for this node), else from ``--set``. An
+integer for a double parameter is that number, at start and at run time (a pre-set callback
+converts it before rclpy's type check). A set request at run time is checked by rclpy (type,
+range, read-only) and then by the node's validators; a refusal carries the reason in the
 service's result and changes nothing.
 """
 
 from __future__ import annotations
 
 import os
+import re
 import threading
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
@@ -24,36 +32,58 @@ from typing import Any
 import rclpy
 import yaml
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType, SetParametersResult
+from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node as _RclpyNode
+from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
+from rclpy.validate_namespace import validate_namespace
 
 from . import env as ros_env
 from .msgs import message_class
 from .qos import QOS_DEFAULT, to_rclpy
 
-__all__ = ["RosNode", "init", "shutdown", "split_node_name", "parse_ros_args"]
+__all__ = ["RosNode", "check_namespace", "init", "shutdown", "split_node_name", "split_ros_args"]
 
 _lock = threading.Lock()
 
 
 def init(args: Sequence[str] | None = None) -> None:
-    """``rclpy.init`` once per process, after the loopback rule of :mod:`.env` is applied."""
+    """``rclpy.init`` once per process with the ROS arguments ``args`` (``["--ros-args", ...]``),
+    after the loopback rule of :mod:`.env` is applied; ValueError (one line) for arguments rcl refuses."""
     with _lock:
         if not rclpy.ok():
             ros_env.apply()
+            # the process's own SIGINT/SIGTERM handling decides when to stop (lca_ros.nodes.process)
+            try:
+                rclpy.init(args=["lca_ros", *(args or [])], signal_handler_options=SignalHandlerOptions.NO)
+            except Exception as e:  # noqa: BLE001  (rclpy's RCLError, UnknownROSArgsError)
+                raise ValueError(f"--ros-args: {_rcl_reason(e)}") from None
 
-            # the process's own SIGINT/SIGTERM handling decides when to stop (lca_ros.nodes.common)
-            # never sys.argv: `--ros-args -p` values reach the nodes as declared defaults, typed
-            # (lca_ros.nodes.common.declare), so an int for a double parameter is not an error
-            rclpy.init(args=["lca_ros", *(args or [])], signal_handler_options=SignalHandlerOptions.NO)
+
+def _rcl_reason(e: Exception) -> str:
+    """rcl's error without its source locations (``..., at /project/src/rcl/arguments.c:352``)."""
+    if type(e).__name__ == "UnknownROSArgsError":
+        return f"unknown ROS arguments {e}"
+    text = str(e).split("failed to initialize rcl: ", 1)[-1]
+    return re.sub(r"(, at [^,]+:\d+)+$", "", text)
 
 
 def shutdown() -> None:
     with _lock:
         if rclpy.ok():
             rclpy.shutdown()
+
+
+def check_namespace(namespace: str) -> str:
+    """``namespace`` if it is a valid absolute ROS namespace (``/robot1``), else ValueError with rcl's reason."""
+    try:
+        validate_namespace(namespace)
+    except Exception as e:  # noqa: BLE001  (rclpy raises InvalidNamespaceException)
+        why = str(e).splitlines()[0].removeprefix("Invalid namespace: ").rstrip(":")
+        raise ValueError(f"namespace {namespace!r}: {why}") from None
+    return namespace
 
 
 def split_node_name(full_name: str) -> tuple[str, str]:
@@ -89,7 +119,8 @@ def _descriptor(name: str, value: Any, description: str, value_range: tuple | No
 
 
 class RosNode:
-    """See the module docstring. ``parameter_overrides``: the node's ``--set`` / ``--ros-args`` values."""
+    """See the module docstring. ``full_name``: the node's name before any ``__node`` / ``__ns``
+    remap; ``parameter_overrides``: its ``--set`` values (its ROS arguments win over them)."""
 
     def __init__(self, full_name: str, parameter_overrides: Mapping[str, Any] | None = None,
                  context=None) -> None:
@@ -98,9 +129,12 @@ class RosNode:
         self._node = _RclpyNode(name, namespace=ns)
         self._executor = _make_executor()
         self._executor.add_node(self._node)
-        self._overrides = dict(parameter_overrides or {})
+        # what rcl resolved for this node from -p and --params-file (rclpy keeps it as _parameter_overrides)
+        ros = {k: p.value for k, p in getattr(self._node, "_parameter_overrides", {}).items()}
+        self._overrides = {**dict(parameter_overrides or {}), **ros}
         self._mappings: set[str] = set()  # parameters that hold a mapping (a YAML string in ROS)
         self._validators: list[Callable[[dict], str | None]] = []
+        self._node.add_pre_set_parameters_callback(self._as_declared)
         self._node.add_on_set_parameters_callback(self._on_set)
         self._shutdown = False
 
@@ -135,6 +169,12 @@ class RosNode:
         """A subscription to ``topic`` (its name in the node's namespace, its type, its reader QoS)."""
         return self.create_subscription(message_class(topic.type), topic.name, callback, topic.reader, raw=raw)
 
+    @staticmethod
+    def wait_acked(publisher, timeout_s: float) -> bool:
+        """Block until every matched reliable reader has acknowledged what ``publisher`` wrote (at
+        most ``timeout_s``); whether they all did."""
+        return publisher.wait_for_all_acked(Duration(seconds=timeout_s))
+
     def create_timer(self, period_s: float, callback: Callable[[], None]):
         if period_s <= 0:
             raise ValueError(f"timer period must be > 0, got {period_s}")
@@ -156,11 +196,26 @@ class RosNode:
             self._mappings.add(name)
         try:
             self._node.declare_parameter(name, ros_value, _descriptor(name, ros_value, description, value_range,
-                                                                      read_only))
+                                                                      read_only), ignore_override=True)
         except ParameterException as e:  # out of its range: the user's value, said in one line
             reason = str(e).split("Reason: ", 1)[-1].rsplit(":", 1)[0]
             raise ValueError(f"parameter {name!r}: {reason}") from None
         return value
+
+    def unused_overrides(self) -> list[str]:
+        """The names among the node's ROS-argument overrides that it did not declare (in a
+        ``/**`` section or a ``-p`` meant for another node)."""
+        return sorted(k for k in getattr(self._node, "_parameter_overrides", {}) if not self._node.has_parameter(k))
+
+    def _as_declared(self, params: list) -> list:
+        """Pre-set callback: an integer for a double parameter becomes that double (``param set rho 10``)."""
+        out = []
+        for p in params:
+            kind = self._node.describe_parameter(p.name).type if self._node.has_parameter(p.name) else None
+            if kind == ParameterType.PARAMETER_DOUBLE and p.type_ == Parameter.Type.INTEGER:
+                p = Parameter(p.name, Parameter.Type.DOUBLE, float(p.value))
+            out.append(p)
+        return out
 
     @staticmethod
     def _typed(value: Any, like: Any) -> Any:
@@ -230,27 +285,19 @@ class RosNode:
                 pass
 
 
-def parse_ros_args(argv: Sequence[str]) -> dict[str, Any]:
-    """Parameters from ROS-style arguments ``--ros-args -p name:=value ...`` (values read as YAML:
-    ``-p n:=3`` gives 3, ``-p flag:=true`` True); other ROS arguments are ignored."""
-    params: dict[str, Any] = {}
-    args = list(argv)
-    if "--ros-args" not in args:
-        return params
-    args = args[args.index("--ros-args") + 1:]
-    i = 0
-    while i < len(args):
-        if args[i] in ("-p", "--param") and i + 1 < len(args):
-            name, sep, value = args[i + 1].partition(":=")
-            if not sep or not name:
-                raise ValueError(f"expected -p name:=value, got {args[i + 1]!r}")
-            try:
-                params[name] = yaml.safe_load(value)
-            except yaml.YAMLError:
-                raise ValueError(f"-p {name}: cannot parse value {value!r}") from None
-            i += 2
-        elif args[i] == "--":
-            break
+def split_ros_args(argv: Sequence[str]) -> tuple[list[str], list[str]]:
+    """``argv`` as ``(its own arguments, its ROS arguments)``, delimited as rcl does: each
+    ``--ros-args`` opens a section that runs to the next ``--`` (dropped) or the end; the ROS
+    arguments keep their ``--ros-args`` flags (what ``rclpy.init(args=...)`` takes)."""
+    own: list[str] = []
+    ros: list[str] = []
+    inside = False
+    for a in argv:
+        if a == "--ros-args":
+            inside = True
+            ros.append(a)
+        elif inside and a == "--":
+            inside = False
         else:
-            i += 1
-    return params
+            (ros if inside else own).append(a)
+    return own, ros

@@ -52,21 +52,23 @@ def ros_range(s: Setting) -> tuple | None:
 
 def declare(node, role: str, values: Mapping | object) -> dict:
     """Declare the settings ``role`` owns on ``node`` and return ``{name: value}``: the node's
-    override (``--ros-args -p``) over ``values`` (a mapping or an object with those attributes:
-    the options, ``--set``) over the declared default, each checked (ValueError naming it)."""
+    override (its ROS arguments, then ``--set``: :meth:`~lca_ros.graph.node.RosNode.override`)
+    over ``values`` (a mapping or an object with those attributes: the options) over the declared
+    default. Every value is checked before the first is declared (ValueError naming it)."""
     get = values.get if isinstance(values, Mapping) else (lambda k, d: getattr(values, k, d))
-    out = {}
+    defaults = {}
     for name, s in owned(role).items():
-        default = check_value(s, get(name, s.default))
-        raw = node.override(name, default)
+        defaults[name] = check_value(s, get(name, s.default))
+        raw = node.override(name, defaults[name])
         try:
             check_value(s, raw)
         except ValueError as e:  # the user's --ros-args: said as ROS says it, with what it must be
-            kind = "out of range" if isinstance(raw, (int, float)) and not isinstance(raw, bool) else \
+            number = isinstance(raw, (int, float)) and not isinstance(raw, bool)
+            kind = "out of range" if number and (s.kind is float or float(raw).is_integer()) else \
                 f"expected {s.kind.__name__}"
             raise ValueError(f"parameter {name!r}: {kind} ({e})") from None
-        out[name] = node.declare_parameter(name, default, s.doc, ros_range(s), s.read_only)
-    return out
+    return {name: node.declare_parameter(name, defaults[name], s.doc, ros_range(s), s.read_only)
+            for name, s in owned(role).items()}
 
 
 def current(node, role: str) -> dict:

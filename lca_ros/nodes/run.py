@@ -7,7 +7,7 @@ import os
 from ..api.problems import resolve
 from ..api.spec import InputError, split_overrides
 from ..core.planner import InfeasiblePlanError
-from ..graph.node import RosNode
+from ..graph.node import RosNode, init
 from ..graph.node import shutdown as rclpy_shutdown
 from ..graph.topics import NODES, node_name
 from .process import install_shutdown, spin_until, start_heartbeat
@@ -32,31 +32,41 @@ def node_class(name: str):
 
 
 def build_node(name: str, target: str, ic: int = 0, seed: int = 0, overrides: dict | None = None,
-               params: dict | None = None):
+               ros_args: list[str] | None = None):
     """Resolve the spec and construct node ``name``; returns ``(RosNode, node object)``.
 
-    ``params`` (``--ros-args -p``) win over the ``--set`` values in ``overrides``.
+    ``ros_args`` (``["--ros-args", ...]``) go to rcl (:func:`lca_ros.graph.node.init`): its
+    parameter overrides (``-p``, ``--params-file``) win over the ``--set`` values in ``overrides``;
+    a value a parameter refuses is an InputError before the node creates anything of its own.
     """
     cls = node_class(name)
+    try:
+        init(ros_args)
+    except ValueError as e:
+        raise InputError(str(e)) from None
     ov = split_overrides(overrides)
     spec = resolve(target, ic=ic, seed=seed, overrides=ov.problem)
-    node = RosNode(node_name(name), parameter_overrides={**ov.node, **(params or {})})
+    node = RosNode(node_name(name), parameter_overrides=ov.node)
     cache = ProblemCache(spec, target, ic, seed, ov.problem, node.get_logger())
     try:
         obj = cls(spec, cache, node)
     except (ValueError, TypeError) as e:  # the node's parameters are what the user gave
+        who = node.full_name
         node.shutdown()
         if isinstance(e, InfeasiblePlanError):
             raise
-        raise InputError(f"{node_name(name)}: {e}") from None
+        raise InputError(f"{who}: {e}") from None
+    unused = node.unused_overrides()
+    if unused:
+        node.get_logger().warn(f"parameter override(s) {', '.join(unused)}: not parameters of this node (ignored)")
     start_heartbeat(node)
     return node, obj
 
 
 def run_node(name: str, target: str, ic: int = 0, seed: int = 0, overrides: dict | None = None,
-             params: dict | None = None) -> int:
+             ros_args: list[str] | None = None) -> int:
     """Build node ``name`` and spin it until SIGTERM/SIGINT (or the launcher exits)."""
-    node, _ = build_node(name, target, ic, seed, overrides, params)
+    node, _ = build_node(name, target, ic, seed, overrides, ros_args)
     flag = install_shutdown(node, watch_parent=bool(os.environ.get("LCA_ROS_WATCH_PARENT")))
     node.get_logger().info(f"started ({target}, ic {ic}, seed {seed}, pid {os.getpid()})")
     try:

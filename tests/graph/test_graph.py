@@ -15,7 +15,7 @@ import pytest
 from lca_ros.graph.arrays import to_field
 from lca_ros.graph.bag import type_hash, typestore
 from lca_ros.graph.msgs import TYPE_NAMES, message_class
-from lca_ros.graph.node import RosNode, parse_ros_args
+from lca_ros.graph.node import RosNode, split_ros_args
 
 
 def test_rclpy_bytes_equal_rosbags_serialization():
@@ -50,12 +50,23 @@ def test_type_hash_equals_rosbags(name):
     assert type_hash(name) == typestore().hash_rihs01(name)
 
 
-def test_parse_ros_args():
-    argv = ["prog", "--ros-args", "-p", "rho:=2.5", "-p", "name:=abc", "--param", "on:=true", "-r", "a:=b"]
-    assert parse_ros_args(argv) == {"rho": 2.5, "name": "abc", "on": True}
-    assert parse_ros_args(["prog"]) == {}
-    with pytest.raises(ValueError, match="name:=value"):
-        parse_ros_args(["--ros-args", "-p", "rho"])
+def test_split_ros_args_delimits_them_as_rcl_does():
+    argv = ["dual", "unicycle", "--ros-args", "-p", "rho:=2.5", "-r", "__ns:=/r1", "--", "--ic", "3", "--ros-args",
+            "--log-level", "debug"]
+    own, ros = split_ros_args(argv)
+    assert own == ["dual", "unicycle", "--ic", "3"]
+    assert ros == ["--ros-args", "-p", "rho:=2.5", "-r", "__ns:=/r1", "--ros-args", "--log-level", "debug"]
+    assert split_ros_args(["prog", "--", "x"]) == (["prog", "--", "x"], [])  # a -- outside ROS arguments stays
+
+
+def test_rcl_refuses_malformed_ros_args_in_one_line():
+    """What rcl refuses (rclpy.init in a fresh process) is a ValueError of one line, without rcl's source lines."""
+    code = ("from lca_ros.graph.node import init\ntry:\n    init(['--ros-args', '-p', 'rho'])\n"
+            "except ValueError as e:\n    print(e)\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60,
+                         env={**os.environ, "PYTHONPATH": str(Path(__file__).resolve().parents[2])})
+    assert out.stdout.startswith("--ros-args: Couldn't parse parameter override rule: '-p rho'"), out
+    assert "/project/src" not in out.stdout and len(out.stdout.splitlines()) == 1
 
 
 def test_node_pubsub_timer_parameters_and_shutdown_in_a_callback():
