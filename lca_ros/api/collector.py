@@ -7,8 +7,8 @@ import time
 
 from ..core.result import SolveResult
 from ..graph.ratelog import RateLimitedLog
-from ..graph.topics import NODES, TOPICS, node_name
-from ..nodes.process import HEARTBEAT_PERIOD_S, announce_ready
+from ..graph.topics import LAUNCHER, NODES, TOPICS, node_name
+from ..nodes.process import HEARTBEAT_PERIOD_S, announce_ready, parse_ready
 from ..nodes.protocol import parse_dual, parse_reference, parse_trajectory
 from ..nodes.rejections import reject
 from ..nodes.summary import checked_summary
@@ -54,11 +54,18 @@ class Collector:
         if recorder is not None:  # the plant starts only once the bag too hears every publisher
             awaited = [t.full(node.namespace) for t in TOPICS.values() if t.awaited]
             checks.append(lambda: all(recorder.matched(t) >= 1 for t in awaited))
-        announce_ready(node, self.pub_ready, checks, log=verbose)
+        announce_ready(node, self.pub_ready, checks, LAUNCHER, log=verbose)
 
     def on_ready(self, m) -> None:
-        self.ready.add(m.data)
-        self.ready_at.setdefault(m.data, time.monotonic())
+        """A node's ``"ROLE NAME"``: it is ready, and the node of that role is called so (``__node`` remaps)."""
+        announced = parse_ready(m.data)
+        if announced is None:
+            return
+        role, name = announced
+        if role in self.names:
+            self.names[role] = name
+        self.ready.add(name)
+        self.ready_at.setdefault(name, time.monotonic())
 
     def _progress(self, kind: str) -> None:
         self.last, self.last_kind = time.monotonic(), kind

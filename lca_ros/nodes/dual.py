@@ -60,7 +60,7 @@ class DualNode(SolverNode):
         announce_ready(node, self.pub_ready, [lambda: self.pub_dual.get_subscription_count() >= 2,
                                                 lambda: self.sub_ref.get_publisher_count() >= 1,
                                                 lambda: self.sub_traj.get_publisher_count() >= 1,
-                                                lambda: self.sub_req.get_publisher_count() >= 1])
+                                                lambda: self.sub_req.get_publisher_count() >= 1], self.role)
 
     def started(self, s, msg) -> None:
         """A solve starts: its dual layer (warm-started from the previous solve's when asked) and Dual(s, 0)."""

@@ -52,7 +52,7 @@ class PlannerNode(SolverNode):
         announce_ready(node, self.pub_ready, [lambda: self.pub_ref.get_subscription_count() >= 2,
                                                 lambda: self.sub_dual.get_publisher_count() >= 1,
                                                 lambda: self.sub_traj.get_publisher_count() >= 1,
-                                                lambda: self.sub_req.get_publisher_count() >= 1])
+                                                lambda: self.sub_req.get_publisher_count() >= 1], self.role)
 
     def warm_up(self) -> None:
         """Build the cvxpy problem and run the r-update twice (JIT compiles and first-call costs

@@ -21,9 +21,10 @@ from __future__ import annotations
 from ..api import jsonsafe
 from ..core.mpc import PlantLoop, SolveAsk
 from ..graph.arrays import to_field
-from ..graph.topics import LAUNCHER, TOPICS, node_name
+from ..graph.topics import LAUNCHER, TOPICS
 from ..scenarios import plant_settings
 from .params import declare
+from .process import parse_ready
 from .protocol import (
     PlantState,
     String,
@@ -54,15 +55,13 @@ class PlantNode:
         self.loop = PlantLoop(spec.problem, plant_settings(prm), for_goal=lambda goal: cache.base(goal)[1])
         self.path = [positions(self.problem, self.loop.x)[0]]
         self.refs, self.trajs = {}, {}  # the solutions' Reference / Trajectory arrays by (solve id, iteration)
-        self.ready: set[str] = set()
-        self.need = {node_name(k, node.namespace) for k in ("planner", "tracker", "dual")}
-        if prm["wait_launcher"]:
-            self.need.add(node_name(LAUNCHER, node.namespace))
+        self.ready: set[str] = set()  # the roles that announced readiness in the plant's namespace
+        self.need = {"planner", "tracker", "dual", *([LAUNCHER] if prm["wait_launcher"] else [])}
         self.pub_req = node.publisher(TOPICS["solve_request"])
         self.pub_state = node.publisher(TOPICS["plant/state"])
         self.pub_path = node.publisher(TOPICS["viz/executed_path"])
         self.pub_summary = node.publisher(TOPICS["plant/summary"])
-        self.sub_ready = node.subscription(TOPICS["ready"], lambda msg: self.ready.add(msg.data))
+        self.sub_ready = node.subscription(TOPICS["ready"], self.on_ready)
         self.sub_ref = node.subscription(TOPICS["solution/reference"], self.on_reference)
         self.sub_traj = node.subscription(TOPICS["solution/trajectory"], self.on_trajectory)
         self.sub_goal = node.subscription(TOPICS["goal"], self.on_goal)
@@ -71,6 +70,11 @@ class PlantNode:
         self.path_every = max(1, round(float(prm["plant_rate_hz"]) / 10.0))  # the executed Path at ~10 Hz
 
     # ---- requests ----------------------------------------------------------------------------
+    def on_ready(self, msg) -> None:
+        announced = parse_ready(msg.data)
+        if announced is not None:
+            self.ready.add(announced[0])
+
     def try_start(self) -> None:
         subs = [self.sub_ref, self.sub_traj]
         if self.need <= self.ready and self.pub_req.get_subscription_count() >= 3 \

@@ -9,7 +9,8 @@ import signal
 from ..graph.topics import TOPICS
 from .protocol import String
 
-__all__ = ["HEARTBEAT_PERIOD_S", "StopFlag", "announce_ready", "install_shutdown", "spin_until", "start_heartbeat"]
+__all__ = ["HEARTBEAT_PERIOD_S", "StopFlag", "announce_ready", "install_shutdown", "parse_ready", "spin_until",
+           "start_heartbeat"]
 
 HEARTBEAT_PERIOD_S = 0.25
 
@@ -55,15 +56,23 @@ def start_heartbeat(node) -> None:
     node.create_timer(HEARTBEAT_PERIOD_S, lambda: pub.publish(pub.msg_type(data=node.full_name)))
 
 
-def announce_ready(node, pub_ready, checks, period: float = 0.05, log: bool = True) -> None:
-    """Once every ``check()`` holds, log and publish ``String(node name)`` on the latched topic ``ready``."""
+def announce_ready(node, pub_ready, checks, role: str, period: float = 0.05, log: bool = True) -> None:
+    """Once every ``check()`` holds, log and publish ``String("ROLE NAME")`` on the latched topic
+    ``ready``: the node's role (``dual``) and its full name, whatever ``__node`` remap it has, so
+    the graph's nodes find each other by role within their namespace."""
     timer = None
 
     def poll():
         if all(c() for c in checks):
             timer.cancel()
-            pub_ready.publish(pub_ready.msg_type(data=node.full_name))
+            pub_ready.publish(pub_ready.msg_type(data=f"{role} {node.full_name}"))
             if log:
                 node.get_logger().info("ready")
 
     timer = node.create_timer(period, poll)
+
+
+def parse_ready(text: str) -> tuple[str, str] | None:
+    """``"dual /lca/dual"`` -> ``("dual", "/lca/dual")``; None for anything else on the topic."""
+    role, _, name = str(text).partition(" ")
+    return (role, name) if role and name.startswith("/") and " " not in name else None

@@ -48,7 +48,7 @@ class TrackerNode(SolverNode):
         announce_ready(node, self.pub_ready, [lambda: self.pub_traj.get_subscription_count() >= 2,
                                                 lambda: self.sub_ref.get_publisher_count() >= 1,
                                                 lambda: self.sub_dual.get_publisher_count() >= 1,
-                                                lambda: self.sub_req.get_publisher_count() >= 1])
+                                                lambda: self.sub_req.get_publisher_count() >= 1], self.role)
 
     def tracker(self, key):
         """The tracker of goal ``key`` with the current ``tracker_iters`` / ``tracker_tol``."""

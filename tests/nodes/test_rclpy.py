@@ -112,7 +112,8 @@ class _Plant:
         self.ready: set[str] = set()
         self.pub = self.node.create_publisher(c.SolveRequest, T["solve_request"], QOS_PROTOCOL)
         self.node.create_subscription(c.Dual, T["dual"], self._on_dual, QOS_PROTOCOL)
-        self.node.create_subscription(c.String, T["ready"], lambda m: self.ready.add(m.data), QOS_READY)
+        self.node.create_subscription(c.String, T["ready"], lambda m: self.ready.add(m.data.split(" ")[-1]),
+                                      QOS_READY)  # "ROLE NAME"
 
     def _on_dual(self, m) -> None:
         self.duals.setdefault(int(m.solve_id), []).append(m)
