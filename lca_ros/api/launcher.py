@@ -33,12 +33,13 @@ from pathlib import Path
 
 from ..core.plant import PlantSettings, check_mpc, make_step
 from ..graph.env import ros_environment
-from ..graph.node import RosNode
-from ..graph.topics import LAUNCHER, NODES, bridged, node_name, recorded
+from ..graph.node import RosNode, check_namespace
+from ..graph.params import read_params_file
+from ..graph.topics import LAUNCHER, NAMESPACE, NODES, bridged, node_name, recorded
 from ..nodes.params import node_settings
 from .collector import Collector, first_solve
 from .problems import resolve
-from .processes import NodeProcesses, check_nodes, node_command, remote_commands
+from .processes import NodeProcesses, check_nodes, graph_command, remote_commands
 from .solving import summary
 from .spec import GraphSettings, InputError, Spec, new_graph_id, split_overrides
 
@@ -56,11 +57,11 @@ class GraphError(RuntimeError):
         self.fault = fault or {}  # what the graph was doing (Collector.activity)
 
 
-def foxglove_bridge(port: int, everything: bool = False):
+def foxglove_bridge(port: int, everything: bool = False, namespace: str = NAMESPACE):
     """The (not yet started) :class:`~lca_ros.viz.foxglove.FoxgloveBridge` of the graph's topics."""
     from ..viz.foxglove import FoxgloveBridge  # noqa: PLC0415  (foxglove-sdk only with --foxglove)
 
-    topics = bridged(everything)
+    topics = bridged(everything, namespace)
     return FoxgloveBridge(port, {name: t.type for name, t in topics.items()},
                           latched=[name for name, t in topics.items() if t.latched])
 
@@ -68,8 +69,8 @@ def foxglove_bridge(port: int, everything: bool = False):
 @dataclass
 class Launch:
     """What :func:`preflight` resolved: the problem, the ``--set`` pairs every node gets (with the
-    graph id), the plant's and the graph's settings, the nodes started here, where the logs go and
-    their environment."""
+    graph id), the plant's and the graph's settings, the nodes started here, where the logs go,
+    their environment, and the graph's namespace, params file and ROS arguments."""
 
     spec: Spec
     target: str
@@ -82,11 +83,25 @@ class Launch:
     mpc: bool
     log_dir: Path
     env: dict = field(repr=False)
+    namespace: str = NAMESPACE
+    params_file: Path | None = None
+    ros_args: tuple = ()
+
+    def command(self, name: str) -> list[str]:
+        """Node ``name``'s command line (:func:`~.processes.graph_command`)."""
+        return graph_command(name, self.target, self.ic, self.seed, self.overrides, self.mpc, self.namespace,
+                             self.params_file, self.ros_args)
 
 
 def preflight(target: str, ic: int, seed: int, overrides: dict | None, mpc: bool, nodes, log_dir,
-              foxglove_port: int | None) -> Launch:
+              foxglove_port: int | None, namespace: str = NAMESPACE, params_file=None, ros_args=()) -> Launch:
     """Every check of a launch's input, before anything starts (InputError naming what is wrong)."""
+    try:
+        namespace = check_namespace(namespace)
+        params_file = None if params_file is None else read_params_file(params_file)
+        ros_args = _check_ros_args(ros_args)
+    except ValueError as e:
+        raise InputError(str(e)) from None
     # a graph id of this launch for every node it starts (and, in the commands it logs, for those
     # started elsewhere): the plant's requests carry it, and the solver nodes serve them first
     overrides = {"graph_id": new_graph_id(), **dict(overrides or {})}
@@ -115,7 +130,19 @@ def preflight(target: str, ic: int, seed: int, overrides: dict | None, mpc: bool
         raise InputError(str(e)) from None
     log_dir = Path(log_dir or tempfile.mkdtemp(prefix="lca_ros_launch_"))
     log_dir.mkdir(parents=True, exist_ok=True)
-    return Launch(spec, target, ic, seed, overrides, plant, graph, check_nodes(nodes), mpc, log_dir, env)
+    return Launch(spec, target, ic, seed, overrides, plant, graph, check_nodes(nodes), mpc, log_dir, env, namespace,
+                  params_file, ros_args)
+
+
+def _check_ros_args(ros_args) -> tuple:
+    """The ROS arguments every node gets; ValueError for a global ``__ns`` / ``__node`` remap (the
+    namespace is ``--namespace``; one node name for four nodes would not be a graph)."""
+    args = tuple(ros_args or ())
+    for a in args:
+        if a.startswith(("__ns:=", "__node:=", "__name:=")):
+            raise ValueError(f"--ros-args -r {a}: give the graph's namespace with --namespace; a node's name is "
+                             f"its role")
+    return args
 
 
 @contextlib.contextmanager
@@ -147,14 +174,14 @@ def _listeners(plan: Launch, record, foxglove_port, foxglove_all: bool, verbose:
     try:
         if foxglove_port is not None:  # before any node: a port taken since the check is bad input too
             try:
-                bridge = foxglove_bridge(foxglove_port, foxglove_all).start()
+                bridge = foxglove_bridge(foxglove_port, foxglove_all, plan.namespace).start()
             except RuntimeError as e:
                 raise InputError(f"--foxglove-port {foxglove_port}: {str(e).splitlines()[0]}") from None
-        node = RosNode(node_name(LAUNCHER))
+        node = RosNode(node_name(LAUNCHER, plan.namespace))
         if record is not None:
             from ..graph.bag import BagRecorder  # noqa: PLC0415  (rosbags only with --record)
 
-            topics = recorded()
+            topics = recorded(plan.namespace)
             recorder = BagRecorder(record, topics={k: t.type for k, t in topics.items()},
                                    transient_local=[k for k, t in topics.items() if t.durable]).start()
         col = Collector(node, plan.spec.problem, verbose, recorder, graph_id=plan.graph.graph_id)
@@ -169,16 +196,14 @@ def _listeners(plan: Launch, record, foxglove_port, foxglove_all: bool, verbose:
 
 
 def _start_nodes(plan: Launch, procs: NodeProcesses, log, verbose: bool) -> None:
-    for name, command in remote_commands(plan.nodes, plan.target, plan.ic, plan.seed, plan.overrides,
-                                         plan.mpc).items():
+    for name, command in remote_commands(plan.nodes, plan.target, plan.ic, plan.seed, plan.overrides, plan.mpc,
+                                         plan.namespace, plan.params_file, plan.ros_args).items():
         if verbose:
-            log.info(f"awaiting {node_name(name)} from elsewhere: {command}")
+            log.info(f"awaiting {node_name(name, plan.namespace)} from elsewhere: {command}")
     for name in plan.nodes:
-        extra = {"wait_launcher": True} if name == "plant" else {}
-        pid = procs.start(name, node_command(name, plan.target, plan.ic, plan.seed, {**plan.overrides, **extra},
-                                             plan.mpc))
+        pid = procs.start(name, plan.command(name))
         if verbose:
-            log.info(f"started {node_name(name)} (pid {pid}), log {procs.log(name)}")
+            log.info(f"started {node_name(name, plan.namespace)} (pid {pid}), log {procs.log(name)}")
 
 
 def _fault(col: Collector, who: str, why: str, mpc: bool) -> GraphError:
@@ -192,7 +217,8 @@ def _check(col: Collector, procs: NodeProcesses, plan: Launch, started_at: float
     died = procs.died()
     if died is not None:
         name, rc = died
-        who, fault = node_name(name), col.activity(node_name(name), plan.mpc)
+        who = col.names[name]
+        fault = col.activity(who, plan.mpc)
         raise GraphError(f"node {who} died (exit code {rc}) {fault['text']}; last lines of its log:\n"
                          f"{procs.tail(name)}", node=who, code=2 if rc == 2 else 1, fault=fault)
     if started_at is None:
@@ -294,7 +320,8 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
            record: str | os.PathLike | None = None, timeout: float | None = None,
            startup_timeout: float = DEFAULT_STARTUP_TIMEOUT, log_dir: str | os.PathLike | None = None,
            verbose: bool = True, on_started=None, foxglove_port: int | None = None,
-           foxglove_all: bool = False, nodes=NODES) -> dict:
+           foxglove_all: bool = False, nodes=NODES, namespace: str = NAMESPACE, params_file=None,
+           ros_args=()) -> dict:
     """Run the graph on ``target`` (as ``lca-ros solve``: ``ic``, ``seed``, ``overrides``) and return
     ``api.summary`` of its answer plus ``closed_loop`` and ``graph``.
 
@@ -312,6 +339,9 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
         ``foxglove_all`` adds the per-iteration topics. A port out of range or in use is an InputError.
     nodes : the nodes started here (default all four); the others are awaited from elsewhere, e.g.
         another machine (:func:`~.processes.remote_commands`), within ``startup_timeout``.
+    namespace : the graph's ROS namespace (default ``/lca``): the nodes', the launcher's, their topics'.
+    params_file : a ROS parameters file every node loads (``--params-file``; its sections pick the nodes).
+    ros_args : more ROS arguments for every node (``-p``, topic remaps, ``--log-level``, ...).
 
     Raises
     ------
@@ -319,9 +349,9 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
     GraphError : a node died or never answered (names it); the others are stopped.
     """
     t_enter = time.monotonic()
-    plan = preflight(target, ic, seed, overrides, mpc, nodes, log_dir, foxglove_port)
+    plan = preflight(target, ic, seed, overrides, mpc, nodes, log_dir, foxglove_port, namespace, params_file, ros_args)
     with _signals(), _listeners(plan, record, foxglove_port, foxglove_all, verbose) as (node, col, bridge), \
-            NodeProcesses(plan.log_dir, plan.env) as procs:
+            NodeProcesses(plan.log_dir, plan.env, namespace=plan.namespace) as procs:
         _start_nodes(plan, procs, node.get_logger(), verbose)
         if on_started is not None:
             on_started(procs.pids())

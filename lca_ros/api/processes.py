@@ -15,10 +15,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ..graph.topics import NODES, node_name
+from ..graph.topics import NAMESPACE, NODES, node_name
 from .spec import InputError
 
-__all__ = ["NodeProcesses", "check_nodes", "node_command", "remote_commands", "set_args"]
+__all__ = ["NodeProcesses", "check_nodes", "graph_command", "node_command", "node_ros_args", "remote_commands",
+           "set_args"]
 
 
 def set_args(overrides: dict) -> list[str]:
@@ -28,14 +29,38 @@ def set_args(overrides: dict) -> list[str]:
     return out
 
 
+def node_ros_args(name: str, namespace: str = NAMESPACE, params_file=None, ros_args=(),
+                  graph_id: int | None = None) -> list[str]:
+    """The ROS arguments the launcher gives node ``name``: its namespace (``-r __ns:=``, when not
+    the default), the user's params file and ROS arguments, then what the launcher decides, last so
+    that no params file overrides it (rcl: a later override wins): ``graph_id`` and, for the
+    plant, ``wait_launcher``."""
+    out = ["-r", f"__ns:={namespace}"] if namespace != NAMESPACE else []
+    out += ["--params-file", str(params_file)] if params_file else []
+    out += [a for a in ros_args if a != "--ros-args"]
+    out += ["-p", f"graph_id:={int(graph_id)}"] if graph_id is not None else []
+    out += ["-p", "wait_launcher:=true"] if name == "plant" else []
+    return ["--ros-args", *out]
+
+
 def node_command(name: str, target: str, ic: int = 0, seed: int = 0, overrides: dict | None = None,
-                 mpc: bool = False) -> list[str]:
-    """The command line of node ``name`` (``python -m lca_ros run NAME TARGET ...``)."""
+                 mpc: bool = False, ros_args=()) -> list[str]:
+    """The command line of node ``name`` (``python -m lca_ros run NAME TARGET ... --ros-args ...``)."""
     cmd = [sys.executable, "-m", "lca_ros", "run", name, target, "--ic", str(ic), "--seed", str(seed)]
     cmd += set_args(dict(overrides or {}))
     if name == "plant" and mpc:
         cmd.append("--mpc")
-    return cmd
+    return cmd + list(ros_args)
+
+
+def graph_command(name: str, target: str, ic: int = 0, seed: int = 0, overrides: dict | None = None,
+                  mpc: bool = False, namespace: str = NAMESPACE, params_file=None, ros_args=()) -> list[str]:
+    """:func:`node_command` of node ``name`` of a launch: the ``--set`` pairs but ``graph_id``, which
+    goes with the launcher's ROS arguments (:func:`node_ros_args`)."""
+    overrides = dict(overrides or {})
+    graph_id = overrides.pop("graph_id", None)
+    return node_command(name, target, ic, seed, overrides, mpc,
+                        node_ros_args(name, namespace, params_file, ros_args, graph_id))
 
 
 def check_nodes(nodes) -> tuple[str, ...]:
@@ -50,14 +75,13 @@ def check_nodes(nodes) -> tuple[str, ...]:
 
 
 def remote_commands(nodes, target: str, ic: int = 0, seed: int = 0, overrides: dict | None = None,
-                    mpc: bool = False) -> dict[str, str]:
+                    mpc: bool = False, namespace: str = NAMESPACE, params_file=None, ros_args=()) -> dict[str, str]:
     """``{node: "lca-ros run NODE ..."}`` for every node of the graph not in ``nodes``: what to start
     on another machine (the plant waits for this launcher there, as it does when started here)."""
     out = {}
     for name in NODES:
         if name not in nodes:
-            extra = {"wait_launcher": True} if name == "plant" else {}
-            cmd = node_command(name, target, ic, seed, {**dict(overrides or {}), **extra}, mpc)
+            cmd = graph_command(name, target, ic, seed, overrides, mpc, namespace, params_file, ros_args)
             out[name] = shlex.join(["lca-ros", *cmd[3:]])
     return out
 
@@ -73,8 +97,8 @@ class NodeProcesses:
     """``with NodeProcesses(log_dir, env) as procs:`` :meth:`start` nodes; every process group is
     stopped (SIGTERM, then SIGKILL after ``grace`` s) when the block ends."""
 
-    def __init__(self, log_dir: Path, env: dict, grace: float = 5.0) -> None:
-        self.log_dir, self.env, self.grace = Path(log_dir), env, grace
+    def __init__(self, log_dir: Path, env: dict, grace: float = 5.0, namespace: str = NAMESPACE) -> None:
+        self.log_dir, self.env, self.grace, self.namespace = Path(log_dir), env, grace, namespace
         self.procs: dict[str, subprocess.Popen] = {}
 
     def __enter__(self) -> "NodeProcesses":
@@ -94,7 +118,7 @@ class NodeProcesses:
         return self.procs[name].pid
 
     def pids(self) -> dict[str, int]:
-        return {node_name(k): p.pid for k, p in self.procs.items()}
+        return {node_name(k, self.namespace): p.pid for k, p in self.procs.items()}
 
     def died(self) -> tuple[str, int] | None:
         """``(name, exit code)`` of a node that has exited, or None."""

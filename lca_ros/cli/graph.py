@@ -1,5 +1,5 @@
 """The graph commands of ``lca-ros``: ``run``, ``launch``, ``topic list|echo|hz``, ``node list|info``,
-``param list|get|set``.
+``param list|get|set|dump``.
 
 Exit codes as ``lca-ros solve``: 0 converged, 3 not converged, 2 bad input, 1 a node failed.
 """
@@ -33,15 +33,14 @@ def cmd_run(args) -> int:
     from ..nodes.params import node_settings  # noqa: PLC0415  (a command loads what it runs)
     from ..nodes.run import run_node  # noqa: PLC0415  (a command loads what it runs)
 
-    params = dict(args.ros_params or {})
-    if args.mpc:
-        params.setdefault("mpc", True)
     overrides = with_mpc_mode(parse_set(args.set), args.mpc_mode)
-    try:  # the node settings, checked before rclpy starts (--ros-args win over --set)
-        node_settings({**split_overrides(overrides).node, **params})
+    if args.mpc:
+        overrides["mpc"] = True
+    try:  # the --set node settings, checked before rclpy starts (the ROS arguments' values as the node declares them)
+        node_settings(split_overrides(overrides).node)
     except ValueError as e:
         raise CliError(f"bad node parameter: {e}") from None
-    return run_node(args.node, args.scenario, ic=args.ic, seed=args.seed, overrides=overrides, params=params)
+    return run_node(args.node, args.scenario, ic=args.ic, seed=args.seed, overrides=overrides, ros_args=args.ros_args)
 
 
 def foxglove_options(args) -> dict:
@@ -65,7 +64,8 @@ def cmd_launch(args) -> int:
                                                                                       args.mpc_mode),
                    mpc=args.mpc,
                    record=args.record, timeout=args.timeout, startup_timeout=args.startup_timeout,
-                   log_dir=args.log_dir, verbose=not args.quiet, nodes=args.nodes, **foxglove_options(args))
+                   log_dir=args.log_dir, verbose=not args.quiet, nodes=args.nodes, namespace=args.namespace,
+                   params_file=args.params_file, ros_args=args.ros_args, **foxglove_options(args))
     except GraphError as e:
         print(f"lca-ros: error: {e}", file=sys.stderr)
         return e.code
@@ -122,6 +122,8 @@ def cmd_param(args) -> int:
                       else f"  {name}: {d['value']!r}")
         elif args.param_command == "get":
             print(params.param_get(args.node, args.name, timeout=args.timeout))
+        elif args.param_command == "dump":
+            print(params.param_dump(args.node, timeout=args.timeout))  # as ros2 param dump: a blank line at the end
         else:
             params.param_set(args.node, args.name, params.parse_value(args.value), timeout=args.timeout)
             print("Set parameter successful")
@@ -133,19 +135,23 @@ def cmd_param(args) -> int:
 
 def add_commands(sub) -> None:
     """Add ``run``, ``launch``, ``topic``, ``node`` to the ``lca-ros`` sub-parsers."""
-    from ..graph.topics import NODES  # noqa: PLC0415  (a command loads what it runs)
+    from ..graph.topics import NAMESPACE, NODES  # noqa: PLC0415  (a command loads what it runs)
 
     node_params = ("--set also takes the node settings: the plant's (plant_rate_hz, mpc_every, noise_std, ...) and "
                    "the graph's (node_timeout, graph_id); docs/ros2.md lists them all")
     p = sub.add_parser("run", help="run one node of the graph (planner, tracker, dual, plant)",
-                       epilog=node_params + "; ROS parameters as in ROS: --ros-args -p NAME:=VALUE (wins over --set)")
+                       epilog=node_params + "; ROS arguments as in any rclpy node after --ros-args: -p NAME:=VALUE, "
+                       "--params-file FILE (both win over --set), -r remaps (__ns, __node, topics), --log-level, "
+                       "--enclave")
     p.add_argument("node", choices=NODES)
     add_problem_args(p)
     p.add_argument("--mpc", action="store_true", help="plant: model predictive control (re-solves)")
     add_mpc_mode(p)
     p.set_defaults(func=cmd_run)
 
-    p = sub.add_parser("launch", help="solve (and run the closed loop) on the node graph", epilog=node_params)
+    p = sub.add_parser("launch", help="solve (and run the closed loop) on the node graph",
+                       epilog=node_params + "; ROS arguments for every node after --ros-args (-p NAME:=VALUE, "
+                       "--params-file, topic remaps, --log-level)")
     add_problem_args(p)
     p.add_argument("--mpc", action="store_true", help="model predictive control in the plant (re-solves)")
     add_mpc_mode(p)
@@ -159,6 +165,11 @@ def add_commands(sub) -> None:
     p.add_argument("--foxglove-port", type=int, default=None, metavar="PORT", help="its port (default 8765)")
     p.add_argument("--foxglove-all", action="store_true",
                    help="also the per-iteration Reference, Trajectory and SolveRequest")
+    p.add_argument("--namespace", default=NAMESPACE, metavar="NS",
+                   help=f"the graph's ROS namespace (default {NAMESPACE}): every node, topic and service in it")
+    p.add_argument("--params-file", default=None, metavar="FILE",
+                   help="a ROS parameters file every node loads (sections per node: /**/dual, ...; "
+                        "`lca-ros docs params` writes one)")
     p.add_argument("--nodes", default=",".join(NODES), metavar="NODE,...",
                    help="start only these nodes here and await the others (`lca-ros run`, e.g. on another "
                         "machine; the launcher logs their command lines)")
@@ -192,7 +203,7 @@ def add_commands(sub) -> None:
                    help="discovery time (s), at least (then until what it sees settles)")
     p.set_defaults(func=cmd_node)
 
-    p = sub.add_parser("param", help="a node's ROS parameters (list, get, set) through its parameter services")
+    p = sub.add_parser("param", help="a node's ROS parameters (list, get, set, dump) through its parameter services")
     psub = p.add_subparsers(dest="param_command", required=True)
     q = psub.add_parser("list", help="every parameter with its value, range and description")
     q.add_argument("node", help="full node name, e.g. /lca/dual")
@@ -203,6 +214,8 @@ def add_commands(sub) -> None:
     q.add_argument("node")
     q.add_argument("name")
     q.add_argument("value", help="YAML value: 10, 1e-3, true, rk4")
+    q = psub.add_parser("dump", help="every parameter as ros2 param dump prints it (a file --params-file loads)")
+    q.add_argument("node")
     for q in psub.choices.values():
         q.add_argument("--timeout", type=float, default=5.0, help="seconds to wait for the node's services")
     p.set_defaults(func=cmd_param)

@@ -1,23 +1,32 @@
-"""``lca-ros param list|get|set NODE [NAME [VALUE]]`` through the node's rclpy parameter services.
+"""``lca-ros param list|get|set|dump NODE [NAME [VALUE]]`` through the node's rclpy parameter
+services, and the check of a ROS parameters file.
 
 The same services ``ros2 param`` uses (``NODE/list_parameters``, ``describe_parameters``,
 ``get_parameters``, ``set_parameters``), called with rclpy's ``AsyncParameterClient``. ``set``
 reports the service's result: a refused value gives the node's reason and a non-zero exit.
+``dump`` prints what ``ros2 param dump`` prints (``{NODE: {ros__parameters: {...}}}``, keys
+sorted, block style), a file ``--params-file`` loads back.
 """
 
 from __future__ import annotations
 
 import time
+from pathlib import Path
 from typing import Any
 
 import yaml
 from rcl_interfaces.msg import ParameterType
-from rclpy.parameter import Parameter, parameter_value_to_python
+from rclpy.parameter import (
+    PARAMETER_SEPARATOR_STRING,
+    Parameter,
+    parameter_dict_from_yaml_file,
+    parameter_value_to_python,
+)
 from rclpy.parameter_client import AsyncParameterClient
 
 from .introspect import _tool_node
 
-__all__ = ["ParamError", "param_list", "param_get", "param_set", "parse_value"]
+__all__ = ["ParamError", "param_dump", "param_list", "param_get", "param_set", "parse_value", "read_params_file"]
 
 
 class ParamError(RuntimeError):
@@ -113,3 +122,35 @@ def param_set(node_name: str, name: str, value: Any, timeout: float = 5.0) -> No
         c.close()
     if not result.successful:
         raise ParamError(f"{node_name}: setting {name} to {value!r} refused: {result.reason or 'no reason given'}")
+
+
+def param_dump(node_name: str, timeout: float = 5.0) -> str:
+    """Every parameter of ``node_name`` as ``ros2 param dump`` prints it (dotted names nested)."""
+    c = _Client(node_name, timeout)
+    try:
+        names = sorted(c.call(c.client.list_parameters()).result.names)
+        values = c.call(c.client.get_parameters(names)).values if names else []
+    finally:
+        c.close()
+    params: dict = {}
+    for name, v in zip(names, values):
+        *groups, leaf = name.split(PARAMETER_SEPARATOR_STRING)
+        here = params
+        for g in groups:
+            here = here.setdefault(g, {})
+        value = _value(v)
+        here[leaf] = list(value) if isinstance(value, (tuple, list)) or hasattr(value, "tolist") else value
+    return yaml.dump({node_name: {"ros__parameters": params}}, default_flow_style=False)
+
+
+def read_params_file(path) -> Path:
+    """``path`` (absolute) if it is a ROS parameters file (``NODE: {ros__parameters: {...}}``
+    sections), else ValueError naming what is wrong; the nodes check the values themselves."""
+    path = Path(path).expanduser().resolve()
+    try:
+        parameter_dict_from_yaml_file(str(path))
+    except OSError as e:
+        raise ValueError(f"--params-file {path}: {e.strerror or e}") from None
+    except (RuntimeError, yaml.YAMLError, AttributeError, TypeError) as e:
+        raise ValueError(f"--params-file {path}: not a ROS parameters file ({str(e).splitlines()[0]})") from None
+    return path
