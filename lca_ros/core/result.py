@@ -61,6 +61,13 @@ class DualStart:
         v = np.concatenate([shift_plan(v[:-1], k), v[-1:]])
         return DualStart(v, None if self.w is None else shift_plan(self.w, k), self.rho)
 
+    def with_rho(self, rho: float) -> "DualStart":
+        """The same unscaled duals ``y = rho v`` (and ``rho w``) at penalty ``rho``: ``v`` and ``w``
+        scaled by ``rho_old / rho``."""
+        f = float(self.rho) / float(rho)
+        return DualStart(np.asarray(self.v, dtype=float) * f, None if self.w is None else np.asarray(self.w) * f,
+                         float(rho))
+
 
 def initial_guess(problem: Problem, u_init=None) -> tuple[np.ndarray, np.ndarray]:
     """``(x^0, u^0)``: the warm start (default ``u_ref`` at every step) and its rollout."""

@@ -4,9 +4,11 @@ Parameters (ROS, the ADMM options it owns, :mod:`.params`): ``rho``, ``tol``, ``
 rho rule's settings; a change applies from the next solve. On ``SolveRequest(s)`` it builds the
 :class:`~lca_ros.core.dual.DualLayer` as
 :func:`~lca_ros.core.admm.solve_admm` does (:func:`~lca_ros.core.admm.make_dual_layer`)
-and publishes ``Dual(s, 0)``; a ``warm_start`` request (receding horizon) starts from the previous
+and publishes ``Dual(s, 0)``; a ``warm_start`` request (an MPC re-solve) starts from the previous
 solve's ``v``, ``w``, ``rho`` advanced by ``shift`` steps (with a ``start_step``, shrinking horizon:
-every multiplier moves with its original step, :func:`~lca_ros.core.shrinking.shifted_duals`).
+every multiplier moves with its original step, :func:`~lca_ros.core.shrinking.shifted_duals`); a
+``rho`` parameter set since the previous solve started replaces that rho, with the scaled duals
+rescaled so that the unscaled ``y = rho v`` stay (``v *= rho_old / rho_new``, the same for ``w``).
 On ``Trajectory(s, k)`` and ``Reference(s, k)`` (buffered by ``(solve_id, iteration)``)::
 
     (v, w, rho, residuals, converged) = dual.step(C x^k, r^k, u^k, a^k)  ->  Dual(s, k)
@@ -47,6 +49,7 @@ class DualNode(SolverNode):
     def __init__(self, spec, cache: ProblemCache, node) -> None:
         super().__init__(spec, cache, node)
         self.layer: DualLayer | None = None
+        self.rho_set = spec.options.rho  # the rho parameter when the last solve started
         self.oracle_calls = 0
         node.add_validator(validator(node, self.role, spec.options))
         self.pub_dual = node.publisher(TOPICS["dual"])
@@ -66,11 +69,14 @@ class DualNode(SolverNode):
         """A solve starts: its dual layer (warm-started from the previous solve's when asked) and Dual(s, 0)."""
         prev = self.layer
         p, start = s.problem, None
+        options = with_params(self.spec.options, self.node, self.role)  # as set now
         if msg.warm_start and prev is not None and prev.v.shape == (p.N + 1, p.q):
             start = DualStart(prev.v, prev.w, prev.rho)
+            if options.rho != self.rho_set:  # rho set since the last solve: it starts there, y = rho v kept
+                start = start.with_rho(options.rho)
             # shrinking horizon: each multiplier stays at its original step; receding: v_N stays last
             start = shifted_duals(start, msg.shift) if s.start else start.shifted(msg.shift)
-        options = with_params(self.spec.options, self.node, self.role)  # as set now
+        self.rho_set = options.rho
         self.layer = L = make_dual_layer(p, options, s.x, s.u, start)
         self.oracle_calls = 0
         self.max_iters = int(options.max_iters)
