@@ -16,3 +16,4 @@ noise: false
 noise_std: 0.0
 noise_seed: 0
 wait_launcher: false
+exit_when_done: false

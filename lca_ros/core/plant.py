@@ -62,6 +62,9 @@ class PlantSettings:
     noise_seed: int = setting(_, "seed of the process noise", "[0, 2147483647]", owner="plant", read_only=True)
     wait_launcher: bool = setting(_, "wait for the launcher before the first request (the launcher sets it)",
                                   owner="plant", read_only=True)
+    exit_when_done: bool = setting(_, "end the plant's process once the closed loop is done and its summary "
+                                   "delivered (lca.launch.py sets it: the launch ends with the plant)", owner="plant",
+                                   read_only=True)
 
     def __post_init__(self):
         for name, s in settings_of(self).items():

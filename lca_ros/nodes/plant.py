@@ -52,6 +52,7 @@ class PlantNode:
         self.problem = spec.problem
         prm = declare(node, self.role, plant_settings())
         self.graph_id = int(prm.pop("graph_id"))
+        self.exit_when_done = bool(prm["exit_when_done"])
         self.loop = PlantLoop(spec.problem, plant_settings(prm), for_goal=lambda goal: cache.base(goal)[1])
         self.path = [positions(self.problem, self.loop.x)[0]]
         self.refs, self.trajs = {}, {}  # the solutions' Reference / Trajectory arrays by (solve id, iteration)
@@ -162,3 +163,7 @@ class PlantNode:
         text = jsonsafe.dumps(self.summary())  # valid JSON: a state driven to infinity is null, not Infinity
         self.pub_summary.publish(String(data=text))
         self.node.get_logger().info(f"closed loop done: {text}")
+        if self.exit_when_done:  # once every reader has the summary (it is latched, but the writer goes)
+            self.node.wait_acked(self.pub_summary, 5.0)
+            self.node.get_logger().info("exiting (exit_when_done)")
+            self.node.shutdown()
