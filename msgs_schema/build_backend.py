@@ -18,7 +18,8 @@ A changed ``.msg`` is rebuilt by installing again (``pip install -e .``).
 
 Quirk handled here: the wheels' exported CMake targets name the include directories of the
 machine they were built on (a Python include under ``/opt/python/cp3XX-cp3XX`` and that
-Python's numpy include); ``cmake/fix_wheel_includes.cmake`` maps them to this interpreter's.
+Python's numpy include); ``lca_msgs/cmake/fix_wheel_includes.cmake`` (included by the package's
+CMakeLists.txt, so a plain ``colcon build`` gets it too) maps them to this interpreter's.
 A built (non-editable) wheel also carries the top-level ``sim/`` as ``lca_ros/_sim/``.
 Set ``LCA_ROS_SKIP_MSGS=1`` to build the wheel without the interfaces (nothing graph-related
 then works).
@@ -50,7 +51,6 @@ from setuptools.build_meta import (  # noqa: F401  (re-exported hooks)
 
 HERE = Path(__file__).resolve().parent
 PACKAGE = HERE / "lca_msgs"
-FIX_INCLUDES = HERE / "cmake" / "fix_wheel_includes.cmake"
 
 
 def build_sdist(sdist_directory, config_settings=None):
@@ -116,7 +116,7 @@ def build_interfaces(dest: Path) -> Path:
     _run([cmake, "-S", str(PACKAGE), "-B", str(build), "-G", "Ninja", f"-DCMAKE_MAKE_PROGRAM={_tool('ninja')}",
           f"-DCMAKE_INSTALL_PREFIX={dest}", f"-DPython3_EXECUTABLE={sys.executable}",
           f"-DPython3_INCLUDE_DIR={sysconfig.get_paths()['include']}",
-          f"-DCMAKE_PROJECT_INCLUDE={FIX_INCLUDES}", "-DBUILD_TESTING=OFF", "-DCMAKE_BUILD_TYPE=Release",
+          "-DBUILD_TESTING=OFF", "-DCMAKE_BUILD_TYPE=Release",
           "-DCMAKE_INSTALL_RPATH=$ORIGIN;$ORIGIN/../../..;$ORIGIN/../../../../lib",
           "-DCMAKE_BUILD_WITH_INSTALL_RPATH=OFF"], log, env)
     _run([cmake, "--build", str(build)], log, env)

@@ -1,6 +1,9 @@
 cmake_minimum_required(VERSION 3.8)
 project(lca_msgs)
 
+# the ros-jazzy-* PyPI wheels name their build machine's Python include dirs (a no-op on other installs)
+include(cmake/fix_wheel_includes.cmake)
+
 find_package(ament_cmake REQUIRED)
 find_package(rosidl_default_generators REQUIRED)
 find_package(std_msgs REQUIRED)

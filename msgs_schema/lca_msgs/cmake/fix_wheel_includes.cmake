@@ -1,4 +1,5 @@
-# Given as -DCMAKE_PROJECT_INCLUDE by msgs_schema/build_backend.py.
+# Included by CMakeLists.txt after project(): a plain `colcon build` on the ros-jazzy-* PyPI wheels and pip's
+# build (msgs_schema/build_backend.py) both need it; on a ROS install from packages nothing matches (a no-op).
 #
 # The ros-jazzy-* wheels' exported targets (e.g. std_msgs::std_msgs__rosidl_generator_py) carry the
 # include directories of the machine the wheels were built on: a Python include under

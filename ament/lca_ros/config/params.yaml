@@ -1,0 +1,44 @@
+# The lca_ros nodes' ROS parameters at their declared defaults (`lca-ros docs params` writes this file;
+# tests/cli/test_docs.py compares them). Load it with --params-file, e.g.
+#   ros2 run lca_ros dual unicycle --ros-args --params-file params.yaml
+#   ros2 launch lca_ros lca.launch.py params_file:=params.yaml
+#   lca-ros launch unicycle --params-file params.yaml
+# A value set here wins over --set and over the scenario's own options (sim/scenarios/*.yaml): keep the
+# lines you mean to set. /**/NODE is that node in any namespace; /** every node. lca-ros launch and
+# lca.launch.py set graph_id, wait_launcher and exit_when_done themselves, after this file.
+/**:
+  ros__parameters:
+    graph_id: 0  # the graph the node belongs to: the plant stamps its requests with it, the solver nodes serve them first (0: none; lca-ros launch draws one); [0, 9223372036854775807]
+/**/tracker:
+  ros__parameters:
+    tracker_iters: 2  # warm-started iLQR iterations per (x, u)-update, eq. (6b) (the paper's 10); [1, inf)
+    tracker_tol: 1.0e-06  # iLQR stopping tolerance on the relative cost decrease; [0, 1e6]
+/**/dual:
+  ros__parameters:
+    rho: 0.5  # initial ADMM penalty rho^0 of each solve (the paper's 25); (0, inf)
+    tol: 0.01  # convergence threshold on both squared residuals; (0, inf)
+    max_iters: 1000  # ADMM iteration limit per solve; [1, inf)
+    balance_rho: true  # adapt rho by rho_rule (false: rho stays rho^0)
+    mu: 10.0  # residual balancing: rescale rho when one residual exceeds mu times the other; [1, 1e6]
+    tau: 2.0  # residual balancing: the factor rho is multiplied or divided by; [1, 1e3]
+    rho_max: 10000.0  # upper bound of rho under either rule; (0, inf)
+    stall_iters: 50  # iterations without progress of the primal residual that end a constrained solve as stalled (0: never); [0, inf)
+    rho_rule: spectral  # penalty rule: 'spectral' (Xu et al. 2017, balancing as its fallback) or 'balance' (residual balancing, Boyd et al. eq. 3.13); balance / spectral
+/**/plant:
+  ros__parameters:
+    mpc: false  # receding horizon: re-solve every mpc_every steps (--mpc)
+    mpc_mode: shrinking  # 'shrinking' (re-solve the remaining steps to the final time) or 'receding' (the same horizon from every state); shrinking / receding
+    mpc_hold: 1.0  # shrinking: seconds the last feedback law holds the plan's final state after the final time; [0, 1e6]
+    mpc_every: 5  # re-solve every this many plant steps; [1, 1000000]
+    mpc_steps: 0  # receding: closed-loop length in steps (0: twice the horizon); [0, 100000000]
+    mpc_max_iters: 0  # ADMM iterations per re-solve (0: no cap); [0, 10000000]
+    mpc_deadline: 0.8  # a re-solve's time budget, as a fraction of the time to the next boundary (0: none); [0, 1]
+    plant_rate_hz: 50.0  # plant steps per second (wall clock); [0.001, 10000]
+    plant_integrator: rk4  # 'rk4' (plant_substeps per step) or 'model' (the solver's discretisation); rk4 / model
+    plant_substeps: 10  # RK4 substeps per plant step; [1, 10000]
+    mismatch: '{}'  # system parameters scaled in the plant, a YAML mapping, e.g. {m_p: 1.2} (u_gain: every input)
+    noise: false  # process noise H w where the problem has H (linear2d-noise)
+    noise_std: 0.0  # std of Gaussian noise added to the state each step; [0, 1e6]
+    noise_seed: 0  # seed of the process noise; [0, 2147483647]
+    wait_launcher: false  # wait for the launcher before the first request (the launcher sets it)
+    exit_when_done: false  # end the plant's process once the closed loop is done and its summary delivered (lca.launch.py sets it: the launch ends with the plant)
