@@ -2,10 +2,15 @@
 whatever the calling shell says."""
 
 import os
+import shutil
 import signal
 import subprocess
+import sys
+from pathlib import Path
 
 import pytest
+
+REPO = Path(__file__).resolve().parents[1]
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.pop("ROS_STATIC_PEERS", None)
@@ -43,3 +48,61 @@ def processes():
     group = ProcessGroup()
     yield group
     group.stop_all()
+
+
+class ColconInstall:
+    """A plain ``colcon build`` of the two packages in a temporary workspace (:func:`colcon_install`),
+    or why there is none (``missing``)."""
+
+    def __init__(self, ws: Path | None, missing: str | None = None) -> None:
+        self.ws, self.missing = ws, missing
+        self.install = None if ws is None else ws / "install"
+
+    def env(self) -> dict:
+        """A user's shell after ``source install/setup.bash``: the install spaces first, nothing of this clone."""
+        out = subprocess.run(["bash", "-c", f"source {self.install}/setup.bash && env -0"], env=user_env(),
+                             capture_output=True, check=True)
+        return dict(kv.split("=", 1) for kv in out.stdout.decode().split("\0") if "=" in kv)
+
+    def executable(self, name: str) -> str:
+        """``lib/lca_ros/NAME``: what ``ros2 run lca_ros NAME`` runs."""
+        return str(self.install / "lca_ros" / "lib" / "lca_ros" / name)
+
+
+def user_env() -> dict:
+    """This environment as a user's shell: its tools first, its ROS prefix, nothing of this clone on PYTHONPATH."""
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "COLCON_PREFIX_PATH")}
+    env.update(PATH=f"{Path(sys.executable).parent}{os.pathsep}{env.get('PATH', '')}", AMENT_PREFIX_PATH=sys.prefix,
+               CMAKE_PREFIX_PATH=sys.prefix, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", PYTHONUNBUFFERED="1")
+    return env
+
+
+def _colcon_missing() -> str | None:
+    if shutil.which("colcon", path=str(Path(sys.executable).parent)) is None:
+        return "colcon is not installed beside this Python (pip install -e '.[test]' brings colcon-common-extensions)"
+    for pkg in ("ament_cmake", "rosidl_default_generators", "rosidl_typesupport_fastrtps_c"):
+        if not (Path(sys.prefix) / "share" / pkg).is_dir():
+            return f"{pkg} is not installed in {sys.prefix} (pip install -e '.[test]' brings the rosidl generators)"
+    return None
+
+
+@pytest.fixture(scope="session")
+def colcon_install(tmp_path_factory):
+    """The README's ``colcon build --paths src/lca_ros/msgs_schema/lca_msgs src/lca_ros/ament/lca_ros``
+    (plain install, no CMake arguments) in a temporary workspace holding what the packages need of this
+    clone, with colcon and the ros-jazzy-* wheels of this environment; None (with the reason) where
+    this Python has no colcon or no rosidl generators (``missing`` says why). About a minute: rosidl
+    compiles lca_msgs."""
+    missing = _colcon_missing()
+    if missing is not None:
+        return ColconInstall(None, missing)
+    ws = tmp_path_factory.mktemp("colcon_ws")
+    src = ws / "src" / "lca_ros"
+    skip = shutil.ignore_patterns("__pycache__", "*.pyc", "build", "install", "log")
+    for part in ("ament", "msgs_schema", "lca_ros", "sim"):
+        shutil.copytree(REPO / part, src / part, symlinks=True, ignore=skip)  # the link ament/lca_ros/lca_ros kept
+    build = subprocess.run([str(Path(sys.executable).parent / "colcon"), "build", "--paths",
+                            "src/lca_ros/msgs_schema/lca_msgs", "src/lca_ros/ament/lca_ros"], cwd=ws, env=user_env(),
+                           capture_output=True, text=True, timeout=900)
+    assert build.returncode == 0, build.stdout[-3000:] + build.stderr[-3000:]
+    return ColconInstall(ws)

@@ -2,8 +2,11 @@
 
 Names are relative to the graph's namespace (:data:`NAMESPACE`, ``/lca`` by default): the nodes
 live in it and create their topics by these relative names, so ``/lca/dual`` is the dual node's
-topic ``dual`` in namespace ``/lca``. Which topics the launcher records, bridges to Foxglove and
-awaits before it starts the plant are fields of the table, not lists of their own.
+topic ``dual`` in namespace ``/lca``, and ``-r __ns:=/robot1`` (``lca-ros launch --namespace``)
+moves every one of them. Absolute, by ROS convention: ``/rosout`` and ``/parameter_events``; each
+node's services (parameters, type description) are under its own name. Which topics the launcher
+records, bridges to Foxglove and awaits before it starts the plant are fields of the table, not
+lists of their own.
 
 Per topic: ``writer`` / ``reader`` QoS (:mod:`.qos`); ``durable``: its writers are transient local
 (the recorder and the bridge read it transient local, so a late match still hands over what was
@@ -77,8 +80,8 @@ TOPICS = {t.name: t for t in (
     Topic("viz/constraints", "visualization_msgs/msg/MarkerArray", "the constraint sets as markers (latched)",
           QOS_LATCHED, QOS_READER, durable=True, latched=True, bridged="default", awaited=True),
     Topic("goal", "geometry_msgs/msg/PoseStamped", "a new goal: a new solve from the plant's current state"),
-    Topic("ready", "std_msgs/msg/String", "start-up handshake: each node's name once it is ready (latched)", QOS_READY,
-          QOS_READY, durable=True),
+    Topic("ready", "std_msgs/msg/String", "start-up handshake: each node's role and name once it is ready (latched)",
+          QOS_READY, QOS_READY, durable=True),
     Topic("heartbeat", "std_msgs/msg/String", "each node's name from its spin loop, 4 Hz", QOS_HEARTBEAT,
           recorded=False),
 )}
