@@ -1,7 +1,8 @@
 """The colcon workspace a ROS 2 user builds (the session's ``colcon_install``: ``colcon build`` of the
 two packages, plain install, no CMake arguments, colcon from PyPI on this environment's ros-jazzy-*
 wheels): the install carries every runtime file, and its Python imports the install, not this clone.
-A graph solve from that install is ``tests/nodes/test_namespaces.py``'s first graph.
+A graph solve from that install (its ``lib/lca_ros/lca-ros``, what ``ros2 run lca_ros lca-ros`` runs,
+and the four nodes it starts) is ``tests/nodes/test_namespaces.py``'s first graph.
 
 Skipped, with the reason, where this Python has no colcon or no rosidl generators (``pip install -e
 '.[test]'`` brings both).
@@ -37,6 +38,3 @@ def test_a_plain_colcon_build_installs_what_the_nodes_run(colcon_install, tmp_pa
     assert out.returncode == 0, out.stderr
     paths = [Path(p) for p in out.stdout.split()]
     assert len(paths) == 4 and all(p.is_relative_to(install) for p in paths), out.stdout
-    help_ = subprocess.run([colcon_install.executable("planner"), "--help"], cwd=tmp_path, env=colcon_install.env(),
-                           capture_output=True, text=True, timeout=120)
-    assert help_.returncode == 0 and "usage: lca-ros run" in help_.stdout, help_.stderr

@@ -6,9 +6,10 @@ the :class:`~lca_ros.core.plant.PlantSettings` (read-only), every node ``graph_i
 (:class:`~lca_ros.api.spec.GraphSettings`). The descriptor's type is the setting's (a mapping is a
 YAML string parameter), its range the declared interval (an open end one ulp inside, an unbounded
 one the type's largest value), its description the setting's doc. A value is checked by the one
-validator, :func:`~lca_ros.core.settings.check_value`, at start (before the node declares it) and
-at run time (the set-parameters callback: a refusal carries the reason); an integer given for a
-real setting is taken as that number at start.
+validator, :func:`~lca_ros.core.settings.check_value`, at start (every value the node's ROS
+arguments or ``--set`` give, before it declares the first) and at run time (the set-parameters
+callback: a refusal carries the reason); an integer given for a real setting is taken as that
+number at start and at run time (:class:`~lca_ros.graph.node.RosNode`'s pre-set callback).
 """
 
 from __future__ import annotations
