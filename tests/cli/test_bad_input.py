@@ -113,6 +113,8 @@ ROWS = [
     ((*L, "--nodes", "planner,bogus"), {}, "--nodes takes a comma-separated subset of planner,tracker,dual,plant"),
     ((*L, "--nodes", "dual,dual"), {}, "without repeats, got 'dual,dual'"),
     ((*L, "--nodes", ""), {}, "--nodes takes a comma-separated subset"),
+    ((*L, "--namespace", "robot1"), {}, "namespace 'robot1': namespace must be absolute"),
+    ((*L, "--params-file", "{tmp}/not_a_mapping.yaml"), {}, "not_a_mapping.yaml: not a ROS parameters file"),
     (L, DOMAIN, "ROS_DOMAIN_ID must be in 0..232, got 999"),
     (L, {"ROS_DOMAIN_ID": "abc"}, "ROS_DOMAIN_ID must be an integer, got 'abc'"),
     # ---- run: the plant's parameters, then the domain id, before rclpy starts ---------------
