@@ -55,6 +55,16 @@ def test_ament_files_exist_and_the_package_links_to_the_sources():
             assert (root / f).exists(), f
     assert (root / "lca_ros" / "__init__.py").resolve() == (REPO / "lca_ros/__init__.py").resolve()
     py_compile.compile(str(root / "launch/lca.launch.py"), doraise=True)
-    launch_text = (root / "launch/lca.launch.py").read_text()
-    for node in ("planner", "tracker", "dual", "plant"):
-        assert f'"{node}"' in launch_text
+
+
+def test_the_launch_file_starts_every_node_and_describes_every_argument():
+    """Without launch_ros (not on PyPI): its ARGUMENTS table, read from the file, and the nodes it
+    starts, the topic table's roles (ros2 launch itself: docs/ros2.md)."""
+    tree = ast.parse((REPO / "ament/lca_ros/launch/lca.launch.py").read_text())
+    table = next(n.value for n in tree.body if isinstance(n, ast.Assign) and n.targets[0].id == "ARGUMENTS")
+    args = {ast.literal_eval(row.elts[0]): ast.literal_eval(row.elts[2]) for row in table.elts}  # name: description
+    assert {"scenario", "ic", "seed", "mpc", "namespace", "params_file", "set"} <= set(args)
+    assert all(args.values())
+    imports = {a.name for n in tree.body if isinstance(n, ast.ImportFrom) and n.module == "lca_ros.graph.topics"
+               for a in n.names}
+    assert "NODES" in imports  # for role in NODES: one launch_ros Node each
