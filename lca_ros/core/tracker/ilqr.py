@@ -48,12 +48,17 @@ from .cost import ILQRGains, TrackingCost, TrackResult, admm_tracking_cost, obje
 from .ilqr_steps import (
     DEFAULTS,
     as_step,
+    augmented_model,
     check_max_iters,
     check_options,
+    cost_gradients,
+    cost_hessians,
+    jacobian,
     line_search,
     linearize,
     lqr_backward,
     quadratize,
+    riccati,
     rollout,
     shape_error,
     tracking_cost,
@@ -82,8 +87,8 @@ STATUS = {0: "converged", 1: "max_iters", 2: "no_decrease"}
 
 
 # ---- the solver --------------------------------------------------------------------------
-def _open_loop(f, cost_fn, x0, U, unroll):
-    X = rollout(f, x0, U, unroll=unroll)
+def _open_loop(f, cost_fn, x0, U, X0, unroll):
+    X = rollout(f, x0, U, unroll=unroll) if X0 is None else X0
     return X, U, cost_fn(X, U)
 
 
@@ -109,13 +114,15 @@ def ilqr_solve(
     return_status: bool = False,
     P=None,
     z=None,
+    X0=None,
 ):
     """Minimise the tracking cost (module docstring) by iLQR; pure and traceable.
 
     ``dynamics``, ``C`` (a concrete ``[q, n]`` array), ``alphas``, ``unroll`` and
     ``return_status`` are static; ``x0: [n]``, ``U0: [N, m]`` (initial guess), ``W: [N+1, q, q]``,
     ``y: [N+1, q]``, ``S: [m, m]``, ``c: [N, m]``, ``P: [N+1, n, n]`` and ``z: [n]`` (a cost on the
-    state itself, or None), ``max_iters`` and the float options may be
+    state itself, or None), ``X0: [N+1, n]`` (the rollout of ``U0`` where the caller has it, bit
+    for bit, or None: then it is rolled out here), ``max_iters`` and the float options may be
     traced, so changing any of them does not retrace an enclosing ``jit``. ``S`` should be
     positive definite (it is for every cost of :mod:`.cost`); ``W`` positive semidefinite.
 
@@ -152,14 +159,25 @@ def ilqr_solve(
     N, m = U0.shape
     n = x0.shape[0]
     ftype = x0.dtype
+    if X0 is not None:
+        X0 = jnp.asarray(X0, dtype=ftype)
+        if X0.shape != (N + 1, n):
+            raise shape_error("X0", (N + 1, n), X0.shape)
     f = as_step(dynamics, n)
     Cj = jnp.asarray(C)
     al = jnp.asarray(alphas, dtype=ftype)
     tol, atol = jnp.asarray(tol, ftype), jnp.asarray(atol, ftype)
     reg_min, reg_max, reg_factor = (jnp.asarray(v, ftype) for v in (reg_min, reg_max, reg_factor))
 
-    ctx = _Context(f, lambda X, U: tracking_cost(Cj, W, y, S, c, X, U, P, z),
-                   lambda X, U, mu: _backward(f, Cj, W, y, S, c, P, z, X, U, mu, unroll), x0, al, tol, atol,
+    Qxx, Ruu = cost_hessians(Cj, W, S, P)  # constant in (X, U): once per solve
+
+    def backward(X, U, mu):
+        """The backward pass at ``(X, U)``: ``(K, k, predicted decrease of a full step, ok)``."""
+        qx, ru = cost_gradients(Cj, W, y, S, c, X, U, P, z)
+        L, dV, ok = riccati(*augmented_model(jacobian(f, X, U), Qxx, qx, Ruu, ru), mu, m, unroll=unroll)
+        return L[:, :, :n], L[:, :, n], -dV, ok
+
+    ctx = _Context(f, lambda X, U: tracking_cost(Cj, W, y, S, c, X, U, P, z), backward, x0, X0, al, tol, atol,
                    reg_min, reg_max, reg_factor, unroll)
     # Iteration i = -1 is set-up, run by the loop body so that the backward pass is compiled
     # once (compile time): its line search with K = 0, k = 0 is the open-loop rollout of U0
@@ -197,6 +215,7 @@ class _Context(NamedTuple):
     cost_fn: Callable
     backward: Callable
     x0: jnp.ndarray
+    X0: jnp.ndarray | None
     alphas: jnp.ndarray
     tol: jnp.ndarray
     atol: jnp.ndarray
@@ -206,12 +225,12 @@ class _Context(NamedTuple):
     unroll: int
 
 
-def _backward(f, C, W, y, S, c, P, z, X, U, mu, unroll):
-    """The backward pass at ``(X, U)``: ``(K, k, predicted decrease of a full step, ok)``."""
-    A, B = linearize(f, X, U)
-    Qxx, qx, Ruu, ru = quadratize(C, W, y, S, c, X, U, P, z)
-    K, k, dV, ok = lqr_backward(A, B, Qxx, qx, Ruu, ru, mu, unroll=unroll)
-    return K, k, -(dV[0] + dV[1]), ok
+def _searched(ctx: _Context, s: _Iterate):
+    """The line search's trajectory, its states rolled out again from its inputs: the forward
+    pass computes the same states, but XLA may round them in the last bit otherwise there (its
+    loop is compiled apart, the input fused into the dynamics)."""
+    _, U, J, _ = line_search(ctx.f, ctx.cost_fn, s.X, s.U, s.K, s.k, ctx.alphas, unroll=ctx.unroll)
+    return rollout(ctx.f, ctx.x0, U, unroll=ctx.unroll), U, J
 
 
 def _iteration(ctx: _Context, s: _Iterate) -> _Iterate:
@@ -224,8 +243,8 @@ def _iteration(ctx: _Context, s: _Iterate) -> _Iterate:
     setup = s.i < 0
     Xn, Un, Jn = lax.cond(
         setup,
-        lambda: _open_loop(ctx.f, ctx.cost_fn, ctx.x0, s.U, ctx.unroll),
-        lambda: line_search(ctx.f, ctx.cost_fn, s.X, s.U, s.K, s.k, ctx.alphas, unroll=ctx.unroll)[:3],
+        lambda: _open_loop(ctx.f, ctx.cost_fn, ctx.x0, s.U, ctx.X0, ctx.unroll),
+        lambda: _searched(ctx, s),
     )
     acc = setup | (s.ok & (Jn < s.J))
     conv_step = acc & ~setup & small(s.J - Jn, s.J)
@@ -362,7 +381,7 @@ class ILQR:
         if x0s.ndim != 2 or x0s.shape[1] != self.n or x0s.shape[0] < 1:
             raise shape_error("x0s", ("B", self.n), x0s.shape)
         _, *args = self._inputs(x0s[0], cost, u_init)
-        out = jax.device_get(self._solve_batch(x0s, *args, np.int32(max_iters), *self._free(cost)))
+        out = [np.asarray(a) for a in self._solve_batch(x0s, *args, np.int32(max_iters), *self._free(cost))]
         results = []
         for X, U, K, it, J, st in zip(*out):
             status = STATUS[int(st)]
