@@ -17,8 +17,8 @@ from .params import declare
 from .protocol import parse_request, parse_trajectory
 from .rejections import guarded, reject
 
-__all__ = ["ABANDON_AFTER_S", "ITERATION_WINDOW", "SEEN_IDS", "ProblemCache", "SolveState", "SolverNode",
-           "buffer_put", "drop_older"]
+__all__ = ["ABANDON_AFTER_S", "ITERATION_WINDOW", "OWN_IDS_AHEAD", "SEEN_IDS", "ProblemCache", "SolveState",
+           "SolverNode", "buffer_put", "drop_older"]
 
 
 @dataclass
@@ -96,7 +96,11 @@ def drop_older(buf: dict, solve_id: int) -> None:
 ITERATION_WINDOW = 2
 #: A solve with no new iteration for this long is abandoned when another request waits for it.
 ABANDON_AFTER_S = 5.0
-SEEN_IDS = 4096  # request ids remembered, to refuse duplicates and replays
+SEEN_IDS = 4096  # request ids remembered (the graph's and foreign ones apart), to refuse duplicates and replays
+#: With a graph id, the solve ids up to this many beyond the graph's latest are the graph's (its
+#: plant counts them up by one): a foreign request there could collide with a solve of the graph's
+#: own (its protocol messages carry the id alone), so it is refused.
+OWN_IDS_AHEAD = 2**20
 
 
 class SolverNode:
@@ -105,16 +109,19 @@ class SolverNode:
     handling, which starts every layer from the same initial guess as ``solve_admm``.
 
     Ordering without knowing who published a request (rclpy gives a subscription no publisher
-    gid): solve ids are not compared, so no id, however large, makes a later one stale. A
-    request whose id was seen already is a duplicate (ignored). One solve runs at a time; a
-    request that comes while one runs waits and starts when it ends (the latest waiting request
-    wins: a flood is coalesced); a solve without progress for :data:`ABANDON_AFTER_S` while a
-    request waits is abandoned. The graph's own requests (``SolveRequest.graph_id`` equal to
-    the node's ``graph_id`` parameter; every request, for a node without one) come first: one
-    preempts a solve of a foreign request at once, and a foreign request neither displaces a
-    waiting own one nor abandons an own solve. Protocol messages are buffered only for the solve
-    in progress within its iteration window, or as early messages of a solve not yet requested
-    (bounded)."""
+    gid): solve ids are not compared, so no id, however large, makes a later one stale. Whose a
+    request is comes first (the graph's own: ``SolveRequest.graph_id`` equal to the node's
+    ``graph_id`` parameter; every request, for a node without one), before any other rule: the
+    graph's and foreign requests have their ids apart, so a foreign request never burns an id
+    of the graph's, and a foreign id within :data:`OWN_IDS_AHEAD` of the graph's latest is
+    refused. A request whose id was seen already (among its kind) is a duplicate (ignored). One
+    solve runs at a time; a request that comes while one runs waits and starts when it ends (the
+    latest waiting request wins: a flood is coalesced); a solve without progress for
+    :data:`ABANDON_AFTER_S` while a request waits is abandoned. The graph's own requests come
+    first: one preempts a solve of a foreign request at once, and a foreign request neither
+    displaces a waiting own one nor abandons an own solve. Protocol messages are buffered only
+    for the solve in progress within its iteration window, or as early messages of a solve not
+    yet requested (bounded)."""
 
     role = ""  # the node's role (planner, tracker, dual): which settings it declares
     buffers: tuple[str, ...] = ()
@@ -125,7 +132,9 @@ class SolverNode:
         self.params = declare(node, self.role, spec.options)  # its ROS parameters (graph_id, its options)
         self.solve: SolveState | None = None
         self.waiting = None  # the latest SolveRequest that came while a solve was running
-        self.seen: dict[int, None] = {}  # request ids seen, oldest first (bounded)
+        self.seen: dict[int, None] = {}  # the graph's request ids seen, oldest first (bounded)
+        self.seen_foreign: dict[int, None] = {}  # foreign request ids seen (bounded)
+        self.own_latest = 0  # the graph's latest request id
         self.graph_id = int(self.params["graph_id"])
         for name in self.buffers:
             setattr(self, name, {})
@@ -147,14 +156,18 @@ class SolverNode:
     def on_request(self, msg) -> None:
         """SolveRequest: start it now, or let it wait for the solve in progress (see the class)."""
         parse_request(msg, self.spec.problem)
-        sid = int(msg.solve_id)
-        if sid in self.seen:
-            reject(self, msg, "duplicate solve id")
+        sid, own = int(msg.solve_id), self.own(msg)
+        why = self.refused(sid, own)
+        if why is not None:
+            reject(self, msg, why)
             return
-        self.seen[sid] = None
-        while len(self.seen) > SEEN_IDS:
-            del self.seen[next(iter(self.seen))]
-        s, own = self.solve, self.own(msg)
+        seen = self.seen if own else self.seen_foreign
+        seen[sid] = None
+        while len(seen) > SEEN_IDS:
+            del seen[next(iter(seen))]
+        if own:
+            self.own_latest = max(self.own_latest, sid)
+        s = self.solve
         if not self.running():
             self.begin(msg)
         elif own and not s.own:  # the graph's own request preempts a foreign solve at once
@@ -165,6 +178,19 @@ class SolverNode:
             self.waiting = msg  # the latest wins, but never a foreign request over an own one
         else:
             reject(self, msg, "not this graph's request, and one of its own waits")
+
+    def refused(self, sid: int, own: bool) -> str | None:
+        """Why a request of id ``sid`` (the graph's own or not) is refused before any ordering, or None."""
+        if own:
+            return "duplicate solve id" if sid in self.seen else None
+        if self.graph_id and sid <= self.own_latest + OWN_IDS_AHEAD:
+            return (f"not this graph's request, with an id the graph's own may take (up to "
+                    f"{self.own_latest + OWN_IDS_AHEAD})")
+        return "duplicate solve id (not this graph's request)" if sid in self.seen_foreign else None
+
+    def was_requested(self, sid: int) -> bool:
+        """Whether a request of id ``sid`` (the graph's or foreign) was seen."""
+        return sid in self.seen or sid in self.seen_foreign
 
     def begin(self, msg) -> "SolveState":
         """Start the solve of SolveRequest ``msg`` and run what its buffered inputs allow."""
@@ -180,7 +206,7 @@ class SolverNode:
         self.solve.progress_at = time.monotonic()
         for name in self.buffers:  # what is left of other solves that were requested is stale
             buf = getattr(self, name)
-            for k in [k for k in buf if k[0] != sid and k[0] in self.seen]:
+            for k in [k for k in buf if k[0] != sid and self.was_requested(k[0])]:
                 del buf[k]
         self.started(self.solve, msg)
         return self.solve
@@ -209,7 +235,7 @@ class SolverNode:
         s = self.solve
         if s is not None and s.active and solve_id == s.solve_id:
             return s.k - 1 <= k <= s.k + ITERATION_WINDOW
-        pending = solve_id not in self.seen or (self.waiting is not None and solve_id == self.waiting.solve_id)
+        pending = not self.was_requested(solve_id) or (self.waiting is not None and solve_id == self.waiting.solve_id)
         return pending and 0 <= k <= ITERATION_WINDOW
 
     @guarded
@@ -227,7 +253,7 @@ class SolverNode:
         sid, s = int(msg.solve_id), self.solve
         if s is not None and s.active and sid == s.solve_id:
             why = f"iteration outside the window of solve {sid} (at iteration {s.k})"
-        elif sid in self.seen:
+        elif self.was_requested(sid):
             why = "stale (that solve is over or was superseded)"
         else:
             why = f"iteration beyond {ITERATION_WINDOW} of a solve not requested"

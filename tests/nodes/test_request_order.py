@@ -17,9 +17,10 @@ from lca_ros import api
 from lca_ros.api.spec import new_graph_id
 from lca_ros.nodes import protocol as c
 from lca_ros.nodes.params import node_settings
-from lca_ros.nodes.solver import ABANDON_AFTER_S, ProblemCache, SolverNode
+from lca_ros.nodes.solver import ABANDON_AFTER_S, OWN_IDS_AHEAD, ProblemCache, SolverNode
 
 GRAPH = 4242
+F = 2**40  # foreign ids beyond the graph's (OWN_IDS_AHEAD)
 
 
 class _Logger:
@@ -76,18 +77,18 @@ def _req(spec, sid, graph_id):
 
 def test_a_foreign_solve_is_preempted_by_the_graphs_own_request(spec):
     n = _layer(spec)
-    n.on_request(_req(spec, 7, 0))  # a foreign request reaches the idle node first
-    assert n.current == 7 and not n.solve.own
+    n.on_request(_req(spec, F + 7, 0))  # a foreign request reaches the idle node first
+    assert n.current == F + 7 and not n.solve.own
     n.on_request(_req(spec, 1, GRAPH))
     assert n.current == 1 and n.solve.own and n.running() and n.waiting is None
-    assert any("preempted solve 7" in line for line in n.node.logger.lines)
+    assert any(f"preempted solve {F + 7}" in line for line in n.node.logger.lines)
 
 
 def test_foreign_requests_never_displace_a_waiting_own_one(spec):
     n = _layer(spec)
     n.on_request(_req(spec, 1, GRAPH))
     n.on_request(_req(spec, 2, GRAPH))  # waits (the plant never does this; a second client of the graph might)
-    for sid in (2**64 - 2, 0, 2**32):
+    for sid in (2**64 - 2, F, 2**32):
         n.on_request(_req(spec, sid, 0))
     assert n.current == 1 and int(n.waiting.solve_id) == 2
     n.end(n.solve)
@@ -97,17 +98,17 @@ def test_foreign_requests_never_displace_a_waiting_own_one(spec):
 def test_the_latest_foreign_request_waits_while_no_own_one_does(spec):
     n = _layer(spec)
     n.on_request(_req(spec, 1, GRAPH))
-    for sid in (10, 11, 12):
+    for sid in (F + 10, F + 11, F + 12):
         n.on_request(_req(spec, sid, 99))
-    assert int(n.waiting.solve_id) == 12
+    assert int(n.waiting.solve_id) == F + 12
     n.end(n.solve)
-    assert n.current == 12 and not n.solve.own
+    assert n.current == F + 12 and not n.solve.own
 
 
 def test_a_stalled_own_solve_is_not_abandoned_for_a_foreign_request(spec):
     n = _layer(spec)
     n.on_request(_req(spec, 1, GRAPH))
-    n.on_request(_req(spec, 9, 0))
+    n.on_request(_req(spec, F + 9, 0))
     n.solve.progress_at = time.monotonic() - 2 * ABANDON_AFTER_S
     n.abandon_stalled()
     assert n.current == 1 and n.running()
@@ -118,13 +119,13 @@ def test_a_stalled_own_solve_is_not_abandoned_for_a_foreign_request(spec):
 
 def test_a_stalled_foreign_solve_is_abandoned_for_another_foreign_request(spec):
     n = _layer(spec)
-    n.on_request(_req(spec, 9, 0))
-    n.on_request(_req(spec, 10, 0))
+    n.on_request(_req(spec, F + 9, 0))
+    n.on_request(_req(spec, F + 10, 0))
     n.abandon_stalled()
-    assert n.current == 9  # not stalled yet
+    assert n.current == F + 9  # not stalled yet
     n.solve.progress_at = time.monotonic() - 2 * ABANDON_AFTER_S
     n.abandon_stalled()
-    assert n.current == 10
+    assert n.current == F + 10
 
 
 def test_without_a_graph_id_every_request_is_the_graphs(spec):
@@ -133,6 +134,46 @@ def test_without_a_graph_id_every_request_is_the_graphs(spec):
     n.on_request(_req(spec, 1, GRAPH))  # waits: nothing is foreign, the solve under way is not preempted
     n.on_request(_req(spec, 8, 0))  # the latest wins
     assert n.current == 7 and int(n.waiting.solve_id) == 8
+
+
+@pytest.mark.parametrize("forged_graph_id", [0, 99])
+def test_foreign_requests_with_the_graphs_next_ids_burn_none_of_them(spec, forged_graph_id):
+    """Issue 20, item 1: forged requests carrying the plant's next three solve ids (graph_id 0 or
+    a foreign one) are refused before the duplicate rule, so the plant's own requests of those
+    ids are served, each at once."""
+    n = _layer(spec)
+    n.on_request(_req(spec, 1, GRAPH))
+    n.end(n.solve)
+    for sid in (2, 3, 4):
+        n.on_request(_req(spec, sid, forged_graph_id))
+    assert n.current == 1 and not n.running() and n.waiting is None
+    assert sum("with an id the graph's own may take" in line for line in n.node.logger.lines) == 1  # rate limited
+    for sid in (2, 3, 4):
+        n.on_request(_req(spec, sid, GRAPH))
+        assert n.current == sid and n.solve.own and n.running()
+        n.end(n.solve)
+    assert not any("duplicate solve id" in line for line in n.node.logger.lines)
+
+
+def test_the_graphs_id_space_follows_its_latest_request(spec):
+    n = _layer(spec)
+    n.on_request(_req(spec, OWN_IDS_AHEAD, 0))  # within the graph's ids before its first request
+    assert n.solve is None
+    n.on_request(_req(spec, OWN_IDS_AHEAD + 1, 0))  # beyond them: served (the graph has none)
+    assert n.current == OWN_IDS_AHEAD + 1 and not n.solve.own
+    n.on_request(_req(spec, 5, GRAPH))  # preempts it
+    n.on_request(_req(spec, 5 + OWN_IDS_AHEAD, 0))  # now within the graph's: refused, not waiting
+    assert n.current == 5 and n.waiting is None
+    n.on_request(_req(spec, OWN_IDS_AHEAD + 1, 0))  # within them now (and seen before)
+    assert n.waiting is None
+
+
+def test_a_duplicate_of_the_graphs_own_request_is_still_refused(spec):
+    n = _layer(spec)
+    n.on_request(_req(spec, 1, GRAPH))
+    n.end(n.solve)
+    n.on_request(_req(spec, 1, GRAPH))
+    assert not n.running() and any("duplicate solve id" in line for line in n.node.logger.lines)
 
 
 def test_graph_id_is_checked_before_a_node_starts():
