@@ -6,25 +6,27 @@ from __future__ import annotations
 import time
 
 from ..core.result import SolveResult
+from ..graph.liveliness import Watch, watched_by
 from ..graph.ratelog import RateLimitedLog
-from ..graph.topics import NODES, TOPICS, node_name
-from ..nodes.process import HEARTBEAT_PERIOD_S, announce_ready
+from ..graph.topics import LAUNCHER, NODES, TOPICS, node_name
+from ..nodes.process import announce_ready
 from ..nodes.protocol import parse_dual, parse_reference, parse_trajectory
 from ..nodes.rejections import reject
 from ..nodes.summary import checked_summary
 
-__all__ = ["SILENT_AFTER_S", "Collector", "first_solve"]
-
-SILENT_AFTER_S = 8 * HEARTBEAT_PERIOD_S  # a node whose heartbeat is older is stopped or stuck
+__all__ = ["Collector", "first_solve"]
 
 
 class Collector:
     """The launcher's node: records what the graph says and when (its own requests, every Dual,
-    the solutions, the plant's states and summary, each node's readiness and heartbeat)."""
+    the solutions, the plant's states and summary, each node's readiness) and watches each node's
+    DDS liveliness (lease ``node_timeout``, :class:`~lca_ros.graph.liveliness.Watch`). With a
+    message key (the launcher's RosNode's) it takes only the authentic samples of the graph's."""
 
     read_topics = {"Reference": "solution/reference", "Trajectory": "solution/trajectory", "Dual": "dual"}
 
-    def __init__(self, node, problem, verbose: bool = True, recorder=None, graph_id: int = 0) -> None:
+    def __init__(self, node, problem, verbose: bool = True, recorder=None, graph_id: int = 0,
+                 node_timeout: float = 30.0) -> None:
         self.node, self.problem = node, problem
         self.graph_id = graph_id  # the launch's (0: every request is the graph's)
         self.t0 = time.monotonic()
@@ -43,8 +45,7 @@ class Collector:
         self.ready_at: dict[str, float] = {}
         self.names = {role: node_name(role, node.namespace) for role in NODES}
         node.subscription(TOPICS["ready"], self.on_ready)
-        self.heartbeats: dict[str, float] = {}
-        node.subscription(TOPICS["heartbeat"], lambda m: self.heartbeats.__setitem__(m.data, time.monotonic()))
+        self.watch = Watch(node, watched_by(LAUNCHER), node_timeout)
         self.subs = [node.subscription(TOPICS[name], callback) for name, callback in (
             ("solve_request", self.on_request), ("solution/reference", self.on_reference),
             ("solution/trajectory", self.on_trajectory), ("dual", self.on_dual), ("plant/summary", self.on_summary),
@@ -155,25 +156,16 @@ class Collector:
         """A solve (or MPC re-solve) is under way: a request seen without its final Dual."""
         return any(s not in self.final for s in self.requests)
 
-    def frozen(self, timeout: float, since: float) -> str | None:
-        """The layer node (planner, tracker, dual) whose last heartbeat (or readiness, or ``since``
-        for one never heard from) is older than ``timeout``: stopped (SIGSTOP) or stuck. Its
-        heartbeats decide, not the plant's states, which keep coming while the solvers are frozen."""
-        now = time.monotonic()
-        last = {n: max(self.heartbeats.get(n, since), self.ready_at.get(n, since), since)
-                for n in (self.names[k] for k in ("planner", "tracker", "dual"))}
-        old = [n for n, t in last.items() if now - t > timeout]
-        return min(old, key=last.get) if old else None
+    def lost(self) -> str | None:
+        """The node whose DDS liveliness was lost longest ago (stopped, stuck, or gone), or None."""
+        return self.watch.first_lost()
 
     def awaited(self) -> str:
-        """The node whose answer the graph is waiting for: one whose heartbeat stopped, else the
-        next in the protocol after the last message seen."""
-        now = time.monotonic()
-        # last sign of life: the latest heartbeat, or readiness for a node none has arrived from
-        seen = {n: self.heartbeats.get(n, self.ready_at.get(n)) for n in self.names.values()}
-        silent = [n for n, t in seen.items() if t is not None and now - t > SILENT_AFTER_S]
-        if silent:
-            return min(silent, key=seen.get)
+        """The node whose answer the graph is waiting for: a lost one, else the next in the
+        protocol after the last message seen."""
+        lost = self.lost()
+        if lost is not None:
+            return lost
         next_role = {"request": "dual", "dual": "planner", "reference": "tracker", "trajectory": "dual"}
         return self.names[next_role.get(self.last_kind, "plant")]
 

@@ -14,16 +14,24 @@ the launcher's node, :func:`_supervise` (start-up, then the fault checks until t
 :func:`_finish` (the re-solve still outstanding and the solution messages), :func:`_answer`.
 
 Failure handling: start-up may take ``startup_timeout`` s (JIT; the JAX persistent cache makes
-repeats fast); afterwards a node that dies, or that does not answer within ``node_timeout`` s
-(``--set node_timeout=...``, default 30), raises :class:`GraphError` naming it. Every process
-group is stopped on success, failure, SIGTERM and Ctrl-C, and each node also exits if the
-launcher disappears.
+repeats fast); a node that dies, whose DDS liveliness is lost (stopped or stuck for
+``node_timeout`` s, ``--set node_timeout=...``, default 30: :mod:`lca_ros.graph.liveliness`), or,
+after start-up, a graph that makes no progress for ``node_timeout`` s raises :class:`GraphError`
+naming the node; so does a run whose plant finished with a solve outstanding that never ends.
+Every process group is stopped on success, failure, SIGTERM and Ctrl-C, and each node also exits
+if the launcher disappears.
+
+Trust: with ``authenticate`` (the default) the launch has a message key of its own (a new one, or
+the file's ``LCA_ROS_KEY_FILE`` names, for nodes started elsewhere), handed to its nodes as that
+variable naming a 0600 file (:mod:`lca_ros.graph.auth`); the launcher's node and theirs take only
+authentic samples on the graph's internal topics, so its answer is the graph's own.
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
+import shutil
 import signal
 import tempfile
 import threading
@@ -32,6 +40,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..core.plant import PlantSettings, check_mpc, make_step
+from ..graph.auth import KEY_ENV, key_from_env, new_key, write_key
 from ..graph.env import ros_environment
 from ..graph.node import RosNode
 from ..graph.topics import LAUNCHER, NODES, bridged, node_name, recorded
@@ -151,7 +160,32 @@ def _signals():
 
 
 @contextlib.contextmanager
-def _listeners(plan: Launch, record, foxglove_port, foxglove_all: bool, verbose: bool):
+def _message_key(plan: Launch):
+    """The launch's message key (None without ``authenticate``), named to its nodes in
+    ``plan.env[LCA_ROS_KEY_FILE]``: the file the caller's environment names, else a new key in a
+    0600 file of a new 0700 directory, removed on the way out. InputError: an unusable key file."""
+    if not plan.graph.authenticate:
+        plan.env.pop(KEY_ENV, None)
+        yield None
+        return
+    try:
+        key = key_from_env(plan.env)
+    except ValueError as e:
+        raise InputError(str(e)) from None
+    if key is not None:
+        yield key
+        return
+    folder = tempfile.mkdtemp(prefix="lca_ros_key_")
+    try:
+        key = new_key()
+        plan.env[KEY_ENV] = str(write_key(os.path.join(folder, "graph.key"), key))
+        yield key
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+@contextlib.contextmanager
+def _listeners(plan: Launch, record, foxglove_port, foxglove_all: bool, verbose: bool, key: bytes | None = None):
     """The launcher's node (its :class:`Collector`), a bag recorder and a Foxglove bridge, closed
     on the way out (a bag stays readable up to a fault)."""
     bridge = recorder = node = None
@@ -161,14 +195,15 @@ def _listeners(plan: Launch, record, foxglove_port, foxglove_all: bool, verbose:
                 bridge = foxglove_bridge(foxglove_port, foxglove_all).start()
             except RuntimeError as e:
                 raise InputError(f"--foxglove-port {foxglove_port}: {str(e).splitlines()[0]}") from None
-        node = RosNode(node_name(LAUNCHER))
+        node = RosNode(node_name(LAUNCHER), key=key)
         if record is not None:
             from ..graph.bag import BagRecorder  # noqa: PLC0415  (rosbags only with --record)
 
             topics = recorded()
             recorder = BagRecorder(record, topics={k: t.type for k, t in topics.items()},
                                    transient_local=[k for k, t in topics.items() if t.durable]).start()
-        col = Collector(node, plan.spec.problem, verbose, recorder, graph_id=plan.graph.graph_id)
+        col = Collector(node, plan.spec.problem, verbose, recorder, graph_id=plan.graph.graph_id,
+                        node_timeout=plan.graph.node_timeout)
         yield node, col, bridge
     finally:
         if node is not None:
@@ -183,7 +218,8 @@ def _start_nodes(plan: Launch, procs: NodeProcesses, log, verbose: bool) -> None
     for name, command in remote_commands(plan.nodes, plan.target, plan.ic, plan.seed, plan.overrides,
                                          plan.mpc).items():
         if verbose:
-            log.info(f"awaiting {node_name(name)} from elsewhere: {command}")
+            key = f"{KEY_ENV}={plan.env[KEY_ENV]} (a copy of that file) " if KEY_ENV in plan.env else ""
+            log.info(f"awaiting {node_name(name)} from elsewhere: {key}{command}")
     for name in plan.nodes:
         extra = {"wait_launcher": True} if name == "plant" else {}
         pid = procs.start(name, node_command(name, plan.target, plan.ic, plan.seed, {**plan.overrides, **extra},
@@ -199,20 +235,19 @@ def _fault(col: Collector, who: str, why: str, mpc: bool) -> GraphError:
 
 
 def _check(col: Collector, procs: NodeProcesses, plan: Launch, started_at: float | None) -> None:
-    """Raise :class:`GraphError` for a node that died, or (after start-up) froze or fell silent."""
+    """Raise :class:`GraphError` for a node that died or whose liveliness was lost, or (after
+    start-up) a graph silent for ``node_timeout``."""
     died = procs.died()
     if died is not None:
         name, rc = died
         who, fault = node_name(name), col.activity(node_name(name), plan.mpc)
         raise GraphError(f"node {who} died (exit code {rc}) {fault['text']}; last lines of its log:\n"
                          f"{procs.tail(name)}", node=who, code=2 if rc == 2 else 1, fault=fault)
-    if started_at is None:
-        return
     timeout = plan.graph.node_timeout
-    who = col.frozen(timeout, started_at) if col.outstanding() else None  # even while the plant keeps stepping
+    who = col.lost()  # whatever the plant does and whatever a foreign participant publishes
     if who is not None:
-        raise _fault(col, who, f"node {who} did not answer within {timeout:g} s (no heartbeat)", plan.mpc)
-    if time.monotonic() - col.last > timeout:
+        raise _fault(col, who, f"node {who} did not answer within {timeout:g} s ({col.watch.why[who]})", plan.mpc)
+    if started_at is not None and time.monotonic() - col.last > timeout:
         who = col.awaited()
         raise _fault(col, who, f"node {who} did not answer within {timeout:g} s (last message: {col.last_kind})",
                      plan.mpc)
@@ -248,14 +283,18 @@ def _finish(col: Collector, node, plan: Launch, started_at: float, stop: _Stop) 
     solution messages (other writers, no ordering; a reliable writer's repair of a lost sample can
     take its heartbeat period). Returns when the plant was done."""
     pending = col.summary.get("outstanding_solve")
-    deadline = time.monotonic() + plan.graph.node_timeout + 1.0
-    while isinstance(pending, int) and pending not in col.final and time.monotonic() < deadline:
+    timeout = plan.graph.node_timeout
+    deadline = time.monotonic() + timeout
+    while isinstance(pending, int) and pending not in col.final:
         node.spin_once(0.05)
         stop.check()
-        who = col.frozen(plan.graph.node_timeout, started_at)
+        who = col.lost()
         if who is not None:
-            raise _fault(col, who, f"node {who} did not answer within {plan.graph.node_timeout:g} s (no heartbeat)",
-                         plan.mpc)
+            raise _fault(col, who, f"node {who} did not answer within {timeout:g} s ({col.watch.why[who]})", plan.mpc)
+        if time.monotonic() > deadline:  # the graph's own result has no solve outstanding
+            who = col.awaited()
+            raise _fault(col, who, f"the plant finished with solve {pending} outstanding, and node {who} did not end "
+                         f"it within {timeout:g} s", plan.mpc)
     t_done = time.monotonic()
 
     def have_solution() -> bool:
@@ -334,7 +373,8 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
     """
     t_enter = time.monotonic()
     plan = preflight(target, ic, seed, overrides, mpc, nodes, log_dir, foxglove_port)
-    with _signals() as stop, _listeners(plan, record, foxglove_port, foxglove_all, verbose) as (node, col, bridge), \
+    with _signals() as stop, _message_key(plan) as key, \
+            _listeners(plan, record, foxglove_port, foxglove_all, verbose, key) as (node, col, bridge), \
             NodeProcesses(plan.log_dir, plan.env) as procs:
         _start_nodes(plan, procs, node.get_logger(), verbose)
         if on_started is not None:

@@ -34,8 +34,12 @@ class GraphSettings:
     graph_id: int = setting(0, "the graph the node belongs to: the plant stamps its requests with it, the solver "
                             "nodes serve them first (0: none; lca-ros launch draws one)", "[0, 9223372036854775807]",
                             owner="all", read_only=True)
-    node_timeout: float = setting(30.0, "seconds the launcher waits for a silent graph before it names the node",
-                                  "(0, inf)", owner="launcher", unit="seconds")
+    node_timeout: float = setting(30.0, "seconds a node may fall silent (the lease of its DDS liveliness) or the "
+                                  "graph make no progress before a watcher names the node", "(0, inf)", owner="all",
+                                  read_only=True, unit="seconds")
+    authenticate: bool = setting(True, "sign and check the graph's internal messages with a key of this launch "
+                                 "(HMAC-SHA256; false: no key, as a node run without LCA_ROS_KEY_FILE)",
+                                 owner="launcher")
 
     def __post_init__(self):
         for name, s in settings_of(self).items():

@@ -13,6 +13,7 @@ import numpy as np
 import yaml
 
 from ..api import jsonsafe
+from ..graph.topics import node_name
 
 __all__ = ["GRAPH_COMMANDS", "add_problem_args", "ArgumentParser", "CliError", "emit_summary", "load_starts",
            "parse_ic", "parse_set", "print_summary"]
@@ -155,7 +156,7 @@ def non_finite_line(s: dict) -> str | None:
         bad = cl.get("non_finite") or {}
         what = "state" if bad.get("input_finite", True) else "input"
         return (f"the closed loop stopped at step {bad.get('step')}: the plant's {what} went non-finite (node "
-                f"{bad.get('node', '/lca/plant')}); last finite state {bad.get('last_finite_state')}")
+                f"{bad.get('node', node_name('plant'))}); last finite state {bad.get('last_finite_state')}")
     bad = s.get("non_finite")
     if bad is None:
         return None

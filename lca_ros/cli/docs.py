@@ -24,14 +24,16 @@ MARKERS = ("topics", "parameters")
 def _qos(q) -> str:
     history = "keep all" if q.depth == 0 else f"keep last {q.depth}"
     return ", ".join(["reliable" if q.reliable else "best effort",
-                      "transient local" if q.transient_local else "volatile", history])
+                      "transient local" if q.transient_local else "volatile", history]
+                     + (["liveliness manual by topic"] if q.manual_liveliness else []))
 
 
 def topics_table() -> str:
     """Markdown: every topic of the graph (in the namespace ``/lca`` by default)."""
-    rows = ["| topic | type | writer QoS | what |", "|---|---|---|---|"]
+    rows = ["| topic | type | writer QoS | signed | what |", "|---|---|---|---|---|"]
     for t in TOPICS.values():
-        rows.append(f"| `{t.full(NAMESPACE)}` | `{t.type}` | {_qos(t.writer)} | {t.doc} |")
+        signed = "HMAC" if t.authenticated else ""
+        rows.append(f"| `{t.full(NAMESPACE)}` | `{t.type}` | {_qos(t.writer)} | {signed} | {t.doc} |")
     return "\n".join(rows)
 
 

@@ -12,6 +12,11 @@ read-only); a mapping is a YAML string parameter. :meth:`RosNode.override` is th
 ``--ros-args -p`` value of a parameter, if any. A set request at run time is checked by rclpy
 (type, range, read-only) and then by the node's validators; a refusal carries the reason in the
 service's result and changes nothing.
+
+With a message ``key`` (:mod:`.auth`), :meth:`RosNode.publisher` signs what it publishes on an
+``authenticated`` topic of the table and :meth:`RosNode.subscription` hands its callback only
+the authentic samples (the others are dropped with a rate-limited line); without one it signs
+and checks nothing, and says so once.
 """
 
 from __future__ import annotations
@@ -30,8 +35,10 @@ from rclpy.node import Node as _RclpyNode
 from rclpy.signals import SignalHandlerOptions
 
 from . import env as ros_env
+from .auth import Authenticator, SignedPublisher
 from .msgs import message_class
 from .qos import QOS_DEFAULT, to_rclpy
+from .ratelog import RateLimitedLog
 
 __all__ = ["RosNode", "init", "shutdown", "split_node_name", "parse_ros_args"]
 
@@ -89,10 +96,11 @@ def _descriptor(name: str, value: Any, description: str, value_range: tuple | No
 
 
 class RosNode:
-    """See the module docstring. ``parameter_overrides``: the node's ``--set`` / ``--ros-args`` values."""
+    """See the module docstring. ``parameter_overrides``: the node's ``--set`` / ``--ros-args`` values;
+    ``key``: the graph's message key (None: no authentication)."""
 
     def __init__(self, full_name: str, parameter_overrides: Mapping[str, Any] | None = None,
-                 context=None) -> None:
+                 context=None, key: bytes | None = None) -> None:
         init()
         ns, name = split_node_name(full_name)
         self._node = _RclpyNode(name, namespace=ns)
@@ -103,6 +111,9 @@ class RosNode:
         self._validators: list[Callable[[dict], str | None]] = []
         self._node.add_on_set_parameters_callback(self._on_set)
         self._shutdown = False
+        self._auth = Authenticator(key) if key else None
+        self._auth_log: RateLimitedLog | None = None
+        self.unauthentic = 0  # samples refused as not authentic
 
     # ---------------------------------------------------------------- entities
     @property
@@ -128,12 +139,31 @@ class RosNode:
 
     def publisher(self, topic):
         """A publisher of ``topic`` (an entry of :data:`.topics.TOPICS`: its name in the node's
-        namespace, its type, its writer QoS)."""
-        return self.create_publisher(message_class(topic.type), topic.name, topic.writer)
+        namespace, its type, its writer QoS), signing where the topic is authenticated."""
+        pub = self.create_publisher(message_class(topic.type), topic.name, topic.writer)
+        return SignedPublisher(pub, self._auth) if self._authenticates(topic) else pub
 
     def subscription(self, topic, callback: Callable[[Any], None], raw: bool = False):
-        """A subscription to ``topic`` (its name in the node's namespace, its type, its reader QoS)."""
+        """A subscription to ``topic`` (its name in the node's namespace, its type, its reader QoS);
+        on an authenticated topic ``callback`` gets the authentic samples only."""
+        if self._authenticates(topic) and not raw:
+            name = self._node.resolve_topic_name(topic.name)
+            callback = self._auth.checked(callback, name, lambda msg, why: self._refused(name, why))
         return self.create_subscription(message_class(topic.type), topic.name, callback, topic.reader, raw=raw)
+
+    def _authenticates(self, topic) -> bool:
+        if not getattr(topic, "authenticated", False):
+            return False
+        if self._auth is None and self._auth_log is None:
+            self._auth_log = RateLimitedLog(self.get_logger())
+            self.get_logger().warn("no message key (LCA_ROS_KEY_FILE): the graph's messages are neither signed nor "
+                                   "checked")
+        return self._auth is not None
+
+    def _refused(self, topic: str, why: str) -> None:
+        self.unauthentic += 1
+        self._auth_log = self._auth_log or RateLimitedLog(self.get_logger())
+        self._auth_log.warn(topic, why)
 
     def create_timer(self, period_s: float, callback: Callable[[], None]):
         if period_s <= 0:

@@ -10,17 +10,18 @@ Per topic: ``writer`` / ``reader`` QoS (:mod:`.qos`); ``durable``: its writers a
 written); ``latched``: its last sample is the current value (the bridge sends it again to a new
 subscriber); ``recorded``; ``bridged``: ``"default"`` (``--foxglove``), ``"all"``
 (``--foxglove-all`` only) or ``""``; ``awaited``: with a recorder, the launcher waits until it
-hears a publisher of it.
+hears a publisher of it; ``authenticated``: its samples are signed and checked under the graph's
+message key (:mod:`.auth`); ``alive``: a node's liveliness topic (:mod:`.liveliness`), no samples.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .qos import QOS_DEFAULT, QOS_HEARTBEAT, QOS_LATCHED, QOS_PROTOCOL, QOS_READER, QOS_READY, QOS_SOLUTION, QoSProfile
+from .qos import QOS_ALIVE, QOS_DEFAULT, QOS_LATCHED, QOS_PROTOCOL, QOS_READER, QOS_READY, QOS_SOLUTION, QoSProfile
 
-__all__ = ["FRAME", "LAUNCHER", "NAMESPACE", "NODES", "TOPICS", "Topic", "bridged", "full_name", "node_name",
-           "recorded"]
+__all__ = ["FRAME", "LAUNCHER", "NAMESPACE", "NODES", "TOPICS", "Topic", "alive_topic", "bridged", "full_name",
+           "node_name", "recorded"]
 
 NAMESPACE = "/lca"
 #: The layer nodes and the plant, by role (their node names in the namespace).
@@ -44,6 +45,7 @@ class Topic:
     recorded: bool = True
     bridged: str = ""
     awaited: bool = False
+    authenticated: bool = False
 
     @property
     def kind(self) -> str:
@@ -55,7 +57,13 @@ class Topic:
 
 
 def _protocol(name: str, type_: str, doc: str, bridged: str = "all") -> Topic:
-    return Topic(name, type_, doc, QOS_PROTOCOL, QOS_READER, durable=True, bridged=bridged, awaited=True)
+    return Topic(name, type_, doc, QOS_PROTOCOL, QOS_READER, durable=True, bridged=bridged, awaited=True,
+                 authenticated=True)
+
+
+def _alive(role: str) -> Topic:
+    return Topic(f"alive/{role}", "std_msgs/msg/Empty", f"the {role}'s DDS liveliness, asserted from its spin loop "
+                 "(lease node_timeout; no samples)", QOS_ALIVE, QOS_ALIVE, recorded=False)
 
 
 TOPICS = {t.name: t for t in (
@@ -65,13 +73,13 @@ TOPICS = {t.name: t for t in (
     _protocol("dual", "lca_msgs/msg/Dual", "the duals, residuals, rho and status per ADMM iteration, eq. (6c)",
               bridged="default"),
     Topic("solution/reference", "lca_msgs/msg/Reference", "each solve's final Reference (latched)", QOS_SOLUTION,
-          QOS_READER, durable=True, latched=True, bridged="default", awaited=True),
+          QOS_READER, durable=True, latched=True, bridged="default", awaited=True, authenticated=True),
     Topic("solution/trajectory", "lca_msgs/msg/Trajectory", "each solve's final Trajectory (latched)", QOS_SOLUTION,
-          QOS_READER, durable=True, latched=True, bridged="default", awaited=True),
+          QOS_READER, durable=True, latched=True, bridged="default", awaited=True, authenticated=True),
     Topic("plant/state", "lca_msgs/msg/PlantState", "the plant's state, input and tracking error each step",
-          bridged="default", awaited=True),
+          bridged="default", awaited=True, authenticated=True),
     Topic("plant/summary", "std_msgs/msg/String", "the closed loop's summary as JSON (latched)", QOS_LATCHED,
-          QOS_READER, durable=True, latched=True, bridged="default", awaited=True),
+          QOS_READER, durable=True, latched=True, bridged="default", awaited=True, authenticated=True),
     Topic("viz/reference_path", "nav_msgs/msg/Path", "the planned reference as a path (10 Hz)", bridged="default"),
     Topic("viz/executed_path", "nav_msgs/msg/Path", "the path the plant executed (10 Hz)", bridged="default"),
     Topic("viz/constraints", "visualization_msgs/msg/MarkerArray", "the constraint sets as markers (latched)",
@@ -79,8 +87,7 @@ TOPICS = {t.name: t for t in (
     Topic("goal", "geometry_msgs/msg/PoseStamped", "a new goal: a new solve from the plant's current state"),
     Topic("ready", "std_msgs/msg/String", "start-up handshake: each node's name once it is ready (latched)", QOS_READY,
           QOS_READY, durable=True),
-    Topic("heartbeat", "std_msgs/msg/String", "each node's name from its spin loop, 4 Hz", QOS_HEARTBEAT,
-          recorded=False),
+    *(_alive(role) for role in NODES),
 )}
 
 
@@ -92,6 +99,11 @@ def full_name(name: str, namespace: str = NAMESPACE) -> str:
 def node_name(role: str, namespace: str = NAMESPACE) -> str:
     """The full name of the node of ``role`` (a value of :data:`NODES` or :data:`LAUNCHER`)."""
     return full_name(role, namespace)
+
+
+def alive_topic(role: str) -> Topic:
+    """The liveliness topic of node ``role``."""
+    return TOPICS[f"alive/{role}"]
 
 
 def recorded(namespace: str = NAMESPACE) -> dict[str, Topic]:

@@ -14,6 +14,11 @@ A PoseStamped on ``goal`` starts a new solve to that goal from the current state
 not finite, outside the problem's workspace, or (without a workspace) beyond
 :data:`~.protocol.MAX_GOAL_ABS` in any coordinate is logged and ignored
 (:func:`~.protocol.goal_rejected`).
+
+Without a launcher (``wait_launcher`` false: ``ros2 launch``, ``lca-ros run``) the plant is the
+one that watches the layer nodes: when one of them is lost (its DDS liveliness,
+:mod:`lca_ros.graph.liveliness`) it ends its run at once, its summary's ``stop_reason``
+``node_lost`` with ``lost_node`` naming it (under a launcher the launcher names it).
 """
 
 from __future__ import annotations
@@ -51,6 +56,9 @@ class PlantNode:
         self.problem = spec.problem
         prm = declare(node, self.role, plant_settings())
         self.graph_id = int(prm.pop("graph_id"))
+        prm.pop("node_timeout")
+        self.watched = not prm["wait_launcher"]  # no launcher: the plant acts on a lost layer node
+        self.lost = None  # (node, why): the layer node whose loss ended the run
         self.loop = PlantLoop(spec.problem, plant_settings(prm), for_goal=lambda goal: cache.base(goal)[1])
         self.path = [positions(self.problem, self.loop.x)[0]]
         self.refs, self.trajs = {}, {}  # the solutions' Reference / Trajectory arrays by (solve id, iteration)
@@ -135,7 +143,16 @@ class PlantNode:
         self.request(ask)
 
     # ---- the closed loop ---------------------------------------------------------------------
+    def on_liveness(self, name: str, lost: bool, why: str) -> None:
+        """A watched node lost (or back): without a launcher, a lost layer node ends the run."""
+        if lost and self.watched and self.lost is None and not self.loop.done and name != self.node.full_name:
+            self.lost = (name, why)
+            self.node.get_logger().error(f"ending the run at step {self.loop.t}: node {name} lost ({why})")
+            self.finish()
+
     def tick(self) -> None:
+        if self.lost is not None:
+            return
         self.request(self.loop.due())
         step = self.loop.tick()
         if step is None:
@@ -156,6 +173,8 @@ class PlantNode:
         s = self.loop.summary()
         if s["non_finite"] is not None:
             s["non_finite"] = {**s["non_finite"], "node": self.node.full_name}
+        if self.lost is not None:
+            s.update(stop_reason="node_lost", lost_node=self.lost[0], success=False)
         return s
 
     def finish(self) -> None:

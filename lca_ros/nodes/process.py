@@ -1,17 +1,15 @@
-"""What every node process shares: a clean stop on SIGTERM/SIGINT, the spin loop, its heartbeat
-and its readiness announcement."""
+"""What every node process shares: a clean stop on SIGTERM/SIGINT, the spin loop, its liveliness
+(and its watch of the other nodes') and its readiness announcement."""
 
 from __future__ import annotations
 
 import os
 import signal
 
-from ..graph.topics import TOPICS
-from .protocol import String
+from ..graph.liveliness import Alive, Watch, watched_by
+from ..graph.ratelog import RateLimitedLog
 
-__all__ = ["HEARTBEAT_PERIOD_S", "StopFlag", "announce_ready", "install_shutdown", "spin_until", "start_heartbeat"]
-
-HEARTBEAT_PERIOD_S = 0.25
+__all__ = ["StopFlag", "announce_ready", "install_shutdown", "spin_until", "start_liveness"]
 
 
 class StopFlag:
@@ -47,12 +45,20 @@ def spin_until(node, flag: StopFlag, period: float = 0.1) -> None:
         node.spin_once(period)
 
 
-def start_heartbeat(node) -> None:
-    """Publish the node's name every :data:`HEARTBEAT_PERIOD_S` from its own spin loop, so a node
-    that is stopped or stuck in a callback falls silent and the launcher can name it."""
-    topic = TOPICS["heartbeat"]
-    pub = node.create_publisher(String, topic.name, topic.writer)
-    node.create_timer(HEARTBEAT_PERIOD_S, lambda: pub.publish(pub.msg_type(data=node.full_name)))
+def start_liveness(node, role: str, lease_s: float, on_change=None) -> Watch:
+    """Node ``role``'s DDS liveliness (:class:`~lca_ros.graph.liveliness.Alive`, asserted from its
+    own spin loop, lease ``lease_s``: a node stopped or stuck in a callback falls silent) and its
+    watch of the other nodes: a line on each loss and return (rate limited), then
+    ``on_change(name, lost, why)``."""
+    Alive(node, role, lease_s)
+    log = RateLimitedLog(node.get_logger(), period=lease_s)
+
+    def changed(name: str, lost: bool, why: str) -> None:
+        log.warn(name, "lost" if lost else "back", line=f"node {name} {'lost: ' if lost else ''}{why}")
+        if on_change is not None:
+            on_change(name, lost, why)
+
+    return Watch(node, watched_by(role), lease_s, changed)
 
 
 def announce_ready(node, pub_ready, checks, period: float = 0.05, log: bool = True) -> None:

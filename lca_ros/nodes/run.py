@@ -7,10 +7,11 @@ import os
 from ..api.problems import resolve
 from ..api.spec import InputError, split_overrides
 from ..core.planner import InfeasiblePlanError
+from ..graph.auth import key_from_env
 from ..graph.node import RosNode
 from ..graph.node import shutdown as rclpy_shutdown
 from ..graph.topics import NODES, node_name
-from .process import install_shutdown, spin_until, start_heartbeat
+from .process import install_shutdown, spin_until, start_liveness
 from .solver import ProblemCache
 
 __all__ = ["NODES", "build_node", "node_class", "run_node"]
@@ -35,12 +36,17 @@ def build_node(name: str, target: str, ic: int = 0, seed: int = 0, overrides: di
                params: dict | None = None):
     """Resolve the spec and construct node ``name``; returns ``(RosNode, node object)``.
 
-    ``params`` (``--ros-args -p``) win over the ``--set`` values in ``overrides``.
+    ``params`` (``--ros-args -p``) win over the ``--set`` values in ``overrides``; the message key
+    is the file's that ``LCA_ROS_KEY_FILE`` names (none: the node runs unauthenticated, and says so).
     """
     cls = node_class(name)
     ov = split_overrides(overrides)
     spec = resolve(target, ic=ic, seed=seed, overrides=ov.problem)
-    node = RosNode(node_name(name), parameter_overrides={**ov.node, **(params or {})})
+    try:
+        key = key_from_env()
+    except ValueError as e:
+        raise InputError(str(e)) from None
+    node = RosNode(node_name(name), parameter_overrides={**ov.node, **(params or {})}, key=key)
     cache = ProblemCache(spec, target, ic, seed, ov.problem, node.get_logger())
     try:
         obj = cls(spec, cache, node)
@@ -49,7 +55,8 @@ def build_node(name: str, target: str, ic: int = 0, seed: int = 0, overrides: di
         if isinstance(e, InfeasiblePlanError):
             raise
         raise InputError(f"{node_name(name)}: {e}") from None
-    start_heartbeat(node)
+    obj.watch = start_liveness(node, name, float(node.get_parameter("node_timeout")),
+                               getattr(obj, "on_liveness", None))
     return node, obj
 
 

@@ -16,6 +16,7 @@ from answers import assert_same_answer
 
 from lca_ros import api
 from lca_ros.api.launcher import launch
+from lca_ros.graph.auth import TAG_SEP
 from lca_ros.graph.bag import bag_topics, read_bag
 from lca_ros.graph.node import RosNode
 from lca_ros.graph.qos import QOS_PROTOCOL
@@ -51,6 +52,14 @@ def test_linear2d_matches_in_process(linear2d):
     assert cl["terminal_error"] == pytest.approx(out["terminal_error"], abs=1e-9)
 
 
+def _bare(msg):
+    """A bag's message with its tag taken off ``header.frame_id`` (:mod:`lca_ros.graph.auth`)."""
+    frame, sep, _ = msg.header.frame_id.rpartition(TAG_SEP)
+    assert sep and frame == "map", msg.header.frame_id  # every protocol message is signed
+    msg.header.frame_id = frame
+    return msg
+
+
 def test_bag_has_every_topic(linear2d):
     """The recorder subscribes before any node starts and the plant waits for it: nothing is lost."""
     out, bag = linear2d
@@ -67,8 +76,9 @@ def test_bag_has_every_topic(linear2d):
     assert counts[T["plant/state"]] == 20 and counts[T["plant/summary"]] == 1
     # the solution topics carry the final iteration's Reference and Trajectory, unchanged
     assert counts[T["solution/reference"]] == 1 and counts[T["solution/trajectory"]] == 1
-    last = {t: m for t, _, m in read_bag(bag) if t in (T["reference"], T["trajectory"]) and m.iteration == k}
-    sol = {t: m for t, _, m in read_bag(bag, [T["solution/reference"], T["solution/trajectory"]])}
+    # (each signed for its own topic: the tags in header.frame_id differ)
+    last = {t: _bare(m) for t, _, m in read_bag(bag) if t in (T["reference"], T["trajectory"]) and m.iteration == k}
+    sol = {t: _bare(m) for t, _, m in read_bag(bag, [T["solution/reference"], T["solution/trajectory"]])}
     assert sol[T["solution/reference"]] == last[T["reference"]]  # generated messages compare field by field
     assert sol[T["solution/trajectory"]] == last[T["trajectory"]]
     np.testing.assert_array_equal(sol[T["solution/trajectory"]].x, np.ravel(out["x"]))
@@ -120,9 +130,10 @@ def test_corridor_matches_in_process(target):
     assert out["stop_reason"] == ref["stop_reason"]
 
 
-def test_malformed_message_is_logged_and_dropped(tmp_path):
-    """A Reference with the wrong number of values is dropped (warn naming the field); the solve
-    still completes with the in-process answer."""
+@pytest.mark.parametrize("authenticate", [True, False])
+def test_malformed_message_is_logged_and_dropped(tmp_path, authenticate):
+    """A Reference with the wrong number of values is dropped (warn naming the field, or, with the
+    launch's message key, as not authenticated); the solve still completes with the in-process answer."""
     spec = api.resolve("unicycle", 0, 0)
     p = spec.problem
     stop = threading.Event()
@@ -141,13 +152,17 @@ def test_malformed_message_is_logged_and_dropped(tmp_path):
     th = threading.Thread(target=inject, daemon=True)
     th.start()
     try:
-        out = launch("unicycle", log_dir=tmp_path, verbose=False)
+        out = launch("unicycle", log_dir=tmp_path, verbose=False, overrides={"authenticate": authenticate})
     finally:
         stop.set()
         th.join(timeout=5)
     assert_same_answer(out, _reference("unicycle"))
     log = (tmp_path / "tracker.log").read_text()
-    assert "[WARN]" in log and "rejected a sample on /lca/reference: Reference" in log and "Reference.r" in log
+    if authenticate:
+        assert "rejected a sample on /lca/reference: not authenticated (no tag" in log and "Reference.r" not in log
+    else:
+        assert "[WARN]" in log and "rejected a sample on /lca/reference: Reference" in log and "Reference.r" in log
+        assert "no message key (LCA_ROS_KEY_FILE)" in log
 
 
 def test_mpc_unicycle_with_noise_reaches_goal():
