@@ -63,6 +63,7 @@ class GraphError(RuntimeError):
         super().__init__(message)
         self.node, self.code = node, code
         self.fault = fault or {}  # what the graph was doing (Collector.activity)
+        self.at = time.monotonic()  # when the fault was named
 
 
 def foxglove_bridge(port: int, everything: bool = False):
@@ -292,9 +293,8 @@ def _finish(col: Collector, node, plan: Launch, started_at: float, stop: _Stop) 
         if who is not None:
             raise _fault(col, who, f"node {who} did not answer within {timeout:g} s ({col.watch.why[who]})", plan.mpc)
         if time.monotonic() > deadline:  # the graph's own result has no solve outstanding
-            who = col.awaited()
-            raise _fault(col, who, f"the plant finished with solve {pending} outstanding, and node {who} did not end "
-                         f"it within {timeout:g} s", plan.mpc)
+            raise _fault(col, col.names["dual"], f"the plant finished with solve {pending} outstanding: its final "
+                         f"Dual did not come within {timeout:g} s", plan.mpc)
     t_done = time.monotonic()
 
     def have_solution() -> bool:

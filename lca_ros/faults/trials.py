@@ -12,6 +12,7 @@ Another kind (loss, two hosts) is one more entry.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import re
 import signal
@@ -31,11 +32,12 @@ from ..graph.topics import TOPICS, node_name
 from ..nodes import protocol as c
 from . import netns
 from .hostile import KINDS, Injector, hostile_batches
+from .impostor import IMPOSTOR_SOLVE, Impostor
 from .split import SplitError, solve_split
 
-__all__ = ["ALL_NODES", "FAULT_SOLVE", "LAYER_NODES", "MPC_STEPS", "NODE_TIMEOUT_S", "SCENARIO",
-           "SPLIT_NODE_TIMEOUT_S", "T", "TRIAL_KINDS", "alive", "Context", "hostile_input", "launcher_kill",
-           "node_fault", "same_answer", "split_trial", "Trial"]
+__all__ = ["ALL_NODES", "FAULT_SOLVE", "FORGED_MPC", "LAYER_NODES", "MPC_STEPS", "NODE_TIMEOUT_S", "SCENARIO",
+           "SPLIT_NODE_TIMEOUT_S", "T", "TRIAL_KINDS", "alive", "Context", "forged_requests", "hostile_input",
+           "launcher_kill", "node_fault", "same_answer", "split_trial", "Trial"]
 
 #: every topic of the graph by its table name, as its full name (in the default namespace)
 T = {name: t.full() for name, t in TOPICS.items()}
@@ -50,6 +52,10 @@ MPC_STEPS = 60
 #: half lands while the solve runs, whatever the trigger's lag. With the default 9 iterations
 #: (about 30 ms) a SIGSTOP at iteration 1 once landed after the solve had ended (CI).
 FAULT_SOLVE = {"rho": 0.01, "balance_rho": False}
+#: The closed loop of the forged-request trials (issue 20): receding MPC for 250 steps (5 s at 50 Hz,
+#: a re-solve every 0.1 s), the attack at step 50.
+FORGED_MPC = {"mpc_mode": "receding", "mpc_steps": 250}
+FORGED_AT_STEP = 50
 
 
 @dataclass
@@ -71,6 +77,7 @@ class Context:
     iterations: int = 0
     log_root: str | None = None
     fault_iterations: int = 0  # ADMM iterations of the node-fault trials' solve (FAULT_SOLVE)
+    mpc: dict = field(default_factory=dict)  # the closed loop of FORGED_MPC without an attack (mpc_baseline)
 
     @classmethod
     def create(cls, scenario: str = SCENARIO, log_root: str | None = None) -> "Context":
@@ -79,6 +86,15 @@ class Context:
         out = launch(scenario, verbose=False)
         slow = api.solve(api.resolve(scenario, 0, 0, overrides=FAULT_SOLVE))  # in process: the graph's answer
         return cls(scenario, out, time.monotonic() - t0, int(out["admm_iterations"]), log_root, int(slow.iterations))
+
+    def mpc_baseline(self) -> dict:
+        """The closed loop of :data:`FORGED_MPC` without an attack (``closed_loop`` with ``wall_s``),
+        run once, on first use."""
+        if not self.mpc:
+            t0 = time.monotonic()
+            out = launch(self.scenario, mpc=True, overrides=FORGED_MPC, verbose=False)
+            self.mpc = {**out["closed_loop"], "wall_s": time.monotonic() - t0}
+        return self.mpc
 
     def log_dir(self, name: str, index: int) -> str | None:
         return None if self.log_root is None else os.path.join(self.log_root, f"{name}-{index}")
@@ -103,7 +119,7 @@ def alive(pid: int) -> bool:
 # ---- node faults --------------------------------------------------------------------------------
 class _Trigger:
     """Watches the graph from a node of its own and fires ``action()`` once a Dual of iteration
-    ``iteration`` (any solve) or a PlantState of step ``step`` arrives."""
+    ``iteration`` (any solve) or a PlantState of step ``step`` (not an impostor's) arrives."""
 
     def __init__(self, action, iteration: int | None = None, step: int | None = None) -> None:
         self.action, self.iteration, self.step = action, iteration, step
@@ -124,7 +140,7 @@ class _Trigger:
                                          if m.iteration >= self.iteration else None, QOS_READER)
             if self.step is not None:
                 node.create_subscription(c.PlantState, T["plant/state"], lambda m: self._fire()
-                                         if m.step >= self.step else None)
+                                         if m.step >= self.step and m.solve_id != IMPOSTOR_SOLVE else None)
             while not self.stop.is_set():
                 node.spin_once(0.02)
         finally:
@@ -132,13 +148,16 @@ class _Trigger:
 
 
 def node_fault(ctx: Context, rng, index: int, sig: int, mpc: bool, name: str | None = None,
-               record: str | None = None) -> Trial:
+               record: str | None = None, impostor: bool = False, authenticate: bool = True) -> Trial:
     """SIGKILL or SIGSTOP of one node (the trial index picks it, cycling) at a random ADMM
-    iteration of the first solve, or with ``mpc`` at a random plant step of the closed loop."""
+    iteration of the first solve, or with ``mpc`` at a random plant step of the closed loop;
+    with ``impostor``, while a foreign process asserts the node's liveliness (and, for the
+    plant, publishes PlantStates: :mod:`.impostor`); ``authenticate``: the launch's setting."""
 
-    name = name or ALL_NODES[index % len(ALL_NODES)]
-    if mpc and name == "plant" and index % 2:  # the plant's two faults during MPC alternate with the layers'
-        name = LAYER_NODES[index % 3]
+    if name is None:
+        name = ALL_NODES[index % len(ALL_NODES)]
+        if mpc and name == "plant" and index % 2:  # the plant's two faults during MPC alternate with the layers'
+            name = LAYER_NODES[index % 3]
     pids: dict = {}
     target = {}
 
@@ -154,15 +173,17 @@ def node_fault(ctx: Context, rng, index: int, sig: int, mpc: bool, name: str | N
     trigger = _Trigger(fault, **target)
     trigger.thread.start()
     # receding: a closed loop of MPC_STEPS steps (a shrinking one ends after the horizon and the hold)
-    overrides = {"node_timeout": NODE_TIMEOUT_S,
+    overrides = {"node_timeout": NODE_TIMEOUT_S, "authenticate": authenticate,
                  **({"mpc_mode": "receding", "mpc_steps": MPC_STEPS} if mpc else FAULT_SOLVE)}
     if not mpc and name == "plant":  # the plant idles during the solve: stretch its closed loop
         overrides["plant_rate_hz"] = 5.0
     err = None
+    cover = Impostor(name, NODE_TIMEOUT_S, states=name == "plant") if impostor else contextlib.nullcontext()
     try:
-        launch(ctx.scenario, mpc=mpc, overrides=overrides, verbose=False, on_started=pids.update,
-               log_dir=ctx.log_dir(f"{'mpc' if mpc else 'admm'}-{signal.Signals(sig).name}-{name}", index),
-               record=record)
+        with cover:
+            launch(ctx.scenario, mpc=mpc, overrides=overrides, verbose=False, on_started=pids.update,
+                   log_dir=ctx.log_dir(f"{'mpc' if mpc else 'admm'}-{signal.Signals(sig).name}-{name}", index),
+                   record=record)
     except GraphError as e:
         err = e
     finally:
@@ -174,10 +195,12 @@ def node_fault(ctx: Context, rng, index: int, sig: int, mpc: bool, name: str | N
     if trigger.fired_at is None:
         return Trial(False, None, None, f"{where}: the fault never fired")
     latency = t_end - trigger.fired_at
-    limit = NODE_TIMEOUT_S + (1.0 if sig == signal.SIGSTOP else 0.0) + 2.0  # + heartbeat age, _stop's grace
+    limit = NODE_TIMEOUT_S + (1.0 if sig == signal.SIGSTOP else 0.0) + 2.0  # + an assertion's age, _stop's grace
     ok = (err is not None and err.code == 1 and err.node == node_name(name) and not left
           and latency <= limit + 5.0)
-    detail = f"{where}: " + (str(err).splitlines()[0] if err else "no error") + (f"; left: {left}" if left else "")
+    named = "" if err is None else f" (named {err.at - trigger.fired_at:.2f} s after the fault)"
+    detail = (f"{where}: " + (str(err).splitlines()[0] if err else "no error") + named
+              + (f"; left: {left}" if left else ""))
     return Trial(ok, None, latency, detail)
 
 
@@ -222,23 +245,90 @@ def launcher_kill(ctx: Context, rng, index: int) -> Trial:
 
 
 # ---- hostile input --------------------------------------------------------------------------------
-def hostile_input(ctx: Context, rng, index: int, kind: str, count: int = 1000) -> Trial:
+def hostile_input(ctx: Context, rng, index: int, kind: str, count: int = 1000, authenticate: bool = True) -> Trial:
     """``count`` hostile samples of ``kind`` per topic the nodes read (:mod:`.hostile`), sent by a
     foreign participant once the first solve starts: no node may die, and the answer is the
-    loopback run's."""
+    loopback run's (``authenticate``: the launch's setting; without a key the samples reach the
+    nodes' checks of their content)."""
 
     problem = api.resolve(ctx.scenario, 0, 0).problem
     batches = hostile_batches(kind, problem, count, seed=int(rng.integers(2**31)))
     t0 = time.monotonic()
     try:
         with Injector(batches) as inj:
-            out = launch(ctx.scenario, verbose=False, overrides={"node_timeout": 20.0},
+            out = launch(ctx.scenario, verbose=False, overrides={"node_timeout": 20.0, "authenticate": authenticate},
                          log_dir=ctx.log_dir(f"input-{kind}", index))
     except GraphError as e:
         return Trial(False, False, None, f"{kind}: {str(e).splitlines()[0]}")
     wall = time.monotonic() - t0
     return Trial(True, same_answer(out, ctx.baseline), wall - ctx.baseline_s,
                  f"{kind}: {inj.sent} sent in {((inj.ended_at or 0) - (inj.started_at or 0)):.2f} s")
+
+
+# ---- forged requests (issue 20, item 1) -----------------------------------------------------------
+class _Forger:
+    """A foreign node (a thread) that reads the plant's requests off the wire and, once the plant
+    reaches step :data:`FORGED_AT_STEP`, sends three SolveRequests with its next three solve ids
+    and graph id ``graph_id`` (None: the graph's own, as read off the wire), from a state 0.3 off."""
+
+    def __init__(self, problem, graph_id: int | None) -> None:
+        self.problem, self.graph_id = problem, graph_id
+        self.latest = self.own = 0
+        self.step = 0
+        self.sent: list[tuple[int, int]] = []  # (solve id, graph id) of each forged request
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._run, daemon=True)
+
+    def _seen(self, m) -> None:
+        if int(m.graph_id):  # the plant's (a launch has a graph id)
+            self.latest, self.own = max(self.latest, int(m.solve_id)), int(m.graph_id)
+
+    def _run(self) -> None:
+        node = RosNode("/lca_foreign/forger")
+        try:
+            pub = node.create_publisher(c.SolveRequest, T["solve_request"], TOPICS["solve_request"].writer)
+            node.create_subscription(c.SolveRequest, T["solve_request"], self._seen, QOS_READER)
+            node.create_subscription(c.PlantState, T["plant/state"], lambda m: setattr(self, "step", int(m.step)))
+            while not self.stop.is_set() and not (self.step >= FORGED_AT_STEP and self.latest):
+                node.spin_once(0.02)
+            p = self.problem
+            for sid in range(self.latest + 1, self.latest + 4):
+                gid = self.own if self.graph_id is None else self.graph_id
+                pub.publish(c.request_msg(sid, np.asarray(p.x0, dtype=float) + 0.3, p.m, graph_id=gid))
+                self.sent.append((sid, gid))
+            while not self.stop.is_set():
+                node.spin_once(0.05)
+        finally:
+            node.shutdown()
+
+
+def forged_requests(ctx: Context, rng, index: int, authenticate: bool = True) -> Trial:
+    """Three forged SolveRequests with the plant's next three solve ids during receding MPC
+    (:data:`FORGED_MPC`), their graph id cycling with ``index`` through 0, a foreign one and the
+    graph's own (without ``authenticate``: 0 and a foreign one; the graph's own then passes for
+    the graph's, which a key prevents). Survived: re-planning goes on, at most 5 overruns more
+    than without the attack and a terminal error within twice its; penalty: the extra wall time."""
+    base = ctx.mpc_baseline()
+    kinds = [0, int(rng.integers(1, 2**62)), None] if authenticate else [0, int(rng.integers(1, 2**62))]
+    forger = _Forger(api.resolve(ctx.scenario, 0, 0).problem, kinds[index % len(kinds)])
+    forger.thread.start()
+    t0 = time.monotonic()
+    try:
+        out = launch(ctx.scenario, mpc=True, overrides={**FORGED_MPC, "authenticate": authenticate}, verbose=False,
+                     log_dir=ctx.log_dir(f"forged-ids{'' if authenticate else '-unsigned'}", index))
+    except GraphError as e:
+        return Trial(False, None, None, f"graph id {kinds[index % len(kinds)]}: {str(e).splitlines()[0]}")
+    finally:
+        forger.stop.set()
+        forger.thread.join(timeout=10)
+    cl, wall = out["closed_loop"], time.monotonic() - t0
+    which = {0: "0", None: "the graph's own"}.get(kinds[index % len(kinds)], "a foreign one")
+    detail = (f"graph id {which}: {len(forger.sent)} sent at step {FORGED_AT_STEP}; overruns {cl['mpc_overruns']} "
+              f"(without: {base['mpc_overruns']}), solves {cl['mpc_solves']} ({base['mpc_solves']}), terminal "
+              f"error {cl['terminal_error']:.3g} ({base['terminal_error']:.3g})")
+    ok = (len(forger.sent) == 3 and cl["mpc_overruns"] <= base["mpc_overruns"] + 5
+          and cl["terminal_error"] <= 2 * base["terminal_error"] and cl["steps"] == base["steps"])
+    return Trial(ok, None, wall - base["wall_s"], detail)
 
 
 # ---- two hosts and loss ------------------------------------------------------------------------
@@ -266,6 +356,12 @@ def split_trial(ctx: Context, rng, index: int, loss: int) -> Trial:
                  f"loss {loss} %: {run.dropped} packets dropped, {crossed} crossed the veth")
 
 
+def _impostor(ctx: Context, rng, index: int, authenticate: bool) -> Trial:
+    """SIGSTOP during MPC of the plant, the planner, the tracker, the dual (cycling) under an impostor."""
+    name = ("plant", *LAYER_NODES)[index % len(ALL_NODES)]
+    return node_fault(ctx, rng, index, signal.SIGSTOP, True, name=name, impostor=True, authenticate=authenticate)
+
+
 def _kinds() -> dict:
     out = {
         "kill": ("SIGKILL of a node at an ADMM iteration",
@@ -275,6 +371,14 @@ def _kinds() -> dict:
         "kill-mpc": ("SIGKILL of a node during MPC", lambda ctx, rng, i: node_fault(ctx, rng, i, signal.SIGKILL, True)),
         "stop-mpc": ("SIGSTOP of a node during MPC", lambda ctx, rng, i: node_fault(ctx, rng, i, signal.SIGSTOP, True)),
         "kill-launcher": ("SIGKILL of the launcher (MPC)", launcher_kill),
+        "stop-impostor": ("SIGSTOP of a node during MPC while a foreign process asserts its liveliness (and "
+                          "sends PlantStates for the plant)", lambda ctx, rng, i: _impostor(ctx, rng, i, True)),
+        "stop-impostor-unsigned": ("the same without a message key (the PlantStates reach the launcher)",
+                                   lambda ctx, rng, i: _impostor(ctx, rng, i, False)),
+        "forged-ids": ("3 SolveRequests with the plant's next 3 ids during MPC (graph id 0, foreign, the "
+                       "graph's own)", forged_requests),
+        "forged-ids-unsigned": ("the same without a message key (graph id 0, foreign)",
+                                lambda ctx, rng, i: forged_requests(ctx, rng, i, authenticate=False)),
         "two-hosts": ("the graph split across two hosts (network namespaces, a veth pair)",
                       lambda ctx, rng, i: split_trial(ctx, rng, i, 0)),
         "loss-10": ("two hosts, 10 % of UDP packets into one dropped", lambda ctx, rng, i: split_trial(ctx, rng, i,

@@ -6,6 +6,7 @@ the exact attacks of the issue text."""
 from __future__ import annotations
 
 import json
+import re
 import signal
 import threading
 import time
@@ -70,7 +71,8 @@ def test_bad_summaries_are_refused(text, why):
 
 def test_a_real_summary_is_taken():
     s = {"terminal_error": None, "success": False, "rms_tracking_error": 0.1, "constraint_violations": 0,
-         "max_violation": 0.0, "steps": 20, "mpc_solves": 1, "mpc_overruns": 0, "x_final": [0.0, None, 1.0]}
+         "max_violation": 0.0, "steps": 20, "mpc_solves": 1, "mpc_overruns": 0, "stop_reason": "finished",
+         "non_finite": None, "x_final": [0.0, None, 1.0]}
     assert checked_summary(json.dumps(s)) == s
     with pytest.raises(ValueError, match="steps is bool"):
         checked_summary(json.dumps({**s, "steps": True}))
@@ -134,19 +136,27 @@ def test_hostile_input_is_survived_with_the_loopback_answer(ctx, kind):
     assert r.identical, r.detail
 
 
-def test_bad_samples_are_logged_once_per_topic_and_reason(ctx):
-    log_dir = ctx.log_dir("input-length", 99)
-    r = T.hostile_input(ctx, np.random.default_rng(12), 99, "length")
+@pytest.mark.parametrize("authenticate", [True, False])
+def test_bad_samples_are_logged_once_per_topic_and_reason(ctx, authenticate):
+    """1,000 References one value short: one line (rate limited, within 10 s), naming the field
+    where the nodes have no key, else refused as not authenticated before their content is read."""
+    log_dir = ctx.log_dir("input-length", 99)  # (each run writes its logs afresh)
+    r = T.hostile_input(ctx, np.random.default_rng(12), 99, "length", authenticate=authenticate)
     assert r.survived and r.identical, r.detail
     with open(f"{log_dir}/tracker.log") as fh:
         text = fh.read()
-    lines = [l for l in text.splitlines() if "rejected a sample on /lca/reference" in l and "Reference.r" in l]
-    assert len(lines) == 1, lines  # 1,000 References one value short: one line (rate limited, within 10 s)
+    why = "not authenticated (no tag" if authenticate else "Reference.r"
+    lines = [l for l in text.splitlines() if "rejected a sample on /lca/reference" in l and why in l]
+    assert len(lines) == 1, lines
+    assert authenticate or "not authenticated" not in text
 
 
-def test_future_solve_id_does_not_hijack_mpc(tmp_path):
+@pytest.mark.parametrize("authenticate", [True, False])
+def test_future_solve_id_does_not_hijack_mpc(tmp_path, authenticate):
     """The attack of the issue: one SolveRequest with solve id 2**64-2 during MPC made every
-    later real request stale and re-planning stopped. Now re-solves go on."""
+    later real request stale and re-planning stopped. Now re-solves go on (with a message key the
+    forged requests are refused unread; without one they are foreign ones, served while the
+    graph has none)."""
     p = api.resolve("unicycle", 0, 0).problem
     state = {}
 
@@ -170,8 +180,8 @@ def test_future_solve_id_does_not_hijack_mpc(tmp_path):
     th = threading.Thread(target=inject, args=(stop,), daemon=True)
     th.start()
     try:
-        out = launch("unicycle", mpc=True, overrides={"mpc_mode": "receding", "mpc_steps": 100, "node_timeout": 20},
-                     log_dir=tmp_path, verbose=False)
+        out = launch("unicycle", mpc=True, overrides={"mpc_mode": "receding", "mpc_steps": 100, "node_timeout": 20,
+                                                      "authenticate": authenticate}, log_dir=tmp_path, verbose=False)
     finally:
         stop.set()
         th.join(timeout=10)
@@ -181,4 +191,41 @@ def test_future_solve_id_does_not_hijack_mpc(tmp_path):
     real = [s for s in out["graph"]["solves"] if s < 2**32]
     assert max(real) >= 10 and cl["mpc_solves"] >= 10, (real, cl)
     assert cl["steps"] == 100 and cl["success"], cl
-    assert "duplicate solve id" in (tmp_path / "planner.log").read_text()
+    log = (tmp_path / "planner.log").read_text()
+    if authenticate:
+        assert "rejected a sample on /lca/solve_request: not authenticated (no tag" in log
+    else:
+        assert "duplicate solve id (not this graph's request)" in log
+
+
+# ---- issue 20: forged requests, impostors ----------------------------------------------------------
+@pytest.mark.parametrize("authenticate, index", [(True, 0), (True, 1), (True, 2), (False, 0), (False, 1)],
+                         ids=["graph id 0", "a foreign graph id", "the graph's own id", "unsigned, graph id 0",
+                              "unsigned, a foreign graph id"])
+def test_forged_requests_with_the_plants_next_ids_do_not_stop_re_planning(ctx, authenticate, index):
+    """Issue 20, item 1: three SolveRequests carrying the plant's next three solve ids, sent at
+    step 50 of a receding MPC run, used to burn those ids (re-planning stopped for the rest of the
+    run). Now: at most 5 overruns more than without them, a terminal error within twice its, every
+    step run; with a message key all three are refused unread, without one the graph's own
+    requests are told apart by graph_id before the duplicate rule (a forgery with the graph's own
+    id needs the key to refuse: only the signed runs try it)."""
+    r = T.forged_requests(ctx, np.random.default_rng(20 + index), index, authenticate=authenticate)
+    assert r.survived, r.detail
+    assert "3 sent at step 50" in r.detail, r.detail
+
+
+@pytest.mark.parametrize("name, authenticate", [("plant", True), ("planner", True), ("tracker", True),
+                                                ("dual", True), ("plant", False), ("planner", False)])
+def test_a_stopped_node_is_named_whatever_an_impostor_asserts(ctx, name, authenticate):
+    """Issue 20, items 2-3: SIGSTOP of a node during MPC while a foreign process asserts that
+    node's DDS liveliness (and, for the plant, publishes PlantStates at 50 Hz, which reach the
+    launcher without a key): named within node_timeout (3 s), exit 1, no process left, no hang."""
+    r = T.node_fault(ctx, np.random.default_rng(30), 0, signal.SIGSTOP, mpc=True, name=name, impostor=True,
+                     authenticate=authenticate)
+    assert r.survived, r.detail
+    assert f"node /lca/{name} did not answer within 3 s (its liveliness lease (3 s) ran out" in r.detail, r.detail
+    named = float(re.search(r"named ([\d.]+) s after the fault", r.detail).group(1))
+    assert named <= T.NODE_TIMEOUT_S + 0.5, r.detail  # a lease after the last assertion (and a spin of the launcher)
+    if name == "plant":  # the impostor's states (steps from 10,001) reached the launcher only without a key
+        step = int(re.search(r"the plant at step (\d+)", r.detail).group(1))
+        assert (step > 10_000) != authenticate, r.detail
