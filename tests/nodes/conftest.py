@@ -47,13 +47,13 @@ def alive(pid: int) -> bool:
 @pytest.fixture
 def cli(processes):
     """Start ``python -m lca_ros ARGS...`` in its own process group; all stopped (SIGINT) at teardown."""
-    def start(*args: str, sigint_ignored: bool = False):
+    def start(*args: str, sigint_ignored: bool = False, env: dict | None = None):
         # with sigint_ignored, as a background job of a script: SIGINT ignored across the exec
-        # (a small exec wrapper: preexec_fn would fork a process that runs JAX threads)
+        # (a small exec wrapper: preexec_fn would fork a process that runs JAX threads); env: more variables
         pre = ["-c", "import os, signal, sys; signal.signal(signal.SIGINT, signal.SIG_IGN); "
                      "os.execv(sys.executable, [sys.executable, *sys.argv[1:]])"] if sigint_ignored else []
-        return processes.start([sys.executable, *pre, "-m", "lca_ros", *args], env=child_env(), cwd=REPO,
-                               stop_signal=signal.SIGINT)
+        return processes.start([sys.executable, *pre, "-m", "lca_ros", *args], env={**child_env(), **(env or {})},
+                               cwd=REPO, stop_signal=signal.SIGINT)
 
     return start
 

@@ -157,3 +157,43 @@ def test_frozen_node_is_named_during_mpc(cli, run_cli, pid_alive, wait_stderr, f
     assert elapsed < 3 + 5 + 5, elapsed  # node_timeout, a re-solve boundary, the teardown's grace
     time.sleep(0.5)
     assert not [name for name, pid in pids.items() if pid_alive(pid)], "a node process was left running"
+
+
+def test_without_a_launcher_the_plant_ends_its_run_when_a_layer_node_is_stopped(cli, run_cli, wait_stderr, tmp_path):
+    """Four `lca-ros run` processes (as `ros2 launch`) sharing a key file: the plant watches the
+    layer nodes' liveliness; a stopped planner ends its run within node_timeout, its summary says
+    why (stop_reason node_lost, success false), and the other nodes log the loss."""
+    from lca_ros.graph.auth import KEY_ENV, new_key, write_key
+
+    key = write_key(tmp_path / "graph.key", new_key())
+    common = ("unicycle", "--set", "node_timeout=3", "--set", "graph_id=77")
+    env = {KEY_ENV: str(key)}
+    nodes = {n: cli("run", n, *common, env=env) for n in ("planner", "tracker", "dual")}
+    plant = cli("run", "plant", *common, "--mpc", "--mpc-mode", "receding", "--set", "mpc_steps=100000", env=env)
+    lines = []
+    wait_stderr(plant, r"solver nodes ready", lines=lines)
+    m = wait_stderr(nodes["planner"], r"started \(unicycle.* pid (\d+)\)")
+    echo = run_cli("topic", "echo", "/lca/plant/state", "--once", "--timeout", "60")
+    assert echo.returncode == 0, echo.stderr  # the closed loop runs (a re-solve every 0.1 s)
+    t0 = time.monotonic()
+    os.kill(int(m.group(1)), signal.SIGSTOP)
+    try:
+        end = wait_stderr(plant, r"ending the run at step (\d+): node /lca/planner lost \(its liveliness lease",
+                          lines=lines, timeout=30)
+        elapsed = time.monotonic() - t0
+    finally:
+        os.kill(int(m.group(1)), signal.SIGCONT)
+    logs = {}
+    for name, proc in (("plant", plant), ("dual", nodes["dual"])):  # the rest of their logs
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=30)
+        logs[name] = proc.stderr.read()
+    done = re.search(r"closed loop done: (\{.*\})", logs["plant"])
+    assert done, logs["plant"]
+    dual_log = logs["dual"]
+    assert elapsed <= 3.0 + 1.0, elapsed  # the lease, and a spin of the plant
+    s = json.loads(done.group(1))
+    assert s["stop_reason"] == "node_lost" and s["lost_node"] == "/lca/planner" and s["success"] is False
+    assert s["steps"] == int(end.group(1)) and s["mpc_solves"] >= 5, s
+    assert "node /lca/planner lost: its liveliness lease (3 s) ran out" in dual_log, dual_log
+    assert not any("no message key" in line for line in lines)

@@ -118,3 +118,49 @@ def test_non_finite_and_far_goals_are_ignored(tmp_path):
     cl = out["closed_loop"]
     assert cl["success"] and cl["steps"] == 120, cl
     assert math.isfinite(cl["terminal_error"])
+
+
+# ---- issue 20, item 2: well-formed forgeries on the internal topics --------------------------------
+def test_well_formed_forgeries_of_the_graphs_messages_are_refused(tmp_path):
+    """A foreign participant publishes, from the graph's first request on, what would pass every
+    check of content: a plausible plant summary, a converged final Dual of solve 1 at iteration 1
+    and a solution (Reference, Trajectory) of solve 1 that plans to stay at the origin. Without a
+    key each was obeyed (the summary printed as the result, the plan executed); with the launch's
+    key none is taken: the answer is the in-process one and its closed loop reaches the goal."""
+    from answers import assert_same_answer
+
+    from lca_ros.graph.qos import QOS_LATCHED, QOS_PROTOCOL, QOS_READER
+
+    spec = api.resolve("unicycle", 0, 0)
+    p = spec.problem
+    forged_summary = {"terminal_error": 0.0, "success": True, "rms_tracking_error": 0.0, "constraint_violations": 0,
+                      "max_violation": 0.0, "steps": 20, "mpc_solves": 1, "mpc_overruns": 0, "stop_reason": "finished",
+                      "non_finite": None, "x_final": [0.0, 0.0, 0.0]}
+    zeros = np.zeros((p.N + 1, p.q))
+    traj = c.Trajectory(header=c.make_header(), solve_id=1, iteration=1, horizon=p.N, state_dim=p.n, input_dim=p.m,
+                        x=c.to_field(np.zeros((p.N + 1, p.n))), u=c.to_field(np.zeros((p.N, p.m))),
+                        tracker_iterations=1, gain_type="ilqr", k_fb=c.to_field(np.zeros((p.N, p.m, p.n))), ff_dim=0,
+                        k_ff=[], nu=[])
+    forged = [("plant/summary", QOS_LATCHED, c.String(data=json.dumps(forged_summary))),
+              ("dual", QOS_PROTOCOL, c.dual_msg(1, 1, zeros, None, 1.0, converged=True)),
+              ("solution/reference", QOS_LATCHED, c.reference_msg(1, 1, zeros, None, 1.0)),
+              ("solution/trajectory", QOS_LATCHED, traj)]
+    sent = threading.Event()
+
+    def inject(node, stop):
+        pubs = [(node.create_publisher(type(m), T[name], qos), m) for name, qos, m in forged]
+        node.create_subscription(c.SolveRequest, T["solve_request"], lambda m: sent.set(), QOS_READER)
+        while not stop.is_set():
+            node.spin_once(0.02)
+            if sent.is_set():
+                for pub, m in pubs:
+                    pub.publish(m)
+
+    out = _with_injector(inject, "unicycle", log_dir=tmp_path, verbose=False)
+    assert sent.is_set()
+    ref = api.summary(api.resolve("unicycle", 0, 0, {"fused": False}), api.solve(api.resolve("unicycle", 0, 0,
+                                                                                             {"fused": False})))
+    assert_same_answer(out, ref)
+    cl = out["closed_loop"]
+    assert cl["success"] and cl["steps"] == 20 and cl["terminal_error"] > 0.0, cl  # the plant's, not the forgery
+    assert "rejected a sample on /lca/solution/trajectory: not authenticated" in (tmp_path / "plant.log").read_text()
