@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 import os
 import shlex
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -24,6 +25,7 @@ from pathlib import Path
 
 from ..api.processes import remote_commands, set_args
 from ..api.spec import new_graph_id
+from ..graph.auth import KEY_ENV, new_key, write_key
 from .netns import Host, LinkCounters, TwoHosts
 
 __all__ = ["HOST_A_NODES", "SplitError", "SplitRun", "host_env", "solve_split"]
@@ -79,12 +81,24 @@ def solve_split(hosts: TwoHosts, scenario: str, ic: int = 0, seed: int = 0, over
                 env: Mapping[str, str] | None = None, launcher_args: Sequence[str] = ()) -> SplitRun:
     """Run ``scenario`` once on the graph split across ``hosts`` (see the module docstring), with
     ``loss`` % of the UDP packets entering host B dropped (``launcher_args``: more ``lca-ros launch``
-    arguments, e.g. ``--record DIR``); SplitError when the launcher fails
+    arguments, e.g. ``--record DIR``), both hosts' processes with one message key (a new key file
+    named in ``LCA_ROS_KEY_FILE``, as a copy on each machine); SplitError when the launcher fails
     (exit other than 0 or 3) or does not finish within ``timeout`` s."""
 
     log_dir = Path(log_dir or tempfile.mkdtemp(prefix="lca_ros_split_"))
     log_dir.mkdir(parents=True, exist_ok=True)
+    key_dir = tempfile.mkdtemp(prefix="lca_ros_key_")  # one message key on both hosts, as a copied key file
+    try:
+        env = {**dict(os.environ if env is None else env), KEY_ENV: str(write_key(Path(key_dir) / "graph.key",
+                                                                                 new_key()))}
+        return _solve_split(hosts, scenario, ic, seed, overrides, loss, timeout, log_dir, env, launcher_args)
+    finally:
+        shutil.rmtree(key_dir, ignore_errors=True)
 
+
+def _solve_split(hosts: TwoHosts, scenario: str, ic: int, seed: int, overrides: dict | None, loss: int,
+                 timeout: float, log_dir: Path, env: Mapping[str, str], launcher_args: Sequence[str]) -> SplitRun:
+    """:func:`solve_split` in ``env`` (which names the key file)."""
     overrides = {"graph_id": new_graph_id(), **dict(overrides or {})}  # one graph id on both hosts
     launcher = [sys.executable, "-m", "lca_ros", "launch", scenario, "--ic", str(ic), "--seed", str(seed),
                 *set_args(overrides), "--nodes", ",".join(HOST_A_NODES), "--json",
