@@ -7,7 +7,10 @@ Exit codes: 0 success (converged); 3 finished without converging (the JSON is st
 from __future__ import annotations
 
 import argparse
+import math
 import sys
+import warnings
+from pathlib import Path
 
 import numpy as np
 import yaml
@@ -16,7 +19,8 @@ from ..api import jsonsafe
 from ..graph.topics import node_name
 
 __all__ = ["GRAPH_COMMANDS", "add_problem_args", "ArgumentParser", "CliError", "emit_summary", "load_starts",
-           "parse_ic", "parse_set", "print_summary"]
+           "new_bag_dir", "nonnegative_seconds", "parse_ic", "parse_set", "positive_count", "positive_seconds",
+           "print_summary"]
 
 EXIT_OK, EXIT_ERROR, EXIT_INPUT, EXIT_NOT_CONVERGED, EXIT_NON_FINITE = 0, 1, 2, 3, 4
 #: the commands that create a ROS node (and so need a valid ROS_DOMAIN_ID)
@@ -45,8 +49,48 @@ def parse_set(pairs: list[str] | None) -> dict:
                     pass
             out[key.strip()] = parsed
         except yaml.YAMLError as e:
-            raise CliError(f"--set {key}: cannot parse value {value!r}: {e}") from None
+            mark = getattr(e, "problem_mark", None)
+            where = f" at column {mark.column + 1}" if mark is not None else ""
+            why = getattr(e, "problem", None) or str(e).splitlines()[0]
+            raise CliError(f"--set {key}: cannot parse value {value!r}: {why}{where}") from None
     return out
+
+
+# ---- argparse types: a bad value is the parser's one-line error (exit 2), before anything runs ------
+def _number(text: str, kind: type, ok, what: str):
+    try:
+        value = kind(text)
+    except ValueError:
+        value = None
+    if value is None or (kind is float and not math.isfinite(value)) or not ok(value):
+        raise argparse.ArgumentTypeError(f"must be {what}, got {text!r}")
+    return value
+
+
+def positive_seconds(text: str) -> float:
+    """A duration in seconds > 0 (``--timeout``, ``--duration``)."""
+    return _number(text, float, lambda v: v > 0, "a finite number of seconds > 0")
+
+
+def nonnegative_seconds(text: str) -> float:
+    """A duration in seconds >= 0 (``--wait``)."""
+    return _number(text, float, lambda v: v >= 0, "a finite number of seconds >= 0")
+
+
+def positive_count(text: str) -> int:
+    """An integer >= 1 (``--count``)."""
+    return _number(text, int, lambda v: v >= 1, "an integer >= 1")
+
+
+def new_bag_dir(text: str) -> str:
+    """``--record DIR``: a bag directory to create, in a directory that exists (nothing is made
+    for it but the bag itself)."""
+    path = Path(text).expanduser()
+    if path.exists():
+        raise argparse.ArgumentTypeError(f"{text} already exists (a bag is written to a new directory)")
+    if not path.parent.is_dir():
+        raise argparse.ArgumentTypeError(f"{text}: its directory {str(path.parent)!r} does not exist")
+    return text
 
 
 class ArgumentParser(argparse.ArgumentParser):
@@ -80,7 +124,9 @@ def load_starts(path: str, n: int, what: str):
         if path.endswith(".npy"):
             x = np.load(path, allow_pickle=False)
         elif path.endswith(".csv"):
-            x = np.loadtxt(path, delimiter=",", ndmin=2, comments="#")
+            with warnings.catch_warnings():  # an empty file: said below, in one line
+                warnings.simplefilter("ignore")
+                x = np.loadtxt(path, delimiter=",", ndmin=2, comments="#")
         else:
             raise CliError(f"--x0-file {path}: expected a .npy or .csv file")
         x = np.asarray(x, dtype=float)
@@ -89,6 +135,8 @@ def load_starts(path: str, n: int, what: str):
     except (OSError, ValueError, TypeError) as e:
         msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
         raise CliError(f"--x0-file {path}: cannot read the starts: {msg}") from None
+    if x.size == 0:
+        raise CliError(f"--x0-file {path}: no starts in the file")
     if x.ndim == 1 and x.shape[0] == n:
         x = x[None]
     if x.ndim != 2 or x.shape[0] < 1 or x.shape[1] != n:

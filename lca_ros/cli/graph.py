@@ -8,7 +8,16 @@ from __future__ import annotations
 
 import sys
 
-from .common import CliError, add_problem_args, emit_summary, parse_set
+from .common import (
+    CliError,
+    add_problem_args,
+    emit_summary,
+    new_bag_dir,
+    nonnegative_seconds,
+    parse_set,
+    positive_count,
+    positive_seconds,
+)
 
 __all__ = ["MPC_MODES", "add_commands", "add_mpc_mode", "cmd_launch", "cmd_node", "cmd_param", "cmd_run",
            "cmd_topic", "foxglove_options", "with_mpc_mode"]
@@ -59,7 +68,9 @@ def foxglove_options(args) -> dict:
 
 def cmd_launch(args) -> int:
     from ..api.launcher import GraphError, launch  # noqa: PLC0415  (a command loads what it runs)
+    from ..graph.stderr_limit import limit_stderr  # noqa: PLC0415
 
+    limit_stderr(burst=20)  # the launcher's reader of the graph's topics: bounded under a flood as the nodes are
     try:
         s = launch(args.scenario, ic=args.ic, seed=args.seed, overrides=with_mpc_mode(parse_set(args.set),
                                                                                       args.mpc_mode),
@@ -149,9 +160,10 @@ def add_commands(sub) -> None:
     add_problem_args(p)
     p.add_argument("--mpc", action="store_true", help="model predictive control in the plant (re-solves)")
     add_mpc_mode(p)
-    p.add_argument("--record", metavar="FILE", help="record every /lca topic to this rosbag2 (MCAP) directory")
-    p.add_argument("--timeout", type=float, default=None, help="overall limit in seconds after start-up")
-    p.add_argument("--startup-timeout", type=float, default=180.0, help="seconds allowed for start-up (JIT)")
+    p.add_argument("--record", metavar="FILE", type=new_bag_dir,
+                   help="record every /lca topic to this rosbag2 (MCAP) directory")
+    p.add_argument("--timeout", type=positive_seconds, default=None, help="overall limit in seconds after start-up")
+    p.add_argument("--startup-timeout", type=positive_seconds, default=180.0, help="seconds allowed for start-up (JIT)")
     p.add_argument("--log-dir", default=None, help="directory for the node logs (default: a temporary one)")
     p.add_argument("--quiet", action="store_true", help="no launcher log lines on stderr")
     p.add_argument("--foxglove", action="store_true",
@@ -168,27 +180,27 @@ def add_commands(sub) -> None:
     tsub = p.add_subparsers(dest="topic_command", required=True)
     q = tsub.add_parser("list", help="topics in the graph")
     q.add_argument("-t", "--show-types", action="store_true")
-    q.add_argument("--wait", type=float, default=3.0,
+    q.add_argument("--wait", type=nonnegative_seconds, default=3.0,
                    help="discovery time (s), at least (then until what it sees settles)")
     q = tsub.add_parser("echo", help="print a topic's messages as YAML")
     q.add_argument("topic")
     q.add_argument("--once", action="store_true")
-    q.add_argument("--count", type=int, default=None)
-    q.add_argument("--timeout", type=float, default=None)
+    q.add_argument("--count", type=positive_count, default=None)
+    q.add_argument("--timeout", type=positive_seconds, default=None)
     q.add_argument("--no-arr", action="store_true", help="print sequences as their type and length")
     q = tsub.add_parser("hz", help="measure a topic's rate")
     q.add_argument("topic")
-    q.add_argument("--duration", type=float, default=5.0)
+    q.add_argument("--duration", type=positive_seconds, default=5.0)
     p.set_defaults(func=cmd_topic)
 
     p = sub.add_parser("node", help="node introspection (list, info)")
     nsub = p.add_subparsers(dest="node_command", required=True)
     q = nsub.add_parser("list", help="nodes in the graph")
-    q.add_argument("--wait", type=float, default=3.0,
+    q.add_argument("--wait", type=nonnegative_seconds, default=3.0,
                    help="discovery time (s), at least (then until what it sees settles)")
     q = nsub.add_parser("info", help="a node's publishers, subscribers and services")
     q.add_argument("name", help="full node name, e.g. /lca/dual")
-    q.add_argument("--wait", type=float, default=3.0,
+    q.add_argument("--wait", type=nonnegative_seconds, default=3.0,
                    help="discovery time (s), at least (then until what it sees settles)")
     p.set_defaults(func=cmd_node)
 
@@ -204,5 +216,6 @@ def add_commands(sub) -> None:
     q.add_argument("name")
     q.add_argument("value", help="YAML value: 10, 1e-3, true, rk4")
     for q in psub.choices.values():
-        q.add_argument("--timeout", type=float, default=5.0, help="seconds to wait for the node's services")
+        q.add_argument("--timeout", type=positive_seconds, default=5.0,
+                       help="seconds to wait for the node's services")
     p.set_defaults(func=cmd_param)

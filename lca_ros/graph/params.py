@@ -14,10 +14,12 @@ import yaml
 from rcl_interfaces.msg import ParameterType
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
+from rclpy.validate_namespace import validate_namespace
+from rclpy.validate_node_name import validate_node_name
 
 from .introspect import _tool_node
 
-__all__ = ["ParamError", "param_list", "param_get", "param_set", "parse_value"]
+__all__ = ["ParamError", "check_node_name", "param_list", "param_get", "param_set", "parse_value"]
 
 
 class ParamError(RuntimeError):
@@ -40,9 +42,24 @@ def parse_value(text: str) -> Any:
     return value
 
 
+def check_node_name(name: str) -> str:
+    """``name`` if it is a valid full node name (``/lca/dual``), else ParamError (code 2) with the reason."""
+    ns, _, base = name.rpartition("/")
+    try:
+        validate_namespace(ns or "/")
+        validate_node_name(base)
+    except Exception as e:  # noqa: BLE001  (rclpy raises its Invalid*Exception)
+        why = str(e).splitlines()[0].split(": ", 1)[-1].rstrip(":")
+        raise ParamError(f"invalid node name {name!r}: {why}") from None
+    if not name.startswith("/"):
+        raise ParamError(f"invalid node name {name!r}: a full node name starts with '/' (e.g. /lca/dual)")
+    return name
+
+
 class _Client:
     def __init__(self, node_name: str, timeout: float) -> None:
         self.timeout = timeout
+        check_node_name(node_name)
         self.node = _tool_node()
         self.name = node_name
         self.client = AsyncParameterClient(self.node.rclpy_node, node_name)

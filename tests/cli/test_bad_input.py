@@ -22,6 +22,7 @@ FILES = {
     "wrong_type.yaml": "scenario: unicycle\nhorizon: many\n",
     "wrong_option_type.yaml": "scenario: unicycle\noptions: {tol: abc}\n",
     "not_a_mapping.yaml": "- unicycle\n",
+    "empty.csv": "",
     "bad_x0.yaml": "scenario: unicycle\nx0: [0, 0]\n",
     "bad_factories.py": (
         "def raises():\n"
@@ -65,6 +66,8 @@ ROWS = [
     ((*S, "--set", "cost_form=bogus"), {}, "cost_form"),
     ((*S, "--set", "bogus=1"), {}, "unknown parameter(s) ['bogus']"),
     ((*S, "--set", "tol"), {}, "--set expects KEY=VALUE"),
+    ((*S, "--set", "x0=[1,2"), {}, "--set x0: cannot parse value '[1,2': expected ',' or ']'"),
+    ((*S, "--x0-file", "{tmp}/empty.csv"), {}, "empty.csv: no starts in the file"),
     # ---- --ic, --seed, commands and options (argparse) ---------------------------------------
     ((*S, "--ic", "-1"), {}, "--ic must be >= 0, got -1"),
     ((*S, "--ic", "abc"), {}, "--ic expects K or A:B"),
@@ -113,6 +116,14 @@ ROWS = [
     ((*L, "--nodes", "planner,bogus"), {}, "--nodes takes a comma-separated subset of planner,tracker,dual,plant"),
     ((*L, "--nodes", "dual,dual"), {}, "without repeats, got 'dual,dual'"),
     ((*L, "--nodes", ""), {}, "--nodes takes a comma-separated subset"),
+    ((*L, "--timeout", "-1"), {}, "argument --timeout: must be a finite number of seconds > 0, got '-1'"),
+    ((*L, "--startup-timeout", "0"), {}, "argument --startup-timeout: must be a finite number of seconds > 0"),
+    ((*L, "--record", "no/such/dir/bag"), {}, "argument --record: no/such/dir/bag: its directory 'no/such/dir' does "
+                                             "not exist"),
+    ((*L, "--record", "{tmp}"), {}, "already exists (a bag is written to a new directory)"),
+    ((*L, "--set", "authenticate=maybe"), {}, "authenticate must be true or false, got 'maybe'"),
+    (L, {"LCA_ROS_KEY_FILE": "{tmp}/no.key"}, "LCA_ROS_KEY_FILE={tmp}/no.key: cannot read the key"),
+    (L, {"LCA_ROS_KEY_FILE": "{tmp}/open.key"}, "the key file is open to others (mode 644); chmod 600 it"),
     (L, DOMAIN, "ROS_DOMAIN_ID must be in 0..232, got 999"),
     (L, {"ROS_DOMAIN_ID": "abc"}, "ROS_DOMAIN_ID must be an integer, got 'abc'"),
     # ---- run: the plant's parameters, then the domain id, before rclpy starts ---------------
@@ -123,6 +134,7 @@ ROWS = [
     (("run", "plant", "unicycle", "--set", "mpc_hold=-0.5"), {}, "mpc_hold must be a number in"),
     (("run", "plant", "unicycle", "--ros-args", "-p", "plant_substeps:=0"), {}, "plant_substeps must be an integer in"),
     (("run", "dual", "unicycle"), DOMAIN, "ROS_DOMAIN_ID must be in 0..232, got 999"),
+    (("run", "dual", "unicycle"), {"LCA_ROS_KEY_FILE": "{tmp}/short.key"}, "expected 64 hex digits"),
     # ---- experiment closed-loop ---------------------------------------------------------------
     (("experiment", "closed-loop", "--ics", "0"), {}, "--ics must be >= 1, got 0"),
     (("experiment", "closed-loop", "--graph-ics", "-1"), {}, "--graph-ics must be >= 0, got -1"),
@@ -130,6 +142,14 @@ ROWS = [
     (("topic", "list"), DOMAIN, "ROS_DOMAIN_ID must be in 0..232, got 999"),
     (("topic", "echo", "/lca/dual"), DOMAIN, "ROS_DOMAIN_ID must be in 0..232, got 999"),
     (("topic", "echo", "bad//name"), {}, "bad//name"),
+    (("topic", "hz", "/lca/dual", "--duration", "0"), {}, "--duration: must be a finite number of seconds > 0"),
+    (("topic", "hz", "/lca/dual", "--duration", "-1"), {}, "argument --duration: must be a finite number of seconds"),
+    (("topic", "echo", "/lca/dual", "--count", "-1"), {}, "argument --count: must be an integer >= 1, got '-1'"),
+    (("topic", "echo", "/lca/dual", "--timeout", "nan"), {}, "argument --timeout: must be a finite number of seconds"),
+    (("topic", "list", "--wait", "-1"), {}, "argument --wait: must be a finite number of seconds >= 0, got '-1'"),
+    (("param", "get", "not a node", "rho"), {}, "invalid node name 'not a node': node name must not contain"),
+    (("param", "get", "dual", "rho"), {}, "invalid node name 'dual': a full node name starts with '/'"),
+    (("param", "list", "/lca/dual", "--timeout", "0"), {}, "argument --timeout: must be a finite number of seconds"),
     (("node", "list"), DOMAIN, "ROS_DOMAIN_ID must be in 0..232, got 999"),
     (("node", "info", "/lca/dual"), DOMAIN, "ROS_DOMAIN_ID must be in 0..232, got 999"),
     (("param", "list", "/lca/dual"), DOMAIN, "ROS_DOMAIN_ID must be in 0..232, got 999"),
@@ -141,6 +161,9 @@ def files(tmp_path_factory):
     d = tmp_path_factory.mktemp("bad_input")
     for name, text in FILES.items():
         (d / name).write_text(text)
+    for name, text, mode in (("open.key", "ab" * 32, 0o644), ("short.key", "abcd", 0o600)):  # LCA_ROS_KEY_FILE
+        (d / name).write_text(text)
+        os.chmod(d / name, mode)
     return d
 
 
@@ -157,6 +180,8 @@ def _env(extra: dict) -> dict:
     f" [{k}={v}]" for k, v in r[1].items()) for r in ROWS])
 def test_bad_input_exits_2_with_one_line(argv, env, expected, files):
     args = [a.replace("{tmp}", str(files)) for a in argv]
+    env = {k: v.replace("{tmp}", str(files)) for k, v in env.items()}
+    expected = expected.replace("{tmp}", str(files))
     t0 = time.monotonic()
     out = subprocess.run([sys.executable, "-m", "lca_ros", *args], capture_output=True, text=True, cwd=files,
                          env=_env(env), timeout=120)
@@ -167,3 +192,10 @@ def test_bad_input_exits_2_with_one_line(argv, env, expected, files):
     assert len(lines) == 1 and lines[0].strip(), out.stderr
     assert expected in lines[0], lines[0]
     assert elapsed < 20, f"took {elapsed:.1f} s: the input must be refused before anything starts"
+
+
+def test_a_refused_record_path_creates_nothing(files):
+    out = subprocess.run([sys.executable, "-m", "lca_ros", "launch", "unicycle", "--quiet", "--record",
+                          "no/such/dir/bag"], capture_output=True, text=True, cwd=files, env=_env({}), timeout=120)
+    assert out.returncode == 2, out.stderr
+    assert not (files / "no").exists()
