@@ -10,6 +10,7 @@ from ..core.planner import InfeasiblePlanError
 from ..graph.auth import key_from_env
 from ..graph.node import RosNode
 from ..graph.node import shutdown as rclpy_shutdown
+from ..graph.stderr_limit import limit_stderr
 from ..graph.topics import NODES, node_name
 from .process import install_shutdown, spin_until, start_liveness
 from .solver import ProblemCache
@@ -64,6 +65,7 @@ def run_node(name: str, target: str, ic: int = 0, seed: int = 0, overrides: dict
              params: dict | None = None) -> int:
     """Build node ``name`` and spin it until SIGTERM/SIGINT (or the launcher exits)."""
     node, _ = build_node(name, target, ic, seed, overrides, params)
+    limit_stderr()  # what rcutils and Fast DDS print under a flood of bad samples, bounded too
     flag = install_shutdown(node, watch_parent=bool(os.environ.get("LCA_ROS_WATCH_PARENT")))
     node.get_logger().info(f"started ({target}, ic {ic}, seed {seed}, pid {os.getpid()})")
     try:
