@@ -19,6 +19,11 @@ integer for a double parameter is that number, at start and at run time (a pre-s
 converts it before rclpy's type check). A set request at run time is checked by rclpy (type,
 range, read-only) and then by the node's validators; a refusal carries the reason in the
 service's result and changes nothing.
+
+With a message ``key`` (:mod:`.auth`), :meth:`RosNode.publisher` signs what it publishes on an
+``authenticated`` topic of the table and :meth:`RosNode.subscription` hands its callback only
+the authentic samples (the others are dropped with a rate-limited line); without one it signs
+and checks nothing, and says so once.
 """
 
 from __future__ import annotations
@@ -41,8 +46,10 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.validate_namespace import validate_namespace
 
 from . import env as ros_env
+from .auth import Authenticator, SignedPublisher
 from .msgs import message_class
 from .qos import QOS_DEFAULT, to_rclpy
+from .ratelog import RateLimitedLog
 
 __all__ = ["RosNode", "check_namespace", "init", "shutdown", "split_node_name", "split_ros_args"]
 
@@ -120,10 +127,11 @@ def _descriptor(name: str, value: Any, description: str, value_range: tuple | No
 
 class RosNode:
     """See the module docstring. ``full_name``: the node's name before any ``__node`` / ``__ns``
-    remap; ``parameter_overrides``: its ``--set`` values (its ROS arguments win over them)."""
+    remap; ``parameter_overrides``: its ``--set`` values (its ROS arguments win over them); ``key``:
+    the graph's message key (None: no authentication)."""
 
     def __init__(self, full_name: str, parameter_overrides: Mapping[str, Any] | None = None,
-                 context=None) -> None:
+                 context=None, key: bytes | None = None) -> None:
         init()
         ns, name = split_node_name(full_name)
         self._node = _RclpyNode(name, namespace=ns)
@@ -137,6 +145,9 @@ class RosNode:
         self._node.add_pre_set_parameters_callback(self._as_declared)
         self._node.add_on_set_parameters_callback(self._on_set)
         self._shutdown = False
+        self._auth = Authenticator(key) if key else None
+        self._auth_log: RateLimitedLog | None = None
+        self.unauthentic = 0  # samples refused as not authentic
 
     # ---------------------------------------------------------------- entities
     @property
@@ -162,11 +173,16 @@ class RosNode:
 
     def publisher(self, topic):
         """A publisher of ``topic`` (an entry of :data:`.topics.TOPICS`: its name in the node's
-        namespace, its type, its writer QoS)."""
-        return self.create_publisher(message_class(topic.type), topic.name, topic.writer)
+        namespace, its type, its writer QoS), signing where the topic is authenticated."""
+        pub = self.create_publisher(message_class(topic.type), topic.name, topic.writer)
+        return SignedPublisher(pub, self._auth) if self._authenticates(topic) else pub
 
     def subscription(self, topic, callback: Callable[[Any], None], raw: bool = False):
-        """A subscription to ``topic`` (its name in the node's namespace, its type, its reader QoS)."""
+        """A subscription to ``topic`` (its name in the node's namespace, its type, its reader QoS);
+        on an authenticated topic ``callback`` gets the authentic samples only."""
+        if self._authenticates(topic) and not raw:
+            name = self._node.resolve_topic_name(topic.name)
+            callback = self._auth.checked(callback, name, lambda msg, why: self._refused(name, why))
         return self.create_subscription(message_class(topic.type), topic.name, callback, topic.reader, raw=raw)
 
     @staticmethod
@@ -174,6 +190,20 @@ class RosNode:
         """Block until every matched reliable reader has acknowledged what ``publisher`` wrote (at
         most ``timeout_s``); whether they all did."""
         return publisher.wait_for_all_acked(Duration(seconds=timeout_s))
+
+    def _authenticates(self, topic) -> bool:
+        if not getattr(topic, "authenticated", False):
+            return False
+        if self._auth is None and self._auth_log is None:
+            self._auth_log = RateLimitedLog(self.get_logger())
+            self.get_logger().warn("no message key (LCA_ROS_KEY_FILE): the graph's messages are neither signed nor "
+                                   "checked")
+        return self._auth is not None
+
+    def _refused(self, topic: str, why: str) -> None:
+        self.unauthentic += 1
+        self._auth_log = self._auth_log or RateLimitedLog(self.get_logger())
+        self._auth_log.warn(topic, why)
 
     def create_timer(self, period_s: float, callback: Callable[[], None]):
         if period_s <= 0:

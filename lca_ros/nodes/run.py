@@ -7,10 +7,12 @@ import os
 from ..api.problems import resolve
 from ..api.spec import InputError, split_overrides
 from ..core.planner import InfeasiblePlanError
+from ..graph.auth import key_from_env
 from ..graph.node import RosNode, init
 from ..graph.node import shutdown as rclpy_shutdown
+from ..graph.stderr_limit import limit_stderr
 from ..graph.topics import NODES, node_name
-from .process import install_shutdown, spin_until, start_heartbeat
+from .process import install_shutdown, spin_until, start_liveness
 from .solver import ProblemCache
 
 __all__ = ["NODES", "build_node", "node_class", "run_node"]
@@ -37,7 +39,9 @@ def build_node(name: str, target: str, ic: int = 0, seed: int = 0, overrides: di
 
     ``ros_args`` (``["--ros-args", ...]``) go to rcl (:func:`lca_ros.graph.node.init`): its
     parameter overrides (``-p``, ``--params-file``) win over the ``--set`` values in ``overrides``;
-    a value a parameter refuses is an InputError before the node creates anything of its own.
+    a value a parameter refuses is an InputError before the node creates anything of its own. The
+    message key is the file's that ``LCA_ROS_KEY_FILE`` names (none: the node runs
+    unauthenticated, and says so).
     """
     cls = node_class(name)
     try:
@@ -46,7 +50,11 @@ def build_node(name: str, target: str, ic: int = 0, seed: int = 0, overrides: di
         raise InputError(str(e)) from None
     ov = split_overrides(overrides)
     spec = resolve(target, ic=ic, seed=seed, overrides=ov.problem)
-    node = RosNode(node_name(name), parameter_overrides=ov.node)
+    try:
+        key = key_from_env()
+    except ValueError as e:
+        raise InputError(str(e)) from None
+    node = RosNode(node_name(name), parameter_overrides=ov.node, key=key)
     cache = ProblemCache(spec, target, ic, seed, ov.problem, node.get_logger())
     try:
         obj = cls(spec, cache, node)
@@ -59,7 +67,8 @@ def build_node(name: str, target: str, ic: int = 0, seed: int = 0, overrides: di
     unused = node.unused_overrides()
     if unused:
         node.get_logger().warn(f"parameter override(s) {', '.join(unused)}: not parameters of this node (ignored)")
-    start_heartbeat(node)
+    obj.watch = start_liveness(node, name, float(node.get_parameter("node_timeout")),
+                               getattr(obj, "on_liveness", None))
     return node, obj
 
 
@@ -67,6 +76,7 @@ def run_node(name: str, target: str, ic: int = 0, seed: int = 0, overrides: dict
              ros_args: list[str] | None = None) -> int:
     """Build node ``name`` and spin it until SIGTERM/SIGINT (or the launcher exits)."""
     node, _ = build_node(name, target, ic, seed, overrides, ros_args)
+    limit_stderr()  # what rcutils and Fast DDS print under a flood of bad samples, bounded too
     flag = install_shutdown(node, watch_parent=bool(os.environ.get("LCA_ROS_WATCH_PARENT")))
     node.get_logger().info(f"started ({target}, ic {ic}, seed {seed}, pid {os.getpid()})")
     try:

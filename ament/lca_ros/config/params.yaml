@@ -9,6 +9,7 @@
 /**:
   ros__parameters:
     graph_id: 0  # the graph the node belongs to: the plant stamps its requests with it, the solver nodes serve them first (0: none; lca-ros launch draws one); [0, 9223372036854775807]
+    node_timeout: 30.0  # seconds a node may fall silent (the lease of its DDS liveliness) or the graph make no progress before a watcher names the node; (0, inf)
 /**/tracker:
   ros__parameters:
     tracker_iters: 2  # warm-started iLQR iterations per (x, u)-update, eq. (6b) (the paper's 10); [1, inf)
@@ -33,6 +34,7 @@
     mpc_steps: 0  # receding: closed-loop length in steps (0: twice the horizon); [0, 100000000]
     mpc_max_iters: 0  # ADMM iterations per re-solve (0: no cap); [0, 10000000]
     mpc_deadline: 0.8  # a re-solve's time budget, as a fraction of the time to the next boundary (0: none); [0, 1]
+    mpc_lockstep: false  # simulated time: at each re-solve the plant waits for its plan, planned from the state now (false: wall clock, a late re-solve is an overrun)
     plant_rate_hz: 50.0  # plant steps per second (wall clock); [0.001, 10000]
     plant_integrator: rk4  # 'rk4' (plant_substeps per step) or 'model' (the solver's discretisation); rk4 / model
     plant_substeps: 10  # RK4 substeps per plant step; [1, 10000]
