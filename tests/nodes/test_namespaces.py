@@ -11,7 +11,6 @@ import sys
 
 import pytest
 from answers import assert_same_answer
-from conftest import child_env
 
 from lca_ros import api
 
@@ -23,10 +22,10 @@ def _reference(target, overrides=None):
     return api.summary(spec, api.solve(spec))
 
 
-def test_two_graphs_under_two_namespaces_solve_their_own_problems(colcon_install, tmp_path):
+def test_two_graphs_under_two_namespaces_solve_their_own_problems(colcon_install, tmp_path, node_env):
     pfile = tmp_path / "g1.yaml"  # graph /g1 only: its dual's tol from a params file
     pfile.write_text("/**/dual:\n  ros__parameters:\n    tol: 0.001\n")
-    source = ([sys.executable, "-m", "lca_ros"], child_env())
+    source = ([sys.executable, "-m", "lca_ros"], node_env)
     installed = source if colcon_install.missing else ([colcon_install.executable("lca-ros")], colcon_install.env())
     runs = {"/g1": (installed, "linear2d", ["--params-file", str(pfile)]), "/g2": (source, "unicycle", [])}
     procs = {}
