@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import sys
 
+from ..graph.stderr_limit import limit_stderr
 from .common import (
     CliError,
     add_problem_args,
@@ -67,7 +68,6 @@ def foxglove_options(args) -> dict:
 
 def cmd_launch(args) -> int:
     from ..api.launcher import GraphError, launch  # noqa: PLC0415  (a command loads what it runs)
-    from ..graph.stderr_limit import limit_stderr  # noqa: PLC0415
 
     limit_stderr(burst=20)  # the launcher's reader of the graph's topics: bounded under a flood as the nodes are
     try:
