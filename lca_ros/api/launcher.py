@@ -260,9 +260,17 @@ def _fault(col: Collector, who: str, why: str, mpc: bool) -> GraphError:
     return GraphError(f"{why} {fault['text']}", node=who, fault=fault)
 
 
+#: How much longer than ``node_timeout`` a silent graph waits before its awaited node is named: a
+#: stopped node's lease runs out about ``node_timeout`` after its last assertion, which can be up to
+#: one assertion period before the graph's last message, and the event reaches the launcher's spin
+#: loop after that; without the grace the progress check could name the wait's victim (the node
+#: waiting on the stopped one) instead of the stopped node.
+LIVELINESS_GRACE_S = 1.5
+
+
 def _check(col: Collector, procs: NodeProcesses, plan: Launch, started_at: float | None) -> None:
     """Raise :class:`GraphError` for a node that died or whose liveliness was lost, or (after
-    start-up) a graph silent for ``node_timeout``."""
+    start-up) a graph silent for ``node_timeout`` (+ :data:`LIVELINESS_GRACE_S`) with every node alive."""
     died = procs.died()
     if died is not None:
         name, rc = died
@@ -274,7 +282,7 @@ def _check(col: Collector, procs: NodeProcesses, plan: Launch, started_at: float
     who = col.lost()  # whatever the plant does and whatever a foreign participant publishes
     if who is not None:
         raise _fault(col, who, f"node {who} did not answer within {timeout:g} s ({col.watch.why[who]})", plan.mpc)
-    if started_at is not None and time.monotonic() - col.last > timeout:
+    if started_at is not None and time.monotonic() - col.last > timeout + LIVELINESS_GRACE_S:
         who = col.awaited()
         raise _fault(col, who, f"node {who} did not answer within {timeout:g} s (last message: {col.last_kind})",
                      plan.mpc)
