@@ -67,6 +67,8 @@ class Collector:
             self.names[role] = name
         self.ready.add(name)
         self.ready_at.setdefault(name, time.monotonic())
+        if role in self.watch.names:
+            self.watch.expect(self.watch.names[role])
 
     def _progress(self, kind: str) -> None:
         self.last, self.last_kind = time.monotonic(), kind

@@ -56,7 +56,13 @@ class Alive:
         self.lease_s = float(lease_s)
         self.pub = node.rclpy_node.create_publisher(message_class(topic.type), topic.name,
                                                     to_rclpy(topic.writer, self.lease_s))
-        self.timer = node.create_timer(assert_period(self.lease_s), self.pub.assert_liveliness)
+        self.hooks: list[Callable[[], None]] = []  # more work for the same timer (a node's own Watch)
+        self.timer = node.create_timer(assert_period(self.lease_s), self._tick)
+
+    def _tick(self) -> None:
+        self.pub.assert_liveliness()
+        for hook in self.hooks:
+            hook()
 
 
 class Watch:
@@ -74,6 +80,7 @@ class Watch:
         self.lost: dict[str, float] = {}
         self.why: dict[str, str] = {}  # why each node lost counts as lost
         self.seen: set[str] = set()
+        self.expected: dict[str, float] = {}  # nodes said to be up, not yet seen alive: since when
         self.names = {role: node_name(role, node.namespace) for role in roles}
         self.subs = []
         for role, name in self.names.items():
@@ -83,10 +90,19 @@ class Watch:
                 message_class(topic.type), topic.name, lambda msg: None, to_rclpy(topic.reader, self.lease_s),
                 event_callbacks=events))
 
+    def expect(self, name: str) -> None:
+        """Node ``name`` is up (it said it is ready): if none of its assertions has reached this
+        watch within a lease from now, it counts as lost. A writer is alive to a reader only from
+        its first assertion after they matched, so a node stopped (or stuck in a callback) before
+        that one would otherwise never change its liveliness, and never be named."""
+        if name not in self.seen:
+            self.expected.setdefault(name, time.monotonic())
+
     def _changed(self, name: str, info) -> None:
         """One liveliness-changed event (counts) of node ``name``'s topic."""
         if info.alive_count_change > 0:
             self.seen.add(name)
+            self.expected.pop(name, None)
         if info.not_alive_count_change > 0:
             self._lose(name, f"its liveliness lease ({self.lease_s:g} s) ran out: stopped or stuck")
         elif info.alive_count == 0 and info.not_alive_count == 0 and name in self.seen:
@@ -103,6 +119,16 @@ class Watch:
         if self.on_change is not None:
             self.on_change(name, True, why)
 
+    def check_expected(self) -> None:
+        """The expected nodes (:meth:`expect`) whose lease has passed without an assertion: lost."""
+        now = time.monotonic()
+        for name, since in list(self.expected.items()):
+            if now - since > self.lease_s:
+                del self.expected[name]
+                self._lose(name, f"none of its liveliness assertions arrived within its lease ({self.lease_s:g} s) "
+                                 f"after it was ready: stopped or stuck")
+
     def first_lost(self) -> str | None:
         """The node lost longest ago (None: none is lost now)."""
+        self.check_expected()
         return min(self.lost, key=self.lost.get) if self.lost else None

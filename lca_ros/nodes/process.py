@@ -50,7 +50,7 @@ def start_liveness(node, role: str, lease_s: float, on_change=None) -> Watch:
     own spin loop, lease ``lease_s``: a node stopped or stuck in a callback falls silent) and its
     watch of the other nodes: a line on each loss and return (rate limited), then
     ``on_change(name, lost, why)``."""
-    Alive(node, role, lease_s)
+    alive = Alive(node, role, lease_s)
     log = RateLimitedLog(node.get_logger(), period=lease_s)
 
     def changed(name: str, lost: bool, why: str) -> None:
@@ -58,7 +58,11 @@ def start_liveness(node, role: str, lease_s: float, on_change=None) -> Watch:
         if on_change is not None:
             on_change(name, lost, why)
 
-    return Watch(node, watched_by(role), lease_s, changed)
+    watch = Watch(node, watched_by(role), lease_s, changed)
+    # on the assertion timer: a second 0.25 s timer for it stalled the four `lca-ros run` graph at ADMM
+    # iteration 0 (rclpy 7.1.6's EventsExecutor; the cause was not pinned down, a timer less avoids it)
+    alive.hooks.append(watch.check_expected)
+    return watch
 
 
 def announce_ready(node, pub_ready, checks, role: str, period: float = 0.05, log: bool = True) -> None:

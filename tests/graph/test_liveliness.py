@@ -127,3 +127,22 @@ def test_a_writer_that_leaves_is_lost(watcher, children, tmp_path):
     _until(node, lambda: "/lca/planner" in watch.lost, 30, "the planner gone")
     assert watch.why["/lca/planner"] in ("its liveliness writer left the graph",
                                          "its liveliness lease (1 s) ran out: stopped or stuck")
+
+
+def test_a_node_ready_but_never_seen_alive_is_lost_after_a_lease(watcher, children, tmp_path):
+    """A writer is alive to a reader only from its first assertion after they matched: a node stopped
+    right after it said it is ready (before that assertion) never changes its liveliness. Expected
+    (:meth:`Watch.expect`), it is lost a lease later; one whose assertions arrive is not."""
+    node, watch, changes = watcher
+    watch.expect("/lca/planner")  # said ready; no writer at all
+    t0 = time.monotonic()
+    t_lost = _until(node, lambda: watch.first_lost() == "/lca/planner", 10 * LEASE_S, "the silent planner lost")
+    assert LEASE_S <= t_lost - t0 <= LEASE_S + 0.5, t_lost - t0
+    assert changes[-1][:2] == ("/lca/planner", True) and "none of its liveliness assertions arrived" in changes[-1][2]
+    children.append(_child("planner", tmp_path / "never"))  # a live one, expected again: seen, not lost
+    _until(node, lambda: "/lca/planner" in watch.seen and "/lca/planner" not in watch.lost, 60, "the planner alive")
+    watch.expect("/lca/planner")
+    end = time.monotonic() + 2 * LEASE_S
+    while time.monotonic() < end:
+        node.spin_once(0.05)
+        assert watch.first_lost() is None
