@@ -18,3 +18,6 @@ noise_std: 0.0
 noise_seed: 0
 wait_launcher: false
 exit_when_done: false
+plant_interface: sim
+odom_timeout: 1.0
+odom_lockstep: false

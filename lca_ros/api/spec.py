@@ -19,6 +19,7 @@ import numpy as np
 from ..core.options import ADMMOptions
 from ..core.plant import PlantSettings
 from ..core.problem import Problem
+from ..core.robot import RobotSettings
 from ..core.settings import Setting, check_value, setting, settings_of, show
 
 __all__ = ["BUILD_KEYS", "METHODS", "NODE_KEYS", "OPTION_KEYS", "GraphSettings", "InputError", "Overrides", "Spec",
@@ -49,7 +50,7 @@ class GraphSettings:
 OPTION_KEYS = tuple(settings_of(ADMMOptions))
 BUILD_KEYS = ("horizon", "x0", "cost_form", "goal")
 #: ``--set`` keys that are node settings (the plant's and the graph's), not problem overrides
-NODE_KEYS = (*settings_of(PlantSettings), *settings_of(GraphSettings))
+NODE_KEYS = (*settings_of(PlantSettings), *settings_of(GraphSettings), *settings_of(RobotSettings))
 HORIZON = Setting("the horizon N", "[1, inf)", name="horizon", kind=int)
 
 

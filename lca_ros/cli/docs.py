@@ -18,7 +18,7 @@ from pathlib import Path
 
 import yaml
 
-from ..graph.topics import NAMESPACE, NODES, TOPICS, node_name
+from ..graph.topics import NAMESPACE, NODES, ROBOT, TOPICS, node_name
 
 __all__ = ["MARKERS", "PARAMS_FILE", "add_commands", "cmd_docs", "parameters_table", "params_yaml", "readme_block",
            "topics_table"]
@@ -63,7 +63,8 @@ def parameters_table() -> str:
     plant = dataclasses.asdict(plant_settings())
     default = {name: plant.get(name, s.default) for name, s in DECLARED.items()}
     rows = ["| node | parameter | type | default | range | what |", "|---|---|---|---|---|---|"]
-    groups = [(f"`{node_name(role)}`", {k: s for k, s in owned(role).items() if s.owner == role}) for role in NODES]
+    groups = [(f"`{node_name(role)}`", {k: s for k, s in owned(role).items() if s.owner == role})
+              for role in (*NODES, ROBOT)]
     groups.append(("every node", {k: s for k, s in DECLARED.items() if s.owner == "all"}))
     for who, settings in groups:
         for name, s in settings.items():
@@ -101,7 +102,7 @@ def params_yaml() -> str:
         "# lca.launch.py set graph_id, wait_launcher and exit_when_done themselves, after this file.",
     ]
     sections = [("/**", {k: s for k, s in owned("planner").items()})]
-    sections += [(f"/**/{role}", {k: s for k, s in owned(role).items() if s.owner == role}) for role in NODES]
+    sections += [(f"/**/{role}", {k: s for k, s in owned(role).items() if s.owner == role}) for role in (*NODES, ROBOT)]
     for key, settings in sections:
         if not settings:
             continue

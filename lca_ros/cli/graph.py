@@ -146,15 +146,16 @@ def cmd_param(args) -> int:
 
 def add_commands(sub) -> None:
     """Add ``run``, ``launch``, ``topic``, ``node`` to the ``lca-ros`` sub-parsers."""
-    from ..graph.topics import NAMESPACE, NODES  # noqa: PLC0415  (a command loads what it runs)
+    from ..graph.topics import NAMESPACE, NODES, ROBOT  # noqa: PLC0415  (a command loads what it runs)
 
     node_params = ("--set also takes the node settings: the plant's (plant_rate_hz, mpc_every, noise_std, ...) and "
                    "the graph's (node_timeout, graph_id); docs/ros2.md lists them all")
-    p = sub.add_parser("run", help="run one node of the graph (planner, tracker, dual, plant)",
+    p = sub.add_parser("run", help="run one node of the graph (planner, tracker, dual, plant) or the stand-in robot "
+                       "(robot: Twist on /cmd_vel, Odometry on /odom)",
                        epilog=node_params + "; ROS arguments as in any rclpy node after --ros-args: -p NAME:=VALUE, "
                        "--params-file FILE (both win over --set), -r remaps (__ns, __node, topics), --log-level, "
                        "--enclave")
-    p.add_argument("node", choices=NODES)
+    p.add_argument("node", choices=(*NODES, ROBOT))
     add_problem_args(p)
     p.add_argument("--mpc", action="store_true", help="plant: model predictive control (re-solves)")
     add_mpc_mode(p)

@@ -29,6 +29,7 @@ __all__ = ["INPUT_GAIN", "MPC_MODES", "PlantSettings", "ProcessNoise", "check_mi
 INPUT_GAIN = "u_gain"
 MPC_MODES = ("shrinking", "receding")
 INTEGRATORS = ("rk4", "model")
+INTERFACES = ("sim", "robot")
 _ = dataclasses.MISSING  # a plant setting's default is the data file's
 
 
@@ -68,6 +69,15 @@ class PlantSettings:
     exit_when_done: bool = setting(_, "end the plant's process once the closed loop is done and its summary "
                                    "delivered (lca.launch.py sets it: the launch ends with the plant)", owner="plant",
                                    read_only=True)
+    plant_interface: str = setting(_, "'sim' (the plant simulates the system) or 'robot' (unicycle: it drives a robot "
+                                   "it does not simulate: Twist on /cmd_vel, the state from Odometry on /odom)",
+                                   choices=INTERFACES, owner="plant", read_only=True)
+    odom_timeout: float = setting(_, "robot: odometry older than this many seconds stops the robot (a zero Twist) "
+                                  "and aborts the run (stop_reason odom_stale)", "(0, 1e6]", owner="plant",
+                                  read_only=True)
+    odom_lockstep: bool = setting(_, "robot: each step waits for the odometry that answers its command (a stand-in "
+                                  "robot with robot_lockstep; false: the latest odometry each tick)", owner="plant",
+                                  read_only=True)
 
     def __post_init__(self):
         for name, s in settings_of(self).items():

@@ -15,16 +15,29 @@ subscriber); ``recorded``; ``bridged``: ``"default"`` (``--foxglove``), ``"all"`
 (``--foxglove-all`` only) or ``""``; ``awaited``: with a recorder, the launcher waits until it
 hears a publisher of it; ``authenticated``: its samples are signed and checked under the graph's
 message key (:mod:`.auth`); ``alive``: a node's liveliness topic (:mod:`.liveliness`), no samples.
+A name that starts with ``/`` is absolute, in any namespace: a robot's standard interfaces
+(``/cmd_vel``, ``/odom``, RViz's ``/goal_pose``), as a base in the root namespace has them (remap
+them for a namespaced robot: ``--ros-args -r /cmd_vel:=/robot1/cmd_vel``).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .qos import QOS_ALIVE, QOS_DEFAULT, QOS_LATCHED, QOS_PROTOCOL, QOS_READER, QOS_READY, QOS_SOLUTION, QoSProfile
+from .qos import (
+    QOS_ALIVE,
+    QOS_DEFAULT,
+    QOS_LATCHED,
+    QOS_PROTOCOL,
+    QOS_READER,
+    QOS_READY,
+    QOS_SENSOR,
+    QOS_SOLUTION,
+    QoSProfile,
+)
 
-__all__ = ["FRAME", "LAUNCHER", "NAMESPACE", "NODES", "TOPICS", "Topic", "alive_topic", "bridged", "full_name",
-           "node_name", "recorded"]
+__all__ = ["BASE_FRAME", "FRAME", "LAUNCHER", "NAMESPACE", "NODES", "ROBOT", "TOPICS", "Topic", "alive_topic",
+           "bridged", "full_name", "node_name", "recorded"]
 
 NAMESPACE = "/lca"
 #: The layer nodes and the plant, by role (their node names in the namespace).
@@ -32,6 +45,10 @@ NODES = ("planner", "tracker", "dual", "plant")
 LAUNCHER = "launcher"
 #: The frame of every stamped message and path.
 FRAME = "map"
+#: The stand-in robot (``lca-ros run robot unicycle``): not a node of the graph, a robot's stand-in.
+ROBOT = "robot"
+#: The stand-in robot's body frame (its odometry's child frame).
+BASE_FRAME = "base_link"
 
 
 @dataclass(frozen=True)
@@ -91,11 +108,20 @@ TOPICS = {t.name: t for t in (
     Topic("ready", "std_msgs/msg/String", "start-up handshake: each node's role and name once it is ready (latched)",
           QOS_READY, QOS_READY, durable=True),
     *(_alive(role) for role in NODES),
+    # a robot's standard interfaces (plant_interface=robot), absolute as a base in the root namespace has them
+    Topic("/cmd_vel", "geometry_msgs/msg/Twist", "plant_interface=robot: the law's (v, omega) to the robot, clamped "
+          "to the input limits; a zero Twist on every stop"),
+    Topic("/odom", "nav_msgs/msg/Odometry", "plant_interface=robot: the robot's pose, the state the plant executes "
+          "from (read best effort: sensor-data writers match)", QOS_SENSOR, QOS_SENSOR),
+    Topic("/goal_pose", "geometry_msgs/msg/PoseStamped", "RViz's 2D Goal Pose: a goal as on goal (in the odometry's "
+          "frame with plant_interface=robot)"),
 )}
 
 
 def full_name(name: str, namespace: str = NAMESPACE) -> str:
-    """``name`` (relative) in ``namespace``: ``full_name("dual") == "/lca/dual"``."""
+    """``name`` (relative) in ``namespace``: ``full_name("dual") == "/lca/dual"``; an absolute name as it is."""
+    if name.startswith("/"):
+        return name
     return f"{namespace.rstrip('/')}/{name}"
 
 

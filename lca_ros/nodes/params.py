@@ -22,6 +22,7 @@ from collections.abc import Mapping
 from ..api.spec import GraphSettings
 from ..core.options import ADMMOptions
 from ..core.plant import PlantSettings
+from ..core.robot import RobotSettings
 from ..core.settings import Setting, check_value, settings_of
 from ..graph.topics import NODES
 from ..scenarios import plant_settings
@@ -29,7 +30,8 @@ from ..scenarios import plant_settings
 __all__ = ["DECLARED", "declare", "node_settings", "owned", "ros_range", "validator", "with_params"]
 
 #: Every setting a node can own, by name.
-DECLARED: dict[str, Setting] = {**settings_of(ADMMOptions), **settings_of(PlantSettings), **settings_of(GraphSettings)}
+DECLARED: dict[str, Setting] = {**settings_of(ADMMOptions), **settings_of(PlantSettings), **settings_of(GraphSettings),
+                                 **settings_of(RobotSettings)}
 _OPTIONS = set(settings_of(ADMMOptions))
 _INT64 = (-(2**63), 2**63 - 1)
 

@@ -42,6 +42,7 @@ from .protocol import (
     request_msg,
 )
 from .rejections import guarded, reject, rejection_log
+from .robot_link import RobotLink
 from .solver import ProblemCache, drop_older
 
 __all__ = ["PlantNode"]
@@ -62,6 +63,7 @@ class PlantNode:
         self.watched = not prm["wait_launcher"]  # no launcher: the plant acts on a lost layer node
         self.lost = None  # (node, why): the layer node whose loss ended the run
         self.loop = PlantLoop(spec.problem, plant_settings(prm), for_goal=lambda goal: cache.base(goal)[1])
+        self.robot = RobotLink(self, prm) if prm["plant_interface"] == "robot" else None  # :mod:`.robot_link`
         self.path = [positions(self.problem, self.loop.x)[0]]
         self.refs, self.trajs = {}, {}  # the solutions' Reference / Trajectory arrays by (solve id, iteration)
         self.ready: set[str] = set()  # the roles that announced readiness in the plant's namespace
@@ -74,6 +76,7 @@ class PlantNode:
         self.sub_ref = node.subscription(TOPICS["solution/reference"], self.on_reference)
         self.sub_traj = node.subscription(TOPICS["solution/trajectory"], self.on_trajectory)
         self.sub_goal = node.subscription(TOPICS["goal"], self.on_goal)
+        self.sub_goal_pose = node.subscription(TOPICS["/goal_pose"], self.on_goal)  # RViz's 2D Goal Pose
         self.start_timer = node.create_timer(0.05, self.try_start)
         self.timer = node.create_timer(1.0 / float(prm["plant_rate_hz"]), self.tick)
         self.path_every = max(1, round(float(prm["plant_rate_hz"]) / 10.0))  # the executed Path at ~10 Hz
@@ -87,8 +90,9 @@ class PlantNode:
     def try_start(self) -> None:
         subs = [self.sub_ref, self.sub_traj]
         if self.need <= self.ready and self.pub_req.get_subscription_count() >= 3 \
-                and all(s.get_publisher_count() >= 1 for s in subs):
+                and all(s.get_publisher_count() >= 1 for s in subs) and (self.robot is None or self.robot.ready()):
             self.start_timer.cancel()
+            self.path = [positions(self.problem, self.loop.x)[0]]
             self.node.get_logger().info("solver nodes ready: requesting the first solve")
             self.request(self.loop.ask())
 
@@ -139,6 +143,10 @@ class PlantNode:
         goal = self.loop.goal_from([p.x, p.y, p.z])
         topic = TOPICS["goal"].full(self.node.namespace)
         reason = goal_rejected(self.problem, goal)
+        if reason is None and self.robot is not None:  # in the odometry's frame, from the state it reports
+            reason = self.robot.goal_refused(msg.header.frame_id)
+            if reason is None:
+                self.robot.sync()
         if reason is not None:
             rejection_log(self).warn(topic, reason, line=f"ignored goal {goal.tolist()}: {reason}")
             return
@@ -158,11 +166,18 @@ class PlantNode:
     def tick(self) -> None:
         if self.lost is not None:
             return
+        if self.robot is not None:
+            self.robot.tick()
+            return
         self.request(self.loop.due())
         step = self.loop.tick()
         if step is None:
             return
         self.request(step.ask)
+        self.publish_step(step)
+
+    def publish_step(self, step) -> None:
+        """The step's PlantState and (at ~10 Hz) the executed path; the end of the run at its last."""
         p = self.problem
         self.path.append(positions(p, step.x)[0])
         self.pub_state.publish(PlantState(
@@ -180,9 +195,18 @@ class PlantNode:
             s["non_finite"] = {**s["non_finite"], "node": self.node.full_name}
         if self.lost is not None:
             s.update(stop_reason="node_lost", lost_node=self.lost[0], success=False)
+        if self.robot is not None:
+            self.robot.annotate(s)
         return s
 
+    def on_exit(self) -> None:
+        """The process ends (SIGINT, SIGTERM): the robot, if any, gets a zero Twist."""
+        if self.robot is not None:
+            self.robot.on_exit()
+
     def finish(self) -> None:
+        if self.robot is not None:  # the run ends: the robot stands
+            self.robot.stop()
         bad = self.loop.non_finite
         if bad is not None:
             what = "state" if bad["input_finite"] else "input"

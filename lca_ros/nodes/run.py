@@ -11,7 +11,7 @@ from ..graph.auth import key_from_env
 from ..graph.node import RosNode, init
 from ..graph.node import shutdown as rclpy_shutdown
 from ..graph.stderr_limit import limit_stderr
-from ..graph.topics import NODES, node_name
+from ..graph.topics import NODES, ROBOT, node_name
 from .process import install_shutdown, spin_until, start_liveness
 from .solver import ProblemCache
 
@@ -28,8 +28,10 @@ def node_class(name: str):
         from .dual import DualNode as cls  # noqa: PLC0415  (one layer per process)
     elif name == "plant":
         from .plant import PlantNode as cls  # noqa: PLC0415  (one layer per process)
+    elif name == ROBOT:
+        from .robot import RobotNode as cls  # noqa: PLC0415  (one layer per process)
     else:
-        raise ValueError(f"unknown node {name!r}; expected one of {list(NODES)}")
+        raise ValueError(f"unknown node {name!r}; expected one of {[*NODES, ROBOT]}")
     return cls
 
 
@@ -67,15 +69,16 @@ def build_node(name: str, target: str, ic: int = 0, seed: int = 0, overrides: di
     unused = node.unused_overrides()
     if unused:
         node.get_logger().warn(f"parameter override(s) {', '.join(unused)}: not parameters of this node (ignored)")
-    obj.watch = start_liveness(node, name, float(node.get_parameter("node_timeout")),
-                               getattr(obj, "on_liveness", None))
+    if name in NODES:  # (the stand-in robot is not a node of the graph)
+        obj.watch = start_liveness(node, name, float(node.get_parameter("node_timeout")),
+                                   getattr(obj, "on_liveness", None))
     return node, obj
 
 
 def run_node(name: str, target: str, ic: int = 0, seed: int = 0, overrides: dict | None = None,
              ros_args: list[str] | None = None) -> int:
     """Build node ``name`` and spin it until SIGTERM/SIGINT (or the launcher exits)."""
-    node, _ = build_node(name, target, ic, seed, overrides, ros_args)
+    node, obj = build_node(name, target, ic, seed, overrides, ros_args)
     limit_stderr()  # what rcutils and Fast DDS print under a flood of bad samples, bounded too
     flag = install_shutdown(node, watch_parent=bool(os.environ.get("LCA_ROS_WATCH_PARENT")))
     node.get_logger().info(f"started ({target}, ic {ic}, seed {seed}, pid {os.getpid()})")
@@ -85,6 +88,9 @@ def run_node(name: str, target: str, ic: int = 0, seed: int = 0, overrides: dict
         node.get_logger().error(f"infeasible planning problem: {e}")
         return 2
     finally:
+        on_exit = getattr(obj, "on_exit", None)  # e.g. a zero Twist to the robot, before the node goes
+        if on_exit is not None and not node.is_shutdown:
+            on_exit()
         node.shutdown()
         rclpy_shutdown()
     return 0

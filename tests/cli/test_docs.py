@@ -19,8 +19,9 @@ from lca_ros.api.spec import BUILD_KEYS, NODE_KEYS, OPTION_KEYS, GraphSettings, 
 from lca_ros.cli.docs import MARKERS, parameters_table, readme_block, topics_table
 from lca_ros.core.options import ADMMOptions
 from lca_ros.core.plant import PlantSettings
+from lca_ros.core.robot import RobotSettings
 from lca_ros.core.settings import check_value, settings_of
-from lca_ros.graph.topics import NODES, TOPICS
+from lca_ros.graph.topics import NODES, ROBOT, TOPICS
 from lca_ros.nodes.params import DECLARED, declare, owned, ros_range
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -85,7 +86,7 @@ def test_each_node_declares_exactly_its_settings_with_their_descriptors(role):
 
 def test_owners_are_nodes_or_the_graph():
     roles = {s.owner for s in DECLARED.values()}
-    assert roles <= {*NODES, "all", "launcher", None}
+    assert roles <= {*NODES, ROBOT, "all", "launcher", None}
     assert {n for n, s in DECLARED.items() if s.owner == "dual"} >= {"rho", "tol", "max_iters", "rho_rule"}
     assert {n for n, s in DECLARED.items() if s.owner == "tracker"} == {"tracker_iters", "tracker_tol"}
 
@@ -93,7 +94,7 @@ def test_owners_are_nodes_or_the_graph():
 def test_set_keys_come_from_the_declarations():
     assert OPTION_KEYS == tuple(f.name for f in dataclasses.fields(ADMMOptions))
     assert set(NODE_KEYS) == {f.name for f in dataclasses.fields(PlantSettings)} | {
-        f.name for f in dataclasses.fields(GraphSettings)}
+        f.name for f in dataclasses.fields(GraphSettings)} | {f.name for f in dataclasses.fields(RobotSettings)}
     pairs = {**dict.fromkeys(OPTION_KEYS, 1), **dict.fromkeys(NODE_KEYS, 1), **dict.fromkeys(BUILD_KEYS, 1), "m_p": 1}
     ov = split_overrides(pairs)
     assert set(ov.options) == set(OPTION_KEYS) and set(ov.node) == set(NODE_KEYS)
