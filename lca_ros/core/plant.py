@@ -70,7 +70,8 @@ class PlantSettings:
                                    "delivered (lca.launch.py sets it: the launch ends with the plant)", owner="plant",
                                    read_only=True)
     plant_interface: str = setting(_, "'sim' (the plant simulates the system) or 'robot' (unicycle: it drives a robot "
-                                   "it does not simulate: Twist on /cmd_vel, the state from Odometry on /odom)",
+                                   "it does not simulate: Twist on /cmd_vel, the state from Odometry on /odom, one "
+                                   "step per dt)",
                                    choices=INTERFACES, owner="plant", read_only=True)
     odom_timeout: float = setting(_, "robot: odometry older than this many seconds stops the robot (a zero Twist) "
                                   "and aborts the run (stop_reason odom_stale)", "(0, 1e6]", owner="plant",

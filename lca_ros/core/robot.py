@@ -50,6 +50,9 @@ class RobotSettings:
                                     read_only=True)
     robot_cmd_timeout: float = setting(0.5, "stand-in robot: with no command for this many seconds it stops, as a "
                                        "base does (0: never; real time)", "[0, 1e6]", owner="robot", read_only=True)
+    robot_odom_fault: float = setting(0.0, "stand-in robot: seconds after its first command at which its odometry "
+                                      "stops, commands still taken (a sensor fault; 0: never)", "[0, 1e6]",
+                                      owner="robot", read_only=True)
 
     def __post_init__(self):
         for name, s in settings_of(self).items():

@@ -78,7 +78,8 @@ class PlantNode:
         self.sub_goal = node.subscription(TOPICS["goal"], self.on_goal)
         self.sub_goal_pose = node.subscription(TOPICS["/goal_pose"], self.on_goal)  # RViz's 2D Goal Pose
         self.start_timer = node.create_timer(0.05, self.try_start)
-        self.timer = node.create_timer(1.0 / float(prm["plant_rate_hz"]), self.tick)
+        period = 1.0 / float(prm["plant_rate_hz"]) if self.robot is None else self.robot.period
+        self.timer = node.create_timer(period, self.tick)
         self.path_every = max(1, round(float(prm["plant_rate_hz"]) / 10.0))  # the executed Path at ~10 Hz
 
     # ---- requests ----------------------------------------------------------------------------

@@ -18,7 +18,9 @@ the latest odometry is repeated at 10 Hz (a sign of life, and a repair of a lost
 takes an odometry only once by its stamp). Without noise the closed loop through it is the
 built-in plant's.
 
-It logs each stop (a zero command after motion) and, at exit, the commands it got and the largest.
+``robot_odom_fault`` injects a sensor fault: its odometry stops that many seconds after the first
+command, while it still takes commands. It logs each stop (a zero command after motion) and, at
+exit, the commands it got and the largest.
 """
 
 from __future__ import annotations
@@ -55,7 +57,8 @@ class RobotNode:
         self.step_fn(self.x, np.zeros(2))  # compile
         self.cmd = np.zeros(2)  # the command applied now
         self.queue: collections.deque = collections.deque()  # (time it applies, command), real time
-        self.last_cmd = None  # monotonic arrival of the last command
+        self.last_cmd = self.first_cmd = None  # monotonic arrival of the last command, of the first
+        self.faulted = False
         self.steps = self.commands = 0
         self.max_abs = [0.0, 0.0]
         self.moving = False
@@ -72,6 +75,7 @@ class RobotNode:
         self.commands += 1
         self.max_abs = [max(self.max_abs[0], abs(u[0])), max(self.max_abs[1], abs(u[1]))]
         self.last_cmd = time.monotonic()
+        self.first_cmd = self.first_cmd or self.last_cmd
         if self.s.robot_lockstep:
             self.apply(u)
             self.advance()
@@ -80,6 +84,8 @@ class RobotNode:
 
     def apply(self, u) -> None:
         u = np.where(np.isfinite(u), u, 0.0)
+        if self.commands == 1:
+            self.node.get_logger().info(f"first command: v {u[0]:.6g}, omega {u[1]:.6g}")
         if self.moving and not np.any(u):
             self.node.get_logger().info(f"stopped by a zero command at {self.x.tolist()} (command "
                                         f"{self.commands})")
@@ -90,11 +96,20 @@ class RobotNode:
         self.x = self.noise(self.step_fn(self.x, self.cmd))
         self.steps += 1
         self.odom = self.odometry()
+        self.publish()
+
+    def publish(self) -> None:
+        fault = self.s.robot_odom_fault
+        if fault > 0 and self.first_cmd is not None and time.monotonic() - self.first_cmd > fault:
+            if not self.faulted:
+                self.faulted = True
+                self.node.get_logger().warn(f"odometry fault (robot_odom_fault {fault:g} s): no more odometry")
+            return
         self.pub.publish(self.odom)
 
     def tick(self) -> None:
         if self.s.robot_lockstep:
-            self.pub.publish(self.odom)  # the latest again (same stamp)
+            self.publish()  # the latest again (same stamp)
             return
         now = time.monotonic()
         while self.queue and self.queue[0][0] <= now:

@@ -6,7 +6,8 @@ and the state comes back from ``nav_msgs/Odometry`` on ``/odom`` (read best effo
 sensor-data writer matches), through :class:`~lca_ros.core.robot.MeasuredLoop`. The first solve
 waits for the first odometry and starts from it, as does a new goal's.
 
-Each plant tick: the latest odometry is the state now (``odom_lockstep``: the step waits for the
+Each plant tick (every dt of the problem: the robot moves in real time; ``odom_lockstep``: at
+``plant_rate_hz``): the latest odometry is the state now (``odom_lockstep``: the step waits for the
 odometry that answers its command, one stamped later than the last; a repeat is only a sign of
 life), then one step of the law, its Twist sent. As a nav2 controller
 does towards a base, the robot gets a zero Twist when the run ends (the goal's final time reached,
@@ -39,6 +40,8 @@ class RobotLink:
         self.timeout, self.lockstep = float(prm["odom_timeout"]), bool(prm["odom_lockstep"])
         self.measured = MeasuredLoop(plant.loop)
         self.box = plant.problem.input_box
+        # a robot moves in real time: one step per dt (lockstep: as fast as plant_rate_hz, each awaits its odometry)
+        self.period = 1.0 / float(prm["plant_rate_hz"]) if self.lockstep else float(plant.problem.dt)
         self.pub = self.node.publisher(TOPICS["/cmd_vel"])
         self.sub = self.node.subscription(TOPICS["/odom"], self.on_odom)
         self.x = self.frame = self.received = None  # the latest odometry's state, frame, monotonic arrival

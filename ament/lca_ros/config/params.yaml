@@ -44,7 +44,7 @@
     noise_seed: 0  # seed of the process noise; [0, 2147483647]
     wait_launcher: false  # wait for the launcher before the first request (the launcher sets it)
     exit_when_done: false  # end the plant's process once the closed loop is done and its summary delivered (lca.launch.py sets it: the launch ends with the plant)
-    plant_interface: sim  # 'sim' (the plant simulates the system) or 'robot' (unicycle: it drives a robot it does not simulate: Twist on /cmd_vel, the state from Odometry on /odom); sim / robot
+    plant_interface: sim  # 'sim' (the plant simulates the system) or 'robot' (unicycle: it drives a robot it does not simulate: Twist on /cmd_vel, the state from Odometry on /odom, one step per dt); sim / robot
     odom_timeout: 1.0  # robot: odometry older than this many seconds stops the robot (a zero Twist) and aborts the run (stop_reason odom_stale); (0, 1e6]
     odom_lockstep: false  # robot: each step waits for the odometry that answers its command (a stand-in robot with robot_lockstep; false: the latest odometry each tick)
 /**/robot:
@@ -55,3 +55,4 @@
     robot_noise_std: 0.0  # stand-in robot: std of Gaussian noise added to (x, y, theta) each step; [0, 1e6]
     robot_noise_seed: 0  # stand-in robot: seed of its noise; [0, 2147483647]
     robot_cmd_timeout: 0.5  # stand-in robot: with no command for this many seconds it stops, as a base does (0: never; real time); [0, 1e6]
+    robot_odom_fault: 0.0  # stand-in robot: seconds after its first command at which its odometry stops, commands still taken (a sensor fault; 0: never); [0, 1e6]

@@ -1,0 +1,106 @@
+"""Driving a robot the graph does not simulate (``plant_interface=robot``) through the stand-in
+robot node (``lca-ros run robot unicycle``): real node processes over DDS, Twist and Odometry only.
+
+Lockstep, the closed loop through the robot is the built-in plant's; in real time it reaches the
+goal and its commands stay within the limits; stale odometry (the robot's injected sensor fault),
+SIGINT and SIGTERM stop the robot with a zero Twist (the robot says when a zero command stops it).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import signal
+
+import numpy as np
+import pytest
+import yaml
+
+from lca_ros import api
+from lca_ros.api.launcher import launch
+from lca_ros.scenarios.data import scenario_files
+
+pytestmark = [pytest.mark.graph, pytest.mark.timeout(600)]
+
+STOPPED = r"stopped by a zero command at \[[^\]]*\] \(command (\d+)\)"
+
+
+def _robot(cli, wait_stderr, target="unicycle", *sets):
+    proc = cli("run", "robot", target, *[a for s in sets for a in ("--set", s)])
+    wait_stderr(proc, r"robot at \[")
+    return proc
+
+
+def _exit_log(proc) -> str:
+    """What the robot logs until it exits on SIGINT."""
+    proc.send_signal(signal.SIGINT)
+    return proc.communicate(timeout=60)[1]
+
+
+def _done(log: str) -> tuple[int, list[float], list[float]]:
+    """The robot's exit line: its commands, its largest (|v|, |omega|) and where it is."""
+    m = re.search(r"robot done: (\d+) commands, \d+ steps, max \|v\| (\S+), max \|omega\| (\S+), at \[([^\]]*)\]", log)
+    assert m, log
+    return int(m[1]), [float(m[2].rstrip(",")), float(m[3].rstrip(","))], [float(v) for v in m[4].split(",")]
+
+
+def test_lockstep_the_closed_loop_through_the_robot_is_the_built_in_plants(cli, wait_stderr):
+    robot = _robot(cli, wait_stderr, "unicycle", "robot_lockstep=true")
+    cl = launch("unicycle", overrides={"plant_interface": "robot", "odom_lockstep": True}, verbose=False)["closed_loop"]
+    spec = api.resolve("unicycle", 0, 0, overrides={"fused": False})
+    sim = api.closed_loop(spec, api.solve(spec))  # the built-in plant (as the graph runs it: test_closed_loops.py)
+    assert cl["stop_reason"] == sim["stop_reason"] == "finished" and cl["success"] and sim["success"]
+    assert cl["steps"] == sim["steps"] == 20
+    for k in ("terminal_error", "rms_tracking_error", "max_violation"):
+        assert cl[k] == pytest.approx(sim[k], rel=0, abs=1e-9), k
+    assert cl["robot"]["commands"] == 21 and cl["robot"]["zero_commands"] == 1  # 20 steps, then the stop
+    assert cl["robot"]["frame"] == "map"
+    log = _exit_log(robot)
+    commands, _, where = _done(log)
+    assert commands >= 21  # (and a zero Twist again when the launcher stopped the plant)
+    assert int(re.search(STOPPED, log)[1]) == 21  # the goal's final time reached: a zero Twist
+    np.testing.assert_allclose(where, sim["x_final"], rtol=0, atol=1e-9)  # the robot stands where the plant ends
+
+
+def test_real_time_it_reaches_the_goal_and_never_commands_past_the_limits(cli, wait_stderr, tmp_path):
+    data = yaml.safe_load(scenario_files()["unicycle"].read_text())
+    data.update(name="unicycle-limited", constraints={"input": {"lower": [-4.0, -1.5], "upper": [4.0, 1.5]}})
+    target = tmp_path / "unicycle_limited.yaml"
+    target.write_text(yaml.safe_dump(data))
+    robot = _robot(cli, wait_stderr, str(target))
+    cl = launch(str(target), overrides={"plant_interface": "robot"}, verbose=False)["closed_loop"]
+    assert cl["stop_reason"] == "finished" and cl["success"], cl
+    v, w = cl["robot"]["max_abs_command"]
+    assert v <= 4.0 and w <= 1.5
+    assert v > 0.95 * 4.0  # the limit is active (the unconstrained plan goes past 9 m/s)
+    _, (rv, rw), _ = _done(_exit_log(robot))
+    assert rv <= 4.0 and rw <= 1.5 and rv == pytest.approx(v, rel=1e-5)  # what the robot got (the log's 6 digits)
+
+
+def _long_launch(cli, *sets):
+    """A 10 s real-time run (horizon 100) on the robot, through the launcher's process."""
+    args = ["launch", "unicycle", "--json", "--set", "plant_interface=robot", "--set", "horizon=100"]
+    return cli(*args, *[a for s in sets for a in ("--set", s)])
+
+
+def test_stale_odometry_stops_the_robot_and_aborts_the_run_with_the_reason(cli, wait_stderr):
+    robot = _robot(cli, wait_stderr, "unicycle", "robot_cmd_timeout=0", "robot_odom_fault=1.0")
+    out, _ = _long_launch(cli, "odom_timeout=0.5").communicate(timeout=300)
+    cl = json.loads(out)["closed_loop"]
+    assert cl["stop_reason"] == "odom_stale" and not cl["success"], cl
+    assert "s old (odom_timeout 0.5 s)" in cl["stop_detail"]
+    assert 5 <= cl["steps"] < 100  # it ran, then stopped ~1.5 s in, not at the end
+    log = _exit_log(robot)
+    assert "odometry fault" in log
+    assert int(re.search(STOPPED, log)[1]) < 100  # a zero Twist: the robot stands
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_the_plant_exiting_stops_the_robot(cli, wait_stderr, sig):
+    robot = _robot(cli, wait_stderr, "unicycle", "robot_cmd_timeout=0")
+    graph = _long_launch(cli)
+    pid = int(wait_stderr(graph, r"started /lca/plant \(pid (\d+)\)")[1])
+    wait_stderr(robot, r"first command")
+    os.kill(pid, sig)
+    assert int(wait_stderr(robot, STOPPED, timeout=60)[1]) < 100  # a zero Twist long before the run's end
