@@ -12,6 +12,7 @@ import json
 import os
 import re
 import signal
+import time
 
 import numpy as np
 import pytest
@@ -19,6 +20,9 @@ import yaml
 
 from lca_ros import api
 from lca_ros.api.launcher import launch
+from lca_ros.graph.node import RosNode
+from lca_ros.graph.topics import TOPICS
+from lca_ros.nodes.protocol import PoseStamped
 from lca_ros.scenarios.data import scenario_files
 
 pytestmark = [pytest.mark.graph, pytest.mark.timeout(600)]
@@ -79,9 +83,13 @@ def test_real_time_it_reaches_the_goal_and_never_commands_past_the_limits(cli, w
 
 
 def _long_launch(cli, *sets):
-    """A 10 s real-time run (horizon 100) on the robot, through the launcher's process."""
+    """A 10 s real-time run (horizon 100) on the robot, through the launcher's process (``sets``: ``--set``
+    values, or other arguments that start with ``--``, each with its value)."""
     args = ["launch", "unicycle", "--json", "--set", "plant_interface=robot", "--set", "horizon=100"]
-    return cli(*args, *[a for s in sets for a in ("--set", s)])
+    it = iter(sets)
+    for s in it:
+        args += [s, next(it)] if s.startswith("--") else ["--set", s]
+    return cli(*args)
 
 
 def test_stale_odometry_stops_the_robot_and_aborts_the_run_with_the_reason(cli, wait_stderr):
@@ -104,3 +112,41 @@ def test_the_plant_exiting_stops_the_robot(cli, wait_stderr, sig):
     wait_stderr(robot, r"first command")
     os.kill(pid, sig)
     assert int(wait_stderr(robot, STOPPED, timeout=60)[1]) < 100  # a zero Twist long before the run's end
+
+
+def _wait_log(path, pattern: str, timeout: float = 120.0) -> re.Match:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        m = re.search(pattern, path.read_text()) if path.exists() else None
+        if m:
+            return m
+        time.sleep(0.2)
+    raise AssertionError(f"no {pattern!r} in {path}:\n{path.read_text() if path.exists() else '(none)'}")
+
+
+def test_a_goal_from_rviz_in_the_odometrys_frame_replans_one_in_another_frame_is_refused(cli, wait_stderr, tmp_path):
+    robot = _robot(cli, wait_stderr, "unicycle", "robot_cmd_timeout=0")
+    graph = _long_launch(cli, "--log-dir", str(tmp_path))
+    plant_log = tmp_path / "plant.log"
+    wait_stderr(robot, r"first command")
+    node = RosNode("/lca_test/rviz")
+    try:
+        pub = node.create_publisher(PoseStamped, TOPICS["/goal_pose"].name)
+        deadline = time.monotonic() + 30
+        while pub.get_subscription_count() < 1 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert pub.get_subscription_count() >= 1  # the plant reads RViz's /goal_pose
+        goal = PoseStamped()
+        goal.header.frame_id, goal.pose.position.x, goal.pose.position.y = "odom", 1.0, 1.5
+        pub.publish(goal)
+        _wait_log(plant_log, r"ignored goal \[1\.0, 1\.5[^\]]*\]: goal in frame 'odom', the odometry's is 'map'")
+        goal.header.frame_id = "map"
+        pub.publish(goal)
+        _wait_log(plant_log, r"new goal \[1\.0, 1\.5[^\]]*\]: new solve from the current state")
+    finally:
+        node.shutdown()
+    out, _ = graph.communicate(timeout=300)
+    cl = json.loads(out)["closed_loop"]
+    assert cl["stop_reason"] == "finished" and cl["success"], cl  # at the new goal (its success radius)
+    _, _, where = _done(_exit_log(robot))
+    assert np.hypot(where[0] - 1.0, where[1] - 1.5) <= 0.5, where
