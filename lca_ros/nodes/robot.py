@@ -26,7 +26,6 @@ exit, the commands it got and the largest.
 from __future__ import annotations
 
 import collections
-import time
 
 import numpy as np
 
@@ -57,7 +56,7 @@ class RobotNode:
         self.step_fn(self.x, np.zeros(2))  # compile
         self.cmd = np.zeros(2)  # the command applied now
         self.queue: collections.deque = collections.deque()  # (time it applies, command), real time
-        self.last_cmd = self.first_cmd = None  # monotonic arrival of the last command, of the first
+        self.last_cmd = self.first_cmd = None  # arrival (node clock) of the last command, of the first
         self.faulted = False
         self.steps = self.commands = 0
         self.max_abs = [0.0, 0.0]
@@ -70,11 +69,15 @@ class RobotNode:
                                f", dt {self.dt:g} s, latency {self.s.robot_latency:g} s, "
                                f"noise {self.s.robot_noise_std:g})")
 
+    def now(self) -> float:
+        """The node's clock in seconds (ROS time: ``/clock`` under ``use_sim_time``)."""
+        return self.node.rclpy_node.get_clock().now().nanoseconds * 1e-9
+
     def on_cmd(self, msg) -> None:
         u = np.array([msg.linear.x, msg.angular.z], dtype=float)
         self.commands += 1
         self.max_abs = [max(self.max_abs[0], abs(u[0])), max(self.max_abs[1], abs(u[1]))]
-        self.last_cmd = time.monotonic()
+        self.last_cmd = self.now()
         self.first_cmd = self.first_cmd or self.last_cmd
         if self.s.robot_lockstep:
             self.apply(u)
@@ -100,7 +103,7 @@ class RobotNode:
 
     def publish(self) -> None:
         fault = self.s.robot_odom_fault
-        if fault > 0 and self.first_cmd is not None and time.monotonic() - self.first_cmd > fault:
+        if fault > 0 and self.first_cmd is not None and self.now() - self.first_cmd > fault:
             if not self.faulted:
                 self.faulted = True
                 self.node.get_logger().warn(f"odometry fault (robot_odom_fault {fault:g} s): no more odometry")
@@ -111,7 +114,7 @@ class RobotNode:
         if self.s.robot_lockstep:
             self.publish()  # the latest again (same stamp)
             return
-        now = time.monotonic()
+        now = self.now()
         while self.queue and self.queue[0][0] <= now:
             self.apply(self.queue.popleft()[1])
         timeout = self.s.robot_cmd_timeout

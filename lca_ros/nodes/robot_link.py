@@ -20,8 +20,6 @@ on PyPI, so the plant transforms nothing.
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
 from ..core.robot import MeasuredLoop, check_robot_problem, clamp_command, state_from_pose
@@ -44,7 +42,7 @@ class RobotLink:
         self.period = 1.0 / float(prm["plant_rate_hz"]) if self.lockstep else float(plant.problem.dt)
         self.pub = self.node.publisher(TOPICS["/cmd_vel"])
         self.sub = self.node.subscription(TOPICS["/odom"], self.on_odom)
-        self.x = self.frame = self.received = None  # the latest odometry's state, frame, monotonic arrival
+        self.x = self.frame = self.received = None  # the latest odometry's state, frame, arrival (node clock)
         self.seq = 0  # odometry messages taken (lockstep: each newer than the last, by its stamp)
         self.stamp = None  # the latest odometry's header stamp (s)
         self.sent_seq = -1  # self.seq when the last command went out
@@ -52,6 +50,10 @@ class RobotLink:
         self.commands = self.zero_commands = 0
         self.max_abs = [0.0, 0.0]  # the largest |v|, |omega| sent
         self._said_waiting = False
+
+    def now(self) -> float:
+        """The node's clock in seconds (ROS time: ``/clock`` under ``use_sim_time``)."""
+        return self.node.rclpy_node.get_clock().now().nanoseconds * 1e-9
 
     # ---- odometry ----------------------------------------------------------------------------
     def on_odom(self, msg) -> None:
@@ -65,9 +67,9 @@ class RobotLink:
             return
         stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
         if self.lockstep and self.stamp is not None and stamp <= self.stamp:
-            self.received = time.monotonic()  # the same odometry again (a lockstep robot repeats it): alive
+            self.received = self.now()  # the same odometry again (a lockstep robot repeats it): alive
             return
-        self.x, self.frame, self.received, self.stamp = x, str(msg.header.frame_id), time.monotonic(), stamp
+        self.x, self.frame, self.received, self.stamp = x, str(msg.header.frame_id), self.now(), stamp
         self.seq += 1
 
     def ready(self) -> bool:
@@ -100,7 +102,7 @@ class RobotLink:
         loop = self.plant.loop
         if self.stopped is not None or loop.plan is None or (loop.done and self.measured.pending is None):
             return  # (the last step's measurement is still to come when the loop is done)
-        age = time.monotonic() - self.received
+        age = self.now() - self.received
         if age > self.timeout:
             self.abort("odom_stale", f"odometry on {TOPICS['/odom'].name} is {age:.2f} s old (odom_timeout "
                        f"{self.timeout:g} s)")
