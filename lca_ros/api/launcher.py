@@ -40,6 +40,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..core.plant import PlantSettings, check_mpc, make_step
+from ..core.robot import check_robot_problem
 from ..graph.auth import KEY_ENV, key_from_env, new_key, write_key
 from ..graph.env import ros_environment
 from ..graph.node import RosNode, check_namespace
@@ -120,6 +121,8 @@ def preflight(target: str, ic: int, seed: int, overrides: dict | None, mpc: bool
     try:  # the plant's and the graph's settings, checked before anything starts
         plant, graph = node_settings(ov.node)
         make_step(spec.problem, plant.plant_integrator, plant.plant_substeps, plant.mismatch)
+        if plant.plant_interface == "robot":  # a robot it does not simulate: a diff-drive base (core/robot.py)
+            check_robot_problem(spec.problem)
     except (ValueError, TypeError, AttributeError) as e:
         raise InputError(f"bad node parameter: {e}") from None
     if mpc and plant.mpc_mode == "receding":  # a shrinking horizon keeps every step's time index

@@ -150,3 +150,11 @@ def test_a_goal_from_rviz_in_the_odometrys_frame_replans_one_in_another_frame_is
     assert cl["stop_reason"] == "finished" and cl["success"], cl  # at the new goal (its success radius)
     _, _, where = _done(_exit_log(robot))
     assert np.hypot(where[0] - 1.0, where[1] - 1.5) <= 0.5, where
+
+
+def test_only_a_unicycle_drives_a_robot_and_it_is_said_before_anything_starts(run_cli):
+    for args in (["launch", "cartpole", "--set", "plant_interface=robot"], ["run", "robot", "cartpole"],
+                 ["run", "plant", "cartpole", "--set", "plant_interface=robot"]):
+        out = run_cli(*args)
+        assert out.returncode == 2, (args, out.stderr)
+        assert "needs a unicycle problem" in out.stderr and "cartpole is not one" in out.stderr, out.stderr
