@@ -40,6 +40,8 @@ class RobotLink:
         self.box = plant.problem.input_box
         # a robot moves in real time: one step per dt (lockstep: as fast as plant_rate_hz, each awaits its odometry)
         self.period = 1.0 / float(prm["plant_rate_hz"]) if self.lockstep else float(plant.problem.dt)
+        loop = plant.loop  # a re-solve's time budget at this step period (PlantLoop's is at plant_rate_hz)
+        loop.deadline = float(prm["mpc_deadline"]) * int(prm["mpc_every"]) * self.period
         self.pub = self.node.publisher(TOPICS["/cmd_vel"])
         self.sub = self.node.subscription(TOPICS["/odom"], self.on_odom)
         self.x = self.frame = self.received = None  # the latest odometry's state, frame, arrival (node clock)

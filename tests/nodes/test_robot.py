@@ -158,3 +158,11 @@ def test_only_a_unicycle_drives_a_robot_and_it_is_said_before_anything_starts(ru
         out = run_cli(*args)
         assert out.returncode == 2, (args, out.stderr)
         assert "needs a unicycle problem" in out.stderr and "cartpole is not one" in out.stderr, out.stderr
+
+
+def test_mpc_re_solves_from_the_noisy_robots_odometry_and_reaches_the_goal(cli, wait_stderr):
+    robot = _robot(cli, wait_stderr, "unicycle", "robot_noise_std=0.002")
+    cl = launch("unicycle", mpc=True, overrides={"plant_interface": "robot"}, verbose=False)["closed_loop"]
+    assert cl["stop_reason"] == "finished" and cl["success"], cl
+    assert cl["mpc_solves"] >= 5 and cl["robot"]["commands"] == cl["steps"] + 1  # every step, then the stop
+    assert int(re.search(STOPPED, _exit_log(robot))[1]) == cl["steps"] + 1
