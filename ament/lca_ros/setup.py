@@ -46,6 +46,7 @@ setup(
         "tracker = lca_ros.cli:ros2_run_tracker",
         "dual = lca_ros.cli:ros2_run_dual",
         "plant = lca_ros.cli:ros2_run_plant",
+        "robot = lca_ros.cli:ros2_run_robot",
         "lca-ros = lca_ros.cli:main",
     ]},
 )

@@ -98,5 +98,9 @@ def ros2_run_plant() -> int:
     return _ros2_run("plant")
 
 
+def ros2_run_robot() -> int:
+    return _ros2_run("robot")
+
+
 if __name__ == "__main__":
     sys.exit(main())
