@@ -10,9 +10,12 @@ at ~10 Hz, the executed Path; a re-solve the loop asks for is published as its S
 end publishes the JSON summary on ``plant/summary`` (valid JSON: :mod:`lca_ros.api.jsonsafe`
 writes a non-finite value as ``null``).
 
-A PoseStamped on ``goal`` starts a new solve to that goal from the current state; a goal that is
-not finite, outside the problem's workspace, or (without a workspace) beyond
-:data:`~.protocol.MAX_GOAL_ABS` in any coordinate is logged and ignored
+With ``plant_interface=robot`` it simulates nothing: it drives a robot over ``/cmd_vel`` and
+``/odom`` (:mod:`.robot_link`), one step per dt.
+
+A PoseStamped on ``goal`` (or RViz's ``/goal_pose``) starts a new solve to that goal from the
+current state; a goal that is not finite, outside the problem's workspace, or (without a
+workspace) beyond :data:`~.protocol.MAX_GOAL_ABS` in any coordinate is logged and ignored
 (:func:`~.protocol.goal_rejected`).
 
 Without a launcher (``wait_launcher`` false: ``ros2 launch``, ``lca-ros run``) the plant is the
@@ -80,7 +83,7 @@ class PlantNode:
         self.start_timer = node.create_timer(0.05, self.try_start)
         period = 1.0 / float(prm["plant_rate_hz"]) if self.robot is None else self.robot.period
         self.timer = node.create_timer(period, self.tick)
-        self.path_every = max(1, round(float(prm["plant_rate_hz"]) / 10.0))  # the executed Path at ~10 Hz
+        self.path_every = max(1, round(1.0 / period / 10.0))  # the executed Path at ~10 Hz
 
     # ---- requests ----------------------------------------------------------------------------
     def on_ready(self, msg) -> None:
