@@ -55,7 +55,7 @@ class RobotNode:
         self.x = np.asarray(p.x0, dtype=float)
         self.step_fn(self.x, np.zeros(2))  # compile
         self.cmd = np.zeros(2)  # the command applied now
-        self.queue: collections.deque = collections.deque()  # (time it applies, command), real time
+        self.queue: collections.deque = collections.deque()  # (time it applies, command, its number), real time
         self.last_cmd = self.first_cmd = None  # arrival (node clock) of the last command, of the first
         self.faulted = False
         self.steps = self.commands = 0
@@ -80,18 +80,19 @@ class RobotNode:
         self.last_cmd = self.now()
         self.first_cmd = self.first_cmd or self.last_cmd
         if self.s.robot_lockstep:
-            self.apply(u)
+            self.apply(u, self.commands)
             self.advance()
         else:
-            self.queue.append((self.last_cmd + self.s.robot_latency, u))
+            self.queue.append((self.last_cmd + self.s.robot_latency, u, self.commands))
 
-    def apply(self, u) -> None:
+    def apply(self, u, number: int) -> None:
+        """Command ``u`` (the ``number``-th received) from now on."""
         u = np.where(np.isfinite(u), u, 0.0)
-        if self.commands == 1:
+        if number == 1:
             self.node.get_logger().info(f"first command: v {u[0]:.6g}, omega {u[1]:.6g}")
         if self.moving and not np.any(u):
             self.node.get_logger().info(f"stopped by a zero command at {self.x.tolist()} (command "
-                                        f"{self.commands})")
+                                        f"{number})")
         self.moving = bool(np.any(u))
         self.cmd = u
 
@@ -116,12 +117,12 @@ class RobotNode:
             return
         now = self.now()
         while self.queue and self.queue[0][0] <= now:
-            self.apply(self.queue.popleft()[1])
+            self.apply(*self.queue.popleft()[1:])
         timeout = self.s.robot_cmd_timeout
         if self.moving and timeout > 0 and self.last_cmd is not None and now - self.last_cmd > timeout:
             self.node.get_logger().warn(f"no command for {now - self.last_cmd:.2f} s (robot_cmd_timeout "
                                         f"{timeout:g} s): stopping")
-            self.apply(np.zeros(2))
+            self.apply(np.zeros(2), self.commands)
         self.advance()
 
     def odometry(self):
