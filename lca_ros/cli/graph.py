@@ -100,7 +100,13 @@ def cmd_topic(args) -> int:
         if args.topic_command == "echo":
             msgs = tools.topic_echo(args.topic, once=args.once, count=args.count, timeout=args.timeout,
                                     file=sys.stdout, no_arr=args.no_arr)
-            return 0 if msgs or not (args.once or args.count) else 1
+            wanted = 1 if args.once else args.count
+            if wanted and len(msgs or ()) < wanted:
+                within = f" within {args.timeout:g} s" if args.timeout else ""
+                print(f"lca-ros: error: {args.topic}: {len(msgs or ())} of {wanted} message(s){within}",
+                      file=sys.stderr)
+                return 1
+            return 0
         rate = tools.topic_hz(args.topic, duration=args.duration, file=sys.stdout)
         return 0 if rate is not None else 1
     except TimeoutError as e:

@@ -197,3 +197,18 @@ def test_without_a_launcher_the_plant_ends_its_run_when_a_layer_node_is_stopped(
     assert s["steps"] == int(end.group(1)) and s["mpc_solves"] >= 5, s
     assert "node /lca/planner lost: its liveliness lease (3 s) ran out" in dual_log, dual_log
     assert not any("no message key" in line for line in lines)
+
+
+def test_echo_that_times_out_says_so(run_cli):
+    """A topic with a publisher that sends nothing (a stalled graph): exit 1 with the reason."""
+    from lca_ros.graph.node import RosNode
+    from lca_ros.nodes.protocol import String
+
+    node = RosNode("/lca/test_quiet")
+    try:
+        node.create_publisher(String, "/lca/quiet")
+        out = run_cli("topic", "echo", "/lca/quiet", "--once", "--timeout", "3")
+    finally:
+        node.shutdown()
+    assert out.returncode == 1
+    assert out.stderr.strip().splitlines()[-1] == "lca-ros: error: /lca/quiet: 0 of 1 message(s) within 3 s", out.stderr
