@@ -94,7 +94,12 @@ class Watch:
         """Node ``name`` is up (it said it is ready): if none of its assertions has reached this
         watch within a lease from now, it counts as lost. A writer is alive to a reader only from
         its first assertion after they matched, so a node stopped (or stuck in a callback) before
-        that one would otherwise never change its liveliness, and never be named."""
+        that one would otherwise never change its liveliness, and never be named.
+
+        Only for a watch that existed before the node's writer (the launcher's): a reader that
+        matches a writer already alive may get no alive event for it (seen with the plant of a
+        launcher-less graph, which started after the layer nodes: each was called lost), so there
+        an expectation would be a false alarm."""
         if name not in self.seen:
             self.expected.setdefault(name, time.monotonic())
 

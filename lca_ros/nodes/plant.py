@@ -90,9 +90,6 @@ class PlantNode:
         announced = parse_ready(msg.data)
         if announced is not None:
             self.ready.add(announced[0])
-            watch = getattr(self, "watch", None)  # set once the node is built (nodes.run)
-            if watch is not None and announced[0] in watch.names:
-                watch.expect(watch.names[announced[0]])
 
     def try_start(self) -> None:
         subs = [self.sub_ref, self.sub_traj]
