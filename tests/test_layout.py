@@ -27,7 +27,8 @@ ALLOWED = {
     "experiments": {"core", "systems", "scenarios", "api", "graph", "nodes"},
     "faults": {"core", "systems", "scenarios", "api", "graph", "nodes", "experiments"},
     "viz": {"core", "systems", "scenarios", "api", "graph", "nodes"},
-    "cli": {"core", "systems", "scenarios", "api", "graph", "nodes", "experiments", "faults", "viz"},
+    "client": {"core", "graph", "nodes"},  # the serving graph's client: messages -> the core's result
+    "cli": {"core", "systems", "scenarios", "api", "graph", "nodes", "experiments", "faults", "viz", "client"},
     "__main__": {"cli"},
     "__init__": set(),
 }

@@ -97,11 +97,12 @@ class Launch:
     namespace: str = NAMESPACE
     params_file: Path | None = None
     ros_args: tuple = ()
+    serve: bool = False
 
     def command(self, name: str) -> list[str]:
         """Node ``name``'s command line (:func:`~.processes.graph_command`)."""
         return graph_command(name, self.target, self.ic, self.seed, self.overrides, self.mpc, self.namespace,
-                             self.params_file, self.ros_args)
+                             self.params_file, self.ros_args, self.serve)
 
 
 def preflight(target: str, ic: int, seed: int, overrides: dict | None, mpc: bool, nodes, log_dir,
@@ -247,7 +248,7 @@ def _listeners(plan: Launch, record, foxglove_port, foxglove_all: bool, verbose:
 
 def _start_nodes(plan: Launch, procs: NodeProcesses, log, verbose: bool) -> None:
     for name, command in remote_commands(plan.nodes, plan.target, plan.ic, plan.seed, plan.overrides, plan.mpc,
-                                         plan.namespace, plan.params_file, plan.ros_args).items():
+                                         plan.namespace, plan.params_file, plan.ros_args, plan.serve).items():
         if verbose:
             key = f"{KEY_ENV}={plan.env[KEY_ENV]} (a copy of that file) " if KEY_ENV in plan.env else ""
             log.info(f"awaiting {node_name(name, plan.namespace)} from elsewhere: {key}{command}")

@@ -30,37 +30,41 @@ def set_args(overrides: dict) -> list[str]:
 
 
 def node_ros_args(name: str, namespace: str = NAMESPACE, params_file=None, ros_args=(),
-                  graph_id: int | None = None) -> list[str]:
+                  graph_id: int | None = None, serve: bool = False) -> list[str]:
     """The ROS arguments the launcher gives node ``name``: its namespace (``-r __ns:=``, when not
     the default), the user's params file and ROS arguments, then what the launcher decides, last so
     that no params file overrides it (rcl: a later override wins): ``graph_id`` and, for the
-    plant, ``wait_launcher``."""
+    plant of a one-shot launch, ``wait_launcher`` (a serving plant waits for goals, not for the launcher)."""
     out = ["-r", f"__ns:={namespace}"] if namespace != NAMESPACE else []
     out += ["--params-file", str(params_file)] if params_file else []
     out += [a for a in ros_args if a != "--ros-args"]
     out += ["-p", f"graph_id:={int(graph_id)}"] if graph_id is not None else []
-    out += ["-p", "wait_launcher:=true"] if name == "plant" else []
+    out += ["-p", "wait_launcher:=true"] if name == "plant" and not serve else []
     return ["--ros-args", *out]
 
 
 def node_command(name: str, target: str, ic: int = 0, seed: int = 0, overrides: dict | None = None,
-                 mpc: bool = False, ros_args=()) -> list[str]:
-    """The command line of node ``name`` (``python -m lca_ros run NAME TARGET ... --ros-args ...``)."""
+                 mpc: bool = False, ros_args=(), serve: bool = False) -> list[str]:
+    """The command line of node ``name`` (``python -m lca_ros run NAME TARGET ... --ros-args ...``;
+    ``serve``: a managed node of a serving graph)."""
     cmd = [sys.executable, "-m", "lca_ros", "run", name, target, "--ic", str(ic), "--seed", str(seed)]
     cmd += set_args(dict(overrides or {}))
     if name == "plant" and mpc:
         cmd.append("--mpc")
+    if serve:
+        cmd.append("--serve")
     return cmd + list(ros_args)
 
 
 def graph_command(name: str, target: str, ic: int = 0, seed: int = 0, overrides: dict | None = None,
-                  mpc: bool = False, namespace: str = NAMESPACE, params_file=None, ros_args=()) -> list[str]:
+                  mpc: bool = False, namespace: str = NAMESPACE, params_file=None, ros_args=(),
+                  serve: bool = False) -> list[str]:
     """:func:`node_command` of node ``name`` of a launch: the ``--set`` pairs but ``graph_id``, which
     goes with the launcher's ROS arguments (:func:`node_ros_args`)."""
     overrides = dict(overrides or {})
     graph_id = overrides.pop("graph_id", None)
     return node_command(name, target, ic, seed, overrides, mpc,
-                        node_ros_args(name, namespace, params_file, ros_args, graph_id))
+                        node_ros_args(name, namespace, params_file, ros_args, graph_id, serve), serve)
 
 
 def check_nodes(nodes) -> tuple[str, ...]:
@@ -75,13 +79,14 @@ def check_nodes(nodes) -> tuple[str, ...]:
 
 
 def remote_commands(nodes, target: str, ic: int = 0, seed: int = 0, overrides: dict | None = None,
-                    mpc: bool = False, namespace: str = NAMESPACE, params_file=None, ros_args=()) -> dict[str, str]:
+                    mpc: bool = False, namespace: str = NAMESPACE, params_file=None, ros_args=(),
+                    serve: bool = False) -> dict[str, str]:
     """``{node: "lca-ros run NODE ..."}`` for every node of the graph not in ``nodes``: what to start
     on another machine (the plant waits for this launcher there, as it does when started here)."""
     out = {}
     for name in NODES:
         if name not in nodes:
-            cmd = graph_command(name, target, ic, seed, overrides, mpc, namespace, params_file, ros_args)
+            cmd = graph_command(name, target, ic, seed, overrides, mpc, namespace, params_file, ros_args, serve)
             out[name] = shlex.join(["lca-ros", *cmd[3:]])
     return out
 

@@ -10,6 +10,8 @@ the system's parameters. :class:`InputError` is bad input from the user: the CLI
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import json
 import secrets
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -22,8 +24,9 @@ from ..core.problem import Problem
 from ..core.robot import RobotSettings
 from ..core.settings import Setting, check_value, setting, settings_of, show
 
-__all__ = ["BUILD_KEYS", "METHODS", "NODE_KEYS", "OPTION_KEYS", "GraphSettings", "InputError", "Overrides", "Spec",
-           "check_build", "merge_options", "new_graph_id", "split_overrides"]
+__all__ = ["BUILD_KEYS", "GOAL_KEYS", "METHODS", "NODE_KEYS", "OPTION_KEYS", "GraphSettings", "InputError", "Overrides",
+           "Spec", "check_build", "merge_options", "new_graph_id", "server_settings", "settings_differences",
+           "settings_hash", "split_overrides"]
 
 METHODS = ("admm", "ilqr")
 
@@ -130,3 +133,41 @@ def merge_options(base: ADMMOptions, opts: dict) -> ADMMOptions:
         return dataclasses.replace(base, **opts)
     except (TypeError, ValueError) as e:
         raise InputError(str(e)) from None
+
+
+#: ``--set`` keys a client of a serving graph sends with each goal instead of the server's
+#: (``x0`` and ``goal`` as the goal's start and goal, ``tol`` and ``max_iters`` as its limits).
+GOAL_KEYS = ("x0", "goal", "tol", "max_iters")
+
+
+def server_settings(target: str, problem_overrides: dict, options: ADMMOptions) -> dict:
+    """What a problem solved by a serving graph is made of, but its start: the scenario (or file),
+    the ``--set`` problem overrides other than the options and :data:`GOAL_KEYS`, and every ADMM
+    option but ``fused`` (a graph runs the layered loop). A client's problem equals the server's
+    when these are equal (``--ic`` and ``--seed`` only draw the start)."""
+    def plain(v):
+        return v.tolist() if isinstance(v, np.ndarray) else v
+
+    overrides = {k: plain(v) for k, v in sorted(problem_overrides.items()) if k not in OPTION_KEYS
+                 and k not in GOAL_KEYS}
+    return {"scenario": str(target), "overrides": overrides,
+            "options": {k: plain(v) for k, v in dataclasses.asdict(options).items() if k != "fused"}}
+
+
+def settings_hash(settings: dict) -> str:
+    """A short digest of :func:`server_settings` (16 hex digits of SHA-256 of its sorted JSON)."""
+    return hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def settings_differences(mine: dict, server: dict) -> list[str]:
+    """The settings in which a client's :func:`server_settings` differ from a server's, other than
+    those a goal carries (``tol``, ``max_iters``), as ``"name: mine vs server's"`` lines."""
+    out = []
+    if mine["scenario"] != server.get("scenario"):
+        out.append(f"scenario: {mine['scenario']} vs {server.get('scenario')}")
+    for group in ("overrides", "options"):
+        a, b = mine.get(group, {}), server.get(group, {})
+        for k in sorted(set(a) | set(b)):
+            if k not in GOAL_KEYS and a.get(k) != b.get(k):
+                out.append(f"{k}: {show(a.get(k))} vs {show(b.get(k))}")
+    return out

@@ -50,7 +50,8 @@ def cmd_run(args) -> int:
         node_settings(split_overrides(overrides).node)
     except ValueError as e:
         raise CliError(f"bad node parameter: {e}") from None
-    return run_node(args.node, args.scenario, ic=args.ic, seed=args.seed, overrides=overrides, ros_args=args.ros_args)
+    return run_node(args.node, args.scenario, ic=args.ic, seed=args.seed, overrides=overrides, ros_args=args.ros_args,
+                    serve=args.serve)
 
 
 def foxglove_options(args) -> dict:
@@ -69,6 +70,8 @@ def foxglove_options(args) -> dict:
 def cmd_launch(args) -> int:
     from ..api.launcher import GraphError, launch  # noqa: PLC0415  (a command loads what it runs)
 
+    if args.serve:
+        return cmd_serve(args)
     limit_stderr(burst=20)  # the launcher's reader of the graph's topics: bounded under a flood as the nodes are
     try:
         s = launch(args.scenario, ic=args.ic, seed=args.seed, overrides=with_mpc_mode(parse_set(args.set),
@@ -84,6 +87,26 @@ def cmd_launch(args) -> int:
         print("interrupted: graph stopped", file=sys.stderr)
         return 130
     return emit_summary(s, args.json)
+
+
+def cmd_serve(args) -> int:
+    """``lca-ros launch SCENARIO --serve``: the graph stays up and serves its Solve action until Ctrl-C."""
+    from ..api.launcher import GraphError  # noqa: PLC0415  (a command loads what it runs)
+    from ..api.serving import serve  # noqa: PLC0415  (a command loads what it runs)
+
+    for flag, given in (("--record", args.record), ("--foxglove", args.foxglove), ("--json", args.json)):
+        if given:
+            raise CliError(f"{flag} is for a one-shot launch; a serving graph answers each goal to its client")
+    limit_stderr(burst=20)
+    try:
+        return serve(args.scenario, ic=args.ic, seed=args.seed,
+                     overrides=with_mpc_mode(parse_set(args.set), args.mpc_mode), mpc=args.mpc,
+                     startup_timeout=args.startup_timeout, log_dir=args.log_dir, verbose=not args.quiet,
+                     nodes=args.nodes, namespace=args.namespace, params_file=args.params_file, ros_args=args.ros_args,
+                     timeout=args.timeout)
+    except GraphError as e:
+        print(f"lca-ros: error: {e}", file=sys.stderr)
+        return e.code
 
 
 def cmd_topic(args) -> int:
@@ -165,6 +188,10 @@ def add_commands(sub) -> None:
     add_problem_args(p)
     p.add_argument("--mpc", action="store_true", help="plant: model predictive control (re-solves)")
     add_mpc_mode(p)
+    p.add_argument("--serve", action="store_true",
+                   help="a managed (lifecycle) node of a serving graph: configure, activate, ... by "
+                        "`lca-ros launch --serve`, `lca-ros manage` or `ros2 lifecycle set`; the plant serves the "
+                        "Solve action")
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("launch", help="solve (and run the closed loop) on the node graph",
@@ -189,6 +216,10 @@ def add_commands(sub) -> None:
     p.add_argument("--params-file", default=None, metavar="FILE",
                    help="a ROS parameters file every node loads (sections per node: /**/dual, ...; "
                         "`lca-ros docs params` writes one)")
+    p.add_argument("--serve", action="store_true",
+                   help="keep the graph up as a server: managed (lifecycle) nodes, brought to active, solving the "
+                        "goals sent to its Solve action (lca-ros solve SCENARIO --graph, lca_ros.client.GraphClient, "
+                        "ros2 action send_goal) until Ctrl-C / SIGTERM; --timeout: serve that long, then stop")
     p.add_argument("--nodes", default=",".join(NODES), metavar="NODE,...",
                    help="start only these nodes here and await the others (`lca-ros run`, e.g. on another "
                         "machine; the launcher logs their command lines)")

@@ -146,9 +146,18 @@ class PlantLoop:
             f(np.asarray(p.x0, dtype=float), np.asarray(p.u_ref, dtype=float))
         if self.schedule.shrinking:  # the hold's linearisation, traced once before the loop runs
             hold_law(p, p.x0)
-        self.x = np.asarray(p.x0, dtype=float)
-        self.goal = self.requested_goal = None  # the goal now, the goal of the last request
-        self.goals_seen = self.t = self.solve_id = self.task_start = 0
+        self.solve_id = 0
+        self.restart(p.x0)
+
+    def restart(self, x0, goal=None) -> None:
+        """A new run from state ``x0`` (to ``goal``; None: the problem's): no plan, step 0, nothing
+        measured, the noise from its seed again; solve ids go on counting (a serving plant's next goal)."""
+        if isinstance(self.noise, ProcessNoise):  # (a measured plant's noise is the robot's)
+            self.noise.rng = np.random.default_rng(self.settings.noise_seed)
+        self.x = np.asarray(x0, dtype=float)
+        self.goal = None if goal is None else np.asarray(goal, dtype=float)
+        self.requested_goal = None  # the goal of the last request
+        self.goals_seen = self.t = self.task_start = 0
         self.total = self.schedule.total()
         self.outstanding = None  # (solve_id, the step its plan starts at, the step it was asked at, start_step)
         self.waiting = None  # (plan, its first step): a solution that arrived before its first step

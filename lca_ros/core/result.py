@@ -78,6 +78,8 @@ def initial_guess(problem: Problem, u_init=None) -> tuple[np.ndarray, np.ndarray
     return rollout(problem.dynamics, problem.x0, u0), u0
 
 
-def stop_reason(converged: bool, stalled: bool, non_finite: bool) -> str:
-    """Why a solve ended (the termination rules of :mod:`.admm`, in their order)."""
-    return "converged" if converged else "non_finite" if non_finite else "stalled" if stalled else "max_iters"
+def stop_reason(converged: bool, stalled: bool, non_finite: bool, deadline: bool = False) -> str:
+    """Why a solve ended (the termination rules of :mod:`.admm`, in their order; ``deadline``: a
+    request's time budget ran out, the graph's dual node only)."""
+    return ("converged" if converged else "non_finite" if non_finite else "stalled" if stalled else
+            "deadline" if deadline else "max_iters")

@@ -141,6 +141,12 @@ class Authenticator:
         _feed(mac, msg)
         return mac.hexdigest()
 
+    def tag(self, msg, scope: str) -> str:
+        """The tag of ``msg`` as it is (every field, none stripped) under ``scope`` (e.g. an
+        action's name): for a message that carries its tag in a field of its own (a Solve result's
+        ``signature``, empty while it is computed)."""
+        return self._tag(msg, scope)
+
     def sign(self, msg, topic: str):
         """Put the tag of ``msg`` on ``topic`` (a full name) into its carrier field (a tag already
         there is replaced); returns ``msg``."""

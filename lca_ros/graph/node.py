@@ -20,6 +20,14 @@ converts it before rclpy's type check). A set request at run time is checked by 
 range, read-only) and then by the node's validators; a refusal carries the reason in the
 service's result and changes nothing.
 
+Managed (``managed=True``: ``lca-ros run NODE --serve``, ``lca-ros launch --serve``): the rclpy node
+is a ``rclpy.lifecycle.LifecycleNode`` (the ``lifecycle_msgs`` services ``~/change_state``,
+``~/get_state``, ... and ``~/transition_event``, as ``ros2 lifecycle`` drives them) whose transitions
+run the hooks given to :meth:`RosNode.on_transition` (a hook returns the reason it fails, or None).
+What ``configure`` creates (publishers, subscriptions, timers, services, clients, action servers),
+``cleanup`` destroys (:meth:`RosNode.entities`, :meth:`RosNode.destroy_since`); parameters stay
+declared, and a second ``configure`` declares them again with the values they have.
+
 With a message ``key`` (:mod:`.auth`), :meth:`RosNode.publisher` signs what it publishes on an
 ``authenticated`` topic of the table and :meth:`RosNode.subscription` hands its callback only
 the authentic samples (the others are dropped with a rate-limited line); without one it signs
@@ -40,6 +48,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.duration import Duration
 from rclpy.exceptions import ParameterException
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from rclpy.node import Node as _RclpyNode
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
@@ -51,7 +60,10 @@ from .msgs import message_class
 from .qos import QOS_DEFAULT, to_rclpy
 from .ratelog import RateLimitedLog
 
-__all__ = ["RosNode", "check_namespace", "init", "shutdown", "split_node_name", "split_ros_args"]
+__all__ = ["TRANSITIONS", "RosNode", "check_namespace", "init", "shutdown", "split_node_name", "split_ros_args"]
+
+#: The lifecycle transitions a managed node runs hooks for (``ros2 lifecycle set NODE <transition>``).
+TRANSITIONS = ("configure", "activate", "deactivate", "cleanup", "shutdown")
 
 _lock = threading.Lock()
 
@@ -125,16 +137,53 @@ def _descriptor(name: str, value: Any, description: str, value_range: tuple | No
     return d
 
 
+class _ManagedNode(LifecycleNode):
+    """rclpy's LifecycleNode whose transitions run the hooks of its :class:`RosNode` (a hook returns
+    None, or the reason the transition fails: logged, and the node stays where it was)."""
+
+    def __init__(self, name: str, namespace: str, hooks: dict) -> None:
+        self._lca_hooks = hooks
+        super().__init__(name, namespace=namespace)
+
+    def _run(self, transition: str):
+        hook = self._lca_hooks.get(transition)
+        try:
+            reason = hook() if hook is not None else None
+        except Exception as e:  # noqa: BLE001  (a failed transition is the node's answer, not its end)
+            reason = f"{type(e).__name__}: {e}"
+        if reason:
+            self.get_logger().error(f"{transition} failed: {reason}")
+            return TransitionCallbackReturn.FAILURE
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_configure(self, state):
+        return self._run("configure")
+
+    def on_activate(self, state):
+        return self._run("activate")
+
+    def on_deactivate(self, state):
+        return self._run("deactivate")
+
+    def on_cleanup(self, state):
+        return self._run("cleanup")
+
+    def on_shutdown(self, state):
+        return self._run("shutdown")
+
+
 class RosNode:
     """See the module docstring. ``full_name``: the node's name before any ``__node`` / ``__ns``
     remap; ``parameter_overrides``: its ``--set`` values (its ROS arguments win over them); ``key``:
     the graph's message key (None: no authentication)."""
 
     def __init__(self, full_name: str, parameter_overrides: Mapping[str, Any] | None = None,
-                 context=None, key: bytes | None = None) -> None:
+                 context=None, key: bytes | None = None, managed: bool = False) -> None:
         init()
         ns, name = split_node_name(full_name)
-        self._node = _RclpyNode(name, namespace=ns)
+        self._hooks: dict[str, Callable[[], str | None]] = {}
+        self.managed = bool(managed)
+        self._node = _ManagedNode(name, ns, self._hooks) if managed else _RclpyNode(name, namespace=ns)
         self._executor = _make_executor()
         self._executor.add_node(self._node)
         # what rcl resolved for this node from -p and --params-file (rclpy keeps it as _parameter_overrides)
@@ -161,6 +210,37 @@ class RosNode:
     @property
     def namespace(self) -> str:
         return self._node.get_namespace()
+
+    # ---------------------------------------------------------------- lifecycle
+    def on_transition(self, transition: str, hook: Callable[[], str | None]) -> None:
+        """Run ``hook()`` on lifecycle ``transition`` (one of :data:`TRANSITIONS`; a managed node)."""
+        if transition not in TRANSITIONS:
+            raise ValueError(f"unknown transition {transition!r}; expected one of {TRANSITIONS}")
+        self._hooks[transition] = hook
+
+    @property
+    def lifecycle_state(self) -> str:
+        """The managed node's lifecycle state (``unconfigured``, ``inactive``, ``active``, ...);
+        ``active`` for an unmanaged node."""
+        return self._node._state_machine.current_state[1] if self.managed else "active"
+
+    def entities(self) -> set[int]:
+        """The ids of the node's publishers, subscriptions, timers, services, clients and waitables now."""
+        n = self._node
+        return {id(e) for group in (n.publishers, n.subscriptions, n.timers, n.services, n.clients, n.waitables)
+                for e in group}
+
+    def destroy_since(self, before: set[int]) -> None:
+        """Destroy the entities created since :meth:`entities` returned ``before`` (a cleanup)."""
+        n = self._node
+        for group, destroy in ((n.timers, n.destroy_timer), (n.subscriptions, n.destroy_subscription),
+                               (n.publishers, n.destroy_publisher), (n.services, n.destroy_service),
+                               (n.clients, n.destroy_client)):
+            for e in [e for e in group if id(e) not in before]:
+                destroy(e)
+        for w in [w for w in n.waitables if id(w) not in before]:  # action servers
+            n.remove_waitable(w)
+            getattr(w, "destroy", lambda: None)()
 
     def create_publisher(self, msg_type: type, topic: str, qos=None):
         return self._node.create_publisher(msg_type, topic, to_rclpy(qos or QOS_DEFAULT))
@@ -191,6 +271,15 @@ class RosNode:
         most ``timeout_s``); whether they all did."""
         return publisher.wait_for_all_acked(Duration(seconds=timeout_s))
 
+    @property
+    def tag_key(self) -> bytes | None:
+        """Whether the node signs (its key's presence; the key itself stays inside)."""
+        return None if self._auth is None else b"set"
+
+    def tag(self, msg, scope: str) -> str:
+        """``msg``'s HMAC tag under ``scope`` (:meth:`.auth.Authenticator.tag`); "" without a key."""
+        return "" if self._auth is None else self._auth.tag(msg, scope)
+
     def _authenticates(self, topic) -> bool:
         if not getattr(topic, "authenticated", False):
             return False
@@ -220,6 +309,8 @@ class RosNode:
         """Declare ``name`` with its override (:meth:`override`) or ``default``, typed as ``default``
         (an integer for a real parameter is that number; a mapping is a YAML string parameter);
         returns the value. Checking it is the caller's (:mod:`lca_ros.nodes.params`)."""
+        if self._node.has_parameter(name):  # declared by an earlier configure (a managed node): as it is now
+            return self.get_parameter(name)
         value = self._typed(self.override(name, default), default)
         ros_value = yaml.safe_dump(value, default_flow_style=True).strip() if isinstance(value, dict) else value
         if isinstance(default, dict):

@@ -108,6 +108,15 @@ TOPICS = {t.name: t for t in (
     Topic("ready", "std_msgs/msg/String", "start-up handshake: each node's role and name once it is ready (latched)",
           QOS_READY, QOS_READY, durable=True),
     *(_alive(role) for role in NODES),
+    # the serving graph (lca-ros launch --serve): the plant's Solve action is `solve` (rclpy.action)
+    Topic("server_info", "std_msgs/msg/String", "serving graph: the plant's scenario, settings (and their hash), "
+          "host and namespace as JSON, which clients check their problem against (latched)", QOS_LATCHED, QOS_READER,
+          durable=True, latched=True, authenticated=True),
+    Topic("solve_rejected", "std_msgs/msg/String", "serving graph: why a Solve goal was rejected, as JSON (the "
+          "goal's digest and the reason: the action's goal response has no field for it)", authenticated=True),
+    Topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", "each node's health once a second (OK, WARN, "
+          "ERROR: its state, last solve, rejected messages, the other nodes' liveliness; the plant's goal queue)",
+          bridged="default"),
     # a robot's standard interfaces (plant_interface=robot), absolute as a base in the root namespace has them
     Topic("/cmd_vel", "geometry_msgs/msg/Twist", "plant_interface=robot: the law's (v, omega) to the robot, clamped "
           "to the input limits; a zero Twist on every stop"),

@@ -14,22 +14,25 @@ On ``Trajectory(s, k)`` and ``Reference(s, k)`` (buffered by ``(solve_id, iterat
     (v, w, rho, residuals, converged) = dual.step(C x^k, r^k, u^k, a^k)  ->  Dual(s, k)
 
 with ``finished = (k == max_iters or stalled)``, ``max_iters`` lowered to the request's
-``max_iterations`` where it sets one, and with a request ``deadline`` also finished when another
-iteration as long as this one would end after it; the solve ends at a converged or finished Dual,
-after which the node republishes that iteration's Reference and Trajectory, unchanged, on the
-latched ``/lca/solution/reference`` and ``/lca/solution/trajectory``: the plant, the launcher and
-any user read the answer there instead of every iteration's messages. Each Dual also carries its
-Trajectory's ``tracker_iterations`` and the solve's ``oracle_calls`` so far.
+``max_iterations`` where it sets one, ``tol`` the request's where it sets one, and with a request
+``deadline`` also finished when another iteration as long as this one would end after it (the
+last Dual's ``stop_reason`` says which: :func:`~lca_ros.core.result.stop_reason`); the solve ends at
+a converged or finished Dual, after which the node republishes that iteration's Reference and
+Trajectory, unchanged, on the latched ``/lca/solution/reference`` and ``/lca/solution/trajectory``:
+the plant, the launcher and any user read the answer there instead of every iteration's messages.
+Each Dual also carries its Trajectory's ``tracker_iterations`` and the solve's ``oracle_calls`` so far.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import numpy as np
 
 from ..core.admm import DualStart, initial_guess, make_dual_layer
 from ..core.dual import DualLayer
+from ..core.result import stop_reason
 from ..core.shrinking import shifted_duals
 from ..graph.topics import TOPICS
 from .params import validator, with_params
@@ -70,6 +73,8 @@ class DualNode(SolverNode):
         prev = self.layer
         p, start = s.problem, None
         options = with_params(self.spec.options, self.node, self.role)  # as set now
+        if msg.tol > 0:  # this request's tolerance (a Solve goal's)
+            options = dataclasses.replace(options, tol=float(msg.tol))
         if msg.warm_start and prev is not None and prev.v.shape == (p.N + 1, p.q):
             start = DualStart(prev.v, prev.w, prev.rho)
             if options.rho != self.rho_set:  # rho set since the last solve: it starts there, y = rho v kept
@@ -88,6 +93,11 @@ class DualNode(SolverNode):
         self.pub_dual.publish(dual_msg(self.current, 0, L.v, L.w, L.rho))
         self.advance()
 
+    def health(self):
+        h = super().health()
+        h.values.update(getattr(self, "last", {}))
+        return h
+
     @guarded
     def on_reference(self, msg) -> None:
         r, a, _ = parse_reference(msg, self.spec.problem)
@@ -105,15 +115,19 @@ class DualNode(SolverNode):
             C = np.asarray(s.problem.C, dtype=float)
             upd = self.layer.step(x @ C.T, r, u, a)
             now = time.time()
-            finished = s.k >= self.max_iters or upd.stalled or (
-                self.deadline is not None and now + (now - self.t_iteration) > self.deadline)
+            late = self.deadline is not None and now + (now - self.t_iteration) > self.deadline
+            finished = s.k >= self.max_iters or upd.stalled or late
+            why = stop_reason(upd.converged, upd.stalled, False, late) if upd.converged or finished else ""
             self.t_iteration = now
             self.oracle_calls += 1 + int(traj_msg.tracker_iterations)
             self.pub_dual.publish(dual_msg(s.solve_id, s.k, upd.v, upd.w, upd.rho, upd.primal_residual,
                                              upd.dual_residual, upd.converged, finished,
-                                             traj_msg.tracker_iterations, self.oracle_calls))
+                                             traj_msg.tracker_iterations, self.oracle_calls, why))
             s.k += 1
             if upd.converged or finished:
+                self.last = {"last_solve": s.solve_id, "last_iterations": s.k - 1, "last_stop_reason": why,
+                             "last_primal_residual": upd.primal_residual, "last_dual_residual": upd.dual_residual,
+                             "last_rho": upd.rho}
                 self.pub_solution_ref.publish(ref_msg)
                 self.pub_solution_traj.publish(traj_msg)
                 self.end(s)

@@ -18,6 +18,10 @@ current state; a goal that is not finite, outside the problem's workspace, or (w
 workspace) beyond :data:`~.protocol.MAX_GOAL_ABS` in any coordinate is logged and ignored
 (:func:`~.protocol.goal_rejected`).
 
+Serving (``serve``: a managed node, ``lca-ros launch --serve``) it requests nothing by itself: it
+serves the ``Solve`` action (:mod:`.server`), each goal a solve from the goal's start (or the state
+now), executed in closed loop when the goal asks; between goals the loop stands still.
+
 Without a launcher (``wait_launcher`` false: ``ros2 launch``, ``lca-ros run``) the plant is the
 one that watches the layer nodes: when one of them is lost (its DDS liveliness,
 :mod:`lca_ros.graph.liveliness`) it ends its run at once, its summary's ``stop_reason``
@@ -29,6 +33,7 @@ from __future__ import annotations
 from ..api import jsonsafe
 from ..core.mpc import PlantLoop, SolveAsk
 from ..graph.arrays import to_field
+from ..graph.diagnostics import WARN, Health
 from ..graph.topics import LAUNCHER, TOPICS
 from ..scenarios import plant_settings
 from .params import declare
@@ -36,6 +41,7 @@ from .process import parse_ready
 from .protocol import (
     PlantState,
     String,
+    cancel_msg,
     goal_rejected,
     make_header,
     parse_reference,
@@ -54,9 +60,9 @@ __all__ = ["PlantNode"]
 class PlantNode:
     role = "plant"
     read_topics = {"Reference": "solution/reference", "Trajectory": "solution/trajectory",
-                   "PoseStamped": "goal"}  # for the rejection log
+                   "PoseStamped": "goal", "Dual": "dual"}  # for the rejection log
 
-    def __init__(self, spec, cache: ProblemCache, node) -> None:
+    def __init__(self, spec, cache: ProblemCache, node, serve: bool = False) -> None:
         self.spec, self.cache, self.node = spec, cache, node
         self.problem = spec.problem
         prm = declare(node, self.role, plant_settings())
@@ -80,7 +86,14 @@ class PlantNode:
         self.sub_traj = node.subscription(TOPICS["solution/trajectory"], self.on_trajectory)
         self.sub_goal = node.subscription(TOPICS["goal"], self.on_goal)
         self.sub_goal_pose = node.subscription(TOPICS["/goal_pose"], self.on_goal)  # RViz's 2D Goal Pose
-        self.start_timer = node.create_timer(0.05, self.try_start)
+        self.stepping = not serve  # serving: the loop steps only while a goal executes
+        self.server = None
+        if serve:
+            from .server import SolveServer  # noqa: PLC0415  (rclpy.action only where it serves)
+
+            self.server = SolveServer(self, prm)
+        else:
+            self.start_timer = node.create_timer(0.05, self.try_start)
         period = 1.0 / float(prm["plant_rate_hz"]) if self.robot is None else self.robot.period
         self.timer = node.create_timer(period, self.tick)
         self.path_every = max(1, round(1.0 / period / 10.0))  # the executed Path at ~10 Hz
@@ -90,20 +103,30 @@ class PlantNode:
         announced = parse_ready(msg.data)
         if announced is not None:
             self.ready.add(announced[0])
+            if self.server is not None:
+                self.server.on_ready(*announced)
+
+    def graph_ready(self) -> bool:
+        """Every node the plant needs announced readiness and every protocol topic is matched."""
+        subs = [self.sub_ref, self.sub_traj]
+        return self.need <= self.ready and self.pub_req.get_subscription_count() >= 3 \
+            and all(s.get_publisher_count() >= 1 for s in subs)
 
     def try_start(self) -> None:
-        subs = [self.sub_ref, self.sub_traj]
-        if self.need <= self.ready and self.pub_req.get_subscription_count() >= 3 \
-                and all(s.get_publisher_count() >= 1 for s in subs) and (self.robot is None or self.robot.ready()):
+        if self.graph_ready() and (self.robot is None or self.robot.ready()):
             self.start_timer.cancel()
             self.path = [positions(self.problem, self.loop.x)[0]]
             self.node.get_logger().info("solver nodes ready: requesting the first solve")
             self.request(self.loop.ask())
 
-    def request(self, ask: SolveAsk | None) -> None:
+    def request(self, ask: SolveAsk | None, tol: float = 0.0) -> None:
         if ask is not None:
             self.pub_req.publish(request_msg(ask.solve_id, ask.x0, self.problem.m, ask.u_init, ask.goal, ask.shift,
-                                             ask.max_iterations, ask.deadline, ask.start_step, self.graph_id))
+                                             ask.max_iterations, ask.deadline, ask.start_step, self.graph_id, tol))
+
+    def cancel(self, solve_id: int) -> None:
+        """Every layer node ends solve ``solve_id`` now (a canceled or aborted goal's)."""
+        self.pub_req.publish(cancel_msg(solve_id, self.problem.m, self.graph_id))
 
     # ---- the solution ------------------------------------------------------------------------
     def awaited(self, msg) -> bool:
@@ -117,13 +140,13 @@ class PlantNode:
     @guarded
     def on_reference(self, msg) -> None:
         if self.awaited(msg):
-            self.refs[(int(msg.solve_id), int(msg.iteration))] = parse_reference(msg, self.problem)[0]
+            self.refs[(int(msg.solve_id), int(msg.iteration))] = (parse_reference(msg, self.problem)[0], msg)
             self.try_adopt()
 
     @guarded
     def on_trajectory(self, msg) -> None:
         if self.awaited(msg):
-            self.trajs[(int(msg.solve_id), int(msg.iteration))] = parse_trajectory(msg, self.problem)
+            self.trajs[(int(msg.solve_id), int(msg.iteration))] = (parse_trajectory(msg, self.problem), msg)
             self.try_adopt()
 
     def try_adopt(self) -> None:
@@ -136,13 +159,21 @@ class PlantNode:
         drop_older(self.trajs, s)
         k = next((k for (sid, k) in self.trajs if sid == s and (sid, k) in self.refs), None)
         if k is not None:
-            x, u, gains = self.trajs.pop((s, k))
-            self.request(self.loop.adopt(x, u, gains, self.refs.pop((s, k))))
+            (x, u, gains), traj_msg = self.trajs.pop((s, k))
+            r, ref_msg = self.refs.pop((s, k))
+            self.request(self.loop.adopt(x, u, gains, r))
+            if self.server is not None:
+                self.server.on_solution(s, ref_msg, traj_msg)
 
     @guarded
     def on_goal(self, msg) -> None:
         """A new goal. A flood coalesces: the latest goal wins, at most one solve is outstanding (a
-        goal that came while one was is requested once it is adopted), the log is rate limited."""
+        goal that came while one was is requested once it is adopted), the log is rate limited.
+        Serving, a goal pose is a new goal of the executing Solve goal, if one executes (else ignored)."""
+        if self.server is not None and not self.server.executing():
+            rejection_log(self).warn(TOPICS["goal"].full(self.node.namespace), "no goal executes",
+                                     line="ignored a goal pose: no Solve goal executes (send one to the solve action)")
+            return
         p = msg.pose.position
         goal = self.loop.goal_from([p.x, p.y, p.z])
         topic = TOPICS["goal"].full(self.node.namespace)
@@ -161,14 +192,18 @@ class PlantNode:
 
     # ---- the closed loop ---------------------------------------------------------------------
     def on_liveness(self, name: str, lost: bool, why: str) -> None:
-        """A watched node lost (or back): without a launcher, a lost layer node ends the run."""
+        """A watched node lost (or back): without a launcher, a lost layer node ends the run; serving,
+        it aborts the executing goal and the graph serves again once it is back."""
+        if self.server is not None:
+            self.server.on_liveness(name, lost, why)
+            return
         if lost and self.watched and self.lost is None and not self.loop.done and name != self.node.full_name:
             self.lost = (name, why)
             self.node.get_logger().error(f"ending the run at step {self.loop.t}: node {name} lost ({why})")
             self.finish()
 
     def tick(self) -> None:
-        if self.lost is not None:
+        if self.lost is not None or not self.stepping:
             return
         if self.robot is not None:
             self.robot.tick()
@@ -180,6 +215,10 @@ class PlantNode:
         self.request(step.ask)
         self.publish_step(step)
 
+    def positions_of(self, x):
+        """The position of state ``x`` (the executed path's points)."""
+        return positions(self.problem, x)[0]
+
     def publish_step(self, step) -> None:
         """The step's PlantState and (at ~10 Hz) the executed path; the end of the run at its last."""
         p = self.problem
@@ -188,10 +227,23 @@ class PlantNode:
             header=make_header(), step=step.t, solve_id=step.executing, time=step.t * float(p.dt), state_dim=p.n,
             input_dim=p.m, x=to_field(step.x), u=to_field(step.u), tracking_error=step.tracking_error,
             constraint_violated=bool(step.violation > 1e-6)))
+        if self.server is not None:
+            self.server.on_step(step)
         if step.t % self.path_every == 0 or step.done:
             self.pub_path.publish(path_msg(self.path))
         if step.done:
             self.finish()
+
+    def health(self):
+        """What ``/diagnostics`` says of the plant (:mod:`.health`): the goal queue when it serves, the
+        closed loop's step, solves and MPC overruns."""
+        h = self.server.health() if self.server is not None else Health()
+        loop = self.loop
+        h.values.update(step=loop.t, mpc_solves=loop.solves, mpc_overruns=loop.overruns,
+                        outstanding_solve=None if loop.outstanding is None else loop.outstanding[0])
+        if loop.overruns:
+            h.raise_to(WARN, f"{loop.overruns} MPC overrun(s)")
+        return h
 
     def summary(self) -> dict:
         s = self.loop.summary()
@@ -216,9 +268,14 @@ class PlantNode:
             what = "state" if bad["input_finite"] else "input"
             self.node.get_logger().error(f"closed loop stopped at step {bad['step']}: the {what} went non-finite "
                                          f"(node {self.node.full_name}); last finite state {bad['last_finite_state']}")
-        text = jsonsafe.dumps(self.summary())  # valid JSON: a state driven to infinity is null, not Infinity
+        summary = self.summary()
+        text = jsonsafe.dumps(summary)  # valid JSON: a state driven to infinity is null, not Infinity
         self.pub_summary.publish(String(data=text))
         self.node.get_logger().info(f"closed loop done: {text}")
+        if self.server is not None:
+            self.stepping = False
+            self.server.on_run_end(summary, text)
+            return
         if self.exit_when_done:  # once every reader has the summary (it is latched, but the writer goes)
             self.node.wait_acked(self.pub_summary, 5.0)
             self.node.get_logger().info("exiting (exit_when_done)")

@@ -14,15 +14,16 @@ import time
 
 import numpy as np
 
+from ..core.result import SolveResult
 from ..core.tracker import ILQRGains, LinearGains
 from ..graph.arrays import check_dims, from_field, ros_type, to_field
 from ..graph.msgs import messages
 from ..graph.topics import FRAME
 
 __all__ = ["MAX_GOAL_ABS", "Dual", "Header", "MarkerArray", "Path", "PlantState", "PoseStamped", "Reference",
-           "SolveRequest", "String", "Time", "Trajectory", "dual_msg", "goal_rejected", "make_header",
-           "parse_dual", "parse_reference", "parse_request", "parse_trajectory", "path_msg", "positions",
-           "reference_msg", "request_msg", "stamp_now", "trajectory_msg"]
+           "SolveRequest", "String", "Time", "Trajectory", "cancel_msg", "dual_msg", "goal_rejected", "make_header",
+           "parse_dual", "parse_reference", "parse_request", "parse_solve_result", "parse_trajectory", "path_msg",
+           "positions", "reference_msg", "request_msg", "stamp_now", "trajectory_msg"]
 
 # ---- the message classes (rosidl-generated: lca_msgs, std/geometry/nav/visualization msgs) -------
 _m = messages()
@@ -96,13 +97,30 @@ def parse_request(msg, problem) -> tuple[np.ndarray, np.ndarray | None, np.ndarr
     for name, value in (("x0", x0), ("u_init", u_init), ("goal", goal)):
         if value is not None and not np.all(np.isfinite(value)):
             raise ValueError(f"SolveRequest.{name}: not finite")
-    if not np.isfinite(msg.deadline) or msg.deadline < 0:
-        raise ValueError(f"SolveRequest.deadline: must be finite and >= 0, got {msg.deadline}")
+    for name in ("deadline", "tol"):
+        if not np.isfinite(getattr(msg, name)) or getattr(msg, name) < 0:
+            raise ValueError(f"SolveRequest.{name}: must be finite and >= 0, got {getattr(msg, name)}")
     if goal is not None:
         why = goal_rejected(problem, goal)
         if why is not None:
             raise ValueError(f"SolveRequest.goal {goal.tolist()}: {why}")
     return x0, u_init, goal
+
+
+def parse_solve_result(msg, problem):
+    """A ``Solve`` action result -> the :class:`~lca_ros.core.result.SolveResult` it carries (what
+    the graph computed: its final Reference, Trajectory and Dual, the residual history)."""
+    x, u, gains = parse_trajectory(msg.trajectory, problem)
+    r, a, _ = parse_reference(msg.reference, problem)
+    v, w = parse_dual(msg.dual, problem)
+    d = msg.dual
+    hist = {"primal_residual": list(msg.primal_residual_history), "dual_residual": list(msg.dual_residual_history),
+            "rho": list(msg.rho_history), "tracker_iterations": [int(k) for k in msg.tracker_iterations_history],
+            "stop_reason": d.stop_reason or msg.stop_reason}
+    return SolveResult(method="admm", x=x, u=u, r=r, a=a, v=v, w=w, converged=bool(d.converged),
+                       iterations=int(d.iteration), oracle_calls=int(d.oracle_calls), primal_residual=d.primal_residual,
+                       dual_residual=d.dual_residual, rho=d.rho, gains=gains, wall_time_s=float(msg.solve_time),
+                       history=hist)
 
 
 def _reference_pair(msg, problem, ref_field: str, input_field: str):
@@ -150,18 +168,25 @@ def parse_trajectory(msg, problem):
 
 # ---- arrays -> message -----------------------------------------------------------------------
 def request_msg(solve_id: int, x0, m: int, u_init=None, goal=None, warm_shift: int | None = None,
-                max_iterations: int = 0, deadline: float = 0.0, start_step: int = 0, graph_id: int = 0):
+                max_iterations: int = 0, deadline: float = 0.0, start_step: int = 0, graph_id: int = 0,
+                tol: float = 0.0):
     """``graph_id``: the requesting graph's (0: none); ``start_step``: the original time step the
     plan starts at (shrinking horizon; 0: none); ``warm_shift``: steps the previous plan
     advanced, to warm-start the duals (None: cold); ``max_iterations``: this solve's ADMM budget (0: the
-    options' ``max_iters``); ``deadline``:
-    its time budget in seconds from the stamp (0: none)."""
+    options' ``max_iters``); ``deadline``: its time budget in seconds from the stamp (0: none);
+    ``tol``: its tolerance on both squared residuals (0: the dual node's ``tol``)."""
     x0 = np.asarray(x0, dtype=float)
     return SolveRequest(header=make_header(FRAME), solve_id=int(solve_id), state_dim=x0.size, x0=to_field(x0),
                         input_dim=int(m), u_init=to_field(u_init), goal=to_field(goal),
                         warm_start=warm_shift is not None, shift=int(warm_shift or 0),
                         max_iterations=int(max_iterations), deadline=float(deadline),
-                        start_step=int(start_step), graph_id=int(graph_id))
+                        start_step=int(start_step), graph_id=int(graph_id), tol=float(tol))
+
+
+def cancel_msg(solve_id: int, m: int, graph_id: int = 0):
+    """``SolveRequest(cancel)``: solve ``solve_id`` ends now in every layer node."""
+    return SolveRequest(header=make_header(FRAME), solve_id=int(solve_id), input_dim=int(m), graph_id=int(graph_id),
+                        cancel=True)
 
 
 def reference_msg(solve_id: int, k: int, r, a, rho: float):
@@ -172,13 +197,13 @@ def reference_msg(solve_id: int, k: int, r, a, rho: float):
 
 
 def dual_msg(solve_id: int, k: int, v, w, rho: float, primal=0.0, dual=0.0, converged=False, finished=False,
-             tracker_iterations: int = 0, oracle_calls: int = 0):
+             tracker_iterations: int = 0, oracle_calls: int = 0, stop_reason: str = ""):
     v = np.asarray(v, dtype=float)
     return Dual(header=make_header(FRAME), solve_id=int(solve_id), iteration=int(k), horizon=v.shape[0] - 1,
                 ref_dim=v.shape[1], v=to_field(v), input_dim=0 if w is None else np.shape(w)[1], w=to_field(w),
                 rho=float(rho), primal_residual=float(primal), dual_residual=float(dual),
                 converged=bool(converged), finished=bool(finished), tracker_iterations=int(tracker_iterations),
-                oracle_calls=int(oracle_calls))
+                oracle_calls=int(oracle_calls), stop_reason=str(stop_reason))
 
 
 def trajectory_msg(solve_id: int, k: int, track):

@@ -53,6 +53,13 @@ class RobotLink:
         self.max_abs = [0.0, 0.0]  # the largest |v|, |omega| sent
         self._said_waiting = False
 
+    def restart(self) -> None:
+        """A new run (a serving plant's goal): no fault, no step awaiting its measurement, counts anew."""
+        self.stopped = None
+        self.measured.pending = None
+        self.commands = self.zero_commands = 0
+        self.max_abs = [0.0, 0.0]
+
     def now(self) -> float:
         """The node's clock in seconds (ROS time: ``/clock`` under ``use_sim_time``)."""
         return self.node.rclpy_node.get_clock().now().nanoseconds * 1e-9

@@ -13,6 +13,7 @@ from ..api.problems import resolve
 from ..api.spec import InputError
 from ..core import shrinking
 from ..core.admm import initial_guess
+from ..graph.diagnostics import Health
 from .params import declare
 from .protocol import parse_request, parse_trajectory
 from .rejections import guarded, reject
@@ -121,7 +122,12 @@ class SolverNode:
     first: one preempts a solve of a foreign request at once, and a foreign request neither
     displaces a waiting own one nor abandons an own solve. Protocol messages are buffered only
     for the solve in progress within its iteration window, or as early messages of a solve not
-    yet requested (bounded)."""
+    yet requested (bounded).
+
+    A ``cancel`` request (the graph's own only) ends the solve of its id at once, or drops it from
+    waiting: no final Dual follows (the plant canceled or aborted its goal). While the node is not
+    ``serving`` (a managed node that is inactive: ``lca-ros launch --serve``) it refuses every request
+    and ends the solve under way."""
 
     role = ""  # the node's role (planner, tracker, dual): which settings it declares
     buffers: tuple[str, ...] = ()
@@ -136,9 +142,16 @@ class SolverNode:
         self.seen_foreign: dict[int, None] = {}  # foreign request ids seen (bounded)
         self.own_latest = 0  # the graph's latest request id
         self.graph_id = int(self.params["graph_id"])
+        self.serving = True  # a managed node between activate and deactivate (always, unmanaged)
         for name in self.buffers:
             setattr(self, name, {})
         node.create_timer(0.5, self.abandon_stalled)
+
+    def health(self):
+        """What ``/diagnostics`` says of the layer (:mod:`.health`): the solve under way, if any."""
+        s = self.solve
+        return Health(values={"solving": self.running(), "solve_id": None if s is None else s.solve_id,
+                              "iteration": None if s is None else s.k, "serving": self.serving})
 
     @property
     def current(self) -> int:
@@ -155,6 +168,12 @@ class SolverNode:
     @guarded
     def on_request(self, msg) -> None:
         """SolveRequest: start it now, or let it wait for the solve in progress (see the class)."""
+        if msg.cancel:
+            self.cancel(msg)
+            return
+        if not self.serving:
+            reject(self, msg, "inactive (a managed node that is not active)")
+            return
         parse_request(msg, self.spec.problem)
         sid, own = int(msg.solve_id), self.own(msg)
         why = self.refused(sid, own)
@@ -178,6 +197,28 @@ class SolverNode:
             self.waiting = msg  # the latest wins, but never a foreign request over an own one
         else:
             reject(self, msg, "not this graph's request, and one of its own waits")
+
+    def cancel(self, msg) -> None:
+        """SolveRequest(cancel): the graph's own solve ``msg.solve_id`` ends now (or stops waiting)."""
+        sid = int(msg.solve_id)
+        if not self.own(msg):
+            reject(self, msg, "a cancel that is not this graph's")
+            return
+        if self.waiting is not None and int(self.waiting.solve_id) == sid:
+            self.waiting = None
+        s = self.solve
+        if s is not None and s.active and s.solve_id == sid:
+            self.node.get_logger().info(f"canceled solve {sid} at iteration {s.k}")
+            self.end(s)
+
+    def set_serving(self, serving: bool) -> None:
+        """Activate (True) or deactivate (False) the node: inactive, it ends its solve and takes no request."""
+        self.serving = bool(serving)
+        if not serving:
+            self.waiting = None
+            if self.running():
+                self.node.get_logger().info(f"inactive: ended solve {self.solve.solve_id} at iteration {self.solve.k}")
+                self.end(self.solve)
 
     def refused(self, sid: int, own: bool) -> str | None:
         """Why a request of id ``sid`` (the graph's own or not) is refused before any ordering, or None."""

@@ -7,6 +7,9 @@ include(cmake/fix_wheel_includes.cmake)
 find_package(ament_cmake REQUIRED)
 find_package(rosidl_default_generators REQUIRED)
 find_package(std_msgs REQUIRED)
+find_package(builtin_interfaces REQUIRED)
+find_package(action_msgs REQUIRED)
+find_package(unique_identifier_msgs REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/Reference.msg"
@@ -14,7 +17,8 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/Dual.msg"
   "msg/PlantState.msg"
   "msg/SolveRequest.msg"
-  DEPENDENCIES std_msgs
+  "action/Solve.action"
+  DEPENDENCIES std_msgs builtin_interfaces action_msgs unique_identifier_msgs
 )
 
 ament_export_dependencies(rosidl_default_runtime)

@@ -24,3 +24,6 @@ bool finished
 # (sum over iterations of 1 + tracker iterations, the paper's count).
 uint32 tracker_iterations
 uint64 oracle_calls
+# Why the solve ended, on its last Dual (converged or finished): converged, max_iters (the
+# server's or the request's), stalled, deadline (the request's); empty while it runs.
+string stop_reason

@@ -33,3 +33,9 @@ uint32 start_step
 # them preempts a solve of any other request, and no other request displaces or abandons its own
 # (a foreign participant cannot take the graph's place; rclpy hands a subscription no publisher id).
 uint64 graph_id
+# Per-request tolerance on both squared residuals, 0 = the dual node's tol (a Solve goal's tol).
+float64 tol
+# Cancel: end solve solve_id now in every layer node (no final Dual follows); nothing else of the
+# message is read. The plant sends it for a canceled or aborted goal, so that the next request
+# starts at once.
+bool cancel

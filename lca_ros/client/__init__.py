@@ -1,0 +1,10 @@
+"""Clients of serving graphs (``lca-ros launch SCENARIO --serve``): :class:`GraphClient` sends
+``Solve`` goals from a script or from inside another rclpy node (:mod:`.graph`).
+
+It imports the transport (``graph``), the nodes' message conversions and goal digest (``nodes``)
+and the core's result type; nothing below it imports the client but the CLI.
+"""
+
+from .graph import ClientError, GoalRejected, GraphAnswer, GraphClient, NoServer, ServerLost
+
+__all__ = ["ClientError", "GoalRejected", "GraphAnswer", "GraphClient", "NoServer", "ServerLost"]

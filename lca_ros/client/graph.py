@@ -1,0 +1,252 @@
+"""A client of serving graphs (``lca-ros launch SCENARIO --serve``), for scripts and other nodes.
+
+::
+
+    from lca_ros.client import GraphClient
+
+    with GraphClient("/lca") as client:            # a node of its own, spun while it waits
+        info = client.server_info()                # the server's scenario, settings, host (signed)
+        answer = client.solve([0.0, 0.0, 0.0], on_feedback=lambda fb: print(fb.iteration))
+        print(answer.status, answer.result.iterations, answer.verified)
+
+``GraphClient(namespace, node=my_node)`` uses an rclpy node of the caller's instead (created by the
+caller and spun by the caller's executor in another thread; the client then only waits on its
+futures). Every wait has a timeout: a goal whose server leaves the graph mid-goal raises
+:class:`ServerLost` (rclpy's action futures never complete then), no server within
+``server_timeout`` raises :class:`NoServer`, a rejected goal :class:`GoalRejected` with the server's
+reason. A result is checked against its signature where ``LCA_ROS_KEY_FILE`` names the graph's key
+(``verified`` True or False) and is ``None`` (unverified) without one.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import secrets
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..graph.auth import TAG_SEP, Authenticator, key_from_env
+from ..graph.msgs import message_class
+from ..graph.node import RosNode
+from ..graph.qos import to_rclpy
+from ..graph.topics import NAMESPACE, TOPICS, full_name
+
+__all__ = ["ClientError", "GoalRejected", "GraphAnswer", "GraphClient", "NoServer", "ServerLost"]
+
+
+class ClientError(RuntimeError):
+    """A client's failure: ``code`` the CLI's exit code (1: the graph; 2: the request)."""
+
+    code = 1
+
+
+class NoServer(ClientError):
+    """No serving graph answered within the timeout."""
+
+
+class ServerLost(ClientError):
+    """The server left the graph while a goal was under way."""
+
+
+class GoalRejected(ClientError):
+    """The server rejected the goal; ``reason`` is its reason (None if it did not say)."""
+
+    code = 2
+
+    def __init__(self, message: str, reason: str | None = None) -> None:
+        super().__init__(message)
+        self.reason = reason
+
+
+@dataclass
+class GraphAnswer:
+    """A goal's answer: ``status`` (``succeeded``, ``aborted``, ``canceled``), the server's
+    ``stop_reason`` and ``detail``, ``result`` (a :class:`~lca_ros.core.result.SolveResult`, None when
+    no solve finished), ``closed_loop`` (the executed run's summary, None without execution),
+    ``verified`` (the signature: True, False, or None without a key) and the raw ``message``."""
+
+    status: str
+    stop_reason: str
+    detail: str
+    result: object
+    closed_loop: dict | None
+    verified: bool | None
+    message: object
+
+
+_STATUS = {4: "succeeded", 5: "canceled", 6: "aborted"}  # action_msgs/GoalStatus
+
+
+def _bare(text: str) -> str:
+    """A signed String's data without its tag (what a reader without the key sees)."""
+    return text.rpartition(TAG_SEP)[0] if TAG_SEP in text else text
+
+
+class GraphClient:
+    """A client of the serving graph in ``namespace`` (see the module docstring)."""
+
+    def __init__(self, namespace: str = NAMESPACE, node=None, server_timeout: float = 10.0) -> None:
+        from lca_msgs.action import Solve  # noqa: PLC0415  (generated with the messages)
+        from rclpy.action import ActionClient  # noqa: PLC0415  (rclpy only where a client runs)
+
+        self.namespace, self.server_timeout = namespace, float(server_timeout)
+        self.Solve = Solve
+        self.key = key_from_env()
+        self._own = node is None
+        if self._own:
+            self._node = RosNode(f"/lca_client_{os.getpid()}_{secrets.token_hex(3)}")
+            rclpy_node = self._node.rclpy_node
+        else:
+            self._node, rclpy_node = None, getattr(node, "rclpy_node", node)
+        self.action = ActionClient(rclpy_node, Solve, full_name("solve", namespace))
+        string = message_class("std_msgs/msg/String")
+        self._info = None
+        self._rejections: dict[str, str] = {}
+        info, rej = TOPICS["server_info"], TOPICS["solve_rejected"]
+        self._subs = [
+            rclpy_node.create_subscription(string, full_name(info.name, namespace), self._on_info,
+                                           to_rclpy(info.reader)),
+            rclpy_node.create_subscription(string, full_name(rej.name, namespace), self._on_rejected,
+                                           to_rclpy(rej.reader)),
+        ]
+
+    # ---- plumbing ------------------------------------------------------------------------------
+    def __enter__(self) -> "GraphClient":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        if self._own and self._node is not None:
+            self.action.destroy()
+            self._node.shutdown()
+            self._node = None
+
+    def _spin(self, period: float = 0.02) -> None:
+        if self._own:
+            self._node.spin_once(period)
+        else:
+            time.sleep(period)
+
+    def _wait(self, done, timeout: float | None, what: str, server_check: bool = False):
+        """Spin until ``done()``; NoServer / ServerLost after ``timeout`` or when the server left."""
+        t0 = time.monotonic()
+        absent_since = None
+        while not done():
+            now = time.monotonic()
+            if server_check:
+                if self.action.server_is_ready():
+                    absent_since = None
+                elif absent_since is None:
+                    absent_since = now
+                elif now - absent_since > 2.0:
+                    raise ServerLost(f"the server {full_name('solve', self.namespace)} left the graph {what}")
+            if timeout is not None and now - t0 > timeout:
+                raise (ServerLost if server_check else NoServer)(
+                    f"no answer from {full_name('solve', self.namespace)} {what} within {timeout:g} s")
+            self._spin()
+
+    def _on_info(self, msg) -> None:
+        data = msg.data
+        tag_ok = None
+        if self.key is not None:
+            tag_ok = TAG_SEP in data
+        try:
+            self._info = {**json.loads(_bare(data)), "signed": tag_ok}
+        except ValueError:
+            pass
+
+    def _on_rejected(self, msg) -> None:
+        try:
+            d = json.loads(_bare(msg.data))
+            self._rejections[str(d["goal"])] = str(d["reason"])
+        except (ValueError, KeyError, TypeError):
+            pass
+
+    # ---- the server ----------------------------------------------------------------------------
+    def wait_for_server(self, timeout: float | None = None) -> None:
+        """Until the Solve action server is there (NoServer after ``timeout``, default ``server_timeout``)."""
+        timeout = self.server_timeout if timeout is None else timeout
+        self._wait(self.action.server_is_ready, timeout, "(its Solve action)")
+
+    def server_info(self, timeout: float | None = None) -> dict:
+        """The server's latched ``server_info`` (scenario, settings, settings_hash, host, ...)."""
+        timeout = self.server_timeout if timeout is None else timeout
+        self._wait(lambda: self._info is not None, timeout, "(its server_info)")
+        return dict(self._info)
+
+    # ---- goals ---------------------------------------------------------------------------------
+    def goal(self, x0=None, goal=None, execute: bool = False, max_iters: int = 0, tol: float = 0.0,
+             deadline: float | None = None):
+        """The ``Solve.Goal`` of these values (``deadline`` in seconds from acceptance; None: none)."""
+        g = self.Solve.Goal()
+        g.x0 = [] if x0 is None else [float(v) for v in np.ravel(x0)]
+        g.goal = [] if goal is None else [float(v) for v in np.ravel(goal)]
+        g.execute, g.max_iters, g.tol = bool(execute), int(max_iters), float(tol)
+        if deadline:
+            g.deadline.sec = int(deadline)
+            g.deadline.nanosec = int(round((float(deadline) - int(deadline)) * 1e9))
+        return g
+
+    def send(self, goal, on_feedback=None, timeout: float | None = None):
+        """Send ``goal`` (a ``Solve.Goal``); the accepted goal's handle. GoalRejected with the reason."""
+        from ..nodes.server import goal_digest  # noqa: PLC0415  (the server's digest of a goal)
+
+        self.wait_for_server(timeout)
+        cb = None if on_feedback is None else (lambda m: on_feedback(m.feedback))
+        future = self.action.send_goal_async(goal, feedback_callback=cb)
+        self._wait(future.done, self.server_timeout if timeout is None else timeout, "to the goal",
+                   server_check=True)
+        handle = future.result()
+        if not handle.accepted:
+            digest = goal_digest(goal)
+            deadline = time.monotonic() + 1.0
+            while digest not in self._rejections and time.monotonic() < deadline:
+                self._spin()
+            reason = self._rejections.get(digest)
+            raise GoalRejected(f"{full_name('solve', self.namespace)} rejected the goal: {reason or 'no reason given'}",
+                               reason)
+        return handle
+
+    def result(self, handle, problem=None, timeout: float | None = None) -> GraphAnswer:
+        """Wait for the answer of goal ``handle`` (ServerLost when its server leaves; after
+        ``timeout`` s, default none)."""
+        future = handle.get_result_async()
+        self._wait(future.done, timeout, "while the goal was under way", server_check=True)
+        return self.answer(future.result().status, future.result().result, problem)
+
+    def cancel(self, handle, timeout: float = 5.0) -> None:
+        """Cancel goal ``handle`` (its result then says ``canceled``)."""
+        future = handle.cancel_goal_async()
+        self._wait(future.done, timeout, "to the cancel request", server_check=True)
+
+    def solve(self, x0=None, goal=None, execute: bool = False, on_feedback=None, max_iters: int = 0,
+              tol: float = 0.0, deadline: float | None = None, problem=None,
+              timeout: float | None = None) -> GraphAnswer:
+        """One goal, start to answer: from ``x0`` (None: the plant's state now) to ``goal`` (its
+        coordinates; None: the scenario's), executed in closed loop when ``execute``; ``problem``
+        (the scenario's :class:`~lca_ros.core.problem.Problem`) turns the answer into a
+        :class:`~lca_ros.core.result.SolveResult`."""
+        handle = self.send(self.goal(x0, goal, execute, max_iters, tol, deadline), on_feedback, timeout)
+        return self.result(handle, problem, timeout)
+
+    def answer(self, status: int, msg, problem=None) -> GraphAnswer:
+        """A result message as a :class:`GraphAnswer`."""
+        from ..nodes.protocol import parse_solve_result  # noqa: PLC0415  (messages -> arrays)
+        from ..nodes.server import result_scope  # noqa: PLC0415  (what a signature is bound to)
+
+        verified = None
+        if self.key is not None:
+            signature, msg.signature = msg.signature, ""
+            verified = bool(signature) and Authenticator(self.key).tag(msg, result_scope(self.namespace)) == signature
+            msg.signature = signature
+        result = None
+        if problem is not None and len(msg.trajectory.x) and len(msg.dual.v):
+            result = parse_solve_result(msg, problem)
+        closed = json.loads(msg.closed_loop) if msg.closed_loop else None
+        return GraphAnswer(_STATUS.get(int(status), str(status)), msg.stop_reason, msg.detail, result, closed,
+                           verified, msg)
