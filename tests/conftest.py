@@ -50,6 +50,14 @@ def processes():
     group.stop_all()
 
 
+@pytest.fixture(scope="module")
+def module_processes():
+    """:func:`processes` for a module's shared processes (a serving graph its tests share)."""
+    group = ProcessGroup()
+    yield group
+    group.stop_all()
+
+
 class ColconInstall:
     """A plain ``colcon build`` of the two packages in a temporary workspace (:func:`colcon_install`),
     or why there is none (``missing``)."""

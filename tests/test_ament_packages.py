@@ -42,7 +42,7 @@ def test_ros2_run_entry_points_resolve():
     kw = _setup_kwargs()
     assert kw["name"] == "lca_ros"
     scripts = dict(s.replace(" ", "").split("=") for s in kw["entry_points"]["console_scripts"])
-    assert {"planner", "tracker", "dual", "plant"} <= set(scripts)
+    assert {"planner", "tracker", "dual", "plant", "manager"} <= set(scripts)
     for target in scripts.values():
         module, func = target.split(":")
         assert callable(getattr(importlib.import_module(module), func))
@@ -63,7 +63,7 @@ def test_the_launch_file_starts_every_node_and_describes_every_argument():
     tree = ast.parse((REPO / "ament/lca_ros/launch/lca.launch.py").read_text())
     table = next(n.value for n in tree.body if isinstance(n, ast.Assign) and n.targets[0].id == "ARGUMENTS")
     args = {ast.literal_eval(row.elts[0]): ast.literal_eval(row.elts[2]) for row in table.elts}  # name: description
-    assert {"scenario", "ic", "seed", "mpc", "namespace", "params_file", "set"} <= set(args)
+    assert {"scenario", "ic", "seed", "mpc", "namespace", "params_file", "set", "serve"} <= set(args)
     assert all(args.values())
     imports = {a.name for n in tree.body if isinstance(n, ast.ImportFrom) and n.module == "lca_ros.graph.topics"
                for a in n.names}

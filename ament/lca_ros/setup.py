@@ -47,6 +47,7 @@ setup(
         "dual = lca_ros.cli:ros2_run_dual",
         "plant = lca_ros.cli:ros2_run_plant",
         "robot = lca_ros.cli:ros2_run_robot",
+        "manager = lca_ros.cli:ros2_run_manager",
         "lca-ros = lca_ros.cli:main",
     ]},
 )

@@ -17,12 +17,12 @@ import time
 
 from ..graph.liveliness import Watch, watched_by
 from ..graph.node import RosNode
-from ..graph.topics import LAUNCHER, NAMESPACE, NODES, node_name
+from ..graph.topics import LAUNCHER, MANAGER, NAMESPACE, NODES, node_name
 from .launcher import DEFAULT_STARTUP_TIMEOUT, GraphError, _message_key, _signals, _start_nodes, preflight
 from .manager import LifecycleError, LifecycleManager
 from .processes import NodeProcesses
 
-__all__ = ["serve"]
+__all__ = ["manage", "serve"]
 
 
 def serve(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = None, mpc: bool = False,
@@ -73,9 +73,7 @@ def serve(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = None
                          f"logs in {plan.log_dir}")
             if on_ready is not None:
                 on_ready(procs.pids())
-            while timeout is None or time.monotonic() - up < timeout:
-                node.spin_once(0.1)
-                check()
+            _hold(node, check, timeout)
         except KeyboardInterrupt:
             if verbose:
                 log.info("stopping: deactivating and shutting down the nodes")
@@ -83,5 +81,42 @@ def serve(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = None
             if manager is not None and procs.died() is None:
                 manager.check = died
                 manager.bring_down(3.0)
+            node.shutdown()
+    return 0
+
+
+def _hold(node, check, timeout: float | None) -> None:
+    """Spin ``node`` until ``check()`` raises (a signal: KeyboardInterrupt) or ``timeout`` s pass."""
+    up = time.monotonic()
+    while timeout is None or time.monotonic() - up < timeout:
+        node.spin_once(0.1)
+        check()
+
+
+def manage(namespace: str = NAMESPACE, startup_timeout: float = DEFAULT_STARTUP_TIMEOUT,
+           timeout: float | None = None) -> int:
+    """``lca-ros manage`` (``ros2 run lca_ros manager``; the launch file's ``serve:=true``): bring the
+    managed nodes of the graph in ``namespace`` to active, hold them there until SIGINT/SIGTERM
+    (or ``timeout``), then deactivate and shut them down; 0. GraphError for a node that fails or
+    misses a transition at start-up (the nodes are someone else's processes: it starts none)."""
+    from ..graph.auth import key_from_env  # noqa: PLC0415  (the graph's key, where the nodes have one)
+    from ..graph.node import check_namespace  # noqa: PLC0415  (as launch checks it)
+
+    check_namespace(namespace)
+    with _signals() as stop:
+        node = RosNode(node_name(MANAGER, namespace), key=key_from_env())
+        log = node.get_logger()
+        manager = LifecycleManager(node, [node_name(r, namespace) for r in NODES], node.spin_once, stop.check)
+        try:
+            manager.bring_up(startup_timeout)
+            log.info(f"every node of {namespace} is active: serving {namespace.rstrip('/')}/solve")
+            _hold(node, stop.check, timeout)
+        except LifecycleError as e:
+            raise GraphError(f"start-up: {e}", node=e.node) from None
+        except KeyboardInterrupt:
+            log.info("stopping: deactivating and shutting down the nodes")
+        finally:
+            manager.check = lambda: None
+            manager.bring_down(3.0)
             node.shutdown()
     return 0

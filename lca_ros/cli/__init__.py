@@ -102,5 +102,10 @@ def ros2_run_robot() -> int:
     return _ros2_run("robot")
 
 
+def ros2_run_manager() -> int:
+    """``ros2 run lca_ros manager [--namespace NS]`` = ``lca-ros manage ...`` (the launch file's serve:=true)."""
+    return main(["manage", *sys.argv[1:]])
+
+
 if __name__ == "__main__":
     sys.exit(main())

@@ -1,5 +1,5 @@
-"""The graph commands of ``lca-ros``: ``run``, ``launch``, ``topic list|echo|hz``, ``node list|info``,
-``param list|get|set|dump``.
+"""The graph commands of ``lca-ros``: ``run``, ``launch`` (``--serve``), ``manage``, ``topic list|echo|hz``,
+``node list|info``, ``param list|get|set|dump``.
 
 Exit codes as ``lca-ros solve``: 0 converged, 3 not converged, 2 bad input, 1 a node failed.
 """
@@ -20,8 +20,8 @@ from .common import (
     positive_seconds,
 )
 
-__all__ = ["MPC_MODES", "add_commands", "add_mpc_mode", "cmd_launch", "cmd_node", "cmd_param", "cmd_run",
-           "cmd_topic", "foxglove_options", "with_mpc_mode"]
+__all__ = ["MPC_MODES", "add_commands", "add_mpc_mode", "cmd_launch", "cmd_manage", "cmd_node", "cmd_param",
+           "cmd_run", "cmd_serve", "cmd_topic", "foxglove_options", "with_mpc_mode"]
 
 
 MPC_MODES = ("shrinking", "receding")
@@ -104,6 +104,23 @@ def cmd_serve(args) -> int:
                      startup_timeout=args.startup_timeout, log_dir=args.log_dir, verbose=not args.quiet,
                      nodes=args.nodes, namespace=args.namespace, params_file=args.params_file, ros_args=args.ros_args,
                      timeout=args.timeout)
+    except GraphError as e:
+        print(f"lca-ros: error: {e}", file=sys.stderr)
+        return e.code
+
+
+def cmd_manage(args) -> int:
+    """``lca-ros manage``: the lifecycle manager of a serving graph whose nodes run elsewhere."""
+    from ..api.launcher import GraphError  # noqa: PLC0415  (a command loads what it runs)
+    from ..api.serving import manage  # noqa: PLC0415  (a command loads what it runs)
+    from ..graph.node import check_namespace  # noqa: PLC0415  (a command loads what it runs)
+
+    try:
+        check_namespace(args.namespace)
+    except ValueError as e:
+        raise CliError(str(e)) from None
+    try:
+        return manage(args.namespace, args.startup_timeout, args.timeout)
     except GraphError as e:
         print(f"lca-ros: error: {e}", file=sys.stderr)
         return e.code
@@ -224,6 +241,14 @@ def add_commands(sub) -> None:
                    help="start only these nodes here and await the others (`lca-ros run`, e.g. on another "
                         "machine; the launcher logs their command lines)")
     p.set_defaults(func=cmd_launch)
+
+    p = sub.add_parser("manage", help="bring a serving graph's managed nodes (lca-ros run NODE ... --serve) to "
+                       "active and hold them there until Ctrl-C, as nav2's lifecycle_manager")
+    p.add_argument("--namespace", default=NAMESPACE, metavar="NS", help=f"the graph's namespace (default {NAMESPACE})")
+    p.add_argument("--startup-timeout", type=positive_seconds, default=180.0,
+                   help="seconds for the nodes' lifecycle services and each transition")
+    p.add_argument("--timeout", type=positive_seconds, default=None, help="hold the graph this long, then stop it")
+    p.set_defaults(func=cmd_manage)
 
     p = sub.add_parser("topic", help="topic introspection (list, echo, hz)")
     tsub = p.add_subparsers(dest="topic_command", required=True)

@@ -14,6 +14,7 @@ from .common import (
     load_starts,
     parse_ic,
     parse_set,
+    positive_seconds,
 )
 
 __all__ = ["add_commands", "cmd_scenarios", "cmd_solve", "solve_many"]
@@ -33,6 +34,10 @@ def cmd_solve(args) -> int:
 
     ic = parse_ic(args.ic)
     overrides = parse_set(args.set)
+    if args.graph is not None:  # the starts as goals to a serving graph
+        from .client import solve_on_graph  # noqa: PLC0415  (a command loads what it runs)
+
+        return solve_on_graph(args, ic, overrides)
     if isinstance(ic, range) or args.x0_file:
         return solve_many(args, ic, overrides)
     spec = api.resolve(args.scenario, ic=ic, seed=args.seed, overrides=overrides)
@@ -93,8 +98,15 @@ def _print_batch(summaries: list[dict], labels: list[int], label: str, elapsed: 
 
 def add_commands(sub) -> None:
     """``scenarios`` and ``solve``."""
+    from ..graph.topics import NAMESPACE  # noqa: PLC0415  (a command loads what it runs)
+
     sub.add_parser("scenarios", help="list the built-in scenarios").set_defaults(func=cmd_scenarios)
     p = sub.add_parser("solve", help="solve one problem in-process (or a batch of starts: --ic A:B, --x0-file)")
     add_problem_args(p, ic_range=True)
     p.add_argument("--method", default="admm", choices=["admm", "ilqr"])
+    p.add_argument("--graph", nargs="?", const=NAMESPACE, default=None, metavar="NS",
+                   help=f"send the start(s) as Solve goals to the serving graph in namespace NS (default {NAMESPACE}; "
+                        "lca-ros launch SCENARIO --serve) instead of solving in-process")
+    p.add_argument("--graph-timeout", type=positive_seconds, default=10.0, metavar="S",
+                   help="with --graph: seconds to wait for the server")
     p.set_defaults(func=cmd_solve)

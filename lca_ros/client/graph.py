@@ -78,6 +78,8 @@ class GraphAnswer:
 
 
 _STATUS = {4: "succeeded", 5: "canceled", 6: "aborted"}  # action_msgs/GoalStatus
+#: A server whose action has been gone from the graph this long is lost (a goal's wait ends).
+LOST_AFTER_S = 2.0
 
 
 def _bare(text: str) -> str:
@@ -104,6 +106,7 @@ class GraphClient:
         self.action = ActionClient(rclpy_node, Solve, full_name("solve", namespace))
         string = message_class("std_msgs/msg/String")
         self._info = None
+        self._absent_since = None
         self._rejections: dict[str, str] = {}
         info, rej = TOPICS["server_info"], TOPICS["solve_rejected"]
         self._subs = [
@@ -126,25 +129,33 @@ class GraphClient:
             self._node.shutdown()
             self._node = None
 
-    def _spin(self, period: float = 0.02) -> None:
+    def spin(self, period: float = 0.02) -> None:
+        """Run the client's own node for ``period`` s (a caller's node: just wait; its executor runs it)."""
         if self._own:
             self._node.spin_once(period)
         else:
             time.sleep(period)
 
+    _spin = spin
+
+    def check_server(self, what: str) -> None:
+        """ServerLost once the action server has been absent from the graph for :data:`LOST_AFTER_S`."""
+        now = time.monotonic()
+        if self.action.server_is_ready():
+            self._absent_since = None
+        elif self._absent_since is None:
+            self._absent_since = now
+        elif now - self._absent_since > LOST_AFTER_S:
+            raise ServerLost(f"the server {full_name('solve', self.namespace)} left the graph {what}")
+
     def _wait(self, done, timeout: float | None, what: str, server_check: bool = False):
         """Spin until ``done()``; NoServer / ServerLost after ``timeout`` or when the server left."""
         t0 = time.monotonic()
-        absent_since = None
+        self._absent_since = None
         while not done():
             now = time.monotonic()
             if server_check:
-                if self.action.server_is_ready():
-                    absent_since = None
-                elif absent_since is None:
-                    absent_since = now
-                elif now - absent_since > 2.0:
-                    raise ServerLost(f"the server {full_name('solve', self.namespace)} left the graph {what}")
+                self.check_server(what)
             if timeout is not None and now - t0 > timeout:
                 raise (ServerLost if server_check else NoServer)(
                     f"no answer from {full_name('solve', self.namespace)} {what} within {timeout:g} s")

@@ -36,13 +36,15 @@ from .qos import (
     QoSProfile,
 )
 
-__all__ = ["BASE_FRAME", "FRAME", "LAUNCHER", "NAMESPACE", "NODES", "ROBOT", "TOPICS", "Topic", "alive_topic",
-           "bridged", "full_name", "node_name", "recorded"]
+__all__ = ["BASE_FRAME", "FRAME", "LAUNCHER", "MANAGER", "NAMESPACE", "NODES", "ROBOT", "TOPICS", "Topic",
+           "alive_topic", "bridged", "full_name", "node_name", "recorded"]
 
 NAMESPACE = "/lca"
 #: The layer nodes and the plant, by role (their node names in the namespace).
 NODES = ("planner", "tracker", "dual", "plant")
 LAUNCHER = "launcher"
+#: The lifecycle manager of a serving graph under ``ros2 launch ... serve:=true`` (``lca-ros manage``).
+MANAGER = "lifecycle_manager"
 #: The frame of every stamped message and path.
 FRAME = "map"
 #: The stand-in robot (``lca-ros run robot unicycle``): not a node of the graph, a robot's stand-in.

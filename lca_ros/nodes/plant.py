@@ -87,6 +87,7 @@ class PlantNode:
         self.sub_goal = node.subscription(TOPICS["goal"], self.on_goal)
         self.sub_goal_pose = node.subscription(TOPICS["/goal_pose"], self.on_goal)  # RViz's 2D Goal Pose
         self.stepping = not serve  # serving: the loop steps only while a goal executes
+        self.tol = 0.0  # the solves' tolerance (0: the dual node's; serving: the executing goal's)
         self.server = None
         if serve:
             from .server import SolveServer  # noqa: PLC0415  (rclpy.action only where it serves)
@@ -119,10 +120,12 @@ class PlantNode:
             self.node.get_logger().info("solver nodes ready: requesting the first solve")
             self.request(self.loop.ask())
 
-    def request(self, ask: SolveAsk | None, tol: float = 0.0) -> None:
+    def request(self, ask: SolveAsk | None) -> None:
+        """Publish the loop's ``ask`` (serving: with the executing goal's ``tol``)."""
         if ask is not None:
             self.pub_req.publish(request_msg(ask.solve_id, ask.x0, self.problem.m, ask.u_init, ask.goal, ask.shift,
-                                             ask.max_iterations, ask.deadline, ask.start_step, self.graph_id, tol))
+                                             ask.max_iterations, ask.deadline, ask.start_step, self.graph_id,
+                                             self.tol))
 
     def cancel(self, solve_id: int) -> None:
         """Every layer node ends solve ``solve_id`` now (a canceled or aborted goal's)."""

@@ -209,12 +209,17 @@ class SolveServer:
             self.queue.serve()
             self.node.get_logger().info(f"serving {self.info['action']} ({self.info['scenario']})")
             return
-        was_serving = self.queue.why_not is None
+        was_serving, executing = self.queue.why_not is None, self.queue.executing
         aborted = self.queue.stop_serving(why)
         if was_serving:
             self.node.get_logger().warn(f"not serving: {why}")
         for goal_id in aborted:
-            self.abort(self.runs[goal_id], why)
+            run = self.runs[goal_id]
+            if goal_id == executing:
+                self.stop(run, "aborted", why)
+            else:  # waiting: never executed, its result delivered now
+                run.end("aborted", why)
+                run.handle.execute()
 
     def health(self) -> Health:
         h = Health(values={"state": self.node.lifecycle_state, "serving": self.queue.why_not or "yes",
@@ -267,13 +272,6 @@ class SolveServer:
             run.end("canceled", "canceled by a client before it started")
             handle.execute()
         return CancelResponse.ACCEPT
-
-    def abort(self, run: GoalRun, why: str) -> None:
-        if run is self.current() or run.solve_id is not None:
-            self.stop(run, "aborted", why)
-        else:
-            run.end("aborted", why)
-            run.handle.execute()
 
     def stop(self, run: GoalRun, outcome: str, why: str) -> None:
         """Stop the executing goal's solve (every layer node ends it now) and execution (a robot stands)."""
@@ -329,7 +327,8 @@ class SolveServer:
         plant.path = [plant.positions_of(loop.x)]
         ask = loop.ask(max_iterations=run.max_iters, deadline=left)
         run.solve_id, run.t_request = ask.solve_id, time.monotonic()
-        plant.request(ask, tol=run.tol)
+        plant.tol = run.tol  # this goal's solves, its MPC re-solves too
+        plant.request(ask)
 
     # ---- what the graph says ---------------------------------------------------------------------
     def on_dual(self, msg) -> None:

@@ -32,7 +32,7 @@ def test_rclpy_bytes_equal_rosbags_serialization():
     v = np.linspace(-1.0, 2.0, 9)
     fields = dict(solve_id=2**40 + 3, iteration=7, horizon=2, ref_dim=3, input_dim=0, rho=0.375,
                   primal_residual=1e-3, dual_residual=2e-5, converged=True, finished=False, tracker_iterations=2,
-                  oracle_calls=11)
+                  oracle_calls=11, stop_reason="converged")
     theirs = bytes(store.serialize_cdr(T(header=H(stamp=Tm(sec=0, nanosec=0), frame_id="map"), v=v,
                                          w=np.zeros(0), **fields), "lca_msgs/msg/Dual"))
     ours = serialize_message(D(header=message_class("std_msgs/msg/Header")(frame_id="map"), v=to_field(v), **fields))

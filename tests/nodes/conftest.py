@@ -58,6 +58,16 @@ def cli(processes):
     return start
 
 
+@pytest.fixture(scope="module")
+def module_cli(module_processes):
+    """:func:`cli` for processes a module's tests share (stopped, SIGINT, after its last test)."""
+    def start(*args: str):
+        return module_processes.start([sys.executable, "-m", "lca_ros", *args], env=child_env(), cwd=REPO,
+                                      stop_signal=signal.SIGINT)
+
+    return start
+
+
 @pytest.fixture
 def run_cli():
     """Run ``python -m lca_ros ARGS...`` to completion; returns the CompletedProcess."""
@@ -93,7 +103,7 @@ def wait_stderr(proc, pattern: str, timeout: float = 180.0, lines: list | None =
     raise AssertionError(f"no line matching {pattern!r}; stderr so far:\n{''.join(seen)}")
 
 
-@pytest.fixture(name="wait_stderr")
+@pytest.fixture(name="wait_stderr", scope="session")
 def wait_stderr_fixture():
     return wait_stderr
 

@@ -1,5 +1,5 @@
 """ros2 launch lca_ros lca.launch.py [scenario:=unicycle] [ic:=0] [seed:=0] [mpc:=false] [namespace:=/lca]
-[params_file:=FILE] [set:='KEY=VALUE ...'] [log_level:=info]
+[params_file:=FILE] [set:='KEY=VALUE ...'] [log_level:=info] [serve:=false]
 
 The same four processes as `lca-ros launch` (planner, tracker, dual, plant: `ros2 run lca_ros ROLE SCENARIO
 --ic IC --seed SEED [--set KEY=VALUE ...]`), as launch_ros Nodes in `namespace`, each loading `params_file`
@@ -9,6 +9,11 @@ and exits (exit_when_done); its exit ends the launch. A node that fails (e.g. `s
 exits 2) ends it too, through an OnProcessExit handler that raises with the node's last line, so that
 `ros2 launch` exits 1 (launch does not forward a child's exit code). `lca-ros launch` adds the launcher's
 collection of the answer (JSON, fault reports), which this file leaves out.
+
+serve:=true: a serving graph instead. The four nodes are managed (`--serve`: rclpy LifecycleNodes) and a
+fifth process, the lifecycle manager (`ros2 run lca_ros manager`, node `lifecycle_manager` in the namespace),
+configures and activates them, as nav2's lifecycle_manager does; the plant then serves the Solve action
+(`ros2 action send_goal NS/solve lca_msgs/action/Solve ...`) until Ctrl-C, and nothing exits by itself.
 """
 
 import shlex
@@ -20,7 +25,7 @@ from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
-from lca_ros.graph.topics import NAMESPACE, NODES
+from lca_ros.graph.topics import MANAGER, NAMESPACE, NODES
 
 #: name, default, description of every argument
 ARGUMENTS = (
@@ -33,6 +38,8 @@ ARGUMENTS = (
     ("set", "", "--set values for every node, space-separated KEY=VALUE pairs (ADMM options, horizon, x0, goal, "
                 "system and plant parameters), e.g. set:='tol=1e-3 noise_std=0.02'"),
     ("log_level", "info", "the nodes' log level (--log-level): debug, info, warn, error"),
+    ("serve", "false", "a serving graph: managed nodes brought to active by a lifecycle manager, the plant serving "
+                       "the Solve action until Ctrl-C (false: one problem, the launch ends with the plant)"),
 )
 
 
@@ -78,15 +85,22 @@ def _graph(context):
         argv += ["--set", pair]
     files = [value["params_file"]] if value["params_file"] else []
     mpc = value["mpc"].lower() in ("true", "1", "yes")
+    serve = value["serve"].lower() in ("true", "1", "yes")
     last: dict = {}
     for role in NODES:
         node = Node(package="lca_ros", executable=role, name=role, namespace=value["namespace"], output="screen",
-                    arguments=argv + (["--mpc"] if role == "plant" and mpc else []),
-                    parameters=files + ([{"exit_when_done": True}] if role == "plant" else []),
+                    arguments=argv + (["--mpc"] if role == "plant" and mpc else []) + (["--serve"] if serve else []),
+                    parameters=files + ([{"exit_when_done": True}] if role == "plant" and not serve else []),
                     ros_arguments=["--log-level", value["log_level"]])
         actions += [node,
                     RegisterEventHandler(OnProcessIO(target_action=node, on_stderr=_remember(role, last))),
                     RegisterEventHandler(OnProcessExit(target_action=node, on_exit=_on_exit(role, last)))]
+    if serve:
+        manager = Node(package="lca_ros", executable="manager", name=MANAGER, namespace=value["namespace"],
+                       output="screen", arguments=["--namespace", value["namespace"]])
+        actions += [manager,
+                    RegisterEventHandler(OnProcessIO(target_action=manager, on_stderr=_remember(MANAGER, last))),
+                    RegisterEventHandler(OnProcessExit(target_action=manager, on_exit=_on_exit(MANAGER, last)))]
     return actions
 
 

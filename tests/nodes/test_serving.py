@@ -1,0 +1,290 @@
+"""The serving graph on real processes: ``lca-ros launch SCENARIO --serve``, its Solve action through
+:class:`lca_ros.client.GraphClient` and ``lca-ros solve --graph``, cancel, the queue, malformed goals,
+the lifecycle (driven through the lifecycle_msgs services), /diagnostics, a robot, and Ctrl-C."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import time
+
+import numpy as np
+import pytest
+
+from lca_ros import api
+from lca_ros.client import GoalRejected, GraphClient
+
+pytestmark = [pytest.mark.graph, pytest.mark.timeout(420)]
+
+#: a solve that runs to max_iters (1000 ADMM iterations: seconds through the graph)
+LONG = dict(tol=1e-300)
+
+
+class Serving:
+    """A serving graph started by ``lca-ros launch ... --serve`` in namespace ``ns``, and a client."""
+
+    def __init__(self, cli, wait_stderr, ns: str, *args: str) -> None:
+        self.ns = ns
+        self.pids: dict = {}
+        self.proc = cli("launch", *args, "--serve", "--namespace", ns)
+        self.lines: list = []
+        wait_stderr(self.proc, r"serving .* after", timeout=240, lines=self.lines)
+        self.client = GraphClient(ns, server_timeout=30)
+
+    def close(self) -> None:
+        self.client.close()
+
+
+def reference(ic: int, **overrides):
+    spec = api.resolve("unicycle", ic=ic, overrides={"fused": False, **overrides})
+    return spec, api.solve(spec)
+
+
+@pytest.fixture(scope="module")
+def graph(module_cli, wait_stderr):
+    """One serving unicycle graph for the tests that leave it as they found it."""
+    g = Serving(module_cli, wait_stderr, "/srv", "unicycle")
+    yield g
+    g.close()
+
+
+def answer_of(g, ic: int, **kw):
+    spec = api.resolve("unicycle", ic=ic)
+    return g.client.solve(spec.problem.x0, problem=spec.problem, **kw)
+
+
+def test_starts_in_a_row_equal_the_layered_solve_and_do_not_depend_on_the_goal_before(graph):
+    answers = {}
+    for ic in (3, 5, 3):  # ic 3 again after 5: the same answer
+        a = answer_of(graph, ic)
+        assert a.status == "succeeded" and a.stop_reason == "converged"
+        _, ref = reference(ic)
+        assert a.result.iterations == ref.iterations
+        assert np.max(np.abs(a.result.x - ref.x)) <= 1e-9 and np.max(np.abs(a.result.u - ref.u)) <= 1e-9
+        assert a.result.oracle_calls == ref.oracle_calls
+        answers.setdefault(ic, []).append(a.result.x)
+    assert np.array_equal(answers[3][0], answers[3][1])
+
+
+def test_the_cli_prints_what_the_in_process_solve_prints(graph, run_cli):
+    out = run_cli("solve", "unicycle", "--graph", graph.ns, "--ic", "2", "--json")
+    assert out.returncode == 0, out.stderr
+    mine = json.loads(out.stdout)
+    ref = json.loads(run_cli("solve", "unicycle", "--ic", "2", "--set", "fused=false", "--json").stdout)
+    assert set(mine) == set(ref)
+    for k in ("converged", "stop_reason", "admm_iterations", "oracle_calls", "success", "method", "scenario"):
+        assert mine[k] == ref[k], k
+    assert np.max(np.abs(np.asarray(mine["x"]) - np.asarray(ref["x"]))) <= 1e-9
+    assert "unverified (no LCA_ROS_KEY_FILE)" in out.stderr and "lca-ros: unicycle:" in out.stderr  # progress
+    batch = run_cli("solve", "unicycle", "--graph", graph.ns, "--ic", "0:3", "--set", "tol=1e-3")
+    assert batch.returncode == 0 and "3 starts, 3 converged" in batch.stdout, batch.stderr
+    other = run_cli("solve", "unicycle", "--graph", graph.ns, "--set", "rho=3")
+    assert other.returncode == 2 and "rho: 3" in other.stderr, other.stderr
+    none = run_cli("solve", "unicycle", "--graph", "/nobody", "--graph-timeout", "2")
+    assert none.returncode == 1 and "no answer from /nobody/solve" in none.stderr
+
+
+def test_an_executed_goal_runs_the_closed_loop(graph):
+    a = answer_of(graph, 1, execute=True)
+    assert a.status == "succeeded" and a.closed_loop["success"] and a.closed_loop["steps"] == 20
+    spec, ref = reference(1)
+    assert np.max(np.abs(a.result.x - ref.x)) <= 1e-9
+    # the in-process closed loop of the same solution: the same figures
+    loop = api.closed_loop(spec, ref)
+    assert abs(loop["terminal_error"] - a.closed_loop["terminal_error"]) <= 1e-9
+
+
+def test_cancel_mid_solve_then_a_new_goal(graph):
+    feedback = []
+    spec = api.resolve("unicycle", ic=4)
+    handle = graph.client.send(graph.client.goal(spec.problem.x0, **LONG), on_feedback=feedback.append)
+    deadline = time.monotonic() + 60
+    while not any(f.iteration >= 5 for f in feedback) and time.monotonic() < deadline:
+        graph.client.spin()
+    assert any(f.iteration >= 5 for f in feedback), "no feedback past iteration 5"
+    t0 = time.monotonic()
+    graph.client.cancel(handle)
+    a = graph.client.result(handle, spec.problem, timeout=30)
+    assert a.status == "canceled" and a.stop_reason == "canceled" and time.monotonic() - t0 < 5
+    assert max(f.iteration for f in feedback) < 1000
+    b = answer_of(graph, 4)  # the graph is ready for the next goal, and its answer is its own
+    _, ref = reference(4)
+    assert b.status == "succeeded" and b.result.iterations == ref.iterations
+    assert np.max(np.abs(b.result.x - ref.x)) <= 1e-9
+
+
+def test_the_queue_is_bounded_and_each_client_gets_its_own_answers(graph):
+    spec = api.resolve("unicycle", ic=0)
+    handles = [graph.client.send(graph.client.goal(spec.problem.x0, **LONG))]
+    handles += [graph.client.send(graph.client.goal(api.resolve("unicycle", ic=k).problem.x0)) for k in range(8)]
+    with pytest.raises(GoalRejected) as e:
+        graph.client.send(graph.client.goal(spec.problem.x0))
+    assert e.value.reason.startswith("queue_full"), e.value.reason
+    graph.client.cancel(handles[0])
+    answers = [graph.client.result(h, api.resolve("unicycle", ic=k).problem, timeout=120)
+               for k, h in enumerate(handles[1:])]
+    for k, a in enumerate(answers):  # FIFO after the canceled one, each its own start's answer
+        _, ref = reference(k)
+        assert a.status == "succeeded" and a.result.iterations == ref.iterations, k
+        assert np.max(np.abs(a.result.x - ref.x)) <= 1e-9
+
+
+@pytest.mark.parametrize("goal, reason", [
+    (dict(x0=[0.0, 0.0]), "x0 has 2 values, the state is 3-D"),
+    (dict(x0=[0.0, float("nan"), 0.0]), "x0 is not finite"),
+    (dict(goal=[1e9, 0.0]), "goal [1000000000.0, 0.0]"),
+    (dict(tol=-1.0), "tol must be a finite number >= 0"),
+])
+def test_a_malformed_goal_is_rejected_with_its_reason(graph, goal, reason):
+    with pytest.raises(GoalRejected) as e:
+        graph.client.send(graph.client.goal(**goal))
+    assert reason in (e.value.reason or ""), e.value.reason
+
+
+def test_a_negative_deadline_is_rejected(graph):
+    g = graph.client.goal()
+    g.deadline.sec = -1
+    with pytest.raises(GoalRejected, match="deadline must be a positive duration"):
+        graph.client.send(g)
+
+
+@pytest.fixture
+def lifecycle(graph):
+    """``change(node, label)`` / ``state(node)`` through the node's lifecycle_msgs services."""
+    from lca_ros.api.manager import LifecycleManager
+
+    names = [f"{graph.ns}/{r}" for r in ("planner", "tracker", "dual", "plant")]
+    mgr = LifecycleManager(graph.client._node, names, graph.client.spin)
+    yield mgr
+    for n, s in mgr.states().items():  # leave the graph serving
+        if s == "inactive":
+            mgr.transition("activate", [n])
+
+
+def test_deactivating_a_layer_aborts_the_goal_and_activating_serves_again(graph, lifecycle):
+    spec = api.resolve("unicycle", ic=2)
+    handle = graph.client.send(graph.client.goal(spec.problem.x0, **LONG))
+    time.sleep(0.5)
+    tracker = f"{graph.ns}/tracker"
+    lifecycle.transition("deactivate", [tracker])
+    assert lifecycle.states()[tracker] == "inactive"
+    a = graph.client.result(handle, spec.problem, timeout=30)
+    assert a.status == "aborted" and a.detail == f"layer_inactive:{tracker}", (a.status, a.detail)
+    with pytest.raises(GoalRejected, match=f"layer_inactive:{tracker}"):
+        graph.client.send(graph.client.goal(spec.problem.x0))
+    lifecycle.transition("activate", [tracker])
+    deadline = time.monotonic() + 10
+    while True:
+        try:
+            b = answer_of(graph, 2)
+            break
+        except GoalRejected:
+            assert time.monotonic() < deadline, "not serving again within 10 s"
+            time.sleep(0.2)
+    _, ref = reference(2)
+    assert b.status == "succeeded" and np.max(np.abs(b.result.x - ref.x)) <= 1e-9
+
+
+def test_every_node_reports_on_diagnostics(graph):
+    from lca_ros.graph.msgs import message_class
+
+    seen: dict = {}
+    node = graph.client._node.rclpy_node
+    sub = node.create_subscription(message_class("diagnostic_msgs/msg/DiagnosticArray"), "/diagnostics",
+                                   lambda m: seen.update({s.name: s for s in m.status}), 10)
+    names = {f"{graph.ns}/{r}" for r in ("planner", "tracker", "dual", "plant")}
+    deadline = time.monotonic() + 15
+    while not names <= set(seen) and time.monotonic() < deadline:
+        graph.client.spin(0.1)
+    node.destroy_subscription(sub)
+    assert names <= set(seen), sorted(seen)
+    plant = seen[f"{graph.ns}/plant"]
+    values = {kv.key: kv.value for kv in plant.values}
+    assert plant.level == b"\x00" and plant.hardware_id == f"{graph.ns}/plant", plant.message
+    assert values["serving"] == "yes" and values["state"] == "active" and "queue_length" in values
+
+
+def test_a_stopped_node_turns_diagnostics_to_error_naming_it_and_ctrl_c_leaves_no_process(cli, wait_stderr,
+                                                                                          pid_alive):
+    g = Serving(cli, wait_stderr, "/srvstop", "unicycle", "--set", "node_timeout=3")
+    try:
+        pids = {}
+        for line in g.lines:
+            if "started /srvstop/" in line:
+                name = line.split("started ")[1].split()[0]
+                pids[name] = int(line.split("(pid ")[1].split(")")[0])
+        assert len(pids) == 4, g.lines
+        from lca_ros.graph.msgs import message_class
+
+        status: dict = {}
+        node = g.client._node.rclpy_node
+        node.create_subscription(message_class("diagnostic_msgs/msg/DiagnosticArray"), "/diagnostics",
+                                 lambda m: status.update({s.name: s for s in m.status}), 10)
+        os.kill(pids["/srvstop/tracker"], signal.SIGSTOP)
+        try:
+            deadline = time.monotonic() + 20
+            while time.monotonic() < deadline:
+                g.client.spin(0.1)
+                p = status.get("/srvstop/plant")
+                if p is not None and p.level == b"\x02":
+                    break
+            p = status["/srvstop/plant"]
+            assert p.level == b"\x02" and "/srvstop/tracker" in p.message, p.message
+            with pytest.raises(GoalRejected, match="node_lost:/srvstop/tracker"):
+                g.client.send(g.client.goal())
+        finally:
+            os.kill(pids["/srvstop/tracker"], signal.SIGCONT)
+        g.proc.send_signal(signal.SIGINT)
+        assert g.proc.wait(timeout=60) == 0
+        deadline = time.monotonic() + 10
+        while any(pid_alive(p) for p in pids.values()) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert not [n for n, p in pids.items() if pid_alive(p)]
+    finally:
+        g.close()
+
+
+def test_a_robot_goal_drives_the_stand_in_robot_and_cancel_stops_it_with_a_zero_twist(cli, wait_stderr):
+    from lca_ros.graph.msgs import message_class
+
+    robot = cli("run", "robot", "unicycle")
+    wait_stderr(robot, r"started")
+    g = Serving(cli, wait_stderr, "/srvbot", "unicycle", "--set", "plant_interface=robot")
+    try:
+        twists = []
+        node = g.client._node.rclpy_node
+        node.create_subscription(message_class("geometry_msgs/msg/Twist"), "/cmd_vel",
+                                 lambda m: twists.append((m.linear.x, m.angular.z)), 50)
+        with pytest.raises(GoalRejected, match="odometry"):
+            g.client.send(g.client.goal(x0=[0.0, 0.0, 0.0], execute=True))
+        a = g.client.solve(execute=True, problem=api.resolve("unicycle").problem, timeout=120)
+        assert a.status == "succeeded" and a.closed_loop["success"], a.closed_loop
+        assert a.closed_loop["robot"]["commands"] >= 20 and twists[-1] == (0.0, 0.0)
+        feedback = []
+        handle = g.client.send(g.client.goal(execute=True), on_feedback=feedback.append)
+        deadline = time.monotonic() + 60
+        while not any(f.executing and f.step >= 3 for f in feedback) and time.monotonic() < deadline:
+            g.client.spin()
+        n = len(twists)
+        g.client.cancel(handle)
+        b = g.client.result(handle, timeout=30)
+        assert b.status == "canceled"
+        t_end = time.monotonic() + 1.0
+        while time.monotonic() < t_end:
+            g.client.spin()
+        assert len(twists) > n and twists[-1] == (0.0, 0.0)
+        assert b.closed_loop is None  # stopped before the run ended: no summary
+    finally:
+        g.close()
+
+
+def test_ctrl_c_of_a_serving_graph_that_never_got_a_goal_exits_zero(cli, wait_stderr):
+    g = Serving(cli, wait_stderr, "/srvquit", "linear2d")
+    g.close()
+    g.proc.send_signal(signal.SIGINT)
+    try:
+        assert g.proc.wait(timeout=60) == 0
+    except subprocess.TimeoutExpired:
+        pytest.fail("the serving launcher did not stop within 60 s of SIGINT")
