@@ -57,9 +57,14 @@ def serve(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = None
 
         manager = None
         try:
-            Watch(node, watched_by(LAUNCHER), plan.graph.node_timeout,
-                  lambda name, lost, why: (log.error if lost else log.info)(f"node {name} {'lost: ' if lost else ''}"
-                                                                            f"{why}"))
+            def said(name: str, lost: bool, why: str) -> None:  # (one call site per severity: rclpy's rule)
+                if lost:
+                    log.error(f"node {name} lost: {why}")
+                else:
+                    log.info(f"node {name} {why}")
+
+            watch = Watch(node, watched_by(LAUNCHER), plan.graph.node_timeout, said)
+            node.watch = watch  # (kept: its readers' event callbacks live as long as the node)
             _start_nodes(plan, procs, log, verbose)
             manager = LifecycleManager(node, names.values(), node.spin_once, check)
             try:
