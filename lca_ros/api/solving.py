@@ -94,8 +94,15 @@ def closed_loop(spec: Spec, result: SolveResult, plant: dict | None = None) -> d
     return loop.summary()
 
 
+def _measured(v) -> float | None:
+    """A quantity of the solve, or None where its method has none (the iLQR baseline's residuals, rho)."""
+    return None if v is None else float(v)
+
+
 def summary(spec: Spec, result: SolveResult) -> dict:
-    """The JSON object of ``lca-ros solve --json`` (see the README for the definitions)."""
+    """The JSON object of ``lca-ros solve --json`` (see docs/usage.md for the definitions): the
+    solver's own ``stop_reason``; ``admm_iterations``, ``primal_residual``, ``dual_residual`` and
+    ``rho`` None (JSON null) for the iLQR baseline, which has none of them."""
     p = spec.problem
     err = executed_terminal_error(p, result.u)
     viol = p.constraint_violation(result.r, result.a)
@@ -103,12 +110,12 @@ def summary(spec: Spec, result: SolveResult) -> dict:
         "scenario": spec.name,
         "method": result.method,
         "converged": bool(result.converged),
-        "stop_reason": result.history.get("stop_reason", "converged" if result.converged else "max_iters"),
-        "admm_iterations": int(result.iterations) if result.method == "admm" else 0,
+        "stop_reason": result.history["stop_reason"],
+        "admm_iterations": int(result.iterations) if result.method == "admm" else None,
         "oracle_calls": int(result.oracle_calls),
-        "primal_residual": float(result.primal_residual),
-        "dual_residual": float(result.dual_residual),
-        "rho": float(result.rho),
+        "primal_residual": _measured(result.primal_residual),
+        "dual_residual": _measured(result.dual_residual),
+        "rho": _measured(result.rho),
         "cost": p.cost(result.x, result.u),
         "terminal_error": err,
         "success": bool(err <= p.success_radius),

@@ -18,7 +18,7 @@ import yaml
 from ..api import jsonsafe
 from ..graph.topics import node_name
 
-__all__ = ["GRAPH_COMMANDS", "add_problem_args", "ArgumentParser", "CliError", "emit_summary", "load_starts",
+__all__ = ["GRAPH_COMMANDS", "add_problem_args", "ArgumentParser", "CliError", "emit_summary", "load_starts", "na",
            "new_bag_dir", "nonnegative_seconds", "parse_ic", "parse_set", "positive_count", "positive_seconds",
            "print_summary"]
 
@@ -163,12 +163,17 @@ def add_problem_args(p: argparse.ArgumentParser, ic_range: bool = False) -> None
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
+def na(v, spec: str = "") -> str:
+    """A summary's number as printed: ``n/a`` where the method has no such quantity (None)."""
+    return "n/a" if v is None else format(v, spec)
+
+
 def print_summary(s: dict, file=sys.stdout) -> None:
-    status = "converged" if s["converged"] else "NOT converged"
+    status = "converged" if s["converged"] else f"NOT converged ({s['stop_reason']})"
     lines = [
         f"{s['scenario']} [{s['method']}]: {status}",
-        f"  ADMM iterations {s['admm_iterations']}, oracle calls {s['oracle_calls']}, rho {s['rho']:g}",
-        f"  primal residual {s['primal_residual']:.3e}, dual residual {s['dual_residual']:.3e}",
+        f"  ADMM iterations {na(s['admm_iterations'])}, oracle calls {s['oracle_calls']}, rho {na(s['rho'], 'g')}",
+        f"  primal residual {na(s['primal_residual'], '.3e')}, dual residual {na(s['dual_residual'], '.3e')}",
         f"  cost {s['cost']:.6g}, terminal error {s['terminal_error']:.4f} -> "
         f"{'success' if s['success'] else 'failure'}",
         f"  wall time {s['wall_time_s'] * 1e3:.1f} ms",

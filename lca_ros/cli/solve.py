@@ -12,6 +12,7 @@ from .common import (
     add_problem_args,
     emit_summary,
     load_starts,
+    na,
     parse_ic,
     parse_set,
 )
@@ -85,7 +86,7 @@ def _print_batch(summaries: list[dict], labels: list[int], label: str, elapsed: 
              f"  {label:>6} {'converged':>10} {'ADMM it':>8} {'oracle':>7} {'cost':>12} {'term. err':>10} "
              f"{'success':>8}"]
     for k, s in zip(labels, summaries):
-        lines.append(f"  {k:>6} {'yes' if s['converged'] else 'NO':>10} {s['admm_iterations']:>8} "
+        lines.append(f"  {k:>6} {'yes' if s['converged'] else 'NO':>10} {na(s['admm_iterations']):>8} "
                      f"{s['oracle_calls']:>7}"
                      f" {s['cost']:>12.6g} {s['terminal_error']:>10.4f} {'yes' if s['success'] else 'no':>8}")
     print("\n".join(lines), file=file)

@@ -39,8 +39,8 @@ from .dual import DualLayer, DualSettings, relax_at, relaxed
 from .options import VARIANTS, ADMMOptions, stall_iters
 from .planner import Planner
 from .problem import Problem
-from .result import DualStart, SolveResult, initial_guess, shift_plan, stop_reason
-from .tracker import ILQRGains, LinearGains, TrackResult
+from .result import DualStart, SolveResult, from_ilqr, initial_guess, shift_plan, stop_reason
+from .tracker import LinearGains, TrackResult
 from .tracker.ilqr import ILQRTracker, solve_ilqr_baseline
 from .tracker.lqr import LQRTracker, rebase_2dof
 
@@ -150,10 +150,4 @@ def solve_ilqr(problem: Problem, max_iters: int = 200, *, u_init=None) -> SolveR
 
     start = time.perf_counter()
     res = solve_ilqr_baseline(problem, max_iters=max_iters, u_init=u_init)
-    x = np.asarray(res.x)
-    return SolveResult(
-        method="ilqr", x=x, u=np.asarray(res.u), r=x @ np.asarray(problem.C).T, a=None, v=None, w=None,
-        converged=bool(res.converged), iterations=int(res.iterations), oracle_calls=int(res.iterations),
-        primal_residual=0.0, dual_residual=0.0, rho=0.0, gains=ILQRGains(K=np.asarray(res.K)),
-        wall_time_s=time.perf_counter() - start, history={"cost": [float(res.cost)]},
-    )
+    return from_ilqr(problem, res, time.perf_counter() - start)

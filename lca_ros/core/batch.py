@@ -22,7 +22,7 @@ import numpy as np
 from . import fused
 from .admm import ADMMOptions, SolveResult, solve_admm
 from .problem import Problem
-from .tracker import ILQRGains
+from .result import from_ilqr
 from .tracker.ilqr import solve_ilqr_baseline_batch
 
 __all__ = ["check_starts", "sequential_reason", "solve_admm_batch", "solve_ilqr_batch"]
@@ -77,10 +77,4 @@ def solve_ilqr_batch(problem: Problem, x0s, max_iters: int = 200, *, u_init=None
     start = time.perf_counter()
     out = solve_ilqr_baseline_batch(problem, x0s, max_iters=max_iters, u_init=u_init)
     wall = (time.perf_counter() - start) / len(x0s)
-    C = np.asarray(problem.C)
-    return [SolveResult(
-        method="ilqr", x=res.x, u=res.u, r=res.x @ C.T, a=None, v=None, w=None,
-        converged=bool(res.converged), iterations=int(res.iterations), oracle_calls=int(res.iterations),
-        primal_residual=0.0, dual_residual=0.0, rho=0.0, gains=ILQRGains(K=res.K),
-        wall_time_s=wall, history={"cost": [float(res.cost)]},
-    ) for res in out]
+    return [from_ilqr(problem, res, wall) for res in out]

@@ -8,8 +8,9 @@ import numpy as np
 
 from .problem import Problem
 from .rollout import rollout
+from .tracker.cost import ILQRGains
 
-__all__ = ["DualStart", "initial_guess", "shift_plan", "SolveResult", "stop_reason"]
+__all__ = ["DualStart", "from_ilqr", "initial_guess", "shift_plan", "SolveResult", "stop_reason"]
 
 
 @dataclass(frozen=True)
@@ -17,8 +18,12 @@ class SolveResult:
     """What a solve returns (ADMM or the iLQR baseline), with the history a plot needs.
 
     ``x: [N+1, n]``, ``u: [N, m]``, ``r: [N+1, q]`` (for iLQR, ``C x``), ``a: [N, m]`` or None;
-    ``gains`` the final tracker's gains; ``history`` maps ``primal_residual``,
-    ``dual_residual``, ``rho``, ``tracker_iterations`` to per-iteration lists.
+    ``gains`` the final tracker's gains; ``iterations`` the solver's own (ADMM iterations, or
+    iLQR iterations for the baseline); ``history["stop_reason"]`` why the solver stopped, in its
+    own words (ADMM: :func:`stop_reason`; iLQR: its ``status``, e.g. ``no_decrease``); for ADMM
+    ``history`` also maps ``primal_residual``, ``dual_residual``, ``rho``,
+    ``tracker_iterations`` to per-iteration lists. Quantities a method does not have are None
+    (the iLQR baseline has no ``primal_residual``, ``dual_residual``, ``rho``, ``v``, ``w``), never 0.
     """
 
     method: str
@@ -31,12 +36,27 @@ class SolveResult:
     converged: bool
     iterations: int
     oracle_calls: int
-    primal_residual: float
-    dual_residual: float
-    rho: float
+    primal_residual: float | None
+    dual_residual: float | None
+    rho: float | None
     gains: object
     wall_time_s: float
     history: dict = field(default_factory=dict)
+
+
+def from_ilqr(problem: Problem, res, wall_time_s: float) -> SolveResult:
+    """The :class:`SolveResult` of a standalone iLQR solve (the baseline) from its
+    :class:`~.tracker.ilqr.ILQRResult`: the one place one is built (``core.admm.solve_ilqr`` and
+    ``core.batch.solve_ilqr_batch``). ``history["stop_reason"]`` is iLQR's own ``status``
+    (``converged``, ``max_iters``, ``no_decrease``); ``oracle_calls`` its iterations; no ADMM
+    quantity (``primal_residual``, ``dual_residual``, ``rho``: None; ``r = C x``, ``a = v = w = None``)."""
+    x = np.asarray(res.x)
+    return SolveResult(
+        method="ilqr", x=x, u=np.asarray(res.u), r=x @ np.asarray(problem.C, dtype=float).T, a=None, v=None, w=None,
+        converged=bool(res.converged), iterations=int(res.iterations), oracle_calls=int(res.iterations),
+        primal_residual=None, dual_residual=None, rho=None, gains=ILQRGains(K=np.asarray(res.K)),
+        wall_time_s=float(wall_time_s), history={"cost": [float(res.cost)], "stop_reason": str(res.status)},
+    )
 
 
 def shift_plan(a, k: int) -> np.ndarray:
