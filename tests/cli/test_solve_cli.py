@@ -44,7 +44,9 @@ def test_solve_json_has_the_documented_fields_and_consistent_values():
 def test_ilqr_method_gives_the_same_output_shape():
     out = lca("solve", "unicycle", "--method", "ilqr", "--json")
     s = json.loads(out.stdout)
-    assert s["method"] == "ilqr" and s["admm_iterations"] == 0 and s["oracle_calls"] >= 1
+    assert s["method"] == "ilqr" and s["admm_iterations"] is None and s["oracle_calls"] >= 1
+    assert s["primal_residual"] is None and s["dual_residual"] is None and s["rho"] is None  # iLQR has none
+    assert s["stop_reason"] in ("converged", "max_iters", "no_decrease")
     assert out.returncode in (0, 3)
 
 
