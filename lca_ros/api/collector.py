@@ -3,8 +3,11 @@ report, and the graph's answer to solve 1 (:func:`first_solve`)."""
 
 from __future__ import annotations
 
+import math
 import time
 
+from ..core.dual import STALL_FACTOR
+from ..core.options import stall_iters
 from ..core.result import SolveResult
 from ..graph.liveliness import Watch, watched_by
 from ..graph.ratelog import RateLimitedLog
@@ -188,11 +191,6 @@ def graph_stop_reason(spec, duals, converged: bool, K: int, max_iters: int | Non
     unless the request lowered it); otherwise ``deadline`` (the request's time budget ended it).
     Solve 1's request (the plant's first ``ask``, :mod:`lca_ros.core.mpc`) sets neither a cap nor
     a deadline."""
-    import math  # noqa: PLC0415  (local: what only this function needs)
-
-    from ..core.dual import STALL_FACTOR  # noqa: PLC0415
-    from ..core.options import stall_iters  # noqa: PLC0415
-
     if converged:
         return "converged"
     last = duals[-1] if duals else None
