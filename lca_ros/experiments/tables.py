@@ -21,7 +21,7 @@ import numpy as np
 
 from .paper import format_paper, paper_row
 
-__all__ = ["COLUMNS", "markdown", "parse_markdown", "row_stats"]
+__all__ = ["COLUMNS", "markdown", "parse_markdown", "row_cells", "row_stats"]
 
 COLUMNS = (
     "Method",
@@ -70,7 +70,8 @@ def _pct(rate: float | None) -> str:
     return f"{100.0 * rate:.2f}".rstrip("0").rstrip(".")
 
 
-def _cells(experiment: str, row: dict) -> list[str]:
+def row_cells(experiment: str, row: dict) -> list[str]:
+    """A JSON row's cells as the table shows them."""
     it = "—" if row["oracle_calls_mean"] is None else f"{row['oracle_calls_mean']:.1f} ± {row['oracle_calls_std']:.1f}"
     wall = "—" if row["wall_time_median_s"] is None else f"{row['wall_time_median_s'] * 1e3:.2f}"
     term = "—" if row["terminal_error_mean"] is None else f"{row['terminal_error_mean']:.4f}"
@@ -83,7 +84,7 @@ def markdown(experiment: str, title: str, rows: list[dict], n_ics: int, seed: in
     lines = [f"### {title}", "", f"{n_ics} initial state(s), seed {seed}.", "",
              "| " + " | ".join(COLUMNS) + " |", "|" + "|".join([":---"] + ["---:"] * (len(COLUMNS) - 1)) + "|"]
     for row in rows:
-        lines.append("| " + " | ".join(_cells(experiment, row)) + " |")
+        lines.append("| " + " | ".join(row_cells(experiment, row)) + " |")
     lines.append("")
     lines.append("No. of iterations: oracle calls, mean ± std (population) over the initial states that "
                  "did not raise; success: terminal error of the executed rollout <= 0.5 in the goal's "

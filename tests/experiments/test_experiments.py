@@ -1,23 +1,24 @@
-"""``lca-ros experiment``: a smoke run of every study with 2 initial states (one ``all`` run,
-shared by the tests), its files, the table against the JSON, and the bad-name exit code."""
+"""``lca-ros experiment``: a run of every study on its first 2 initial states (one ``all`` run,
+shared by the tests), its files, the table against the JSON, every row's starts against the
+committed result file docs/results.md is generated from, and the bad-name exit code."""
 
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from lca_ros import scenarios
 from lca_ros.cli import main as sim_main
+from lca_ros.experiments import published, tables
 from lca_ros.experiments import studies as experiments
-from lca_ros.experiments import tables
 from lca_ros.experiments.paper import VARIANT_SUFFIX
 
 N_ICS = 2
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
-# rows of the authors' cart-pole model (m_c = 10, 5 tanh(u)): ADMM need not reach the goal
-AUTHORS_MODEL = {("cartpole", "Ours")}
+ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture(scope="module")
@@ -60,31 +61,33 @@ def test_files_written(all_result, name):
     assert sorted(res["figures"]) == sorted(experiments.EXPERIMENTS[name].figures)
 
 
-ADMM_ROWS = [(name, row.label) for name, exp in experiments.EXPERIMENTS.items() for row in exp.rows
-             if row.method == "admm"]
-# Known solver-side shortfalls on the 2 seed-0 initial states (not the study's code): the test
-# reports them as xfail instead of hiding them; they turn into passes when the solver reaches them.
-KNOWN = {
-    ("cartpole", "Ours"): "authors' cart-pole model (m_c = 10, 5 tanh(u)): ADMM may stop at max_iters",
-    ("cartpole", "Ours (rk4)"): "cartpole-rk4: ADMM may stop at max_iters or settle on a non-upright local solution",
-}
+ROWS = [(name, row.label) for name, exp in experiments.EXPERIMENTS.items() for row in exp.rows]
+COMMITTED = published.load(ROOT / published.RESULTS_FILE)
+EXACT_ISA = published.same_isa_as_the_file()
 
 
-@pytest.mark.parametrize("name,label", ADMM_ROWS)
-def test_admm_rows_converge_and_succeed(all_result, name, label):
+@pytest.mark.parametrize("name,label", ROWS)
+def test_the_first_starts_of_every_row_are_the_committed_ones(all_result, name, label):
+    """The rows docs/results.md reports, regenerated on their first N_ICS starts (the `all` run
+    above, shared with the other tests: no solve of its own) against the committed result file
+    the page is generated from: per start, the oracle calls, ADMM iterations, converged and stop
+    reason exactly, the cost and the terminal error to 1e-6 (relative), success exactly on x86-64
+    AVX2 (the file's instruction set); elsewhere one start of a row may differ in its outcome
+    (success, and with it its counts). Wall times are not checked."""
     _code, out, _stdout, _stderr = all_result
-    res = json.loads((out / name / "results.json").read_text())
-    problems = []
-    base = label.removesuffix(VARIANT_SUFFIX)  # the paper's-variant row of a row shares its notes
-    for e in res["entries"][label]:
-        assert e["error"] is None, (label, e.get("error"))
-        if not e["converged"]:
-            problems.append(f"ic {e['ic']} not converged")
-        if (name, base) not in AUTHORS_MODEL and not e["success"]:
-            problems.append(f"ic {e['ic']} failed (terminal error {e['terminal_error']:.3f})")
-    if problems and (name, base) in KNOWN:
-        pytest.xfail(f"{KNOWN[name, base]}: {'; '.join(problems)}")
-    assert not problems, problems
+    mine = json.loads((out / name / "results.json").read_text())["entries"][label]
+    ref = COMMITTED["experiments"][name]["entries"][label][:N_ICS]
+    assert len(mine) == len(ref) == N_ICS
+    differ = []
+    for e, r in zip(mine, ref):
+        assert e["error"] is None and r["error"] is None, (label, e["error"], r["error"])
+        got = (e["success"], e["converged"], e["stop_reason"], e["oracle_calls"], e["admm_iterations"])
+        want = (r["success"], r["converged"], r["stop_reason"], r["oracle_calls"], r["admm_iterations"])
+        same = got == want and e["cost"] == pytest.approx(r["cost"], rel=1e-6, abs=1e-9) \
+            and e["terminal_error"] == pytest.approx(r["terminal_error"], rel=1e-6, abs=1e-9)
+        if not same:
+            differ.append((e["ic"], got, e["cost"], e["terminal_error"], want, r["cost"], r["terminal_error"]))
+    assert len(differ) <= (0 if EXACT_ISA else 1), (label, differ)
 
 
 @pytest.mark.parametrize("name", experiments.NAMES)
@@ -158,18 +161,6 @@ def test_failed_solve_is_recorded(monkeypatch, tmp_path):
 
 def test_unknown_experiment_exit_2(capsys):
     assert sim_main(["experiment", "nonsense", "--no-progress"]) == 2
-    err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and "nonsense" in err
-
-
-def test_unknown_experiment_via_lca_ros_cli(capsys):
-    from lca_ros import cli
-
-    try:
-        code = cli.main(["experiment", "nonsense"])
-    except SystemExit as e:  # not wired into lca_ros.cli yet: argparse rejects the subcommand
-        pytest.skip(f"`experiment` not wired into lca_ros.cli (exit {e.code})")
-    assert code == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "nonsense" in err
 
