@@ -70,24 +70,31 @@ EXACT_ISA = published.same_isa_as_the_file()
 def test_the_first_starts_of_every_row_are_the_committed_ones(all_result, name, label):
     """The rows docs/results.md reports, regenerated on their first N_ICS starts (the `all` run
     above, shared with the other tests: no solve of its own) against the committed result file
-    the page is generated from: per start, the oracle calls, ADMM iterations, converged and stop
-    reason exactly, the cost and the terminal error to 1e-6 (relative), success exactly on x86-64
-    AVX2 (the file's instruction set); elsewhere one start of a row may differ in its outcome
-    (success, and with it its counts). Wall times are not checked."""
+    the page is generated from. On x86-64 AVX2 (the file's instruction set) every start exactly:
+    success, converged, stop reason, oracle calls and ADMM iterations equal, the cost and the
+    terminal error to 1e-6 (relative). Elsewhere one start of a row may differ in its outcome or
+    counts, and a start that stopped at the iteration cap is not compared in cost and error (its
+    iterate is no fixed point). Measured under XLA_FLAGS=--xla_cpu_max_isa=AVX (2026-12-22): every
+    ADMM row the same; the authors' cart-pole iLQR start 0 converges in 93 iterations instead of
+    83; cartpole-rk4 iLQR's start 1 ends its 200 iterations 0.75 % higher in cost. Wall times are
+    not checked."""
     _code, out, _stdout, _stderr = all_result
     mine = json.loads((out / name / "results.json").read_text())["entries"][label]
     ref = COMMITTED["experiments"][name]["entries"][label][:N_ICS]
     assert len(mine) == len(ref) == N_ICS
-    differ = []
+    outcome, numbers = [], []
     for e, r in zip(mine, ref):
         assert e["error"] is None and r["error"] is None, (label, e["error"], r["error"])
         got = (e["success"], e["converged"], e["stop_reason"], e["oracle_calls"], e["admm_iterations"])
         want = (r["success"], r["converged"], r["stop_reason"], r["oracle_calls"], r["admm_iterations"])
-        same = got == want and e["cost"] == pytest.approx(r["cost"], rel=1e-6, abs=1e-9) \
-            and e["terminal_error"] == pytest.approx(r["terminal_error"], rel=1e-6, abs=1e-9)
-        if not same:
-            differ.append((e["ic"], got, e["cost"], e["terminal_error"], want, r["cost"], r["terminal_error"]))
-    assert len(differ) <= (0 if EXACT_ISA else 1), (label, differ)
+        if got != want:
+            outcome.append((e["ic"], got, want))
+        elif EXACT_ISA or r["stop_reason"] != "max_iters":
+            for key in ("cost", "terminal_error"):
+                if e[key] != pytest.approx(r[key], rel=1e-6, abs=1e-9):
+                    numbers.append((e["ic"], key, e[key], r[key]))
+    assert len(outcome) <= (0 if EXACT_ISA else 1), (label, outcome)
+    assert not numbers, (label, numbers)
 
 
 @pytest.mark.parametrize("name", experiments.NAMES)
