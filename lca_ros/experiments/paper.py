@@ -1,7 +1,8 @@
 """The paper's own numbers (Tables 1-3), from ``sim/experiments.yaml``, keyed by the row labels of the experiments.
 
-Each entry is ``(iterations_mean, iterations_std, success_percent, n_ics)``; the paper ran
-20 initial states per table. ``None`` where the paper reports no such row.
+Each entry is ``(iterations_mean, iterations_std, success_percent)``; the paper ran
+:data:`PAPER_N_ICS` (20) initial states per table. :func:`paper_row` gives ``None`` where the paper
+reports no such row.
 """
 
 from __future__ import annotations
