@@ -61,21 +61,30 @@ def _machine() -> str:
                 break
     except OSError:
         pass
-    return f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.machine()}"
+    isa = " AVX2" if same_isa_as_the_file() else ""
+    return f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.machine()}{isa}"
 
 
-def collect(run_dir: str | Path, command: str = "lca-ros experiment all --ics 20 --seed 0") -> dict:
-    """The result file's object from an ``experiment all`` output folder (``run_dir/NAME/results.json``)."""
+def collect(run_dir: str | Path) -> dict:
+    """The result file's object from an ``experiment all`` output folder (``run_dir/NAME/results.json``),
+    run on this machine: ``measured`` is when its last results.json was written, ``command`` the
+    run's (its starts and seed)."""
     from .studies import NAMES  # noqa: PLC0415  (studies imports the API: the page's check needs none of it)
 
     run_dir = Path(run_dir)
-    out = {"command": command,
-           "measured": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
-           "machine": _machine(), "experiments": {}}
-    for name in NAMES:
-        res = json.loads((run_dir / name / "results.json").read_text())
+    files = [run_dir / name / "results.json" for name in NAMES]
+    results = [json.loads(f.read_text()) for f in files]
+    for f, res in zip(files, results):
         if not res.get("complete"):
-            raise ValueError(f"{run_dir / name / 'results.json'} is not complete")
+            raise ValueError(f"{f} is not complete")
+    runs = {(res["n_ics"], res["seed"]) for res in results}
+    if len(runs) != 1:
+        raise ValueError(f"{run_dir}: the experiments ran from different starts or seeds {sorted(runs)}")
+    (n_ics, seed), = runs
+    when = datetime.datetime.fromtimestamp(max(f.stat().st_mtime for f in files), datetime.timezone.utc)
+    out = {"command": f"lca-ros experiment all --ics {n_ics} --seed {seed}",
+           "measured": when.strftime("%Y-%m-%d %H:%M UTC"), "machine": _machine(), "experiments": {}}
+    for name, res in zip(NAMES, results):
         out["experiments"][name] = {
             "title": res["title"], "n_ics": res["n_ics"], "seed": res["seed"], "rows": res["rows"],
             "row_times": res.get("row_times", {}),
