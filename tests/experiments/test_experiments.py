@@ -187,3 +187,21 @@ def test_batched_rows_give_the_entries_of_one_by_one_solves(tmp_path):
     assert set(saved["row_times"]) == {row.label for row in experiments.EXPERIMENTS["unicycle"].rows}
     lin = experiments.run_experiment("linear", 2, 0, tmp_path / "l", figures=False, batch=True)
     assert not any(t["batched"] for t in lin.row_times.values())  # the LQR tracker stays layered
+
+
+def test_the_result_file_is_collected_from_a_run_and_reads_back(all_result, tmp_path):
+    """What ``lca-ros docs results --from DIR`` keeps of a run: every row's statistics and each
+    start's outcome, written and read back unchanged; the page's block renders from it."""
+    _code, out, _stdout, _stderr = all_result
+    obj = published.collect(out)
+    assert obj["command"] == f"lca-ros experiment all --ics {N_ICS} --seed 0"
+    published.save(obj, tmp_path / "r.json")
+    back = published.load(tmp_path / "r.json")
+    assert back["experiments"] == obj["experiments"]
+    for name in experiments.NAMES:
+        res = json.loads((out / name / "results.json").read_text())
+        assert back["experiments"][name]["rows"] == res["rows"]
+        for label, entries in res["entries"].items():
+            assert back["experiments"][name]["entries"][label] == [
+                {k: e.get(k) for k in published.ENTRY_KEYS} for e in entries]
+    assert "| Ours (rk4) |" in published.page_block(back)
