@@ -3,11 +3,8 @@ report, and the graph's answer to solve 1 (:func:`first_solve`)."""
 
 from __future__ import annotations
 
-import math
 import time
 
-from ..core.dual import STALL_FACTOR
-from ..core.options import stall_iters
 from ..core.result import SolveResult
 from ..graph.liveliness import Watch, watched_by
 from ..graph.ratelog import RateLimitedLog
@@ -182,35 +179,6 @@ class Collector:
         return self.names[next_role.get(self.last_kind, "plant")]
 
 
-def graph_stop_reason(spec, duals, converged: bool, K: int, max_iters: int | None = None) -> str:
-    """Why the dual node (:mod:`lca_ros.nodes.dual`) ended a solve at iteration ``K``, from its Duals
-    of iterations 1..K, in :func:`~lca_ros.core.result.stop_reason`'s words and order:
-    ``converged`` (the last Dual says so); ``non_finite`` (its residuals are not numbers);
-    ``stalled`` (the stall rule of :mod:`lca_ros.core.dual`, replayed on the primal residuals,
-    fires at ``K``); ``max_iters`` (``K`` reached the solve's cap: ``max_iters``, the options'
-    unless the request lowered it); otherwise ``deadline`` (the request's time budget ended it).
-    Solve 1's request (the plant's first ``ask``, :mod:`lca_ros.core.mpc`) sets neither a cap nor
-    a deadline."""
-    if converged:
-        return "converged"
-    last = duals[-1] if duals else None
-    if last is not None and not (math.isfinite(last.primal_residual) and math.isfinite(last.dual_residual)):
-        return "non_finite"
-    window = stall_iters(spec.problem, spec.options)
-    if window is not None:
-        best, since = math.inf, 0
-        for m in duals:
-            if m.primal_residual < STALL_FACTOR * best:
-                best, since = m.primal_residual, 0
-            else:
-                since += 1
-        if since >= window:
-            return "stalled"
-    if K >= int(spec.options.max_iters if max_iters is None else max_iters):
-        return "max_iters"
-    return "deadline"
-
-
 def first_solve(spec, col: Collector):
     """The :class:`~lca_ros.core.admm.SolveResult` of solve 1 as the graph computed it."""
     p = spec.problem
@@ -229,7 +197,7 @@ def first_solve(spec, col: Collector):
             "dual_residual": [m.dual_residual for m in duals[1:]],
             "rho": [m.rho for m in duals[:-1]],
             "tracker_iterations": [int(m.tracker_iterations) for m in duals[1:]],
-            "stop_reason": graph_stop_reason(spec, duals[1:], bool(d.converged), K)}
+            "stop_reason": d.stop_reason}  # the dual node's own (lca_ros.core.result.stop_reason)
     return SolveResult(method="admm", x=x, u=u, r=r, a=a, v=v, w=w, converged=bool(d.converged), iterations=K,
                        oracle_calls=col.oracle.get(1, 0), primal_residual=d.primal_residual,
                        dual_residual=d.dual_residual, rho=d.rho, gains=gains,

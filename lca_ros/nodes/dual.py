@@ -13,10 +13,10 @@ On ``Trajectory(s, k)`` and ``Reference(s, k)`` (buffered by ``(solve_id, iterat
 
     (v, w, rho, residuals, converged) = dual.step(C x^k, r^k, u^k, a^k)  ->  Dual(s, k)
 
-with ``finished = (k == max_iters or stalled)``, ``max_iters`` lowered to the request's
-``max_iterations`` where it sets one, ``tol`` the request's where it sets one, and with a request
-``deadline`` also finished when another iteration as long as this one would end after it (the
-last Dual's ``stop_reason`` says which: :func:`~lca_ros.core.result.stop_reason`); the solve ends at
+with ``finished = (k == max_iters or stalled or non-finite residuals)`` (as ``solve_admm`` stops),
+``max_iters`` lowered to the request's ``max_iterations`` where it sets one, ``tol`` the request's
+where it sets one, and with a request ``deadline`` also finished when another iteration as long as
+this one would end after it (the last Dual's ``stop_reason`` says which: :func:`~lca_ros.core.result.stop_reason`); the solve ends at
 a converged or finished Dual, after which the node republishes that iteration's Reference and
 Trajectory, unchanged, on the latched ``/lca/solution/reference`` and ``/lca/solution/trajectory``:
 the plant, the launcher and any user read the answer there instead of every iteration's messages.
@@ -116,8 +116,8 @@ class DualNode(SolverNode):
             upd = self.layer.step(x @ C.T, r, u, a)
             now = time.time()
             late = self.deadline is not None and now + (now - self.t_iteration) > self.deadline
-            finished = s.k >= self.max_iters or upd.stalled or late
-            why = stop_reason(upd.converged, upd.stalled, False, late) if upd.converged or finished else ""
+            finished = s.k >= self.max_iters or upd.stalled or upd.non_finite or late
+            why = stop_reason(upd.converged, upd.stalled, upd.non_finite, late) if upd.converged or finished else ""
             self.t_iteration = now
             self.oracle_calls += 1 + int(traj_msg.tracker_iterations)
             self.pub_dual.publish(dual_msg(s.solve_id, s.k, upd.v, upd.w, upd.rho, upd.primal_residual,

@@ -2,8 +2,9 @@
 does not have is absent (None / JSON null / ``n/a``), never 0.
 
 The iLQR baseline's result is built in one place (:func:`lca_ros.core.result.from_ilqr`) from
-iLQR's own status, single and batched; the graph's solve 1 (:func:`lca_ros.api.collector.graph_stop_reason`)
-says what the dual node's Duals say happened.
+iLQR's own status, single and batched. (The graph's stop reason is its dual node's, on its last
+``Dual``: ``tests/nodes/test_launch.py`` holds it to the in-process one, ``tests/nodes/test_serving.py``
+a deadline's.)
 """
 
 from __future__ import annotations
@@ -11,7 +12,6 @@ from __future__ import annotations
 import dataclasses
 import io
 import json
-import math
 from types import SimpleNamespace
 
 import numpy as np
@@ -96,18 +96,3 @@ def _duals(primal, dual=None):
     return [SimpleNamespace(primal_residual=p, dual_residual=d) for p, d in zip(primal, dual)]
 
 
-def test_the_graphs_stop_reason_is_what_its_duals_say():
-    from lca_ros.api.collector import graph_stop_reason
-
-    spec = api.resolve("unicycle-loworder-corridor-speed", ic=0, seed=0)  # a scenario with the stall rule
-    window = int(spec.options.stall_iters)
-    assert graph_stop_reason(spec, _duals([1.0, 0.5]), True, 2) == "converged"
-    assert graph_stop_reason(spec, _duals([1.0, math.nan]), False, 2) == "non_finite"
-    assert graph_stop_reason(spec, _duals([1.0, 0.5], [1.0, math.inf]), False, 2) == "non_finite"
-    flat = [1.0] + [0.995] * window  # no progress below 0.99 of the best for `window` iterations
-    assert graph_stop_reason(spec, _duals(flat), False, len(flat)) == "stalled"
-    falling = list(0.9 ** np.arange(8))
-    assert graph_stop_reason(spec, _duals(falling), False, 8, max_iters=8) == "max_iters"
-    assert graph_stop_reason(spec, _duals(falling), False, 8) == "deadline"  # ended early, not stalled
-    assert graph_stop_reason(dataclasses.replace(spec, options=dataclasses.replace(spec.options, max_iters=8)),
-                             _duals(falling), False, 8) == "max_iters"

@@ -288,3 +288,14 @@ def test_ctrl_c_of_a_serving_graph_that_never_got_a_goal_exits_zero(cli, wait_st
         assert g.proc.wait(timeout=60) == 0
     except subprocess.TimeoutExpired:
         pytest.fail("the serving launcher did not stop within 60 s of SIGINT")
+
+
+def test_a_goal_deadline_ends_the_solve_with_its_reason(graph):
+    spec = api.resolve("unicycle", ic=6)
+    a = graph.client.solve(spec.problem.x0, problem=spec.problem, deadline=0.3, **LONG)
+    assert a.status == "succeeded" and a.stop_reason == "deadline" and a.result.history["stop_reason"] == "deadline"
+    assert 0 < a.result.iterations < 1000 and a.result.wall_time_s < 1.0
+    b = graph.client.solve(spec.problem.x0, problem=spec.problem, max_iters=7, **LONG)
+    assert b.stop_reason == "max_iters" and b.result.iterations == 7
+    _, ref = reference(6, max_iters=7, **LONG)
+    assert np.max(np.abs(b.result.x - ref.x)) <= 1e-9  # a per-goal limit is the in-process option
