@@ -16,10 +16,11 @@ On ``Trajectory(s, k)`` and ``Reference(s, k)`` (buffered by ``(solve_id, iterat
 with ``finished = (k == max_iters or stalled or non-finite residuals)`` (as ``solve_admm`` stops),
 ``max_iters`` lowered to the request's ``max_iterations`` where it sets one, ``tol`` the request's
 where it sets one, and with a request ``deadline`` also finished when another iteration as long as
-this one would end after it (the last Dual's ``stop_reason`` says which: :func:`~lca_ros.core.result.stop_reason`); the solve ends at
-a converged or finished Dual, after which the node republishes that iteration's Reference and
-Trajectory, unchanged, on the latched ``/lca/solution/reference`` and ``/lca/solution/trajectory``:
-the plant, the launcher and any user read the answer there instead of every iteration's messages.
+this one would end after it (the last Dual's ``stop_reason`` says which:
+:func:`~lca_ros.core.result.stop_reason`); the solve ends at a converged or finished Dual, after
+which the node republishes that iteration's Reference and Trajectory, unchanged, on the latched
+``/lca/solution/reference`` and ``/lca/solution/trajectory``: the plant, the launcher and any user
+read the answer there instead of every iteration's messages.
 Each Dual also carries its Trajectory's ``tracker_iterations`` and the solve's ``oracle_calls`` so far.
 """
 

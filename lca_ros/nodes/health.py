@@ -27,5 +27,7 @@ def node_health(node, obj, watch=None) -> Health:
         for name in sorted(watch.lost):
             h.values[f"lost:{name}"] = watch.why.get(name, "lost")
             h.raise_to(ERROR, f"node {name} lost ({watch.why.get(name, 'lost')})")
-        h.values["watched_alive"] = ", ".join(n for n in watch.names.values() if n not in watch.lost) or None
+        names = watch.names.values()
+        h.values["watched_alive"] = ", ".join(n for n in names if n in watch.seen and n not in watch.lost) or None
+        h.values["watched_not_seen"] = ", ".join(n for n in names if n not in watch.seen) or None
     return h

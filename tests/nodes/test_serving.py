@@ -222,6 +222,12 @@ def test_a_stopped_node_turns_diagnostics_to_error_naming_it_and_ctrl_c_leaves_n
         node = g.client._node.rclpy_node
         node.create_subscription(message_class("diagnostic_msgs/msg/DiagnosticArray"), "/diagnostics",
                                  lambda m: status.update({s.name: s for s in m.status}), 10)
+        deadline = time.monotonic() + 20  # the plant's watch has seen the tracker alive (a writer is alive to a
+        while time.monotonic() < deadline:  # reader only from an assertion after they matched)
+            g.client.spin(0.1)
+            p = status.get("/srvstop/plant")
+            if p is not None and "/srvstop/tracker" in {kv.key: kv.value for kv in p.values}.get("watched_alive", ""):
+                break
         os.kill(pids["/srvstop/tracker"], signal.SIGSTOP)
         try:
             deadline = time.monotonic() + 20
