@@ -24,8 +24,8 @@ ALLOWED = {
     "graph": set(),
     "api": {"core", "systems", "scenarios", "graph", "nodes", "viz"},  # viz: the launcher's Foxglove bridge
     "nodes": {"core", "systems", "api", "graph", "scenarios", "viz"},  # viz: the planner's markers
-    "experiments": {"core", "systems", "scenarios", "api", "graph", "nodes"},
-    "faults": {"core", "systems", "scenarios", "api", "graph", "nodes", "experiments"},
+    "experiments": {"core", "systems", "scenarios", "api", "graph", "nodes", "client"},  # client: serving rows
+    "faults": {"core", "systems", "scenarios", "api", "graph", "nodes", "experiments", "client"},
     "viz": {"core", "systems", "scenarios", "api", "graph", "nodes"},
     "client": {"core", "graph", "nodes"},  # the serving graph's client: messages -> the core's result
     "cli": {"core", "systems", "scenarios", "api", "graph", "nodes", "experiments", "faults", "viz", "client"},

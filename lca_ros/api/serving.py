@@ -125,3 +125,4 @@ def manage(namespace: str = NAMESPACE, startup_timeout: float = DEFAULT_STARTUP_
             manager.bring_down(3.0)
             node.shutdown()
     return 0
+

@@ -33,7 +33,8 @@ def add_commands(sub) -> None:
                    help="solve every initial state on its own (default: a row's starts in one batched call where "
                         "its solver batches)")
     p.add_argument("--graph-ics", type=int, default=None,
-                   help="closed-loop: starts of the node-graph MPC row per system (default: --ics, at most 5; 0: none)")
+                   help="closed-loop: starts of the node-graph MPC row per system, each an executed goal to one "
+                        "serving graph per system (default: --ics, all; 0: none)")
     p.set_defaults(func=cmd_experiment)
 
 
@@ -123,11 +124,11 @@ def cmd_closed_loop(args) -> int:
     ``table.md``, ``results.json`` and the figure in ``--out`` (default ``results/closed-loop``)."""
     from tqdm import tqdm  # noqa: PLC0415  (a command loads what it runs)
 
-    from ..experiments.closed_loop import GRAPH_ICS, n_runs, run  # noqa: PLC0415  (a command loads what it runs)
+    from ..experiments.closed_loop import n_runs, run  # noqa: PLC0415  (a command loads what it runs)
 
     if args.ics < 1:
         return _error(f"--ics must be >= 1, got {args.ics}")
-    graph_ics = min(args.ics, GRAPH_ICS) if args.graph_ics is None else args.graph_ics
+    graph_ics = args.ics if args.graph_ics is None else args.graph_ics
     if graph_ics < 0:
         return _error(f"--graph-ics must be >= 0, got {graph_ics}")
     out_dir = Path(args.out) if args.out else Path("results") / "closed-loop"

@@ -23,7 +23,8 @@ process noise (``noise_std`` on every state coordinate each step, one realisatio
 whose state violates the constraint of its step are counted.
 
 With ``graph_ics > 0`` the MPC row of each system at the nominal plant also runs through the
-node graph (:func:`lca_ros.api.launcher.launch` with ``--mpc``, shrinking, the plant's deadline rules)
+node graph (one serving graph per system, :class:`lca_ros.experiments.serving.ServingGraph` with ``--mpc``,
+each start an executed Solve goal: shrinking, the plant's deadline rules)
 from the first ``graph_ics`` starts; its success count is set beside the in-process one on the
 same starts.
 """
@@ -46,7 +47,7 @@ from ..core.plant import INPUT_GAIN, ProcessNoise, hold_steps, make_step, violat
 from ..core.shrinking import advance, shifted_duals
 from .figures import _figure, _save
 
-__all__ = ["GRAPH_ICS", "HOLD_S", "LAWS", "MISMATCH_FACTORS", "MPC_EVERY", "MPC_MAX_ITERS", "NOISE_STDS",
+__all__ = ["HOLD_S", "LAWS", "MISMATCH_FACTORS", "MPC_EVERY", "MPC_MAX_ITERS", "NOISE_STDS",
            "PLANT_SUBSTEPS", "SCALED_PARAMS", "SYSTEMS", "VIOLATION_TOL", "figure", "in_process_row", "markdown",
            "mismatch_for", "n_runs", "run", "run_graph_row", "run_law", "run_system", "Setting", "settings"]
 
@@ -61,8 +62,6 @@ MPC_EVERY = 5
 MPC_MAX_ITERS = 50
 HOLD_S = 1.0
 VIOLATION_TOL = 1e-6
-#: default starts of the node-graph row per system (a launch takes ~10 s: start-up, then the run)
-GRAPH_ICS = 5
 
 
 @dataclasses.dataclass(frozen=True)
@@ -168,22 +167,30 @@ def run_system(system: str, n_ics: int, seed: int, progress: Callable[[str], Non
 
 
 def run_graph_row(system: str, graph_ics: int, seed: int, progress=None) -> dict:
-    """The MPC row at the nominal plant through the node graph, from starts ``0 .. graph_ics-1``."""
-    from ..api.launcher import GraphError, launch  # noqa: PLC0415  (rclpy only for the graph row)
+    """The MPC row at the nominal plant through the node graph, from starts ``0 .. graph_ics-1``:
+    one serving graph (``lca-ros launch SYSTEM --serve --mpc``), each start an executed Solve goal."""
+    from ..api.launcher import GraphError  # noqa: PLC0415  (rclpy only for the graph row)
+    from ..client import ClientError  # noqa: PLC0415  (as above)
+    from .serving import ServingGraph  # noqa: PLC0415  (as above)
 
     errors, violations, failures = [], [], []
-    for i in range(graph_ics):
-        try:
-            cl = launch(system, ic=i, seed=seed, mpc=True, verbose=False)["closed_loop"]
-        except GraphError as e:  # a failed launch is a failed start, its reason kept in the row
-            failures.append(f"ic {i}: {str(e).splitlines()[0]}")
-            errors.append(np.inf)
-            violations.append(0)
-            continue
-        errors.append(np.inf if cl["terminal_error"] is None else float(cl["terminal_error"]))
-        violations.append(int(cl["constraint_violations"]))
-        if progress is not None:
-            progress(f"{system} mpc graph ic {i}")
+    x0s = scenarios.initial_states(system, graph_ics, seed) if graph_ics else []
+    with ServingGraph(system, f"/study_{system.replace('-', '_')}", "--mpc") as g:
+        for i in range(graph_ics):
+            try:
+                a = g.client.solve(x0s[i], execute=True)
+                if a.closed_loop is None:
+                    raise GraphError(f"the goal was {a.status}: {a.stop_reason} {a.detail}")
+                cl = a.closed_loop
+            except (GraphError, ClientError) as e:  # a failed goal is a failed start, its reason kept in the row
+                failures.append(f"ic {i}: {str(e).splitlines()[0]}")
+                errors.append(np.inf)
+                violations.append(0)
+                continue
+            errors.append(np.inf if cl["terminal_error"] is None else float(cl["terminal_error"]))
+            violations.append(int(cl["constraint_violations"]))
+            if progress is not None:
+                progress(f"{system} mpc graph ic {i}")
 
     problem = api.resolve(system, seed=seed).problem
     radius = problem.success_radius

@@ -1,4 +1,5 @@
-"""``lca-ros bench --graph``'s serving rows: goals to a serving graph against one-shot graph solves.
+"""A serving graph as a process of its own (:class:`ServingGraph`: the closed-loop study's graph rows,
+the benchmark), and ``lca-ros bench --graph``'s serving rows: goals against one-shot graph solves.
 
 Both sides timed client-side in one run, the same starts: a one-shot launch's solve (its
 ``SolveRequest`` to the final ``Dual``, as the launcher sees it) against a goal to a serving graph
@@ -9,23 +10,72 @@ got its own answers: the iterations of its own starts).
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import statistics
 import subprocess
 import sys
+import tempfile
 import threading
 import time
 
 from .. import api
+from ..api.launcher import DEFAULT_STARTUP_TIMEOUT, GraphError
 
-__all__ = ["bench_serving"]
+__all__ = ["ServingGraph", "bench_serving"]
 
 
-def _start(scenario: str, namespace: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "lca_ros", "launch", scenario, "--serve", "--quiet",
-                             "--namespace", namespace], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL, start_new_session=True)
+class ServingGraph(contextlib.AbstractContextManager):
+    """``with ServingGraph("unicycle", "/study", "--mpc") as g:`` a serving graph as a process of its own
+    (``lca-ros launch SCENARIO --serve --namespace NS ARGS...``), up (every node active) when the
+    block starts, stopped (SIGINT: deactivated, shut down, every process gone) when it ends; ``g.client``
+    its :class:`~lca_ros.client.GraphClient`. GraphError if it does not come up within ``timeout`` s
+    (with the last lines of its output)."""
+
+    def __init__(self, scenario: str, namespace: str, *args: str, timeout: float = DEFAULT_STARTUP_TIMEOUT) -> None:
+        self.scenario, self.namespace, self.args, self.timeout = scenario, namespace, args, timeout
+        self.proc = self.client = None
+
+    def __enter__(self) -> "ServingGraph":
+        from ..client import GraphClient, NoServer  # noqa: PLC0415  (rclpy only where a graph is started)
+
+        self._out = tempfile.TemporaryFile()
+        self.proc = subprocess.Popen([sys.executable, "-m", "lca_ros", "launch", self.scenario, "--serve", "--quiet",
+                                      "--namespace", self.namespace, *self.args], stdin=subprocess.DEVNULL,
+                                     stdout=self._out, stderr=subprocess.STDOUT, start_new_session=True)
+        self.client = GraphClient(self.namespace, server_timeout=self.timeout)
+        try:
+            deadline = time.monotonic() + self.timeout
+            while True:  # the launcher logs nothing (--quiet): the plant's server_info says it is configured
+                try:
+                    self.client.server_info(timeout=1.0)
+                    self.client.wait_for_server(timeout=max(1.0, deadline - time.monotonic()))
+                    break
+                except NoServer:
+                    if self.proc.poll() is not None or time.monotonic() > deadline:
+                        raise GraphError(f"the serving graph {self.namespace} did not come up: "
+                                         f"{self.output()[-1500:]}", node=self.namespace) from None
+        except BaseException:
+            self.__exit__(None, None, None)
+            raise
+        return self
+
+    def output(self) -> str:
+        self._out.seek(0)
+        return self._out.read().decode(errors="replace")
+
+    def __exit__(self, *exc) -> None:
+        if self.client is not None:
+            self.client.close()
+        if self.proc is not None and self.proc.poll() is None:
+            os.killpg(self.proc.pid, signal.SIGINT)
+            try:
+                self.proc.wait(timeout=60)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.proc.pid, signal.SIGKILL)
+                self.proc.wait()
+        self._out.close()
 
 
 def bench_serving(scenario: str = "unicycle", starts: int = 5, goals: int = 20, namespace: str = "/bench_serving"):
@@ -39,23 +89,21 @@ def bench_serving(scenario: str = "unicycle", starts: int = 5, goals: int = 20, 
     specs = [api.resolve(scenario, ic=k) for k in range(starts)]
     expected = [api.solve(api.resolve(scenario, ic=k, overrides={"fused": False})).iterations for k in range(starts)]
     oneshot = [1e3 * launch(scenario, ic=k, verbose=False)["graph"]["solve_time_s"] for k in range(starts)]
-    proc = _start(scenario, namespace)
-    try:
-        with GraphClient(namespace, server_timeout=240) as client:
-            client.server_info()
-            for s in specs[:3]:  # warm
-                client.solve(s.problem.x0, problem=s.problem)
-            times, inside = [], []
-            for j in range(goals):
-                s = specs[j % starts]
-                t0 = time.perf_counter()
-                a = client.solve(s.problem.x0, problem=s.problem)
-                times.append(1e3 * (time.perf_counter() - t0))
-                inside.append(1e3 * a.result.wall_time_s)
+    with ServingGraph(scenario, namespace, timeout=240) as g:
+        client = g.client
+        for s in specs[:3]:  # warm
+            client.solve(s.problem.x0, problem=s.problem)
+        times, inside = [], []
+        for j in range(goals):
+            s = specs[j % starts]
             t0 = time.perf_counter()
-            for j in range(goals):
-                client.solve(specs[j % starts].problem.x0)
-            rate_one = goals / (time.perf_counter() - t0)
+            a = client.solve(s.problem.x0, problem=s.problem)
+            times.append(1e3 * (time.perf_counter() - t0))
+            inside.append(1e3 * a.result.wall_time_s)
+        t0 = time.perf_counter()
+        for j in range(goals):
+            client.solve(specs[j % starts].problem.x0)
+        rate_one = goals / (time.perf_counter() - t0)
         rates, own = [0.0, 0.0], [False, False]
 
         def second(i: int) -> None:
@@ -71,13 +119,6 @@ def bench_serving(scenario: str = "unicycle", starts: int = 5, goals: int = 20, 
             t.start()
         for t in threads:
             t.join()
-    finally:
-        os.killpg(proc.pid, signal.SIGINT)
-        try:
-            proc.wait(timeout=60)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
     return {"oneshot_ms": statistics.median(oneshot), "serving_ms": statistics.median(times),
             "serving_solve_ms": statistics.median(inside), "rate_one": rate_one, "rate_two": rates,
             "two_own": all(own)}
