@@ -1,6 +1,7 @@
 """JAX set-up shared by every module that traces code: float64 and the persistent compile cache.
 
-Importing :mod:`lca_ros.core` runs this once. The cache lives in the user cache directory
+Every module of lca_ros that uses JAX imports this first (it runs once; :mod:`lca_ros.core` itself
+does not, so that its declarations load without JAX). The cache lives in the user cache directory
 (``$XDG_CACHE_HOME/lca_ros/jax`` or ``~/.cache/lca_ros/jax``; ``LCA_ROS_JAX_CACHE`` overrides
 it, an empty value turns it off), so a second process solving the same scenario loads the
 compiled iLQR instead of compiling it again.

@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import scenarios
-from ..core.admm import ADMMOptions
+from ..core.options import ADMMOptions
 from ..core.problem import Problem
 from ..scenarios.data import read_yaml
 from .spec import OPTION_KEYS, InputError, Spec, check_build, merge_options, split_overrides
@@ -60,11 +60,12 @@ def resolve(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = No
         if ":" in target and target.split(":", 1)[0] not in scenarios.SCENARIOS:
             return load_python(target, overrides=overrides)
         sc = scenarios.get(target)
+        options = merge_options(sc.options, opts)  # the values checked before the problem is built (JAX)
         build = check_build(build)
         if "x0" not in build:
             build["x0"] = scenarios.initial_state(target, ic, seed)
         problem = sc.build(**build, **params)
-        return Spec(target, problem, merge_options(sc.options, opts), sc.baseline_iters)
+        return Spec(target, problem, options, sc.baseline_iters)
     except InputError:
         raise
     except (ValueError, TypeError, KeyError) as e:
@@ -112,6 +113,8 @@ def load_yaml(path: str, ic: int = 0, seed: int = 0, overrides: dict | None = No
         sc = scenarios.Scenario(str(data.get("name", p.stem)), str(data.get("summary", "")), data)
         label = f"{p.name} ({sc.name})" if sc.name != p.stem else p.name
         draw = lambda: _draw(sc, ic, seed)  # noqa: E731
+    file_base = {k: v for k, v in (sc.data.get("options") or {}).items() if k not in file_opts}
+    options = merge_options(merge_options(ADMMOptions(**file_base), file_opts), opts)  # before the build (JAX)
     try:
         if "x0" not in kwargs:
             kwargs["x0"] = draw()
@@ -122,8 +125,6 @@ def load_yaml(path: str, ic: int = 0, seed: int = 0, overrides: dict | None = No
         raise _err(path, _first_line(e)) from None
     except (TypeError, KeyError, IndexError, AttributeError) as e:
         raise _err(path, f"bad problem data: {type(e).__name__}: {_first_line(e)}") from None
-    file_base = {k: v for k, v in (sc.data.get("options") or {}).items() if k not in file_opts}
-    options = merge_options(merge_options(ADMMOptions(**file_base), file_opts), opts)
     return Spec(label, problem, options, sc.baseline_iters)
 
 

@@ -3,7 +3,7 @@
 A :class:`Spec` is a problem with its ADMM options. The ``--set KEY=VALUE`` pairs split
 (:func:`split_overrides`) into ADMM options (:class:`~lca_ros.core.options.ADMMOptions`' fields),
 build keys (``horizon``, ``x0``, ``cost_form``, ``goal``), node settings (the plant's,
-:class:`~lca_ros.core.plant.PlantSettings`, and the graph's, :class:`GraphSettings`) and the rest,
+:class:`~lca_ros.core.plant_settings.PlantSettings`, and the graph's, :class:`GraphSettings`) and the rest,
 the system's parameters. :class:`InputError` is bad input from the user: the CLI's exit 2.
 """
 
@@ -17,9 +17,9 @@ from typing import NamedTuple
 import numpy as np
 
 from ..core.options import ADMMOptions
-from ..core.plant import PlantSettings
+from ..core.plant_settings import PlantSettings
 from ..core.problem import Problem
-from ..core.robot import RobotSettings
+from ..core.robot_settings import RobotSettings
 from ..core.settings import Setting, check_value, setting, settings_of, show
 
 __all__ = ["BUILD_KEYS", "METHODS", "NODE_KEYS", "OPTION_KEYS", "GraphSettings", "InputError", "Overrides", "Spec",

@@ -65,9 +65,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"lca-ros: error: {e}", file=sys.stderr)
         return EXIT_INPUT
     except ValueError as e:
-        from ..core.planner import InfeasiblePlanError  # noqa: PLC0415  (a command loads what it runs)
-
-        if isinstance(e, InfeasiblePlanError):
+        # an InfeasiblePlanError exists only where its module (cvxpy's planner) was loaded: not imported for this
+        sets = sys.modules.get("lca_ros.core.planner.sets")
+        if sets is not None and isinstance(e, sets.InfeasiblePlanError):
             print(f"lca-ros: error: infeasible planning problem: {e}", file=sys.stderr)
             return EXIT_INPUT
         print(f"lca-ros: error: ValueError: {e}", file=sys.stderr)

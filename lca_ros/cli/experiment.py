@@ -16,12 +16,18 @@ from .common import EXIT_INPUT, EXIT_OK
 __all__ = ["add_commands", "cmd_closed_loop", "cmd_experiment"]
 
 
+def _names() -> tuple[str, ...]:
+    """The studies' names (``experiments.studies.NAMES``), from their file, without loading the studies (JAX)."""
+    from ..scenarios.data import experiments  # noqa: PLC0415  (a command loads what it runs)
+
+    return tuple(experiments()["experiments"])
+
+
 def add_commands(sub) -> None:
     """Add the ``experiment`` subcommand to an ``argparse`` subparsers object."""
-    from ..experiments.studies import NAMES  # noqa: PLC0415  (a command loads what it runs)
-
+    names = _names()
     p = sub.add_parser("experiment", help="run a study of the paper (tables 1-3, figures) over seeded initial states")
-    p.add_argument("name", metavar="NAME", help=f"one of {', '.join(NAMES)}, all (the paper's tables), or "
+    p.add_argument("name", metavar="NAME", help=f"one of {', '.join(names)}, all (the paper's tables), or "
                    "closed-loop (the robustness study of the closed loop, not part of all)")
     p.add_argument("--ics", type=int, default=20, help="initial states per row (default 20, as the paper)")
     p.add_argument("--seed", type=int, default=0, help="seed of the initial-state draw")
@@ -43,15 +49,16 @@ def _error(msg: str) -> int:
 
 
 def cmd_experiment(args) -> int:
+    if args.name == "closed-loop":
+        return cmd_closed_loop(args)
+    if args.name != "all" and args.name not in _names():  # the input before the studies load (JAX)
+        return _error(f"unknown experiment {args.name!r}; expected one of {', '.join(_names())}, all")
+    if args.ics < 1:
+        return _error(f"--ics must be >= 1, got {args.ics}")
+
     from ..experiments import studies as experiments  # noqa: PLC0415  (a command loads what it runs)
     from ..experiments import tables  # noqa: PLC0415  (a command loads what it runs)
 
-    if args.name == "closed-loop":
-        return cmd_closed_loop(args)
-    if args.name != "all" and args.name not in experiments.EXPERIMENTS:
-        return _error(f"unknown experiment {args.name!r}; expected one of {', '.join(experiments.NAMES)}, all")
-    if args.ics < 1:
-        return _error(f"--ics must be >= 1, got {args.ics}")
     names = list(experiments.NAMES) if args.name == "all" else [args.name]
     if args.name == "all":
         base = Path(args.out) if args.out else Path("results")
@@ -121,15 +128,16 @@ def cmd_experiment(args) -> int:
 def cmd_closed_loop(args) -> int:
     """``lca-ros experiment closed-loop``: the study, its table on stdout (``--json``: the rows),
     ``table.md``, ``results.json`` and the figure in ``--out`` (default ``results/closed-loop``)."""
+    if args.ics < 1:  # the counts before the study loads (JAX)
+        return _error(f"--ics must be >= 1, got {args.ics}")
+    if args.graph_ics is not None and args.graph_ics < 0:
+        return _error(f"--graph-ics must be >= 0, got {args.graph_ics}")
+
     from tqdm import tqdm  # noqa: PLC0415  (a command loads what it runs)
 
     from ..experiments.closed_loop import GRAPH_ICS, n_runs, run  # noqa: PLC0415  (a command loads what it runs)
 
-    if args.ics < 1:
-        return _error(f"--ics must be >= 1, got {args.ics}")
     graph_ics = min(args.ics, GRAPH_ICS) if args.graph_ics is None else args.graph_ics
-    if graph_ics < 0:
-        return _error(f"--graph-ics must be >= 0, got {graph_ics}")
     out_dir = Path(args.out) if args.out else Path("results") / "closed-loop"
     bar = tqdm(total=n_runs(args.ics, graph_ics), file=sys.stderr, unit="run", disable=args.no_progress,
                dynamic_ncols=True)

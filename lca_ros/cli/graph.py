@@ -20,8 +20,8 @@ from .common import (
     positive_seconds,
 )
 
-__all__ = ["MPC_MODES", "add_commands", "add_mpc_mode", "cmd_launch", "cmd_node", "cmd_param", "cmd_run",
-           "cmd_topic", "foxglove_options", "with_mpc_mode"]
+__all__ = ["MPC_MODES", "add_commands", "add_mpc_mode", "check_node_settings", "cmd_launch", "cmd_node", "cmd_param",
+           "cmd_run", "cmd_topic", "foxglove_options", "with_mpc_mode"]
 
 
 MPC_MODES = ("shrinking", "receding")
@@ -38,18 +38,25 @@ def add_mpc_mode(p) -> None:
                         "hold the final state for mpc_hold s) or 'receding' (the same horizon from every state)")
 
 
-def cmd_run(args) -> int:
+def check_node_settings(overrides: dict) -> None:
+    """The ``--set`` node settings (the plant's, the graph's), checked before JAX or rclpy loads (CliError)."""
     from ..api.spec import split_overrides  # noqa: PLC0415  (a command loads what it runs)
     from ..nodes.params import node_settings  # noqa: PLC0415  (a command loads what it runs)
-    from ..nodes.run import run_node  # noqa: PLC0415  (a command loads what it runs)
 
-    overrides = with_mpc_mode(parse_set(args.set), args.mpc_mode)
-    if args.mpc:
-        overrides["mpc"] = True
-    try:  # the --set node settings, checked before rclpy starts (the ROS arguments' values as the node declares them)
+    try:
         node_settings(split_overrides(overrides).node)
     except ValueError as e:
         raise CliError(f"bad node parameter: {e}") from None
+
+
+def cmd_run(args) -> int:
+    overrides = with_mpc_mode(parse_set(args.set), args.mpc_mode)
+    if args.mpc:
+        overrides["mpc"] = True
+    check_node_settings(overrides)  # before rclpy starts (the ROS arguments' values as the node declares them)
+
+    from ..nodes.run import run_node  # noqa: PLC0415  (a command loads what it runs)
+
     return run_node(args.node, args.scenario, ic=args.ic, seed=args.seed, overrides=overrides, ros_args=args.ros_args)
 
 
@@ -67,13 +74,14 @@ def foxglove_options(args) -> dict:
 
 
 def cmd_launch(args) -> int:
+    overrides = with_mpc_mode(parse_set(args.set), args.mpc_mode)
+    check_node_settings(overrides)  # before the launcher loads (rclpy, JAX); its preflight checks the rest
+
     from ..api.launcher import GraphError, launch  # noqa: PLC0415  (a command loads what it runs)
 
     limit_stderr(burst=20)  # the launcher's reader of the graph's topics: bounded under a flood as the nodes are
     try:
-        s = launch(args.scenario, ic=args.ic, seed=args.seed, overrides=with_mpc_mode(parse_set(args.set),
-                                                                                      args.mpc_mode),
-                   mpc=args.mpc,
+        s = launch(args.scenario, ic=args.ic, seed=args.seed, overrides=overrides, mpc=args.mpc,
                    record=args.record, timeout=args.timeout, startup_timeout=args.startup_timeout,
                    log_dir=args.log_dir, verbose=not args.quiet, nodes=args.nodes, namespace=args.namespace,
                    params_file=args.params_file, ros_args=args.ros_args, **foxglove_options(args))

@@ -65,6 +65,7 @@ from typing import NamedTuple
 import jax
 import numpy as np
 
+from .. import _jax  # noqa: F401  (float64 + the compile cache, before any tracing)
 from .options import ADMMOptions
 
 __all__ = ["RHO_MIN", "STALL_FACTOR", "STALL_NEVER", "balanced_rho", "dual_residual", "dual_step", "DualLayer",

@@ -29,6 +29,7 @@ from functools import lru_cache
 import jax
 import numpy as np
 
+from .. import _jax  # noqa: F401  (float64 + the compile cache, before any tracing)
 from .tracker import LinearGains
 from .tracker.lqr import apply_2dof
 

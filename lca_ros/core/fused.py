@@ -36,6 +36,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
+from .. import _jax  # noqa: F401  (float64 + the compile cache, before any tracing)
 from .dual import DualSettings, DualState, dual_step, relaxed
 from .options import ADMMOptions, stall_iters
 from .planner.closed_form import axis_boxes, closed_form_r

@@ -7,6 +7,8 @@ from functools import lru_cache
 import jax
 import numpy as np
 
+from .. import _jax  # noqa: F401  (float64 + the compile cache, before any tracing)
+
 __all__ = ["rollout"]
 
 

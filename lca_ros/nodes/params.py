@@ -21,8 +21,8 @@ from collections.abc import Mapping
 
 from ..api.spec import GraphSettings
 from ..core.options import ADMMOptions
-from ..core.plant import PlantSettings
-from ..core.robot import RobotSettings
+from ..core.plant_settings import PlantSettings
+from ..core.robot_settings import RobotSettings
 from ..core.settings import Setting, check_value, settings_of
 from ..graph.topics import NODES
 from ..scenarios import plant_settings

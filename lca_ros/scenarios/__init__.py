@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..core.admm import ADMMOptions
+from ..core.options import ADMMOptions
 from ..core.problem import Problem
 from . import data as _data
 from . import schema
@@ -65,8 +65,8 @@ def load(path) -> Scenario:
 
 
 def _listed(scenarios: list[Scenario]) -> dict[str, Scenario]:
-    """Listed by system (in :data:`.schema.SYSTEMS`' order: the paper's), then by name."""
-    rank = {name: i for i, name in enumerate(schema.SYSTEMS)}
+    """Listed by system (in :data:`.schema.SYSTEM_NAMES`' order: the paper's), then by name."""
+    rank = {name: i for i, name in enumerate(schema.SYSTEM_NAMES)}
     return {s.name: s for s in sorted(scenarios, key=lambda s: (rank.get(s.data.get("system"), len(rank)), s.name))}
 
 

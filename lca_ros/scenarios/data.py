@@ -13,7 +13,7 @@ from pathlib import Path
 
 import yaml
 
-from ..core.plant import PlantSettings
+from ..core.plant_settings import PlantSettings
 
 __all__ = ["CLONE", "PACKAGED", "experiments", "plant_defaults", "plant_settings", "read_yaml", "scenario_files",
            "sim_dir"]

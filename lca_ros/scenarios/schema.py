@@ -45,10 +45,9 @@ from typing import Callable
 import numpy as np
 
 from ..core.problem import AffineConstraint, InputBox, Problem, Rectangle
-from ..systems import cartpole, discretize, linear2d, quadrotor, unicycle
 
-__all__ = ["CONSTRAINT_KEYS", "COST_FORMS", "DEFAULT_WORKSPACE", "INPUT_REFERENCES", "KEYS", "SAMPLERS", "SIGNALS",
-           "SYSTEMS", "build", "dynamics_for", "over", "sample_x0", "step_index", "System", "system_of"]
+__all__ = ["CONSTRAINT_KEYS", "COST_FORMS", "DEFAULT_WORKSPACE", "KEYS", "SAMPLERS", "SYSTEM_NAMES", "build",
+           "dynamics_for", "over", "sample_x0", "step_index", "System", "system_of"]
 
 KEYS = {"scenario", "name", "summary", "system", "integrator", "dt", "params", "noise", "horizon", "goal", "track",
         "success", "reference", "costs", "cost_form", "input_reference", "initial_state", "x0", "options",
@@ -72,15 +71,34 @@ class System:
     step: Callable | None = None
 
 
-SYSTEMS = {
-    "linear2d": System(2, 2, A=linear2d.A, B=linear2d.B, step=linear2d.step),
-    "cartpole": System(4, 1, dict(cartpole.PARAMS), ode=cartpole.ode),
-    "unicycle": System(3, 2, dict(unicycle.PARAMS), ode=unicycle.ode),
-    "quadrotor": System(12, 4, dict(quadrotor.PARAMS), ode=quadrotor.ode),
-}
-SIGNALS = {"circle": linear2d.reference_signal}  # horizon -> s: [N+1, q]
-INPUT_REFERENCES = {"zero": lambda system, params: np.zeros(system.m),
-                    "hover": lambda system, params: quadrotor.hover_input(params)}
+#: the systems the files name, in the paper's order (the tables below, loaded on first use: the
+#: systems are JAX code, and the names are all a scenario's lookup needs)
+SYSTEM_NAMES = ("linear2d", "cartpole", "unicycle", "quadrotor")
+
+
+@lru_cache(maxsize=None)
+def _tables() -> dict:
+    """``SYSTEMS`` (name -> :class:`System`), ``SIGNALS`` (horizon -> s: [N+1, q]) and ``INPUT_REFERENCES``."""
+    from ..systems import cartpole, linear2d, quadrotor, unicycle  # noqa: PLC0415  (JAX: only to build or draw)
+
+    systems = {
+        "linear2d": System(2, 2, A=linear2d.A, B=linear2d.B, step=linear2d.step),
+        "cartpole": System(4, 1, dict(cartpole.PARAMS), ode=cartpole.ode),
+        "unicycle": System(3, 2, dict(unicycle.PARAMS), ode=unicycle.ode),
+        "quadrotor": System(12, 4, dict(quadrotor.PARAMS), ode=quadrotor.ode),
+    }
+    return {"SYSTEMS": systems, "SIGNALS": {"circle": linear2d.reference_signal},
+            "INPUT_REFERENCES": {"zero": lambda system, params: np.zeros(system.m),
+                                 "hover": lambda system, params: quadrotor.hover_input(params)}}
+
+
+def __getattr__(name: str):
+    """``SYSTEMS``, ``SIGNALS``, ``INPUT_REFERENCES`` (:func:`_tables`; not in ``__all__``: loaded on use)."""
+    if name in ("SYSTEMS", "SIGNALS", "INPUT_REFERENCES"):
+        return _tables()[name]
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
 SAMPLERS = {
     "normal": lambda rng, n, spec: rng.standard_normal(n),
     "uniform": lambda rng, n, spec: rng.uniform(float(spec.get("low", 0.0)), float(spec.get("high", 1.0)), n),
@@ -92,7 +110,9 @@ SAMPLERS = {
 def _discrete(system: str, method: str, dt: float, params: tuple) -> Callable:
     """One dynamics function per (system, integrator, dt, parameters): the jit caches key on it,
     so building a problem again (a new x0, a new horizon) never recompiles."""
-    ode, p = SYSTEMS[system].ode, dict(params)
+    from ..systems import discretize  # noqa: PLC0415  (JAX: only to build a problem)
+
+    ode, p = _tables()["SYSTEMS"][system].ode, dict(params)
     return discretize(lambda x, u: ode(x, u, p), dt, method)
 
 
@@ -224,9 +244,9 @@ def _constraints(cons: dict, q: int, m: int, N: int) -> dict:
 
 def system_of(data: dict) -> tuple[str, System]:
     name = data.get("system")
-    if name not in SYSTEMS:
-        raise ValueError(f"unknown system {name!r}; known: {', '.join(SYSTEMS)}")
-    return name, SYSTEMS[name]
+    if name not in SYSTEM_NAMES:
+        raise ValueError(f"unknown system {name!r}; known: {', '.join(SYSTEM_NAMES)}")
+    return name, _tables()["SYSTEMS"][name]
 
 
 def _free_state_cost(weight: float, C: np.ndarray, N: int, state_goal) -> dict:
@@ -262,9 +282,10 @@ def build(data: dict, x0=None, horizon=None, cost_form=None, goal=None, **params
     if data.get("track"):
         if goal is not None:
             raise ValueError(f"{data.get('name', sys_name)} tracks the {data['track']} s_t: it takes no goal")
-        if data["track"] not in SIGNALS:
-            raise ValueError(f"unknown track signal {data['track']!r}; known: {', '.join(SIGNALS)}")
-        g = SIGNALS[data["track"]](N)
+        signals = _tables()["SIGNALS"]
+        if data["track"] not in signals:
+            raise ValueError(f"unknown track signal {data['track']!r}; known: {', '.join(signals)}")
+        g = signals[data["track"]](N)
         final = np.asarray(g[-1], dtype=float)
     else:
         state_goal = _goal(data.get("goal"), goal, system.n)
@@ -272,7 +293,7 @@ def build(data: dict, x0=None, horizon=None, cost_form=None, goal=None, **params
         if cost_form == "authors":
             g[:N] = 0.0
         final = state_goal[list(index)]
-    u_ref = INPUT_REFERENCES[data.get("input_reference") or "zero"](system, p)
+    u_ref = _tables()["INPUT_REFERENCES"][data.get("input_reference") or "zero"](system, p)
     free = _free_state_cost(float(costs.get("free", 0.0)), C, N, None if data.get("track") else state_goal)
     fields = dict(
         name=str(data.get("name", sys_name)), x0=_x0(x0, system.n, sys_name), horizon=N, m=system.m, C=C, Q=Q,

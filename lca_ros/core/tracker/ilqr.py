@@ -43,6 +43,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
+from ... import _jax  # noqa: F401  (float64 + the compile cache, before any tracing)
 from ..problem import Problem
 from .cost import ILQRGains, TrackingCost, TrackResult, admm_tracking_cost, objective_cost
 from .ilqr_steps import (

@@ -18,6 +18,8 @@ import jax.numpy as jnp
 import numpy as np
 from jax import lax
 
+from ... import _jax  # noqa: F401  (float64 + the compile cache, before any tracing)
+
 __all__ = ["DEFAULTS", "as_step", "augmented_model", "check_max_iters", "check_options", "cost_gradients",
            "cost_hessians", "jacobian", "line_search", "linearize", "lqr_backward", "mm", "mv", "quadratize",
            "riccati", "rollout", "shape_error", "tracking_cost"]
