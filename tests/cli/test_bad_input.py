@@ -4,12 +4,20 @@ Never a traceback, never a silent run (exit 1 stays for runtime failures). Each 
 ``(argv, env overrides, expected stderr substring)``; ``{tmp}`` in an argument is a directory
 holding the problem files below (and the working directory, so ``module:function`` imports from it).
 The launch rows must be refused before any node starts, so they are fast too.
+
+Most rows run in this process (:func:`run_in_process`: ``lca_ros.cli.main(argv)`` with its output
+captured, its exit code, and the environment, the working directory, ``sys.path``, the warning
+filters and the user's modules put back after each row); the rows of :data:`SUBPROCESS` run as
+``python -m lca_ros`` for the plumbing (the exit status, stderr through the launcher's line filter).
 """
 
+import contextlib
+import io
 import os
 import subprocess
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import pytest
@@ -178,15 +186,73 @@ def _env(extra: dict) -> dict:
     return env
 
 
-@pytest.mark.parametrize("argv, env, expected", ROWS, ids=[" ".join(r[0]) + "".join(
-    f" [{k}={v}]" for k, v in r[1].items()) for r in ROWS])
-def test_bad_input_exits_2_with_one_line(argv, env, expected, files):
+#: rows run as real processes: an argparse error, a CliError, an InputError, a launch refused behind the
+#: launcher's stderr filter (a process of its own), and the node commands (``run``: a bad domain, a bad key,
+#: ROS arguments, which rcl parses: rclpy starts, and that is not for the test process)
+SUBPROCESS = {
+    ("nosuch",),
+    (*S, "--ic", "abc"),
+    ("solve", "nosuch"),
+    (*L, "--nodes", "dual,dual"),
+    ("run", "dual", "unicycle"),
+    ("run", "plant", "unicycle", "--ros-args", "-p", "plant_substeps:=0"),
+}
+
+
+def _row_id(row) -> str:
+    return " ".join(row[0]) + "".join(f" [{k}={v}]" for k, v in row[1].items())
+
+
+def run_in_process(args: list[str], env: dict, cwd: Path, monkeypatch) -> subprocess.CompletedProcess:
+    """``lca-ros ARGS`` as :func:`lca_ros.cli.main` in this process, as the subprocess would run it: in
+    ``cwd``, with the environment :func:`_env` gives it, its stdout and stderr captured; everything it
+    may change here is put back (the environment, the working directory, ``sys.path``, the warning
+    filters, the modules it imported from ``cwd``). The launcher's stderr filter (a process on fd 2) is
+    the subprocess rows' concern: here it stays off."""
+    from lca_ros import cli  # noqa: PLC0415  (imported where a row runs it)
+
+    monkeypatch.setattr("lca_ros.cli.graph.limit_stderr", lambda **kw: None)
+    saved_env, saved_path, saved_modules = dict(os.environ), list(sys.path), set(sys.modules)
+    out, err = io.StringIO(), io.StringIO()
+    old_cwd = os.getcwd()
+    try:
+        os.environ.clear()
+        os.environ.update(_env(env))
+        os.chdir(cwd)
+        with warnings.catch_warnings(), contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            try:
+                code = cli.main(list(args))
+            except SystemExit as e:  # argparse: its usage errors and --help
+                code = e.code if isinstance(e.code, int) else (0 if e.code is None else 1)
+    finally:
+        os.chdir(old_cwd)
+        os.environ.clear()
+        os.environ.update(saved_env)
+        sys.path[:] = saved_path
+        for name in set(sys.modules) - saved_modules:  # a user's problem module (module:function) from cwd
+            path = getattr(sys.modules[name], "__file__", None) or ""
+            if path.startswith(str(cwd)):
+                del sys.modules[name]
+    rclpy = sys.modules.get("rclpy")
+    assert rclpy is None or not rclpy.ok(), "a refused row started rclpy in the test process"
+    return subprocess.CompletedProcess(args, code, out.getvalue(), err.getvalue())
+
+
+def run_subprocess(args: list[str], env: dict, cwd: Path) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "lca_ros", *args], capture_output=True, text=True, cwd=cwd,
+                          env=_env(env), timeout=120)
+
+
+@pytest.mark.parametrize("argv, env, expected", ROWS, ids=[_row_id(r) for r in ROWS])
+def test_bad_input_exits_2_with_one_line(argv, env, expected, files, monkeypatch):
     args = [a.replace("{tmp}", str(files)) for a in argv]
     env = {k: v.replace("{tmp}", str(files)) for k, v in env.items()}
     expected = expected.replace("{tmp}", str(files))
     t0 = time.monotonic()
-    out = subprocess.run([sys.executable, "-m", "lca_ros", *args], capture_output=True, text=True, cwd=files,
-                         env=_env(env), timeout=120)
+    if tuple(argv) in SUBPROCESS:
+        out = run_subprocess(args, env, files)
+    else:
+        out = run_in_process(args, env, files, monkeypatch)
     elapsed = time.monotonic() - t0
     lines = out.stderr.splitlines()
     assert out.returncode == 2, (out.returncode, out.stderr[-2000:], out.stdout[-500:])
@@ -196,8 +262,13 @@ def test_bad_input_exits_2_with_one_line(argv, env, expected, files):
     assert elapsed < 20, f"took {elapsed:.1f} s: the input must be refused before anything starts"
 
 
-def test_a_refused_record_path_creates_nothing(files):
-    out = subprocess.run([sys.executable, "-m", "lca_ros", "launch", "unicycle", "--quiet", "--record",
-                          "no/such/dir/bag"], capture_output=True, text=True, cwd=files, env=_env({}), timeout=120)
+def test_some_rows_run_as_processes():
+    """The plumbing is checked for real: each :data:`SUBPROCESS` entry is a row of the table."""
+    assert SUBPROCESS <= {tuple(r[0]) for r in ROWS}
+    assert 4 <= len([r for r in ROWS if tuple(r[0]) in SUBPROCESS]) < len(ROWS) // 4
+
+
+def test_a_refused_record_path_creates_nothing(files, monkeypatch):
+    out = run_in_process(["launch", "unicycle", "--quiet", "--record", "no/such/dir/bag"], {}, files, monkeypatch)
     assert out.returncode == 2, out.stderr
     assert not (files / "no").exists()

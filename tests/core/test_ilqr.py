@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-import lca_ros.core  # noqa: F401  (float64)
+import lca_ros._jax  # noqa: F401  (float64 before any tracing)
 from lca_ros.core.problem import Problem
 from lca_ros.core.tracker.cost import ILQRGains, TrackingCost, admm_tracking_cost
 from lca_ros.core.tracker.ilqr import (

@@ -7,7 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-import lca_ros.core  # noqa: F401  (float64)
+import lca_ros._jax  # noqa: F401  (float64 before any tracing)
 from lca_ros.core.planner import InfeasiblePlanError, Planner, big_m, closed_form_r
 from lca_ros.core.problem import AffineConstraint, InputBox, Problem, Rectangle
 

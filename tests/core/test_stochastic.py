@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
+import lca_ros._jax  # noqa: F401  (float64 before any tracing)
 from lca_ros.core.problem import Problem
 from lca_ros.core.stochastic import (
     closed_loop_rollouts,
