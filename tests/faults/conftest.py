@@ -5,14 +5,12 @@ reason where that is missing."""
 from __future__ import annotations
 
 import os
-import random
 
 import pytest
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.pop("ROS_STATIC_PEERS", None)
 os.environ.pop("ROS_LOCALHOST_ONLY", None)
-os.environ["ROS_DOMAIN_ID"] = str(random.Random(os.getpid() * 104729).randint(100, 230))
 
 
 @pytest.fixture(scope="session")

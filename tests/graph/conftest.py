@@ -3,9 +3,7 @@
 from __future__ import annotations
 
 import os
-import random
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.pop("ROS_STATIC_PEERS", None)
 os.environ.pop("ROS_LOCALHOST_ONLY", None)
-os.environ["ROS_DOMAIN_ID"] = str(random.Random(os.getpid()).randint(100, 230))

@@ -8,7 +8,6 @@ are killed (process group) at teardown, even when the test fails.
 from __future__ import annotations
 
 import os
-import random
 import re
 import select
 import signal
@@ -24,7 +23,6 @@ REPO = Path(__file__).resolve().parents[2]
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.pop("ROS_STATIC_PEERS", None)
 os.environ.pop("ROS_LOCALHOST_ONLY", None)
-os.environ["ROS_DOMAIN_ID"] = str(random.Random(os.getpid() * 7919).randint(100, 230))
 
 
 def child_env() -> dict[str, str]:

@@ -13,7 +13,6 @@ from __future__ import annotations
 import asyncio
 import json
 import os
-import random
 import socket
 import struct
 import subprocess
@@ -27,7 +26,6 @@ import pytest
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.pop("ROS_STATIC_PEERS", None)
-os.environ["ROS_DOMAIN_ID"] = str(random.Random(os.getpid() * 31).randint(100, 230))
 
 from lca_ros import api  # noqa: E402
 from lca_ros.graph.bag import read_bag  # noqa: E402
