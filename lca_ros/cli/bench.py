@@ -23,5 +23,7 @@ def add_commands(sub) -> None:
                         "memory per start")
     p.add_argument("--baseline", default=None, metavar="REF",
                    help="instead: the in-process rows for git commit REF beside the working tree, in one run")
+    p.add_argument("--startup", action="store_true",
+                   help="instead: only the start-up row (lca-ros --help, a refusal, solve unicycle: whole processes)")
     p.add_argument("--sizes", type=int, nargs="+", default=None, metavar="B", help="batch sizes for --batch")
     p.set_defaults(func=cmd_bench)

@@ -5,9 +5,12 @@ and per variant (ours: the defaults; paper: ``--set variant=paper``, the paper's
 in one run: the one-time JIT compile (persistent cache off, so it is the real figure), the
 median wall time of a full solve after warm-up for the fused path and the layer-by-layer
 path (and their ratio), the mean oracle calls and ADMM iterations, the success rate over
-the initial states; then iLQR's time per iteration, beside trajax's as a constant (measured
-once by the team, not in the run: :data:`TRAJAX_MS_PER_ITER`); with ``--graph``, the node graph's
-time per ADMM iteration next to the in-process solver's.
+the initial states; the start-up of whole ``lca-ros`` commands (:func:`bench_startup`: ``--help``, a
+refusal, ``solve unicycle``, each a new process); then iLQR's time per iteration, beside trajax's as
+a constant (measured once by the team, not in the run: :data:`TRAJAX_MS_PER_ITER`); with ``--graph``,
+the node graph's time per ADMM iteration next to the in-process solver's.
+
+``--startup`` instead: only the start-up row.
 
 ``--batch`` instead: solves per second of the batched solve (:func:`lca_ros.api.solve_batch`,
 the fused loop under ``vmap``) at batch 1, 20, 200, 1000, against the same starts solved one by
@@ -19,6 +22,7 @@ from __future__ import annotations
 
 import os
 import statistics
+import subprocess
 import sys
 import threading
 import time
@@ -32,8 +36,8 @@ from ..core.fused import compile_batch, eligible
 from ..core.tracker.ilqr import solve_ilqr_baseline
 
 __all__ = ["BATCH_SCENARIOS", "BATCH_SIZES", "DEFAULT_SCENARIOS", "SEQUENTIAL_STARTS", "TRAJAX_MEASURED",
-           "TRAJAX_MS_PER_ITER", "VARIANTS", "bench_batch", "bench_graph", "bench_ilqr_iteration", "bench_scenario",
-           "main", "main_batch"]
+           "TRAJAX_MS_PER_ITER", "VARIANTS", "STARTUP_COMMANDS", "bench_batch", "bench_graph", "bench_ilqr_iteration",
+           "bench_scenario", "bench_startup", "main", "main_batch", "print_startup"]
 
 DEFAULT_SCENARIOS = ("linear2d", "cartpole", "cartpole-rk4", "unicycle", "unicycle-corridor", "unicycle-loworder",
                      "unicycle-loworder-corridor", "unicycle-loworder-corridor-speed", "quadrotor",
@@ -44,6 +48,8 @@ TRAJAX_MEASURED = "2026-12-13, the team's 2-core machine"  # when and where; not
 BATCH_SCENARIOS = ("unicycle", "cartpole-rk4", "quadrotor")
 BATCH_SIZES = (1, 20, 200, 1000)
 SEQUENTIAL_STARTS = 20
+#: the start-up row: label -> ``lca-ros`` arguments, each run as a whole new process
+STARTUP_COMMANDS = {"--help": ("--help",), "refusal": ("solve", "nope"), "solve unicycle": ("solve", "unicycle")}
 
 
 def _timed(fn):
@@ -77,6 +83,33 @@ def bench_scenario(name: str, ics: int, repeats: int, overrides: dict | None = N
         "layered_ms": 1e3 * statistics.median(layered) if layered else None, "oracle_calls": float(np.mean(oracle)),
         "admm_iterations": float(np.mean(iters)), "success": float(np.mean(success)),
     }
+
+
+def bench_startup(repeats: int = 5, commands: dict | None = None) -> dict:
+    """Median wall time (s) of each of :data:`STARTUP_COMMANDS` as a whole ``python -m lca_ros ...`` process
+    (interpreter start, imports, the command, exit; the JAX compile cache as the user has it), after one
+    unmeasured run of each; ``{label: seconds}``."""
+    commands = STARTUP_COMMANDS if commands is None else commands
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+
+    def run(argv) -> float:
+        t = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "lca_ros", *argv], env=env, stdout=subprocess.DEVNULL,
+                       stderr=subprocess.DEVNULL, timeout=600)
+        return time.perf_counter() - t
+
+    for argv in commands.values():
+        run(argv)  # warm: the OS's file cache, the compile cache
+    return {label: statistics.median(run(argv) for _ in range(max(1, repeats))) for label, argv in commands.items()}
+
+
+def print_startup(repeats: int) -> None:
+    """The start-up row: the medians side by side."""
+    t = bench_startup(repeats)
+    print(f"{f'start-up, median of {repeats} (s)':<34}" + "".join(f"{label:>16}" for label in t))
+    print(f"{'lca-ros (a whole process)':<34}" + "".join(f"{v:>16.2f}" for v in t.values()), flush=True)
+    print("(refusal = lca-ros solve nope, refused before JAX, cvxpy or rclpy load; solve unicycle with the JAX "
+          "compile cache as it is)")
 
 
 def bench_ilqr_iteration(repeats: int = 30) -> list[dict]:
@@ -188,6 +221,11 @@ def main(args) -> int:
             raise InputError(str(e)) from None
         baseline.print_rows(rows, args.baseline)
         return 0
+    if getattr(args, "startup", False):
+        print_startup(args.repeats)
+        return 0
+    print_startup(args.repeats)  # first: the subprocesses run with the compile cache on
+    print()
     jax.config.update("jax_enable_compilation_cache", False)
     names = args.scenarios or list(DEFAULT_SCENARIOS)
     print(f"lca-ros bench: {args.ics} initial states x {args.repeats} repeats per scenario; medians after warm-up")
