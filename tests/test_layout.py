@@ -7,6 +7,10 @@ Every import counts, those inside functions too: a lazy import is still a depend
 from __future__ import annotations
 
 import ast
+import json
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -201,3 +205,35 @@ def test_every_module_says_what_it_exports(name):
             defined.update((a.asname or a.name).split(".")[0] for a in n.names)
     missing = [e.value for e in value.elts if e.value not in defined]
     assert not missing, f"{name}: __all__ names {missing}, which it does not define"
+
+
+#: what the command line must not load to help or to refuse bad input (seconds of start-up each)
+HEAVY = ("jax", "cvxpy", "rclpy")
+#: ``lca-ros ARGS`` -> its exit code; each answers without :data:`HEAVY` (a ``module:function`` user problem
+#: is exempt: it brings its own imports)
+LIGHT_COMMANDS = [
+    (["--help"], 0),
+    (["solve", "nope"], 2),
+    (["scenarios"], 0),
+    (["solve", "--help"], 0),
+    (["launch", "nope", "--set", "plant_rate_hz=0"], 2),
+    (["solve", "unicycle", "--set", "tol=nan"], 2),
+    (["solve", "unicycle", "--set", "x0=[nan,0,0]"], 2),
+    (["solve", "unicycle", "--ic", "3:1"], 2),
+    (["launch", "unicycle", "--timeout", "-1"], 2),
+    (["experiment", "closed-loop", "--ics", "0"], 2),
+]
+
+
+@pytest.mark.parametrize("argv, code", LIGHT_COMMANDS, ids=[" ".join(a) for a, _ in LIGHT_COMMANDS])
+def test_the_cli_helps_and_refuses_without_jax_cvxpy_or_rclpy(argv, code):
+    """In a fresh process (this one has imported everything): the exit code, and none of :data:`HEAVY` loaded."""
+    script = ("import json, sys\nfrom lca_ros.cli import main\ntry:\n    rc = main(sys.argv[1:])\n"
+              "except SystemExit as e:\n    rc = e.code\n"
+              f"print(json.dumps({{'rc': rc, 'heavy': [m for m in {HEAVY!r} if m in sys.modules]}}), file=sys.stderr)")
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    env["PYTHONPATH"] = os.pathsep.join([str(PACKAGE.parent), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+    out = subprocess.run([sys.executable, "-c", script, *argv], capture_output=True, text=True, env=env, timeout=120)
+    got = json.loads(out.stderr.strip().splitlines()[-1])
+    assert got["rc"] == code, out.stderr
+    assert not got["heavy"], f"lca-ros {' '.join(argv)} imported {got['heavy']}"
