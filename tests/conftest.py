@@ -1,8 +1,7 @@
 """Test-wide settings and fixtures. Every DDS participant the tests start stays on loopback,
-whatever the calling shell says, on this test process's own ROS_DOMAIN_ID (:func:`private_domain`)."""
+whatever the calling shell says, on this test process's own ROS_DOMAIN_ID (``domains.private_domain``)."""
 
 import os
-import random
 import shutil
 import signal
 import subprocess
@@ -10,26 +9,9 @@ import sys
 from pathlib import Path
 
 import pytest
+from domains import private_domain
 
 REPO = Path(__file__).resolve().parents[1]
-
-#: ROS 2's domain ids for Linux: 0..101 (from 102 a participant's ports can fall into the ephemeral range,
-#: 32768 and up); 0, every shell's default, is left to the user
-DOMAINS = range(1, 102)
-
-
-def private_domain(environ=os.environ, pid: int | None = None) -> int:
-    """This test process's ROS_DOMAIN_ID in :data:`DOMAINS`: one per process, drawn by its pid (concurrent
-    runs on one machine rarely meet), and under pytest-xdist from the worker's own slice (``gwK`` of
-    ``PYTEST_XDIST_WORKER_COUNT``: two workers never share a domain)."""
-    lo, hi = DOMAINS.start, DOMAINS.stop - 1
-    worker, count = environ.get("PYTEST_XDIST_WORKER", ""), int(environ.get("PYTEST_XDIST_WORKER_COUNT") or 1)
-    if worker.startswith("gw") and worker[2:].isdigit() and count > 1:
-        size = len(DOMAINS) // count
-        k = int(worker[2:]) % count
-        lo, hi = lo + k * size, lo + (k + 1) * size - 1
-    return random.Random(os.getpid() if pid is None else pid).randint(lo, hi)
-
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.pop("ROS_STATIC_PEERS", None)
