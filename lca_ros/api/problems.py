@@ -35,7 +35,7 @@ from ..core.problem import Problem
 from ..scenarios.data import read_yaml
 from .spec import OPTION_KEYS, InputError, Spec, check_build, merge_options, split_overrides
 
-__all__ = ["load_python", "load_yaml", "resolve"]
+__all__ = ["check", "load_python", "load_yaml", "resolve"]
 
 
 def _first_line(e: BaseException) -> str:
@@ -49,22 +49,35 @@ def _err(path, msg):
 
 def resolve(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = None) -> Spec:
     """The :class:`Spec` for ``target`` with initial state ``ic`` of ``seed`` and ``overrides``."""
+    return _resolve(target, ic, seed, overrides, make=True)
+
+
+def check(target: str, overrides: dict | None = None) -> None:
+    """What :func:`resolve` checks before it builds the problem, without JAX: a built-in's name, a YAML
+    file's keys and values, the ``--set`` keys and values (InputError naming the first bad one). A
+    ``module:function`` problem is checked where it is resolved (its module brings its own imports)."""
+    _resolve(target, 0, 0, overrides, make=False)
+
+
+def _resolve(target: str, ic: int, seed: int, overrides: dict | None, make: bool) -> Spec | None:
     overrides = dict(overrides or {})
-    opts, build, node, params = split_overrides(overrides)
+    opts, keys, node, params = split_overrides(overrides)
     if node:
         raise InputError(f"{', '.join(sorted(node))}: node setting(s) of the graph (lca-ros launch / run), "
                          f"not of the problem")
     try:
         if target.endswith((".yaml", ".yml")):
-            return load_yaml(target, ic=ic, seed=seed, overrides=overrides)
+            return _load_yaml(target, ic, seed, overrides, make)
         if ":" in target and target.split(":", 1)[0] not in scenarios.SCENARIOS:
-            return load_python(target, overrides=overrides)
+            return load_python(target, overrides=overrides) if make else None
         sc = scenarios.get(target)
         options = merge_options(sc.options, opts)  # the values checked before the problem is built (JAX)
-        build = check_build(build)
-        if "x0" not in build:
-            build["x0"] = scenarios.initial_state(target, ic, seed)
-        problem = sc.build(**build, **params)
+        keys = check_build(keys)
+        if not make:
+            return None
+        if "x0" not in keys:
+            keys["x0"] = scenarios.initial_state(target, ic, seed)
+        problem = sc.build(**keys, **params)
         return Spec(target, problem, options, sc.baseline_iters)
     except InputError:
         raise
@@ -78,7 +91,11 @@ def load_yaml(path: str, ic: int = 0, seed: int = 0, overrides: dict | None = No
     The file is in the built-ins' format (:mod:`lca_ros.scenarios.schema`): either a whole problem
     (``system: NAME``, e.g. a copy of ``sim/scenarios/unicycle.yaml``), or ``scenario: NAME`` and
     the keys it changes of that built-in (:func:`~lca_ros.scenarios.schema.over`)."""
+    return _load_yaml(path, ic, seed, overrides, make=True)
 
+
+def _load_yaml(path: str, ic: int, seed: int, overrides: dict | None, make: bool) -> Spec | None:
+    """:func:`load_yaml`; with ``make`` false only its checks before the build (None)."""
     p = Path(path)
     if not p.is_file():
         raise _err(path, "no such file")
@@ -115,6 +132,8 @@ def load_yaml(path: str, ic: int = 0, seed: int = 0, overrides: dict | None = No
         draw = lambda: _draw(sc, ic, seed)  # noqa: E731
     file_base = {k: v for k, v in (sc.data.get("options") or {}).items() if k not in file_opts}
     options = merge_options(merge_options(ADMMOptions(**file_base), file_opts), opts)  # before the build (JAX)
+    if not make:
+        return None
     try:
         if "x0" not in kwargs:
             kwargs["x0"] = draw()

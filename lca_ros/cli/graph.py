@@ -20,7 +20,7 @@ from .common import (
     positive_seconds,
 )
 
-__all__ = ["MPC_MODES", "add_commands", "add_mpc_mode", "check_node_settings", "cmd_launch", "cmd_node", "cmd_param",
+__all__ = ["MPC_MODES", "add_commands", "add_mpc_mode", "check_graph_input", "cmd_launch", "cmd_node", "cmd_param",
            "cmd_run", "cmd_topic", "foxglove_options", "with_mpc_mode"]
 
 
@@ -38,22 +38,26 @@ def add_mpc_mode(p) -> None:
                         "hold the final state for mpc_hold s) or 'receding' (the same horizon from every state)")
 
 
-def check_node_settings(overrides: dict) -> None:
-    """The ``--set`` node settings (the plant's, the graph's), checked before JAX or rclpy loads (CliError)."""
+def check_graph_input(target: str, overrides: dict) -> None:
+    """The problem (:func:`lca_ros.api.problems.check`) and the ``--set`` node settings (the plant's, the
+    graph's), checked before JAX or rclpy loads (InputError, CliError)."""
+    from ..api.problems import check  # noqa: PLC0415  (a command loads what it runs)
     from ..api.spec import split_overrides  # noqa: PLC0415  (a command loads what it runs)
     from ..nodes.params import node_settings  # noqa: PLC0415  (a command loads what it runs)
 
+    split = split_overrides(overrides)
     try:
-        node_settings(split_overrides(overrides).node)
+        node_settings(split.node)
     except ValueError as e:
         raise CliError(f"bad node parameter: {e}") from None
+    check(target, split.problem)
 
 
 def cmd_run(args) -> int:
     overrides = with_mpc_mode(parse_set(args.set), args.mpc_mode)
     if args.mpc:
         overrides["mpc"] = True
-    check_node_settings(overrides)  # before rclpy starts (the ROS arguments' values as the node declares them)
+    check_graph_input(args.scenario, overrides)  # before rclpy starts (the ROS arguments' values: the node's)
 
     from ..nodes.run import run_node  # noqa: PLC0415  (a command loads what it runs)
 
@@ -75,7 +79,7 @@ def foxglove_options(args) -> dict:
 
 def cmd_launch(args) -> int:
     overrides = with_mpc_mode(parse_set(args.set), args.mpc_mode)
-    check_node_settings(overrides)  # before the launcher loads (rclpy, JAX); its preflight checks the rest
+    check_graph_input(args.scenario, overrides)  # before the launcher loads (rclpy, JAX); its preflight: the rest
 
     from ..api.launcher import GraphError, launch  # noqa: PLC0415  (a command loads what it runs)
 
