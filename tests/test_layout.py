@@ -218,6 +218,7 @@ LIGHT_COMMANDS = [
     (["solve", "--help"], 0),
     (["launch", "nope", "--set", "plant_rate_hz=0"], 2),
     (["launch", "nope"], 2),
+    (["launch", "unicycle", "--nodes", "dual,dual"], 2),
     (["launch", "unicycle", "--set", "tol=0"], 2),
     (["run", "dual", "unicycle", "--set", "horizon=2.5"], 2),
     (["solve", "unicycle", "--set", "tol=nan"], 2),

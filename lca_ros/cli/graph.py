@@ -78,8 +78,11 @@ def foxglove_options(args) -> dict:
 
 
 def cmd_launch(args) -> int:
+    from ..api.processes import check_nodes  # noqa: PLC0415  (a command loads what it runs)
+
     overrides = with_mpc_mode(parse_set(args.set), args.mpc_mode)
     check_graph_input(args.scenario, overrides)  # before the launcher loads (rclpy, JAX); its preflight: the rest
+    check_nodes(args.nodes)
 
     from ..api.launcher import GraphError, launch  # noqa: PLC0415  (a command loads what it runs)
 

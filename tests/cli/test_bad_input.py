@@ -193,7 +193,7 @@ SUBPROCESS = {
     ("nosuch",),
     (*S, "--ic", "abc"),
     ("solve", "nosuch"),
-    (*L, "--nodes", "dual,dual"),
+    (*L, "--namespace", "robot1"),
     ("run", "dual", "unicycle"),
     ("run", "plant", "unicycle", "--ros-args", "-p", "plant_substeps:=0"),
 }
