@@ -45,12 +45,15 @@ def test_ros_args_reach_rcl(processes, node_env, wait_stderr, tmp_path, capfd):
     tool = RosNode("/_test_ros_args")
     try:
         g = tool.rclpy_node
+        def writers():
+            return [(w.node_namespace, w.node_name) for w in g.get_publishers_info_by_topic("/r1/dual_out")]
+
+        # a writer can be discovered before its node's name (rmw's discovery info): "_NODE_NAME_UNKNOWN_" till then
         deadline = 30
-        while deadline > 0 and not g.get_publishers_info_by_topic("/r1/dual_out"):
+        while deadline > 0 and (not writers() or any("_UNKNOWN_" in n for _, n in writers())):
             tool.spin_once(0.1)
             deadline -= 0.1
-        writers = g.get_publishers_info_by_topic("/r1/dual_out")
-        assert [(w.node_namespace, w.node_name) for w in writers] == [("/r1", "dual2")]
+        assert writers() == [("/r1", "dual2")]
         assert not g.get_publishers_info_by_topic("/r1/dual") and not g.get_publishers_info_by_topic("/lca/dual")
 
         # an INTEGER sent for a double parameter, as `ros2 param set /r1/dual2 rho 10` sends it
