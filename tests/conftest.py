@@ -1,5 +1,5 @@
 """Test-wide settings and fixtures. Every DDS participant the tests start stays on loopback,
-whatever the calling shell says."""
+whatever the calling shell says, on this test process's own ROS_DOMAIN_ID (``domains.private_domain``)."""
 
 import os
 import shutil
@@ -9,11 +9,13 @@ import sys
 from pathlib import Path
 
 import pytest
+from domains import private_domain
 
 REPO = Path(__file__).resolve().parents[1]
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.pop("ROS_STATIC_PEERS", None)
+os.environ["ROS_DOMAIN_ID"] = str(private_domain())  # every conftest and test below keeps it
 
 
 class ProcessGroup:

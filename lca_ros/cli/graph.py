@@ -20,8 +20,8 @@ from .common import (
     positive_seconds,
 )
 
-__all__ = ["MPC_MODES", "add_commands", "add_mpc_mode", "cmd_launch", "cmd_manage", "cmd_node", "cmd_param",
-           "cmd_run", "cmd_serve", "cmd_topic", "foxglove_options", "with_mpc_mode"]
+__all__ = ["MPC_MODES", "add_commands", "add_mpc_mode", "check_graph_input", "cmd_launch", "cmd_manage", "cmd_node",
+           "cmd_param", "cmd_run", "cmd_serve", "cmd_topic", "foxglove_options", "with_mpc_mode"]
 
 
 MPC_MODES = ("shrinking", "receding")
@@ -38,18 +38,29 @@ def add_mpc_mode(p) -> None:
                         "hold the final state for mpc_hold s) or 'receding' (the same horizon from every state)")
 
 
-def cmd_run(args) -> int:
+def check_graph_input(target: str, overrides: dict) -> None:
+    """The problem (:func:`lca_ros.api.problems.check`) and the ``--set`` node settings (the plant's, the
+    graph's), checked before JAX or rclpy loads (InputError, CliError)."""
+    from ..api.problems import check  # noqa: PLC0415  (a command loads what it runs)
     from ..api.spec import split_overrides  # noqa: PLC0415  (a command loads what it runs)
     from ..nodes.params import node_settings  # noqa: PLC0415  (a command loads what it runs)
-    from ..nodes.run import run_node  # noqa: PLC0415  (a command loads what it runs)
 
+    split = split_overrides(overrides)
+    try:
+        node_settings(split.node)
+    except ValueError as e:
+        raise CliError(f"bad node parameter: {e}") from None
+    check(target, split.problem)
+
+
+def cmd_run(args) -> int:
     overrides = with_mpc_mode(parse_set(args.set), args.mpc_mode)
     if args.mpc:
         overrides["mpc"] = True
-    try:  # the --set node settings, checked before rclpy starts (the ROS arguments' values as the node declares them)
-        node_settings(split_overrides(overrides).node)
-    except ValueError as e:
-        raise CliError(f"bad node parameter: {e}") from None
+    check_graph_input(args.scenario, overrides)  # before rclpy starts (the ROS arguments' values: the node's)
+
+    from ..nodes.run import run_node  # noqa: PLC0415  (a command loads what it runs)
+
     return run_node(args.node, args.scenario, ic=args.ic, seed=args.seed, overrides=overrides, ros_args=args.ros_args,
                     serve=args.serve)
 
@@ -68,15 +79,19 @@ def foxglove_options(args) -> dict:
 
 
 def cmd_launch(args) -> int:
-    from ..api.launcher import GraphError, launch  # noqa: PLC0415  (a command loads what it runs)
+    from ..api.processes import check_nodes  # noqa: PLC0415  (a command loads what it runs)
 
+    overrides = with_mpc_mode(parse_set(args.set), args.mpc_mode)
+    check_graph_input(args.scenario, overrides)  # before the launcher loads (rclpy, JAX); its preflight: the rest
+    check_nodes(args.nodes)
     if args.serve:
         return cmd_serve(args)
+
+    from ..api.launcher import GraphError, launch  # noqa: PLC0415  (a command loads what it runs)
+
     limit_stderr(burst=20)  # the launcher's reader of the graph's topics: bounded under a flood as the nodes are
     try:
-        s = launch(args.scenario, ic=args.ic, seed=args.seed, overrides=with_mpc_mode(parse_set(args.set),
-                                                                                      args.mpc_mode),
-                   mpc=args.mpc,
+        s = launch(args.scenario, ic=args.ic, seed=args.seed, overrides=overrides, mpc=args.mpc,
                    record=args.record, timeout=args.timeout, startup_timeout=args.startup_timeout,
                    log_dir=args.log_dir, verbose=not args.quiet, nodes=args.nodes, namespace=args.namespace,
                    params_file=args.params_file, ros_args=args.ros_args, **foxglove_options(args))
@@ -91,12 +106,13 @@ def cmd_launch(args) -> int:
 
 def cmd_serve(args) -> int:
     """``lca-ros launch SCENARIO --serve``: the graph stays up and serves its Solve action until Ctrl-C."""
-    from ..api.launcher import GraphError  # noqa: PLC0415  (a command loads what it runs)
-    from ..api.serving import serve  # noqa: PLC0415  (a command loads what it runs)
-
     for flag, given in (("--record", args.record), ("--foxglove", args.foxglove), ("--json", args.json)):
         if given:
             raise CliError(f"{flag} is for a one-shot launch; a serving graph answers each goal to its client")
+
+    from ..api.launcher import GraphError  # noqa: PLC0415  (a command loads what it runs)
+    from ..api.serving import serve  # noqa: PLC0415  (a command loads what it runs)
+
     limit_stderr(burst=20)
     try:
         return serve(args.scenario, ic=args.ic, seed=args.seed,
