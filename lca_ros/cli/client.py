@@ -13,7 +13,7 @@ import sys
 import time
 
 from ..api import jsonsafe
-from .common import EXIT_ERROR, EXIT_NOT_CONVERGED, EXIT_OK, CliError, emit_summary
+from .common import EXIT_ERROR, EXIT_NOT_CONVERGED, EXIT_OK, CliError, emit_summary, print_batch
 
 __all__ = ["solve_on_graph"]
 
@@ -57,7 +57,7 @@ def solve_on_graph(args, ic, overrides: dict) -> int:
     import numpy as np  # noqa: PLC0415  (a command loads what it runs)
 
     from .. import api, scenarios  # noqa: PLC0415  (a command loads what it runs)
-    from ..api.spec import server_settings, settings_differences, split_overrides  # noqa: PLC0415
+    from ..api.spec import server_settings, settings_differences, split_overrides  # noqa: PLC0415  (as above)
     from ..client import ClientError, GraphClient  # noqa: PLC0415  (rclpy only for --graph)
     from ..graph.env import ros_environment  # noqa: PLC0415  (the loopback rule)
 
@@ -109,9 +109,7 @@ def solve_on_graph(args, ic, overrides: dict) -> int:
     if args.json:
         print(jsonsafe.dumps({"results": summaries}))
     else:
-        from .solve import _print_batch  # noqa: PLC0415  (the in-process batch's table)
-
-        _print_batch(summaries, starts, "ic", sum(a.result.wall_time_s for a in answers))
+        print_batch(summaries, starts, "ic", sum(a.result.wall_time_s for a in answers))
     return EXIT_OK if all(s["converged"] for s in summaries) else EXIT_NOT_CONVERGED
 
 

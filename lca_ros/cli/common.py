@@ -20,7 +20,7 @@ from ..graph.topics import node_name
 
 __all__ = ["GRAPH_COMMANDS", "add_problem_args", "ArgumentParser", "CliError", "emit_summary", "load_starts", "na",
            "new_bag_dir", "nonnegative_seconds", "parse_ic", "parse_set", "positive_count", "positive_seconds",
-           "print_summary"]
+           "print_batch", "print_summary"]
 
 EXIT_OK, EXIT_ERROR, EXIT_INPUT, EXIT_NOT_CONVERGED, EXIT_NON_FINITE = 0, 1, 2, 3, 4
 #: the commands that create a ROS node (and so need a valid ROS_DOMAIN_ID)
@@ -217,3 +217,19 @@ def non_finite_line(s: dict) -> str | None:
         return f"the solve diverged: its iterates went non-finite by ADMM iteration {bad['iteration']}"
     return (f"the executed rollout of the answer went non-finite at step {bad['step']}; last finite state "
             f"{bad['last_finite_state']}")
+
+
+def print_batch(summaries: list[dict], labels: list[int], label: str, elapsed: float, file=sys.stdout) -> None:
+    """A batch of starts' summaries as the table ``solve --ic A:B`` prints."""
+    s0 = summaries[0]
+    conv = sum(s["converged"] for s in summaries)
+    succ = sum(s["success"] for s in summaries)
+    lines = [f"{s0['scenario']} [{s0['method']}]: {len(summaries)} starts, {conv} converged, {succ} successes; "
+             f"{elapsed:.2f} s ({1e3 * elapsed / len(summaries):.1f} ms per start)",
+             f"  {label:>6} {'converged':>10} {'ADMM it':>8} {'oracle':>7} {'cost':>12} {'term. err':>10} "
+             f"{'success':>8}"]
+    for k, s in zip(labels, summaries):
+        lines.append(f"  {k:>6} {'yes' if s['converged'] else 'NO':>10} {na(s['admm_iterations']):>8} "
+                     f"{s['oracle_calls']:>7}"
+                     f" {s['cost']:>12.6g} {s['terminal_error']:>10.4f} {'yes' if s['success'] else 'no':>8}")
+    print("\n".join(lines), file=file)

@@ -12,10 +12,10 @@ from .common import (
     add_problem_args,
     emit_summary,
     load_starts,
-    na,
     parse_ic,
     parse_set,
     positive_seconds,
+    print_batch,
 )
 
 __all__ = ["add_commands", "cmd_scenarios", "cmd_solve", "solve_many"]
@@ -78,23 +78,8 @@ def solve_many(args, ic, overrides: dict) -> int:
     if args.json:
         print(jsonsafe.dumps({"results": summaries}))
     else:
-        _print_batch(summaries, labels, "start" if args.x0_file else "ic", elapsed)
+        print_batch(summaries, labels, "start" if args.x0_file else "ic", elapsed)
     return EXIT_OK if all(s["converged"] for s in summaries) else EXIT_NOT_CONVERGED
-
-
-def _print_batch(summaries: list[dict], labels: list[int], label: str, elapsed: float, file=sys.stdout) -> None:
-    s0 = summaries[0]
-    conv = sum(s["converged"] for s in summaries)
-    succ = sum(s["success"] for s in summaries)
-    lines = [f"{s0['scenario']} [{s0['method']}]: {len(summaries)} starts, {conv} converged, {succ} successes; "
-             f"{elapsed:.2f} s ({1e3 * elapsed / len(summaries):.1f} ms per start)",
-             f"  {label:>6} {'converged':>10} {'ADMM it':>8} {'oracle':>7} {'cost':>12} {'term. err':>10} "
-             f"{'success':>8}"]
-    for k, s in zip(labels, summaries):
-        lines.append(f"  {k:>6} {'yes' if s['converged'] else 'NO':>10} {na(s['admm_iterations']):>8} "
-                     f"{s['oracle_calls']:>7}"
-                     f" {s['cost']:>12.6g} {s['terminal_error']:>10.4f} {'yes' if s['success'] else 'no':>8}")
-    print("\n".join(lines), file=file)
 
 
 def add_commands(sub) -> None:
