@@ -148,6 +148,16 @@ ROWS = [
     # ---- experiment closed-loop ---------------------------------------------------------------
     (("experiment", "closed-loop", "--ics", "0"), {}, "--ics must be >= 1, got 0"),
     (("experiment", "closed-loop", "--graph-ics", "-1"), {}, "--graph-ics must be >= 0, got -1"),
+    # ---- the serving graph: launch --serve, manage, solve --graph --------------------------------
+    ((*L, "--serve", "--record", "{tmp}/bag"), {}, "--record is for a one-shot launch"),
+    ((*L, "--serve", "--json"), {}, "--json is for a one-shot launch"),
+    ((*L, "--serve", "--set", "tol=0"), {}, "tol must be positive and finite, got 0"),
+    (("manage", "--namespace", "robot1"), {}, "namespace 'robot1': namespace must be absolute"),
+    (("manage",), DOMAIN, "ROS_DOMAIN_ID must be in 0..232, got 999"),
+    ((*S, "--graph", "--method", "ilqr"), {}, "--graph solves with the graph's ADMM layers"),
+    ((*S, "--graph", "--x0-file", "{tmp}/starts.csv"), {}, "--graph takes --ic K or --ic A:B"),
+    ((*S, "--graph", "--graph-timeout", "0"), {}, "argument --graph-timeout: must be a finite number of seconds"),
+    ((*S, "--graph"), DOMAIN, "ROS_DOMAIN_ID must be in 0..232, got 999"),
     # ---- introspection tools ------------------------------------------------------------------
     (("topic", "list"), DOMAIN, "ROS_DOMAIN_ID must be in 0..232, got 999"),
     (("topic", "echo", "/lca/dual"), DOMAIN, "ROS_DOMAIN_ID must be in 0..232, got 999"),
