@@ -305,3 +305,39 @@ def test_a_goal_deadline_ends_the_solve_with_its_reason(graph):
     assert b.stop_reason == "max_iters" and b.result.iterations == 7
     _, ref = reference(6, max_iters=7, **LONG)
     assert np.max(np.abs(b.result.x - ref.x)) <= 1e-9  # a per-goal limit is the in-process option
+
+
+def test_a_managed_node_runs_every_transition_and_shutdown_exits_zero(cli, wait_stderr):
+    """``lca-ros run dual unicycle --serve``: unconfigured, configure (built, then alive), activate,
+    deactivate, cleanup (its entities gone), configure again, shutdown: the process exits 0."""
+    from lca_ros.api.manager import LifecycleManager
+    from lca_ros.graph.node import RosNode
+
+    proc = cli("run", "dual", "unicycle", "--serve", "--ros-args", "-r", "__ns:=/lc")
+    wait_stderr(proc, r"managed: unconfigured")
+    node = RosNode("/lc_test_manager")
+    try:
+        mgr = LifecycleManager(node, ["/lc/dual"], node.spin_once)
+        mgr.wait_for_services(60)
+
+        def publishers(want: int) -> int:
+            """The Dual writers the graph shows, once they are ``want`` (or after 5 s: discovery settles)."""
+            deadline = time.monotonic() + 5
+            while True:
+                n = len(node.rclpy_node.get_publishers_info_by_topic("/lc/dual"))
+                if n == want or time.monotonic() > deadline:
+                    return n
+                node.spin_once(0.1)
+
+        assert mgr.states() == {"/lc/dual": "unconfigured"}
+        assert publishers(0) == 0
+        for label, state, writers in (("configure", "inactive", 1), ("activate", "active", 1),
+                                      ("deactivate", "inactive", 1), ("cleanup", "unconfigured", 0),
+                                      ("configure", "inactive", 1)):
+            mgr.transition(label, timeout=60)
+            assert mgr.states() == {"/lc/dual": state}, label
+            assert publishers(writers) == writers, label  # cleanup destroys what configure made
+        mgr.transition("shutdown", timeout=30)
+        assert proc.wait(timeout=30) == 0
+    finally:
+        node.shutdown()
