@@ -82,7 +82,7 @@ def solve_on_graph(args, ic, overrides: dict) -> int:
     ns = args.graph
     try:
         with GraphClient(ns, server_timeout=args.graph_timeout) as client:
-            info = client.server_info()
+            info = client.wait_until_serving()
             diff = settings_differences(server_settings(args.scenario, ov.problem, spec.options), info["settings"])
             if diff:
                 raise CliError(f"the server in {ns} ({info['host']}) solves another problem: " + "; ".join(diff))

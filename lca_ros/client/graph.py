@@ -190,6 +190,21 @@ class GraphClient:
         self._wait(lambda: self._info is not None, timeout, "(its server_info)")
         return dict(self._info)
 
+    def wait_until_serving(self, timeout: float | None = None) -> dict:
+        """Until the server says it serves (its latched ``server_info``: every node active and
+        ready); its info. NoServer after ``timeout`` (default ``server_timeout``), with its reason."""
+        timeout = self.server_timeout if timeout is None else timeout
+        t0 = time.monotonic()
+        info = self.server_info(timeout)
+        while info.get("serving") != "yes":
+            if time.monotonic() - t0 > timeout:
+                raise NoServer(f"{full_name('solve', self.namespace)} does not serve within {timeout:g} s: "
+                               f"{info.get('serving')}")
+            self.spin(0.05)
+            info = dict(self._info)
+        self.wait_for_server(max(1.0, timeout - (time.monotonic() - t0)))
+        return info
+
     # ---- goals ---------------------------------------------------------------------------------
     def goal(self, x0=None, goal=None, execute: bool = False, max_iters: int = 0, tol: float = 0.0,
              deadline: float | None = None):

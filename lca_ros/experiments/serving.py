@@ -47,10 +47,9 @@ class ServingGraph(contextlib.AbstractContextManager):
         self.client = GraphClient(self.namespace, server_timeout=self.timeout)
         try:
             deadline = time.monotonic() + self.timeout
-            while True:  # the launcher logs nothing (--quiet): the plant's server_info says it is configured
+            while True:  # the launcher logs nothing (--quiet): the plant's server_info says when it serves
                 try:
-                    self.client.server_info(timeout=1.0)
-                    self.client.wait_for_server(timeout=max(1.0, deadline - time.monotonic()))
+                    self.client.wait_until_serving(timeout=1.0)
                     break
                 except NoServer:
                     if self.proc.poll() is not None or time.monotonic() > deadline:

@@ -123,7 +123,7 @@ class SolveServer:
         self.pub_info = node.publisher(TOPICS["server_info"])
         self.sub_dual = node.subscription(TOPICS["dual"], self.on_dual)
         self.info = self.server_info()
-        self.pub_info.publish(String(data=json.dumps(self.info, sort_keys=True)))
+        self.publish_info()
         self.timer = node.create_timer(FEEDBACK_PERIOD_S, self.update)
         self.state_timer = node.create_timer(1.0, self.poll_states)
 
@@ -137,6 +137,11 @@ class SolveServer:
                 "action": f"{self.node.namespace.rstrip('/')}/solve", "state_dim": p.n, "input_dim": p.m,
                 "horizon": p.N, "goal_dim": len(p.goal_index), "queue_limit": self.queue.limit,
                 "robot": self.plant.robot is not None, "authenticated": self.node.tag_key is not None}
+
+    def publish_info(self) -> None:
+        """``server_info``, latched, with whether the graph serves now (``serving``: ``yes`` or the reason)."""
+        self.info["serving"] = self.queue.why_not or "yes"
+        self.pub_info.publish(String(data=json.dumps(self.info, sort_keys=True)))
 
     def executing(self) -> bool:
         run = self.current()
@@ -208,11 +213,13 @@ class SolveServer:
         if why is None:
             self.queue.serve()
             self.node.get_logger().info(f"serving {self.info['action']} ({self.info['scenario']})")
+            self.publish_info()
             return
         was_serving, executing = self.queue.why_not is None, self.queue.executing
         aborted = self.queue.stop_serving(why)
         if was_serving:
             self.node.get_logger().warn(f"not serving: {why}")
+        self.publish_info()
         for goal_id in aborted:
             run = self.runs[goal_id]
             if goal_id == executing:

@@ -32,6 +32,7 @@ class Serving:
         self.lines: list = []
         wait_stderr(self.proc, r"serving .* after", timeout=240, lines=self.lines)
         self.client = GraphClient(ns, server_timeout=30)
+        self.client.wait_until_serving()  # (the plant serves once it has seen every layer node active)
 
     def close(self) -> None:
         self.client.close()
@@ -84,6 +85,7 @@ def test_the_cli_prints_what_the_in_process_solve_prints(graph, run_cli):
     assert other.returncode == 2 and "rho: 3" in other.stderr, other.stderr
     none = run_cli("solve", "unicycle", "--graph", "/nobody", "--graph-timeout", "2")
     assert none.returncode == 1 and "no answer from /nobody/solve" in none.stderr
+    assert graph.client.server_info()["serving"] == "yes"
 
 
 def test_an_executed_goal_runs_the_closed_loop(graph):
