@@ -176,9 +176,12 @@ class SolveServer:
                                  and self.on_transition(name, f.result().current_state.label))
 
     def poll_states(self) -> None:
+        """Once a second: the layer states not known yet, and whether the graph serves (the events
+        say most changes at once; the protocol topics' matching has no event)."""
         for name in self.clients:
             if name not in self.layer_state:
                 self.query_state(name)
+        self.update_serving()
 
     def on_transition(self, name: str, label: str) -> None:
         self.layer_state[name] = label
@@ -379,7 +382,6 @@ class SolveServer:
 
     def update(self) -> None:
         """Every :data:`FEEDBACK_PERIOD_S`: the executing goal's feedback, if there is news."""
-        self.update_serving()
         run = self.current()
         if run is None or run.outcome is not None or run.solve_id is None:
             return
