@@ -106,6 +106,7 @@ class GraphClient:
         self.action = ActionClient(rclpy_node, Solve, full_name("solve", namespace))
         string = message_class("std_msgs/msg/String")
         self._info = None
+        self.refused: dict[str, str] = {}  # topic -> why its last sample was refused (with the key: not the graph's)
         self._absent_since = None
         self._rejections: dict[str, str] = {}
         info, rej = TOPICS["server_info"], TOPICS["solve_rejected"]
@@ -161,19 +162,28 @@ class GraphClient:
                     f"no answer from {full_name('solve', self.namespace)} {what} within {timeout:g} s")
             self._spin()
 
+    def _authentic(self, msg, topic: str) -> str | None:
+        """``msg``'s data if it may be taken: with the key, only a sample the graph signed (else None,
+        and the reason kept in ``refused``); without it, any sample, its tag (if any) stripped."""
+        if self.key is None:
+            return _bare(msg.data)
+        why = Authenticator(self.key).check(msg, full_name(topic, self.namespace))
+        if why is not None:
+            self.refused[topic] = why
+            return None
+        return msg.data
+
     def _on_info(self, msg) -> None:
-        data = msg.data
-        tag_ok = None
-        if self.key is not None:
-            tag_ok = TAG_SEP in data
+        data = self._authentic(msg, TOPICS["server_info"].name)
         try:
-            self._info = {**json.loads(_bare(data)), "signed": tag_ok}
+            self._info = None if data is None else {**json.loads(data), "verified": self.key is not None}
         except ValueError:
             pass
 
     def _on_rejected(self, msg) -> None:
+        data = self._authentic(msg, TOPICS["solve_rejected"].name)
         try:
-            d = json.loads(_bare(msg.data))
+            d = json.loads(data)
             self._rejections[str(d["goal"])] = str(d["reason"])
         except (ValueError, KeyError, TypeError):
             pass
@@ -187,7 +197,9 @@ class GraphClient:
     def server_info(self, timeout: float | None = None) -> dict:
         """The server's latched ``server_info`` (scenario, settings, settings_hash, host, ...)."""
         timeout = self.server_timeout if timeout is None else timeout
-        self._wait(lambda: self._info is not None, timeout, "(its server_info)")
+        what = "(its server_info" + (f"; refused: {self.refused['server_info']})" if "server_info" in self.refused
+                                     else ")")
+        self._wait(lambda: self._info is not None, timeout, what)
         return dict(self._info)
 
     def wait_until_serving(self, timeout: float | None = None) -> dict:

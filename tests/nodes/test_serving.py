@@ -288,15 +288,35 @@ def test_a_robot_goal_drives_the_stand_in_robot_and_cancel_stops_it_with_a_zero_
         g.close()
 
 
-def test_ctrl_c_of_a_serving_graph_that_never_got_a_goal_exits_zero(cli, wait_stderr):
-    g = Serving(cli, wait_stderr, "/srvquit", "linear2d")
-    g.close()
+def test_with_the_key_a_result_verifies_and_a_tampered_one_does_not_and_ctrl_c_exits_zero(cli, wait_stderr, tmp_path,
+                                                                                             monkeypatch):
+    from lca_ros.graph.auth import KEY_ENV, new_key, write_key
+
+    key = write_key(tmp_path / "graph.key", new_key())
+    g = Serving(lambda *a: cli(*a, env={KEY_ENV: str(key)}), wait_stderr, "/srvkey", "linear2d")
+    try:
+        assert g.client.key is None and g.client.server_info()["verified"] is False
+        monkeypatch.setenv(KEY_ENV, str(key))
+        keyed = GraphClient("/srvkey", server_timeout=30)
+        try:
+            problem = api.resolve("linear2d").problem
+            info = keyed.wait_until_serving()
+            assert info["verified"] and info["authenticated"]
+            a = keyed.solve(problem.x0, problem=problem)
+            assert a.status == "succeeded" and a.verified is True
+            msg = a.message
+            msg.iterations += 1  # altered on the way: the signature no longer holds
+            assert keyed.answer(4, msg, problem).verified is False
+            assert g.client.solve(problem.x0, problem=problem).verified is None  # no key: unverified
+        finally:
+            keyed.close()
+    finally:
+        g.close()
     g.proc.send_signal(signal.SIGINT)
     try:
         assert g.proc.wait(timeout=60) == 0
     except subprocess.TimeoutExpired:
         pytest.fail("the serving launcher did not stop within 60 s of SIGINT")
-
 
 def test_a_goal_deadline_ends_the_solve_with_its_reason(graph):
     spec = api.resolve("unicycle", ic=6)
