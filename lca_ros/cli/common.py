@@ -24,7 +24,7 @@ __all__ = ["GRAPH_COMMANDS", "add_problem_args", "ArgumentParser", "CliError", "
 
 EXIT_OK, EXIT_ERROR, EXIT_INPUT, EXIT_NOT_CONVERGED, EXIT_NON_FINITE = 0, 1, 2, 3, 4
 #: the commands that create a ROS node (and so need a valid ROS_DOMAIN_ID)
-GRAPH_COMMANDS = ("launch", "run", "manage", "topic", "node", "param", "faults")
+GRAPH_COMMANDS = ("launch", "run", "manage", "graphs", "topic", "node", "param", "faults")
 
 
 class CliError(Exception):

@@ -20,8 +20,9 @@ from .common import (
     positive_seconds,
 )
 
-__all__ = ["MPC_MODES", "add_commands", "add_mpc_mode", "check_graph_input", "cmd_launch", "cmd_manage", "cmd_node",
-           "cmd_param", "cmd_run", "cmd_serve", "cmd_topic", "foxglove_options", "with_mpc_mode"]
+__all__ = ["MPC_MODES", "add_commands", "add_mpc_mode", "check_graph_input", "cmd_graphs", "cmd_launch",
+           "cmd_manage", "cmd_node", "cmd_param", "cmd_run", "cmd_serve", "cmd_topic", "foxglove_options",
+           "with_mpc_mode"]
 
 
 MPC_MODES = ("shrinking", "receding")
@@ -123,6 +124,33 @@ def cmd_serve(args) -> int:
     except GraphError as e:
         print(f"lca-ros: error: {e}", file=sys.stderr)
         return e.code
+
+
+def cmd_graphs(args) -> int:
+    """``lca-ros graphs``: the serving graphs on the domain (their ``server_info`` and health)."""
+    from ..api import jsonsafe  # noqa: PLC0415  (a command loads what it runs)
+    from ..client import discover  # noqa: PLC0415  (a command loads what it runs)
+    from ..graph.auth import key_from_env  # noqa: PLC0415  (a command loads what it runs)
+
+    try:
+        key = key_from_env()
+    except ValueError as e:
+        raise CliError(str(e)) from None
+    found = discover(args.wait, key)
+    if args.json:
+        print(jsonsafe.dumps({"graphs": found}))
+        return 0
+    if not found:
+        print("no serving graph on this domain (lca-ros launch SCENARIO --serve)", file=sys.stderr)
+        return 0
+    print(f"{'namespace':<16} {'scenario':<26} {'settings':<17} {'host':<14} {'serving':<10} {'queue':>5}  health")
+    for g in found:
+        queue = "-" if g["queue_length"] is None else g["queue_length"]
+        health = g["health"] or "(no diagnostics yet)"
+        print(f"{g['namespace']:<16} {g['scenario']:<26} {g['settings_hash']:<17} {g['host']:<14} "
+              f"{'yes' if g['serving'] == 'yes' else 'no':<10} {queue:>5}  {health}"
+              f"{': ' + g['health_message'] if g['health_message'] and g['health'] != 'OK' else ''}")
+    return 0
 
 
 def cmd_manage(args) -> int:
@@ -257,6 +285,12 @@ def add_commands(sub) -> None:
                    help="start only these nodes here and await the others (`lca-ros run`, e.g. on another "
                         "machine; the launcher logs their command lines)")
     p.set_defaults(func=cmd_launch)
+
+    p = sub.add_parser("graphs", help="the serving graphs on this domain: namespace, scenario, settings hash, host, "
+                       "whether it serves, its goal queue and health (from server_info and /diagnostics)")
+    p.add_argument("--wait", type=nonnegative_seconds, default=3.0, help="discovery time (s), at least")
+    p.add_argument("--json", action="store_true", help="one JSON object: {\"graphs\": [...]}")
+    p.set_defaults(func=cmd_graphs)
 
     p = sub.add_parser("manage", help="bring a serving graph's managed nodes (lca-ros run NODE ... --serve) to "
                        "active and hold them there until Ctrl-C, as nav2's lifecycle_manager")

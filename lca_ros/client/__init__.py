@@ -5,6 +5,6 @@ It imports the transport (``graph``), the nodes' message conversions and goal di
 and the core's result type; nothing below it imports the client but the CLI.
 """
 
-from .graph import ClientError, GoalRejected, GraphAnswer, GraphClient, NoServer, ServerLost
+from .graph import ClientError, GoalRejected, GraphAnswer, GraphClient, NoServer, ServerLost, discover
 
-__all__ = ["ClientError", "GoalRejected", "GraphAnswer", "GraphClient", "NoServer", "ServerLost"]
+__all__ = ["ClientError", "GoalRejected", "GraphAnswer", "GraphClient", "NoServer", "ServerLost", "discover"]

@@ -34,7 +34,7 @@ from ..graph.node import RosNode
 from ..graph.qos import to_rclpy
 from ..graph.topics import NAMESPACE, TOPICS, full_name
 
-__all__ = ["ClientError", "GoalRejected", "GraphAnswer", "GraphClient", "NoServer", "ServerLost"]
+__all__ = ["ClientError", "GoalRejected", "GraphAnswer", "GraphClient", "NoServer", "ServerLost", "discover"]
 
 
 class ClientError(RuntimeError):
@@ -288,3 +288,51 @@ class GraphClient:
         closed = json.loads(msg.closed_loop) if msg.closed_loop else None
         return GraphAnswer(_STATUS.get(int(status), str(status)), msg.stop_reason, msg.detail, result, closed,
                            verified, msg)
+
+
+def discover(wait: float = 3.0, key: bytes | None = None) -> list[dict]:
+    """The serving graphs on the domain, as ``ros2 action list`` would show their ``solve`` actions:
+    one entry per latched ``server_info`` found within ``wait`` s (and discovery settled), with
+    ``namespace``, ``scenario``, ``settings_hash``, ``host``, ``serving``, and from ``/diagnostics``
+    the plant's ``health`` (OK / WARN / ERROR and its message) and ``queue_length``; with ``key``
+    only the graphs whose ``server_info`` that key signed (``verified``)."""
+    from ..graph.introspect import _discover  # noqa: PLC0415  (the settled graph, as topic list waits for it)
+
+    node = RosNode(f"/lca_graphs_{os.getpid()}_{secrets.token_hex(3)}")
+    try:
+        suffix = "/" + TOPICS["server_info"].name
+        topics = [t for t, types in _discover(node, wait).items()
+                  if t.endswith(suffix) and "std_msgs/msg/String" in types]
+        string, infos, health = message_class("std_msgs/msg/String"), {}, {}
+        auth = Authenticator(key) if key is not None else None
+
+        def take(topic, msg):
+            if auth is not None and auth.check(msg, topic) is not None:
+                return
+            try:
+                infos[topic] = {**json.loads(_bare(msg.data)), "verified": auth is not None}
+            except ValueError:
+                pass
+
+        subs = [node.rclpy_node.create_subscription(string, t, lambda m, t=t: take(t, m),
+                                                    to_rclpy(TOPICS["server_info"].reader)) for t in topics]
+        diag = node.rclpy_node.create_subscription(
+            message_class("diagnostic_msgs/msg/DiagnosticArray"), TOPICS["/diagnostics"].name,
+            lambda m: health.update({s.name: s for s in m.status}), to_rclpy(TOPICS["/diagnostics"].reader))
+        deadline = time.monotonic() + max(1.5, min(wait, 5.0))  # latched infos at once; diagnostics at 1 Hz
+        while time.monotonic() < deadline and not (len(infos) == len(topics) and
+                                                   all(i.get("node") in health for i in infos.values())):
+            node.spin_once(0.05)
+        del subs, diag
+        out = []
+        for info in sorted(infos.values(), key=lambda i: i.get("namespace", "")):
+            s = health.get(info.get("node"))
+            values = {} if s is None else {kv.key: kv.value for kv in s.values}
+            level = None if s is None else {0: "OK", 1: "WARN", 2: "ERROR"}.get(s.level[0], "STALE")
+            out.append({k: info.get(k) for k in ("namespace", "scenario", "settings_hash", "host", "serving",
+                                                  "action", "verified")}
+                       | {"health": level, "health_message": None if s is None else s.message,
+                          "queue_length": int(values["queue_length"]) if "queue_length" in values else None})
+        return out
+    finally:
+        node.shutdown()

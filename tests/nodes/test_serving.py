@@ -363,3 +363,15 @@ def test_a_managed_node_runs_every_transition_and_shutdown_exits_zero(cli, wait_
         assert proc.wait(timeout=30) == 0
     finally:
         node.shutdown()
+
+
+def test_graphs_lists_the_serving_graph_with_its_settings_and_health(graph, run_cli):
+    out = run_cli("graphs", "--json", "--wait", "2")
+    assert out.returncode == 0, out.stderr
+    found = {g["namespace"]: g for g in json.loads(out.stdout)["graphs"]}
+    mine = found["/srv"]
+    info = graph.client.server_info()
+    assert mine["scenario"] == "unicycle" and mine["settings_hash"] == info["settings_hash"]
+    assert mine["serving"] == "yes" and mine["health"] == "OK" and mine["queue_length"] == 0
+    table = run_cli("graphs", "--wait", "2")
+    assert table.returncode == 0 and "/srv " in table.stdout and info["settings_hash"] in table.stdout
