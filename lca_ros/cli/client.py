@@ -1,10 +1,14 @@
-"""``lca-ros solve SCENARIO --graph [NS]``: the starts as goals to a serving graph (:mod:`lca_ros.client`).
+"""``lca-ros solve SCENARIO --graph [NS]`` / ``--graphs all|NS,NS``: the starts as goals to serving graphs
+(:mod:`lca_ros.client`; several graphs: :func:`~lca_ros.client.solve_all`, each kept 4 goals deep, a
+start whose graph is lost sent again to another, the answers in start order).
 
 It prints what the in-process ``solve`` prints (the same format and JSON fields; the values those of
 ``--set fused=false``, the graph's layered loop), a progress line from the feedback on stderr, and
 whether the answer's signature verified. ``--set tol=`` / ``max_iters=`` travel with each goal;
 any other setting that differs from the server's (its ``server_info``) is bad input (exit 2, naming
-them). No server within ``--graph-timeout``: exit 1; a server lost mid-goal: exit 1, naming it.
+them); graphs whose settings differ from each other: exit 2, naming them. No server within
+``--graph-timeout``: exit 1; a server lost mid-goal: exit 1, naming it (with ``--graphs``: only
+once every graph is lost, the starts not answered named).
 """
 
 from __future__ import annotations
@@ -52,19 +56,58 @@ def _goal_limits(spec, server: dict) -> dict:
     return out
 
 
+def _namespaces(args, scenario: str) -> list[str]:
+    """The graphs to use: ``--graph NS`` (one), ``--graphs NS,NS`` or ``--graphs all`` (every serving
+    graph of ``scenario`` on the domain: exit 1 saying what was seen if none)."""
+    from ..client import discover  # noqa: PLC0415  (rclpy only for --graph)
+    from ..graph.node import check_namespace  # noqa: PLC0415  (as above)
+
+    if args.graphs is None:
+        return [args.graph]
+    if args.graphs != "all":
+        names = [n.strip() for n in args.graphs.split(",") if n.strip()]
+        if not names or len(set(names)) != len(names):
+            raise CliError(f"--graphs takes all or a comma-separated list of namespaces without repeats, got "
+                           f"{args.graphs!r}")
+        for n in names:
+            try:
+                check_namespace(n)
+            except ValueError as e:
+                raise CliError(f"--graphs: {e}") from None
+        return names
+    seen = discover(min(args.graph_timeout, 5.0))
+    mine = [g["namespace"] for g in seen if g["scenario"] == scenario and g["serving"] == "yes"]
+    if not mine:
+        what = "; ".join(f"{g['namespace']} ({g['scenario']}, serving: {g['serving']})" for g in seen) or "nothing"
+        raise _NoGraph(f"--graphs all: no graph serving {scenario} on this domain; seen: {what}")
+    return mine
+
+
+class _NoGraph(Exception):
+    """No graph to send to (exit 1)."""
+
+
 def solve_on_graph(args, ic, overrides: dict) -> int:
-    """``--graph``: every start of ``--ic`` (one, or ``A:B``) as a goal; exit 0 when all converged."""
+    """``--graph`` / ``--graphs``: every start of ``--ic`` (one, or ``A:B``) as a goal; exit 0 when
+    all converged."""
     import numpy as np  # noqa: PLC0415  (a command loads what it runs)
 
     from .. import api, scenarios  # noqa: PLC0415  (a command loads what it runs)
     from ..api.spec import server_settings, settings_differences, split_overrides  # noqa: PLC0415  (as above)
-    from ..client import ClientError, GraphClient  # noqa: PLC0415  (rclpy only for --graph)
+    from ..client import ClientError, FleetError, GraphClient, solve_all  # noqa: PLC0415  (rclpy only for --graph)
     from ..graph.env import ros_environment  # noqa: PLC0415  (the loopback rule)
 
+    if args.graph is not None and args.graphs is not None:
+        raise CliError("--graph NS and --graphs NS,... exclude each other (one graph, or several)")
     if args.method != "admm":
-        raise CliError("--graph solves with the graph's ADMM layers; --method ilqr is in-process only")
+        raise CliError("--graph solves with the graph's ADMM layers; --method ilqr is in-process only "
+                       "(lca-ros solve SCENARIO --method ilqr)")
     if args.x0_file:
         raise CliError("--graph takes --ic K or --ic A:B (--x0-file is in-process only)")
+    try:
+        ros_environment()  # a bad ROS_DOMAIN_ID before any participant
+    except ValueError as e:
+        raise CliError(str(e)) from None
     starts = list(ic) if isinstance(ic, range) else [ic]
     spec = api.resolve(args.scenario, ic=starts[0], seed=args.seed, overrides=overrides)
     if isinstance(ic, range):
@@ -73,24 +116,41 @@ def solve_on_graph(args, ic, overrides: dict) -> int:
             np.stack([api.resolve(args.scenario, ic=k, seed=args.seed, overrides=overrides).problem.x0 for k in ic])
     else:
         x0s = [spec.problem.x0]
-    try:
-        ros_environment()  # a bad ROS_DOMAIN_ID before any participant
-    except ValueError as e:
-        raise CliError(str(e)) from None
     ov = split_overrides(overrides)
     goal = ov.build.get("goal")
-    ns = args.graph
+    mine = server_settings(args.scenario, ov.problem, spec.options)
+    clients = {}
     try:
-        with GraphClient(ns, server_timeout=args.graph_timeout) as client:
-            info = client.wait_until_serving()
-            diff = settings_differences(server_settings(args.scenario, ov.problem, spec.options), info["settings"])
+        names = _namespaces(args, args.scenario)
+        for ns in names:
+            clients[ns] = GraphClient(ns, server_timeout=args.graph_timeout)
+        infos = {ns: c.wait_until_serving() for ns, c in clients.items()}
+        for ns, info in infos.items():
+            diff = settings_differences(mine, info["settings"])
             if diff:
                 raise CliError(f"the server in {ns} ({info['host']}) solves another problem: " + "; ".join(diff))
-            limits = _goal_limits(spec, info)
-            answers = _run(client, spec, x0s, goal, limits, starts)
+        if len({i["settings_hash"] for i in infos.values()}) > 1:
+            raise CliError("the graphs' settings differ: " + ", ".join(f"{ns} {i['settings_hash']}"
+                                                                       for ns, i in infos.items()))
+        limits = _goal_limits(spec, next(iter(infos.values())))
+        goals = [next(iter(clients.values())).goal(x0, goal, max_iters=limits.get("max_iters", 0),
+                                                   tol=limits.get("tol", 0.0)) for x0 in x0s]
+        label = (lambda i: _progress(spec.name)) if len(x0s) == 1 else None
+        answers = solve_all(clients, goals, spec.problem, IN_FLIGHT, on_event=lambda t: print(
+            f"lca-ros: note: {t}", file=sys.stderr), on_feedback=label)
+    except _NoGraph as e:
+        print(f"lca-ros: error: {e}", file=sys.stderr)
+        return EXIT_ERROR
+    except FleetError as e:
+        missing = [k for k, a in zip(starts, e.answers) if a is None]
+        print(f"lca-ros: error: {e}; starts not answered: {missing}", file=sys.stderr)
+        return EXIT_ERROR
     except ClientError as e:
         print(f"lca-ros: error: {e}", file=sys.stderr)
         return e.code
+    finally:
+        for c in clients.values():
+            c.close()
     bad = [(k, a) for k, a in zip(starts, answers) if a.result is None]
     for k, a in bad:
         detail = f": {a.detail}" if a.detail else ""
@@ -100,7 +160,8 @@ def solve_on_graph(args, ic, overrides: dict) -> int:
     verified = {a.verified for a in answers}
     note = "verified" if verified == {True} else "NOT verified: a wrong signature" if False in verified else \
         "unverified (no LCA_ROS_KEY_FILE)"
-    print(f"lca-ros: answered by {info['action']} on {info['host']} ({note})", file=sys.stderr)
+    hosts = sorted({f"{infos[ns]['action']} on {infos[ns]['host']}" for ns in infos})
+    print(f"lca-ros: answered by {', '.join(hosts)} ({note})", file=sys.stderr)
     if False in verified:
         return EXIT_ERROR
     summaries = [api.summary(api.with_x0(spec, x0), a.result) for x0, a in zip(x0s, answers)]
@@ -111,24 +172,3 @@ def solve_on_graph(args, ic, overrides: dict) -> int:
     else:
         print_batch(summaries, starts, "ic", sum(a.result.wall_time_s for a in answers))
     return EXIT_OK if all(s["converged"] for s in summaries) else EXIT_NOT_CONVERGED
-
-
-def _run(client, spec, x0s, goal, limits: dict, labels) -> list:
-    """Every start as a goal, :data:`IN_FLIGHT` at a time; the answers in start order."""
-    answers: list = [None] * len(x0s)
-    pending: dict = {}
-    nxt = 0
-    while nxt < len(x0s) or pending:
-        while nxt < len(x0s) and len(pending) < IN_FLIGHT:
-            g = client.goal(x0s[nxt], goal, max_iters=limits.get("max_iters", 0), tol=limits.get("tol", 0.0))
-            label = f"start {labels[nxt]}" if len(x0s) > 1 else spec.name
-            pending[nxt] = client.send(g, on_feedback=_progress(label)).get_result_async()
-            nxt += 1
-        done = [i for i, f in pending.items() if f.done()]
-        for i in done:
-            f = pending.pop(i)
-            answers[i] = client.answer(f.result().status, f.result().result, spec.problem)
-        if not done:
-            client.check_server("while its goals were under way")
-            client.spin()
-    return answers

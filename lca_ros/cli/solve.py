@@ -35,7 +35,7 @@ def cmd_solve(args) -> int:
 
     ic = parse_ic(args.ic)
     overrides = parse_set(args.set)
-    if args.graph is not None:  # the starts as goals to a serving graph
+    if args.graph is not None or args.graphs is not None:  # the starts as goals to serving graphs
         from .client import solve_on_graph  # noqa: PLC0415  (a command loads what it runs)
 
         return solve_on_graph(args, ic, overrides)
@@ -87,12 +87,17 @@ def add_commands(sub) -> None:
     from ..graph.topics import NAMESPACE  # noqa: PLC0415  (a command loads what it runs)
 
     sub.add_parser("scenarios", help="list the built-in scenarios").set_defaults(func=cmd_scenarios)
-    p = sub.add_parser("solve", help="solve one problem in-process (or a batch of starts: --ic A:B, --x0-file)")
+    p = sub.add_parser("solve", help="solve one problem in-process (or a batch of starts: --ic A:B, --x0-file)",
+                       allow_abbrev=False)  # (--graph and --graphs: no prefix of one is the other)
     add_problem_args(p, ic_range=True)
     p.add_argument("--method", default="admm", choices=["admm", "ilqr"])
     p.add_argument("--graph", nargs="?", const=NAMESPACE, default=None, metavar="NS",
                    help=f"send the start(s) as Solve goals to the serving graph in namespace NS (default {NAMESPACE}; "
                         "lca-ros launch SCENARIO --serve) instead of solving in-process")
+    p.add_argument("--graphs", default=None, metavar="all|NS,NS",
+                   help="spread the starts over several serving graphs (all: every one serving this scenario on "
+                        "the domain, lca-ros graphs), each kept 4 goals deep; a start whose graph is lost goes to "
+                        "another; the answers in start order")
     p.add_argument("--graph-timeout", type=positive_seconds, default=10.0, metavar="S",
                    help="with --graph: seconds to wait for the server")
     p.set_defaults(func=cmd_solve)

@@ -5,6 +5,17 @@ It imports the transport (``graph``), the nodes' message conversions and goal di
 and the core's result type; nothing below it imports the client but the CLI.
 """
 
-from .graph import ClientError, GoalRejected, GraphAnswer, GraphClient, NoServer, ServerLost, discover
+from .graph import (
+    ClientError,
+    FleetError,
+    GoalRejected,
+    GraphAnswer,
+    GraphClient,
+    NoServer,
+    ServerLost,
+    discover,
+    solve_all,
+)
 
-__all__ = ["ClientError", "GoalRejected", "GraphAnswer", "GraphClient", "NoServer", "ServerLost", "discover"]
+__all__ = ["ClientError", "FleetError", "GoalRejected", "GraphAnswer", "GraphClient", "NoServer", "ServerLost",
+           "discover", "solve_all"]

@@ -34,7 +34,8 @@ from ..graph.node import RosNode
 from ..graph.qos import to_rclpy
 from ..graph.topics import NAMESPACE, TOPICS, full_name
 
-__all__ = ["ClientError", "GoalRejected", "GraphAnswer", "GraphClient", "NoServer", "ServerLost", "discover"]
+__all__ = ["ClientError", "FleetError", "GoalRejected", "GraphAnswer", "GraphClient", "NoServer", "ServerLost",
+           "discover", "solve_all"]
 
 
 class ClientError(RuntimeError):
@@ -336,3 +337,50 @@ def discover(wait: float = 3.0, key: bytes | None = None) -> list[dict]:
         return out
     finally:
         node.shutdown()
+
+
+class FleetError(ClientError):
+    """Every graph of a fan-out was lost (``answers``: what was answered, None for the rest)."""
+
+    def __init__(self, message: str, answers: list) -> None:
+        super().__init__(message)
+        self.answers = answers
+
+
+def solve_all(clients: dict, goals: list, problem=None, in_flight: int = 4, on_event=None, on_feedback=None) -> list:
+    """Every goal of ``goals`` (``Solve.Goal``s) to the serving graphs of ``clients`` (``{namespace:
+    GraphClient}``), each graph kept ``in_flight`` goals deep; a goal whose graph was lost (it left the
+    graph, or its server died mid-goal) goes again to another graph, said through ``on_event(text)``;
+    each goal is answered once. Returns the :class:`GraphAnswer` of each goal, in goal order;
+    FleetError (with the answers so far) once every graph is lost with goals left.
+    ``on_feedback(i)``: the feedback callback of goal ``i`` (None: none)."""
+    answers: list = [None] * len(goals)
+    todo = list(range(len(goals)))  # goal indices not yet sent (or sent again), in order
+    live = dict(clients)
+    pending: dict = {ns: {} for ns in live}  # ns -> {goal index: result future}
+    say = on_event or (lambda text: None)
+    while todo or any(pending.values()):
+        for ns in list(live):
+            c = live[ns]
+            try:
+                while todo and len(pending[ns]) < in_flight:
+                    i = todo[0]
+                    fb = None if on_feedback is None else on_feedback(i)
+                    pending[ns][i] = c.send(goals[i], on_feedback=fb).get_result_async()
+                    todo.pop(0)
+                for i, f in list(pending[ns].items()):
+                    if f.done():
+                        del pending[ns][i]
+                        answers[i] = c.answer(f.result().status, f.result().result, problem)
+                c.check_server("while its goals were under way")
+                c.spin(0.005)
+            except (ServerLost, NoServer) as e:
+                lost = sorted(pending.pop(ns))
+                del live[ns]
+                todo = sorted(set(todo) | set(lost))
+                say(f"graph {ns} lost ({e}); {len(lost)} goal(s) sent again to "
+                    f"{', '.join(live) or 'no other graph'}")
+                if not live:
+                    raise FleetError(f"every graph was lost; {sum(a is not None for a in answers)} of {len(goals)} "
+                                     f"goal(s) answered", answers) from None
+    return answers

@@ -8,6 +8,7 @@ import json
 import os
 import signal
 import subprocess
+import sys
 import time
 
 import numpy as np
@@ -375,3 +376,35 @@ def test_graphs_lists_the_serving_graph_with_its_settings_and_health(graph, run_
     assert mine["serving"] == "yes" and mine["health"] == "OK" and mine["queue_length"] == 0
     table = run_cli("graphs", "--wait", "2")
     assert table.returncode == 0 and "/srv " in table.stdout and info["settings_hash"] in table.stdout
+
+
+def test_starts_spread_over_two_graphs_equal_one_process_and_survive_a_lost_graph(graph, cli, wait_stderr, run_cli,
+                                                                                  processes, node_env):
+    g2 = Serving(cli, wait_stderr, "/srv2", "unicycle")
+    try:
+        out = run_cli("solve", "unicycle", "--graphs", "/srv,/srv2", "--ic", "0:6", "--json")
+        assert out.returncode == 0, out.stderr
+        results = json.loads(out.stdout)["results"]
+        for k, r in enumerate(results):  # in start order, each its own start's answer
+            _, ref = reference(k)
+            assert r["admm_iterations"] == ref.iterations and np.max(np.abs(np.asarray(r["x"]) - ref.x)) <= 1e-9, k
+        every = run_cli("solve", "unicycle", "--graphs", "all", "--ic", "0:2")
+        assert every.returncode == 0 and "/srv/solve" in every.stderr and "/srv2/solve" in every.stderr, every.stderr
+        both = run_cli("solve", "unicycle", "--graph", "/srv", "--graphs", "all")
+        assert both.returncode == 2 and "exclude each other" in both.stderr
+        none = run_cli("solve", "linear2d", "--graphs", "all", "--graph-timeout", "3")
+        assert none.returncode == 1 and "no graph serving linear2d" in none.stderr and "/srv (unicycle" in none.stderr
+        # a graph killed mid-sweep: its starts go to the other, each answered once
+        sweep = processes.start([sys.executable, "-m", "lca_ros", "solve", "unicycle", "--graphs", "/srv,/srv2",
+                                 "--ic", "0:40", "--json", "--set", "tol=1e-4"], env=node_env)
+        time.sleep(4.0)
+        os.killpg(g2.proc.pid, signal.SIGKILL)
+        stdout, stderr = sweep.communicate(timeout=240)
+        assert sweep.returncode == 0, stderr
+        assert "graph /srv2 lost" in stderr, stderr
+        results = json.loads(stdout)["results"]
+        assert len(results) == 40 and all(r["converged"] for r in results)
+        _, ref = reference(39, tol=1e-4)
+        assert np.max(np.abs(np.asarray(results[39]["x"]) - ref.x)) <= 1e-9
+    finally:
+        g2.close()
