@@ -162,6 +162,11 @@ class RosNode:
     def namespace(self) -> str:
         return self._node.get_namespace()
 
+    @property
+    def authenticator(self) -> Authenticator | None:
+        """The graph's message key as an :class:`~.auth.Authenticator` (None: no key)."""
+        return self._auth
+
     def create_publisher(self, msg_type: type, topic: str, qos=None):
         return self._node.create_publisher(msg_type, topic, to_rclpy(qos or QOS_DEFAULT))
 

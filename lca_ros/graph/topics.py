@@ -14,7 +14,8 @@ written); ``latched``: its last sample is the current value (the bridge sends it
 subscriber); ``recorded``; ``bridged``: ``"default"`` (``--foxglove``), ``"all"``
 (``--foxglove-all`` only) or ``""``; ``awaited``: with a recorder, the launcher waits until it
 hears a publisher of it; ``authenticated``: its samples are signed and checked under the graph's
-message key (:mod:`.auth`); ``alive``: a node's liveliness topic (:mod:`.liveliness`), no samples.
+message key (:mod:`.auth`); ``alive``: a node's liveliness topic (:mod:`.liveliness`), its signs of life
+(written and read by :mod:`.liveliness` itself, which signs and checks them).
 A name that starts with ``/`` is absolute, in any namespace: a robot's standard interfaces
 (``/cmd_vel``, ``/odom``, RViz's ``/goal_pose``), as a base in the root namespace has them (remap
 them for a namespaced robot: ``--ros-args -r /cmd_vel:=/robot1/cmd_vel``).
@@ -82,8 +83,9 @@ def _protocol(name: str, type_: str, doc: str, bridged: str = "all") -> Topic:
 
 
 def _alive(role: str) -> Topic:
-    return Topic(f"alive/{role}", "std_msgs/msg/Empty", f"the {role}'s DDS liveliness, asserted from its spin loop "
-                 "(lease node_timeout; no samples)", QOS_ALIVE, QOS_ALIVE, recorded=False)
+    return Topic(f"alive/{role}", "std_msgs/msg/String", f"the {role}'s DDS liveliness (lease node_timeout), written "
+                 "from its spin loop: its signs of life (epoch, sequence number, its writer's GID; signed)",
+                 QOS_ALIVE, QOS_ALIVE, recorded=False, authenticated=True)
 
 
 TOPICS = {t.name: t for t in (

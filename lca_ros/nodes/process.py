@@ -46,10 +46,10 @@ def spin_until(node, flag: StopFlag, period: float = 0.1) -> None:
 
 
 def start_liveness(node, role: str, lease_s: float, on_change=None) -> Watch:
-    """Node ``role``'s DDS liveliness (:class:`~lca_ros.graph.liveliness.Alive`, asserted from its
-    own spin loop, lease ``lease_s``: a node stopped or stuck in a callback falls silent) and its
-    watch of the other nodes: a line on each loss and return (rate limited), then
-    ``on_change(name, lost, why)``."""
+    """Node ``role``'s DDS liveliness (:class:`~lca_ros.graph.liveliness.Alive`, its signs of life
+    written from its own spin loop, lease ``lease_s``: a node stopped or stuck in a callback falls
+    silent) and its watch of the other nodes: a line on each confirmed loss and return (rate
+    limited), then ``on_change(name, lost, why)``."""
     alive = Alive(node, role, lease_s)
     log = RateLimitedLog(node.get_logger(), period=lease_s)
 
@@ -61,7 +61,8 @@ def start_liveness(node, role: str, lease_s: float, on_change=None) -> Watch:
     watch = Watch(node, watched_by(role), lease_s, changed)
     # on the assertion timer: a second 0.25 s timer for it stalled the four `lca-ros run` graph at ADMM
     # iteration 0 (rclpy 7.1.6's EventsExecutor; the cause was not pinned down, a timer less avoids it)
-    alive.hooks.append(watch.check_expected)
+    alive.hooks.append(watch.poll)
+    watch.alive = alive  # (the node's own writer: its GID and epoch)
     return watch
 
 
