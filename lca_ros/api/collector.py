@@ -20,7 +20,8 @@ __all__ = ["Collector", "first_solve"]
 class Collector:
     """The launcher's node: records what the graph says and when (its own requests, every Dual,
     the solutions, the plant's states and summary, each node's readiness) and watches each node's
-    DDS liveliness (lease ``node_timeout``, :class:`~lca_ros.graph.liveliness.Watch`). With a
+    liveness (lease ``node_timeout``, :class:`~lca_ros.graph.liveliness.Watch`: a node said ready,
+    and the plant once its first request came, must show its own sign of life within it). With a
     message key (the launcher's RosNode's) it takes only the authentic samples of the graph's."""
 
     read_topics = {"Reference": "solution/reference", "Trajectory": "solution/trajectory", "Dual": "dual"}
@@ -77,6 +78,8 @@ class Collector:
         """The graph's own requests (its plant's: ``graph_id``); a foreign one is no progress of the graph."""
         if self.graph_id and int(m.graph_id) != self.graph_id:
             return
+        if not self.requests:  # the plant is up (it has no ready announcement): its signs of life are due
+            self.watch.expect(self.names["plant"])
         self.requests.setdefault(int(m.solve_id), time.monotonic())
         self._progress("request")
 
@@ -166,7 +169,8 @@ class Collector:
         return any(s not in self.final for s in self.requests)
 
     def lost(self) -> str | None:
-        """The node whose DDS liveliness was lost longest ago (stopped, stuck, or gone), or None."""
+        """The node lost longest ago (its liveliness lease ran out and its signed signs of life
+        stopped, its process exited, or it never became alive: :class:`~lca_ros.graph.liveliness.Watch`), or None."""
         return self.watch.first_lost()
 
     def awaited(self) -> str:

@@ -17,7 +17,9 @@ Failure handling: start-up may take ``startup_timeout`` s (JIT; the JAX persiste
 repeats fast); a node that dies, whose DDS liveliness is lost (stopped or stuck for
 ``node_timeout`` s, ``--set node_timeout=...``, default 30: :mod:`lca_ros.graph.liveliness`), or,
 after start-up, a graph that makes no progress for ``node_timeout`` s raises :class:`GraphError`
-naming the node; so does a run whose plant finished with a solve outstanding that never ends.
+naming the node; so does a run whose plant finished with a solve outstanding that never ends, and
+one still running at its wall-clock limit (``timeout``; by default :func:`time_limit`, derived
+from its problem).
 Every process group is stopped on success, failure, SIGTERM and Ctrl-C, and each node also exits
 if the launcher disappears.
 
@@ -30,6 +32,7 @@ authentic samples on the graph's internal topics, so its answer is the graph's o
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import os
 import shutil
 import signal
@@ -39,6 +42,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ..core.mpc import MPCSchedule
 from ..core.plant import PlantSettings, check_mpc, make_step
 from ..core.robot import check_robot_problem
 from ..graph.auth import KEY_ENV, key_from_env, new_key, write_key
@@ -53,7 +57,7 @@ from .processes import NodeProcesses, check_nodes, graph_command, remote_command
 from .solving import summary
 from .spec import GraphSettings, InputError, Spec, new_graph_id, split_overrides
 
-__all__ = ["DEFAULT_STARTUP_TIMEOUT", "GraphError", "Launch", "foxglove_bridge", "launch", "preflight"]
+__all__ = ["DEFAULT_STARTUP_TIMEOUT", "GraphError", "Launch", "foxglove_bridge", "launch", "preflight", "time_limit"]
 
 DEFAULT_STARTUP_TIMEOUT = 180.0
 
@@ -97,6 +101,7 @@ class Launch:
     namespace: str = NAMESPACE
     params_file: Path | None = None
     ros_args: tuple = ()
+    time_limit: tuple = (float("inf"), "none")  # the default wall-clock limit after start-up, and its derivation
 
     def command(self, name: str) -> list[str]:
         """Node ``name``'s command line (:func:`~.processes.graph_command`)."""
@@ -144,7 +149,7 @@ def preflight(target: str, ic: int, seed: int, overrides: dict | None, mpc: bool
     log_dir = Path(log_dir or tempfile.mkdtemp(prefix="lca_ros_launch_"))
     log_dir.mkdir(parents=True, exist_ok=True)
     return Launch(spec, target, ic, seed, overrides, plant, graph, check_nodes(nodes), mpc, log_dir, env, namespace,
-                  params_file, ros_args)
+                  params_file, ros_args, time_limit(spec.problem, plant, mpc, graph.node_timeout))
 
 
 def _check_ros_args(ros_args) -> tuple:
@@ -279,16 +284,22 @@ def _check(col: Collector, procs: NodeProcesses, plan: Launch, started_at: float
         name, rc = died
         who = col.names[name]
         fault = col.activity(who, plan.mpc)
-        raise GraphError(f"node {who} died (exit code {rc}) {fault['text']}; last lines of its log:\n"
-                         f"{procs.tail(name)}", node=who, code=2 if rc == 2 else 1, fault=fault)
+        raise GraphError(f"node {who} died (its process exited, exit code {rc}) {fault['text']}; last lines of its "
+                         f"log:\n{procs.tail(name)}", node=who, code=2 if rc == 2 else 1, fault=fault)
     timeout = plan.graph.node_timeout
     who = col.lost()  # whatever the plant does and whatever a foreign participant publishes
     if who is not None:
-        raise _fault(col, who, f"node {who} did not answer within {timeout:g} s ({col.watch.why[who]})", plan.mpc)
+        raise _fault(col, who, _lost_text(col, who), plan.mpc)
     if started_at is not None and time.monotonic() - col.last > timeout + LIVELINESS_GRACE_S:
         who = col.awaited()
-        raise _fault(col, who, f"node {who} did not answer within {timeout:g} s (last message: {col.last_kind})",
-                     plan.mpc)
+        level, seen = col.watch.status(who)
+        raise _fault(col, who, f"node {who} did not answer within {timeout:g} s: the graph made no progress (last "
+                     f"message: {col.last_kind}; its liveness: {level}, {seen})", plan.mpc)
+
+
+def _lost_text(col: Collector, who: str) -> str:
+    """What happened to lost node ``who``, as its watch saw it."""
+    return f"node {who} lost ({col.watch.why[who]})"
 
 
 def _supervise(col: Collector, node, procs: NodeProcesses, plan: Launch, t_enter: float, startup_timeout: float,
@@ -312,8 +323,26 @@ def _supervise(col: Collector, node, procs: NodeProcesses, plan: Launch, t_enter
                 raise GraphError(f"start-up timed out after {startup_timeout:g} s; not ready: {', '.join(missing)}",
                                  node=missing[0])
         elif timeout is not None and now - started_at > timeout:
-            raise GraphError(f"graph did not finish within {timeout:g} s", node=col.awaited())
+            limit, how = (timeout, "given") if timeout != plan.time_limit[0] else plan.time_limit
+            raise GraphError(f"the graph did not finish within its time limit of {limit:g} s after start-up ({how}); "
+                             f"still awaited: node {col.awaited()}", node=col.awaited())
     return started_at
+
+
+def time_limit(problem, plant: PlantSettings, mpc: bool, node_timeout: float) -> tuple[float, str]:
+    """A launch's default wall-clock limit after start-up and how it was derived: twice its closed
+    loop's length (its steps: the horizon, ``mpc_steps`` or the shrinking horizon and its hold; at
+    ``plant_rate_hz``, or the robot's step) plus ``node_timeout`` ten times (the solve, the last
+    messages) and, with ``mpc_lockstep``, twice per re-solve (the loop waits for each). A graph
+    fooled into looking busy (forged states without a key) ends there, exit 1."""
+    steps = MPCSchedule.of(problem, dataclasses.replace(plant, mpc=bool(mpc))).total()
+    step_s = 1.0 / float(plant.plant_rate_hz)
+    if plant.plant_interface == "robot":
+        step_s = max(step_s, float(problem.dt))
+    resolves = -(-steps // int(plant.mpc_every)) if mpc and plant.mpc_lockstep else 0
+    limit = 2.0 * steps * step_s + float(node_timeout) * (10 + 2 * resolves)
+    return limit, (f"derived from its problem: 2 x {steps} steps x {step_s:g} s + {10 + 2 * resolves} x node_timeout "
+                   f"{float(node_timeout):g} s; --timeout sets another")
 
 
 def _finish(col: Collector, node, plan: Launch, started_at: float, stop: _Stop) -> float:
@@ -328,7 +357,7 @@ def _finish(col: Collector, node, plan: Launch, started_at: float, stop: _Stop) 
         stop.check()
         who = col.lost()
         if who is not None:
-            raise _fault(col, who, f"node {who} did not answer within {timeout:g} s ({col.watch.why[who]})", plan.mpc)
+            raise _fault(col, who, _lost_text(col, who), plan.mpc)
         if time.monotonic() > deadline:  # the graph's own result has no solve outstanding
             raise _fault(col, col.names["dual"], f"the plant finished with solve {pending} outstanding: its final "
                          f"Dual did not come within {timeout:g} s", plan.mpc)
@@ -395,7 +424,7 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
         ``node_timeout``, ``mpc_every``, ``noise_std``) go to the nodes, the rest to ``api.resolve``.
     mpc : model predictive control in the plant (``mpc_mode``: shrinking, the default, or receding).
     record : rosbag2 MCAP directory recording every topic of the graph.
-    timeout : overall limit in seconds after start-up (None: none).
+    timeout : overall limit in seconds after start-up (None: the default, :func:`time_limit`; inf: none).
     startup_timeout : seconds for the nodes to start (JIT compile) and announce readiness.
     log_dir : where each node's log goes (default: a new temporary directory).
     on_started : ``callback({name: pid})`` once the processes run (tests use it).
@@ -421,7 +450,8 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
         if on_started is not None:
             on_started(procs.pids())
         t_start = time.monotonic()
-        ready = _supervise(col, node, procs, plan, t_enter, startup_timeout, timeout, verbose, stop)
+        limit = plan.time_limit[0] if timeout is None else timeout
+        ready = _supervise(col, node, procs, plan, t_enter, startup_timeout, limit, verbose, stop)
         done = _finish(col, node, plan, ready, stop)
         return _answer(plan, col, {"enter": t_enter, "start": t_start, "ready": ready, "done": done}, bridge,
                        foxglove_port)
