@@ -4,16 +4,73 @@ median time penalty) on stdout, a progress bar (tqdm) on stderr."""
 
 from __future__ import annotations
 
+import os
+import signal
 import statistics
 import sys
+import threading
 import time
 
 import numpy as np
 from tqdm import tqdm
 
-from .trials import TRIAL_KINDS, Context
+from .trials import DEFAULT_TRIAL_LIMIT_S, TRIAL_KINDS, TRIAL_LIMIT_S, Context, Trial
 
-__all__ = ["format_table", "run_report"]
+__all__ = ["format_table", "run_report", "run_trial", "stop_children"]
+
+
+def stop_children() -> list[int]:
+    """SIGKILL every child process of this one and its process group (the node processes, an
+    impostor, a launch subprocess of a trial that did not end); returns their pids."""
+    me, out = os.getpid(), []
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry}/stat") as fh:
+                ppid = int(fh.read().rsplit(")", 1)[1].split()[1])
+        except (OSError, IndexError, ValueError):
+            continue
+        if ppid != me:
+            continue
+        pid = int(entry)
+        try:
+            if os.getpgid(pid) == pid:
+                os.killpg(pid, signal.SIGKILL)
+            else:
+                os.kill(pid, signal.SIGKILL)
+            out.append(pid)
+        except (ProcessLookupError, PermissionError):
+            pass
+    return out
+
+
+def run_trial(function, ctx, rng, index: int, limit_s: float) -> Trial:
+    """``function(ctx, rng, index)`` (a trial) with a time limit: a trial still running after
+    ``limit_s`` s is a failed one with that reason, what it started is stopped
+    (:func:`stop_children`) and the report goes on; a trial that raises is a failed one with the error."""
+    box: dict = {}
+
+    def run() -> None:
+        try:
+            box["trial"] = function(ctx, rng, index)
+        except Exception as e:  # noqa: BLE001  (a trial's error is its result, not the report's end)
+            box["error"] = e
+
+    thread = threading.Thread(target=run, daemon=True, name=f"trial-{index}")
+    t0 = time.monotonic()
+    thread.start()
+    thread.join(limit_s)
+    if thread.is_alive():
+        stopped = stop_children()
+        thread.join(30.0)  # (what it waits for is gone; a daemon thread is left behind where it still hangs)
+        return Trial(False, None, None, f"trial {index}: did not end within its time limit of {limit_s:g} s "
+                     f"(stopped {len(stopped)} process(es) it started)")
+    if "error" in box:
+        e = box["error"]
+        return Trial(False, None, None, f"trial {index}: failed after {time.monotonic() - t0:.1f} s: "
+                     f"{type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}")
+    return box["trial"]
 
 
 def run_report(trials: int = 3, kinds: list[str] | None = None, seed: int = 0, progress: bool = True,
@@ -33,7 +90,8 @@ def run_report(trials: int = 3, kinds: list[str] | None = None, seed: int = 0, p
         results = []
         for i in range(trials):
             bar.set_description(name[:40])
-            results.append(TRIAL_KINDS[name][1](ctx, rng, i))
+            results.append(run_trial(TRIAL_KINDS[name][1], ctx, rng, i,
+                                     TRIAL_LIMIT_S.get(name, DEFAULT_TRIAL_LIMIT_S)))
             bar.update(1)
         rows.append(_row(name, TRIAL_KINDS[name][0], results))
     bar.close()

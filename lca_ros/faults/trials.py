@@ -35,9 +35,10 @@ from .hostile import KINDS, Injector, hostile_batches
 from .impostor import IMPOSTOR_SOLVE, Impostor
 from .split import SplitError, solve_split
 
-__all__ = ["ALL_NODES", "FAULT_SOLVE", "FORGED_MPC", "LAYER_NODES", "MPC_STEPS", "NODE_TIMEOUT_S", "SCENARIO",
-           "SPLIT_NODE_TIMEOUT_S", "T", "TRIAL_KINDS", "alive", "Context", "forged_requests", "hostile_input",
-           "launcher_kill", "node_fault", "same_answer", "split_trial", "Trial"]
+__all__ = ["ALL_NODES", "DEFAULT_TRIAL_LIMIT_S", "FAULT_SOLVE", "FORGED_MPC", "LAPSE_AT_STEP", "LAYER_NODES",
+           "MPC_STEPS", "NODE_TIMEOUT_S", "SCENARIO", "SPLIT_NODE_TIMEOUT_S", "T", "TRIAL_KINDS", "TRIAL_LIMIT_S",
+           "alive", "Context", "foreign_lapse", "forged_requests", "hostile_input", "launcher_kill", "node_fault",
+           "same_answer", "split_trial", "Trial"]
 
 #: every topic of the graph by its table name, as its full name (in the default namespace)
 T = {name: t.full() for name, t in TOPICS.items()}
@@ -356,6 +357,44 @@ def split_trial(ctx: Context, rng, index: int, loss: int) -> Trial:
                  f"loss {loss} %: {run.dropped} packets dropped, {crossed} crossed the veth")
 
 
+# ---- a foreign writer's lapse (issue 29) ----------------------------------------------------------
+#: The foreign-lapse trials' foreign writer: its lease, and the plant step of its one assertion.
+LAPSE_LEASE_S = 1.0
+LAPSE_AT_STEP = 50
+
+
+def foreign_lapse(ctx: Context, rng, index: int) -> Trial:
+    """A foreign writer on a node's liveliness topic (cycling through the four) asserts once, at
+    step :data:`LAPSE_AT_STEP` of a receding MPC run (:data:`FORGED_MPC`, node_timeout
+    :data:`NODE_TIMEOUT_S`), and falls silent: its lease runs out while the graph runs. Survived:
+    the launch returns the graph's own result (no node named), every step run; the foreign
+    writer logged by the node's watchers. Penalty: the extra wall time over the run without it."""
+    name = ALL_NODES[index % len(ALL_NODES)]
+    base = ctx.mpc_baseline()
+    log_dir = ctx.log_dir("foreign-lapse", index)
+    t0 = time.monotonic()
+    cover = Impostor(name, LAPSE_LEASE_S, once_at=LAPSE_AT_STEP)
+    try:
+        with cover:
+            out = launch(ctx.scenario, mpc=True, overrides={**FORGED_MPC, "node_timeout": NODE_TIMEOUT_S},
+                         verbose=False, log_dir=log_dir)
+    except GraphError as e:
+        return Trial(False, None, None, f"{name}: {str(e).splitlines()[0]} ({cover.output.strip() or 'no assertion'})")
+    wall = time.monotonic() - t0
+    cl = out["closed_loop"]
+    asserted = "asserted once" in cover.output
+    logged = None
+    if log_dir is not None:  # a watcher of the node's names the foreign writer once
+        watcher = "plant" if name != "plant" else "planner"
+        with open(os.path.join(log_dir, f"{watcher}.log")) as fh:
+            logged = sum(f"a foreign writer on /lca/alive/{name}" in line for line in fh)
+    ok = asserted and cl["steps"] == base["steps"] and bool(cl["success"]) and logged in (None, 1)
+    detail = (f"{name}: {cover.output.strip() or 'never asserted'}; the graph finished: {cl['steps']} steps, "
+              f"success {cl['success']}, stop_reason {cl['stop_reason']}"
+              + ("" if logged is None else f"; foreign writer logged {logged} time(s)"))
+    return Trial(ok, None, wall - base["wall_s"], detail)
+
+
 def _impostor(ctx: Context, rng, index: int, authenticate: bool) -> Trial:
     """SIGSTOP during MPC of the plant, the planner, the tracker, the dual (cycling) under an impostor."""
     name = ("plant", *LAYER_NODES)[index % len(ALL_NODES)]
@@ -375,6 +414,8 @@ def _kinds() -> dict:
                           "sends PlantStates for the plant)", lambda ctx, rng, i: _impostor(ctx, rng, i, True)),
         "stop-impostor-unsigned": ("the same without a message key (the PlantStates reach the launcher)",
                                    lambda ctx, rng, i: _impostor(ctx, rng, i, False)),
+        "foreign-lapse": ("a foreign writer on a node's liveliness topic asserts once during MPC and falls silent "
+                          "(the graph must finish with its own result)", foreign_lapse),
         "forged-ids": ("3 SolveRequests with the plant's next 3 ids during MPC (graph id 0, foreign, the "
                        "graph's own)", forged_requests),
         "forged-ids-unsigned": ("the same without a message key (graph id 0, foreign)",
@@ -393,3 +434,8 @@ def _kinds() -> dict:
 
 #: trial kind -> (what it does, function(ctx, rng, trial index) -> Trial)
 TRIAL_KINDS = _kinds()
+#: Seconds a trial of a kind may take (start-up included, up to the launch's 180 s) before the
+#: report calls it failed, stops what it started and goes on (:func:`.report.run_trial`); the
+#: kinds not named here get :data:`DEFAULT_TRIAL_LIMIT_S`.
+DEFAULT_TRIAL_LIMIT_S = 300.0
+TRIAL_LIMIT_S = {"two-hosts": 600.0, "loss-10": 600.0, "loss-30": 900.0}
