@@ -45,10 +45,11 @@ def stop_children() -> list[int]:
     return out
 
 
-def run_trial(function, ctx, rng, index: int, limit_s: float) -> Trial:
+def run_trial(function, ctx, rng, index: int, limit_s: float, grace_s: float = 30.0) -> Trial:
     """``function(ctx, rng, index)`` (a trial) with a time limit: a trial still running after
     ``limit_s`` s is a failed one with that reason, what it started is stopped
-    (:func:`stop_children`) and the report goes on; a trial that raises is a failed one with the error."""
+    (:func:`stop_children`; ``grace_s`` for the trial to unwind) and the report goes on; a trial
+    that raises is a failed one with the error."""
     box: dict = {}
 
     def run() -> None:
@@ -63,7 +64,7 @@ def run_trial(function, ctx, rng, index: int, limit_s: float) -> Trial:
     thread.join(limit_s)
     if thread.is_alive():
         stopped = stop_children()
-        thread.join(30.0)  # (what it waits for is gone; a daemon thread is left behind where it still hangs)
+        thread.join(grace_s)  # (what it waits for is gone; a daemon thread is left behind where it still hangs)
         return Trial(False, None, None, f"trial {index}: did not end within its time limit of {limit_s:g} s "
                      f"(stopped {len(stopped)} process(es) it started)")
     if "error" in box:

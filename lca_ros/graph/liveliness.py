@@ -215,8 +215,9 @@ class Watch:
                 self._unauthenticated()
                 self._lose(st.name, "lease", f"its liveliness lease ({self.lease_s:g} s) ran out: stopped or stuck "
                            "(unauthenticated: without a message key a foreign writer's lapse looks the same)")
-            elif st.suspect is None:
-                st.suspect = time.monotonic()
+            else:
+                st.suspect = st.suspect or time.monotonic()
+                self._confirm(st, time.monotonic())
         elif self.auth is None and info.not_alive_count == 0 and info.alive_count > 0 \
                 and self.kind.get(st.name) == "lease" and st.name in self.lost:
             self._back(st.name)  # (as it always was without a key: no writer on its topic is not alive)
@@ -292,21 +293,27 @@ class Watch:
             self._scan_at = now + SCAN_PERIOD_S
             for st in self.nodes.values():
                 self._scan(st)
-        if now - self._awake < 2 * self.period:
-            return
         for st in self.nodes.values():
             if st.name in self.lost:
                 continue
-            if self.auth is not None and st.suspect is not None and st.evidence is not None \
-                    and now - st.evidence >= self.lease_s:
-                self._lose(st.name, "lease", f"its liveliness lease ({self.lease_s:g} s) ran out and no signed sign "
-                           f"of life came for {now - st.evidence:.1f} s: stopped or stuck")
+            self._confirm(st, now)
             since = self.expected.get(st.name)
-            if since is not None and now - since > self.lease_s:
+            if since is not None and now - since > self.lease_s and now - self._awake >= 2 * self.period:
                 del self.expected[st.name]
                 self._lose(st.name, "never", f"it never became alive: no sign of life of its own "
                            f"{'(signed) ' if self.auth else '(unauthenticated) '}arrived within "
                            f"{self.lease_s:g} s after it was up: stopped or stuck")
+
+    def _confirm(self, st: _Watched, now: float) -> None:
+        """A suspect node (a not-alive change on its topic) is lost once its own latest signed sign
+        of life is a lease old, less an assertion period: the lapse was then its own writer's (a
+        running node's latest sign is about a period old)."""
+        if now - self._polled > 2 * self.period or now - self._awake < 2 * self.period:
+            return  # this watch was held up (stopped, or stuck in a callback): the signs queued meanwhile first
+        if self.auth is not None and st.suspect is not None and st.evidence is not None \
+                and now - st.evidence >= self.lease_s - self.period:
+            self._lose(st.name, "lease", f"its liveliness lease ({self.lease_s:g} s) ran out and no signed sign "
+                       f"of life came for {now - st.evidence:.1f} s: stopped or stuck")
 
     def _scan(self, st: _Watched) -> None:
         """Node ``st``'s topic's writers: its own writer gone is a loss; a foreign one is logged once."""

@@ -223,9 +223,52 @@ def test_a_stopped_node_is_named_whatever_an_impostor_asserts(ctx, name, authent
     r = T.node_fault(ctx, np.random.default_rng(30), 0, signal.SIGSTOP, mpc=True, name=name, impostor=True,
                      authenticate=authenticate)
     assert r.survived, r.detail
-    assert f"node /lca/{name} did not answer within 3 s (its liveliness lease (3 s) ran out" in r.detail, r.detail
+    assert f"node /lca/{name} lost (" in r.detail, r.detail  # issue 29, item 2: what was seen
+    if authenticate:  # the lapse confirmed by the node's own signed signs of life stopping
+        assert "ran out and no signed sign of life came for" in r.detail or "it never became alive" in r.detail
+    else:
+        assert "unauthenticated" in r.detail, r.detail
     named = float(re.search(r"named ([\d.]+) s after the fault", r.detail).group(1))
     assert named <= T.NODE_TIMEOUT_S + 0.5, r.detail  # a lease after the last assertion (and a spin of the launcher)
     if name == "plant":  # the impostor's states (steps from 10,001) reached the launcher only without a key
         step = int(re.search(r"the plant at step (\d+)", r.detail).group(1))
         assert (step > 10_000) != authenticate, r.detail
+
+
+# ---- issue 29: a foreign writer's lapse, trial time limits ---------------------------------------------
+@pytest.mark.parametrize("index", [1], ids=["tracker"])
+def test_a_foreign_writer_that_asserts_once_and_falls_silent_stops_nothing(ctx, index):
+    """Issue 29: a foreign writer on /lca/alive/tracker asserts once during receding MPC and falls
+    silent (its lease runs out while the graph runs; it used to end the launch, exit 1, naming the
+    healthy tracker): the launch returns the graph's own result, every step run, the foreign
+    writer logged once by a watcher of the tracker."""
+    r = T.foreign_lapse(ctx, np.random.default_rng(40), index)
+    assert r.survived, r.detail
+    assert "asserted once at step" in r.detail and "foreign writer logged 1 time(s)" in r.detail, r.detail
+
+
+def test_a_trial_past_its_time_limit_is_a_failed_trial_and_what_it_started_is_stopped():
+    """Issue 29, item 4: a hung trial (here: one that starts a process and waits) is a failed trial
+    with its reason after its limit, its processes stopped; one that raises is a failed one too."""
+    import subprocess
+
+    from lca_ros.faults.report import run_trial
+
+    started = []
+
+    def hangs(ctx, rng, index):
+        started.append(subprocess.Popen(["sleep", "60"], start_new_session=True))
+        time.sleep(60)
+
+    t0 = time.monotonic()
+    r = run_trial(hangs, None, None, 3, limit_s=1.0, grace_s=0.5)
+    assert time.monotonic() - t0 < 5
+    assert not r.survived and "did not end within its time limit of 1 s" in r.detail, r.detail
+    assert started[0].wait(timeout=5) == -signal.SIGKILL
+
+    def raises(ctx, rng, index):
+        raise RuntimeError("the impostor did not start: no output")
+
+    r = run_trial(raises, None, None, 4, limit_s=5.0)
+    assert not r.survived and "RuntimeError: the impostor did not start" in r.detail, r.detail
+    assert T.TRIAL_LIMIT_S["loss-30"] > T.DEFAULT_TRIAL_LIMIT_S > 0

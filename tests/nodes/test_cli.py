@@ -116,7 +116,8 @@ def test_silent_node_is_named_after_node_timeout(cli, pid_alive, wait_stderr):
     rc = graph.wait(timeout=60)
     err = "".join(lines) + graph.stderr.read()
     assert rc == 1, err
-    assert "node /lca/tracker did not answer within 3 s" in err
+    # what was seen (issue 29): its lease ran out and its signed signs of life stopped
+    assert "node /lca/tracker lost (its liveliness lease (3 s) ran out and no signed sign of life came for" in err
     time.sleep(0.5)
     assert not [name for name, pid in pids.items() if pid_alive(pid)], "a node process was left running"
 
@@ -153,7 +154,7 @@ def test_frozen_node_is_named_during_mpc(cli, run_cli, pid_alive, wait_stderr, f
     elapsed = time.monotonic() - t0
     err = "".join(lines) + graph.stderr.read()
     assert rc == 1, err
-    assert f"node {frozen} did not answer within 3 s" in err
+    assert f"node {frozen} lost (its liveliness lease (3 s) ran out and no signed sign of life came for" in err
     assert elapsed < 3 + 5 + 5, elapsed  # node_timeout, a re-solve boundary, the teardown's grace
     time.sleep(0.5)
     assert not [name for name, pid in pids.items() if pid_alive(pid)], "a node process was left running"
