@@ -21,8 +21,8 @@ gone from the graph is a loss at once (its process exited), whatever foreign wri
 node said to be up (:meth:`Watch.expect`) that sends no sign of life within a lease never
 became alive. A foreign writer on the topic (a GID not the node's) is logged once and changes
 nothing. Without a key nothing tells the node's writer from another's: any not-alive change is
-the node's loss, as it always was (said once: unauthenticated), a left writer and the
-expectation go by the GID the node's (unsigned) signs name.
+the node's loss, as it always was (said once: unauthenticated); a left writer and the
+expectation go by the GID the node's (unsigned, so forgeable) signs name.
 
 Who watches whom: :func:`watched_by`. The launcher watches every node and names a lost one;
 each node watches the other three and logs a loss, and the plant without a launcher (``ros2
@@ -233,9 +233,9 @@ class Watch:
             st.refused += 1
             return
         _, epoch, seq, gid = sign
-        if self.auth is None:  # unsigned: the node's own if it names a writer of the node's name
+        if self.auth is None:  # unsigned: the node's own if it names a writer on the topic (not just an assertion)
             if st.gid is None:
-                if writers(self.node.rclpy_node, st.topic).get(gid) != st.name:
+                if gid not in writers(self.node.rclpy_node, st.topic):
                     return
                 st.gid, st.present = gid, True
             if gid != st.gid:
