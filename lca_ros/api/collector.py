@@ -59,7 +59,16 @@ class Collector:
         announce_ready(node, self.pub_ready, checks, LAUNCHER, log=verbose)
 
     def on_ready(self, m) -> None:
-        """A node's ``"ROLE NAME"``: it is ready, and the node of that role is called so (``__node`` remaps)."""
+        """A node's ``"ROLE NAME"``: it is ready, and the node of that role is called so (``__node``
+        remaps). With a message key only an authentic one counts (a forged one would have a node
+        that is still starting expected, and named lost)."""
+        auth = self.node.authenticator
+        if auth is not None:
+            why = auth.check(m, TOPICS["ready"].full(self.node.namespace))
+            if why is not None:
+                self.bad_ready = getattr(self, "bad_ready", None) or RateLimitedLog(self.node.get_logger())
+                self.bad_ready.warn(TOPICS["ready"].full(self.node.namespace), why)
+                return
         announced = parse_ready(m.data)
         if announced is None:
             return

@@ -5,9 +5,10 @@ It asserts the DDS liveliness of node ``role`` on that node's topic (a second wr
 the graph's QoS and the same lease: what a forged heartbeat was) every assertion period, and
 with ``states`` publishes plausible ``PlantState`` samples at 50 Hz (step counting up, finite
 values): what a watcher that trusted a topic would take for the node being alive. With
-``once_at`` it asserts only once, when the plant's states reach that step, and then falls silent
-(its lease runs out: a not-alive change on the node's topic). It writes no sign of life and
-never signs (it has no key).
+``once_at`` it announces the node ready on ``ready`` (unsigned, latched: before the node is up)
+and asserts only once, when the plant's states reach that step, and then falls silent (its
+lease runs out: a not-alive change on the node's topic). It writes no sign of life and never
+signs (it has no key).
 
 ``python -m lca_ros.faults.impostor ROLE LEASE_S [--states] [--once-at STEP]`` runs it until
 SIGTERM; :class:`Impostor` starts and stops it around a block.
@@ -78,7 +79,9 @@ def _main(argv: list[str]) -> None:
     writer = node.rclpy_node.create_publisher(message_class(topic.type), topic.name, to_rclpy(topic.writer, lease))
     if once_at is None:
         node.create_timer(assert_period(lease), writer.assert_liveliness)
-    else:  # once, at the plant's step once_at, then silent
+    else:  # once, at the plant's step once_at, then silent; and a forged readiness of the node's at once
+        ready = node.publisher(TOPICS["ready"])
+        ready.publish(ready.msg_type(data=f"{role} {full_name(role)}"))
         seen = {"step": 0, "done": False}
 
         def on_state(m):

@@ -366,7 +366,8 @@ LAPSE_AT_STEP = 50
 def foreign_lapse(ctx: Context, rng, index: int) -> Trial:
     """A foreign writer on a node's liveliness topic (cycling through the four) asserts once, at
     step :data:`LAPSE_AT_STEP` of a receding MPC run (:data:`FORGED_MPC`, node_timeout
-    :data:`NODE_TIMEOUT_S`), and falls silent: its lease runs out while the graph runs. Survived:
+    :data:`NODE_TIMEOUT_S`), and falls silent: its lease runs out while the graph runs (and, before
+    the graph starts, it announces the node ready, unsigned: :mod:`.impostor`). Survived:
     the launch returns the graph's own result (no node named), every step run; the foreign
     writer logged by the node's watchers. Penalty: the extra wall time over the run without it."""
     name = ALL_NODES[index % len(ALL_NODES)]

@@ -16,8 +16,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["QOS_ALIVE", "QOS_DEFAULT", "QOS_LATCHED", "QOS_PROTOCOL", "QOS_READER", "QOS_READY", "QOS_SENSOR",
-           "QOS_SOLUTION", "QoSProfile", "to_rclpy"]
+__all__ = ["QOS_ALIVE", "QOS_ALIVE_READER", "QOS_DEFAULT", "QOS_LATCHED", "QOS_PROTOCOL", "QOS_READER", "QOS_READY",
+           "QOS_SENSOR", "QOS_SOLUTION", "QoSProfile", "to_rclpy"]
 
 
 @dataclass(frozen=True)
@@ -50,6 +50,9 @@ QOS_READY = QoSProfile(depth=32, transient_local=True)
 #: A node's liveliness: no samples, MANUAL_BY_TOPIC writer and readers (reliable: Fast DDS asserts
 #: a reliable writer's liveliness with a heartbeat).
 QOS_ALIVE = QoSProfile(depth=1, manual_liveliness=True)
+#: Its readers keep every sample (KEEP_ALL): a flood of foreign samples cannot evict a node's own
+#: signs of life (:mod:`.liveliness`).
+QOS_ALIVE_READER = QoSProfile(depth=0, manual_liveliness=True)
 
 
 def to_rclpy(profile: QoSProfile, lease_s: float | None = None):

@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 from .qos import (
     QOS_ALIVE,
+    QOS_ALIVE_READER,
     QOS_DEFAULT,
     QOS_LATCHED,
     QOS_PROTOCOL,
@@ -85,7 +86,7 @@ def _protocol(name: str, type_: str, doc: str, bridged: str = "all") -> Topic:
 def _alive(role: str) -> Topic:
     return Topic(f"alive/{role}", "std_msgs/msg/String", f"the {role}'s DDS liveliness (lease node_timeout), written "
                  "from its spin loop: its signs of life (epoch, sequence number, its writer's GID; signed)",
-                 QOS_ALIVE, QOS_ALIVE, recorded=False, authenticated=True)
+                 QOS_ALIVE, QOS_ALIVE_READER, recorded=False, authenticated=True)
 
 
 TOPICS = {t.name: t for t in (

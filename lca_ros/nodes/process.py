@@ -6,6 +6,7 @@ from __future__ import annotations
 import os
 import signal
 
+from ..graph.auth import TAG_SEP
 from ..graph.liveliness import Alive, Watch, watched_by
 from ..graph.ratelog import RateLimitedLog
 
@@ -69,13 +70,18 @@ def start_liveness(node, role: str, lease_s: float, on_change=None) -> Watch:
 def announce_ready(node, pub_ready, checks, role: str, period: float = 0.05, log: bool = True) -> None:
     """Once every ``check()`` holds, log and publish ``String("ROLE NAME")`` on the latched topic
     ``ready``: the node's role (``dual``) and its full name, whatever ``__node`` remap it has, so
-    the graph's nodes find each other by role within their namespace."""
+    the graph's nodes find each other by role within their namespace. With a message key it is
+    signed (its tag after the name, :mod:`lca_ros.graph.auth`): the launcher expects a node's
+    signs of life from its authentic announcement only, so a forged one cannot name a node that is
+    still starting lost."""
     timer = None
 
     def poll():
         if all(c() for c in checks):
             timer.cancel()
-            pub_ready.publish(pub_ready.msg_type(data=f"{role} {node.full_name}"))
+            msg = pub_ready.msg_type(data=f"{role} {node.full_name}")
+            auth = getattr(node, "authenticator", None)
+            pub_ready.publish(msg if auth is None else auth.sign(msg, pub_ready.topic_name))
             if log:
                 node.get_logger().info("ready")
 
@@ -83,6 +89,10 @@ def announce_ready(node, pub_ready, checks, role: str, period: float = 0.05, log
 
 
 def parse_ready(text: str) -> tuple[str, str] | None:
-    """``"dual /lca/dual"`` -> ``("dual", "/lca/dual")``; None for anything else on the topic."""
-    role, _, name = str(text).partition(" ")
+    """``"dual /lca/dual"`` (a signed one: its tag after the name) -> ``("dual", "/lca/dual")``;
+    None for anything else on the topic."""
+    text = str(text)
+    if TAG_SEP in text:
+        text = text.rpartition(TAG_SEP)[0]
+    role, _, name = text.partition(" ")
     return (role, name) if role and name.startswith("/") and " " not in name else None

@@ -28,7 +28,7 @@ LEASE_S = 1.0
 
 #: a process with node ``/lca/<role>``'s liveliness writer (its message key: LCA_ROS_KEY_FILE's);
 #: a callback sleeps ``stuck`` s once the file ``argv[3]`` exists; ``argv[5]`` "stop": it stops
-#: itself (SIGSTOP) right after making its writer, before its first sign of life
+#: itself (SIGSTOP) once its writer matched a reader, before its first sign of life
 CHILD = """
 import os, signal, sys, time
 from lca_ros.graph.auth import key_from_env
@@ -36,12 +36,16 @@ from lca_ros.graph.liveliness import Alive
 from lca_ros.graph.node import RosNode
 role, lease, flag, stuck, how = sys.argv[1], float(sys.argv[2]), sys.argv[3], float(sys.argv[4]), sys.argv[5]
 node = RosNode("/lca/" + role, key=key_from_env())
-Alive(node, role, lease)
+alive = Alive(node, role, lease)
 def maybe_stuck():
     if os.path.exists(flag):
         os.remove(flag)
         time.sleep(stuck)
 node.create_timer(0.05, maybe_stuck)
+if how == "stop":  # once matched (discovery runs on Fast DDS's threads; no timer ran: no sign written)
+    while alive.pub.get_subscription_count() < 1:
+        time.sleep(0.05)
+    time.sleep(1.0)
 print("up", flush=True)
 if how == "stop":
     os.kill(os.getpid(), signal.SIGSTOP)
