@@ -236,7 +236,7 @@ def test_a_stopped_node_is_named_whatever_an_impostor_asserts(ctx, name, authent
 
 
 # ---- issue 29: a foreign writer's lapse, trial time limits ---------------------------------------------
-@pytest.mark.parametrize("index", [1], ids=["tracker"])
+@pytest.mark.parametrize("index", [1, 3], ids=["tracker", "plant"])
 def test_a_foreign_writer_that_asserts_once_and_falls_silent_stops_nothing(ctx, index):
     """Issue 29: a foreign writer on /lca/alive/tracker asserts once during receding MPC and falls
     silent (its lease runs out while the graph runs; it used to end the launch, exit 1, naming the

@@ -116,8 +116,10 @@ def test_silent_node_is_named_after_node_timeout(cli, pid_alive, wait_stderr):
     rc = graph.wait(timeout=60)
     err = "".join(lines) + graph.stderr.read()
     assert rc == 1, err
-    # what was seen (issue 29): its lease ran out and its signed signs of life stopped
-    assert "node /lca/tracker lost (its liveliness lease (3 s) ran out and no signed sign of life came for" in err
+    # what was seen (issue 29): its lease ran out and its signed signs of life stopped, or (stopped
+    # within an assertion period of its readiness, as the first request came) none ever arrived
+    assert ("node /lca/tracker lost (its liveliness lease (3 s) ran out and no signed sign of life came for" in err
+            or "node /lca/tracker lost (it never became alive: no sign of life of its own (signed) arrived" in err), err
     time.sleep(0.5)
     assert not [name for name, pid in pids.items() if pid_alive(pid)], "a node process was left running"
 
