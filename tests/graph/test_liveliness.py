@@ -170,6 +170,7 @@ def test_a_stopped_node_is_lost_within_its_lease_and_back_when_continued(watcher
     t_lost = _until(node, lambda: name in watch.lost, 10 * LEASE_S, "the stopped planner lost")
     assert t_lost - t_stop <= LEASE_S + 0.5, t_lost - t_stop  # a lease after its last assertion
     assert changes[-1][:2] == (name, True) and "lease (1 s) ran out" in changes[-1][2]
+    assert "unauthenticated" in changes[-1][2]  # no key: a lapse is a loss as it always was, and says so
     os.kill(children[0].pid, signal.SIGCONT)
     _until(node, lambda: name not in watch.lost, 10 * LEASE_S, "the planner back")
     assert changes[-1][:2] == (name, False)
