@@ -149,7 +149,7 @@ def preflight(target: str, ic: int, seed: int, overrides: dict | None, mpc: bool
     log_dir = Path(log_dir or tempfile.mkdtemp(prefix="lca_ros_launch_"))
     log_dir.mkdir(parents=True, exist_ok=True)
     return Launch(spec, target, ic, seed, overrides, plant, graph, check_nodes(nodes), mpc, log_dir, env, namespace,
-                  params_file, ros_args, time_limit(spec.problem, plant, mpc, graph.node_timeout))
+                  params_file, ros_args, time_limit=time_limit(spec.problem, plant, mpc, graph.node_timeout))
 
 
 def _check_ros_args(ros_args) -> tuple:
