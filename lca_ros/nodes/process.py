@@ -6,6 +6,7 @@ from __future__ import annotations
 import os
 import signal
 
+from ..graph.auth import TAG_SEP
 from ..graph.liveliness import Alive, Watch, watched_by
 from ..graph.ratelog import RateLimitedLog
 
@@ -46,10 +47,10 @@ def spin_until(node, flag: StopFlag, period: float = 0.1) -> None:
 
 
 def start_liveness(node, role: str, lease_s: float, on_change=None) -> Watch:
-    """Node ``role``'s DDS liveliness (:class:`~lca_ros.graph.liveliness.Alive`, asserted from its
-    own spin loop, lease ``lease_s``: a node stopped or stuck in a callback falls silent) and its
-    watch of the other nodes: a line on each loss and return (rate limited), then
-    ``on_change(name, lost, why)``."""
+    """Node ``role``'s DDS liveliness (:class:`~lca_ros.graph.liveliness.Alive`, its signs of life
+    written from its own spin loop, lease ``lease_s``: a node stopped or stuck in a callback falls
+    silent) and its watch of the other nodes: a line on each confirmed loss and return (rate
+    limited), then ``on_change(name, lost, why)``."""
     alive = Alive(node, role, lease_s)
     log = RateLimitedLog(node.get_logger(), period=lease_s)
 
@@ -61,20 +62,26 @@ def start_liveness(node, role: str, lease_s: float, on_change=None) -> Watch:
     watch = Watch(node, watched_by(role), lease_s, changed)
     # on the assertion timer: a second 0.25 s timer for it stalled the four `lca-ros run` graph at ADMM
     # iteration 0 (rclpy 7.1.6's EventsExecutor; the cause was not pinned down, a timer less avoids it)
-    alive.hooks.append(watch.check_expected)
+    alive.hooks.append(watch.poll)
+    watch.alive = alive  # (the node's own writer: its GID and epoch)
     return watch
 
 
 def announce_ready(node, pub_ready, checks, role: str, period: float = 0.05, log: bool = True) -> None:
     """Once every ``check()`` holds, log and publish ``String("ROLE NAME")`` on the latched topic
     ``ready``: the node's role (``dual``) and its full name, whatever ``__node`` remap it has, so
-    the graph's nodes find each other by role within their namespace."""
+    the graph's nodes find each other by role within their namespace. With a message key it is
+    signed (its tag after the name, :mod:`lca_ros.graph.auth`): the launcher expects a node's
+    signs of life from its authentic announcement only, so a forged one cannot name a node that is
+    still starting lost."""
     timer = None
 
     def poll():
         if all(c() for c in checks):
             timer.cancel()
-            pub_ready.publish(pub_ready.msg_type(data=f"{role} {node.full_name}"))
+            msg = pub_ready.msg_type(data=f"{role} {node.full_name}")
+            auth = getattr(node, "authenticator", None)
+            pub_ready.publish(msg if auth is None else auth.sign(msg, pub_ready.topic_name))
             if log:
                 node.get_logger().info("ready")
 
@@ -82,6 +89,10 @@ def announce_ready(node, pub_ready, checks, role: str, period: float = 0.05, log
 
 
 def parse_ready(text: str) -> tuple[str, str] | None:
-    """``"dual /lca/dual"`` -> ``("dual", "/lca/dual")``; None for anything else on the topic."""
-    role, _, name = str(text).partition(" ")
+    """``"dual /lca/dual"`` (a signed one: its tag after the name) -> ``("dual", "/lca/dual")``;
+    None for anything else on the topic."""
+    text = str(text)
+    if TAG_SEP in text:
+        text = text.rpartition(TAG_SEP)[0]
+    role, _, name = text.partition(" ")
     return (role, name) if role and name.startswith("/") and " " not in name else None
