@@ -101,11 +101,22 @@ class PlantNode:
 
     # ---- requests ----------------------------------------------------------------------------
     def on_ready(self, msg) -> None:
+        """A node's ``"ROLE NAME"`` (with a message key only an authentic one). Serving, the plant
+        then expects the node's signs of life (its watch names it lost if none comes within a lease:
+        a node stopped right after it said it is ready), as the one-shot launcher does."""
+        auth = self.node.authenticator
+        topic = TOPICS["ready"].full(self.node.namespace)
+        if auth is not None and auth.check(msg, topic) is not None:
+            rejection_log(self).warn(topic, "a ready announcement not signed by this graph")
+            return
         announced = parse_ready(msg.data)
         if announced is not None:
             self.ready.add(announced[0])
             if self.server is not None:
                 self.server.on_ready(*announced)
+                watch = getattr(self, "watch", None)
+                if watch is not None and announced[0] in watch.names:
+                    watch.expect(watch.names[announced[0]])
 
     def graph_ready(self) -> bool:
         """Every node the plant needs announced readiness and every protocol topic is matched."""

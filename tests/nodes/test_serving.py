@@ -408,3 +408,38 @@ def test_starts_spread_over_two_graphs_equal_one_process_and_survive_a_lost_grap
         assert np.max(np.abs(np.asarray(results[39]["x"]) - ref.x)) <= 1e-9
     finally:
         g2.close()
+
+
+def test_a_foreign_writer_that_asserts_once_and_falls_silent_leaves_the_graph_serving(graph):
+    """The false alarm of issue 29 under --serve: a foreign writer on /srv/alive/tracker asserts once
+    (lease 1 s) and falls silent; the plant's confirmed-loss watch keeps serving and OK."""
+    from lca_ros.graph.msgs import message_class
+    from lca_ros.graph.qos import to_rclpy
+    from lca_ros.graph.topics import alive_topic
+
+    node = graph.client._node.rclpy_node
+    topic = alive_topic("tracker")
+    pub = node.create_publisher(message_class(topic.type), f"{graph.ns}/{topic.name}", to_rclpy(topic.writer, 1.0))
+    status: dict = {}
+    sub = node.create_subscription(message_class("diagnostic_msgs/msg/DiagnosticArray"), "/diagnostics",
+                                   lambda m: status.update({s.name: s for s in m.status}), 10)
+    try:
+        t = time.monotonic()
+        while time.monotonic() - t < 1.0:  # matched, then one assertion
+            graph.client.spin(0.05)
+        pub.assert_liveliness()
+        t = time.monotonic()
+        while time.monotonic() - t < 4.0:  # its lease (1 s) runs out; the plant's watch sees a lapse
+            graph.client.spin(0.05)
+        plant = status[f"{graph.ns}/plant"]
+        values = {kv.key: kv.value for kv in plant.values}
+        assert plant.level == b"\x00", plant.message
+        assert values["serving"] == "yes" and not values[f"node {graph.ns}/tracker"].startswith("lost")
+        a = answer_of(graph, 0)
+        assert a.status == "succeeded" and a.stop_reason == "converged"
+        log = next(ln.split(", log ")[1].strip() for ln in graph.lines if f"started {graph.ns}/plant " in ln)
+        with open(log) as fh:  # the plant's watch saw the foreign writer, and said so once
+            assert sum(f"a foreign writer on {graph.ns}/alive/tracker" in line for line in fh) == 1
+    finally:
+        node.destroy_publisher(pub)
+        node.destroy_subscription(sub)
