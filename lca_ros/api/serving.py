@@ -99,15 +99,17 @@ def _hold(node, check, timeout: float | None) -> None:
 
 
 def manage(namespace: str = NAMESPACE, startup_timeout: float = DEFAULT_STARTUP_TIMEOUT,
-           timeout: float | None = None) -> int:
+           timeout: float | None = None, ros_args=()) -> int:
     """``lca-ros manage`` (``ros2 run lca_ros manager``; the launch file's ``serve:=true``): bring the
     managed nodes of the graph in ``namespace`` to active, hold them there until SIGINT/SIGTERM
     (or ``timeout``), then deactivate and shut them down; 0. GraphError for a node that fails or
-    misses a transition at start-up (the nodes are someone else's processes: it starts none)."""
+    misses a transition at start-up (the nodes are someone else's processes: it starts none).
+    ``ros_args``: its own node's ROS arguments (launch_ros gives every process ``-r __node:=``, ``-r __ns:=``)."""
     from ..graph.auth import key_from_env  # noqa: PLC0415  (the graph's key, where the nodes have one)
-    from ..graph.node import check_namespace  # noqa: PLC0415  (as launch checks it)
+    from ..graph.node import check_namespace, init  # noqa: PLC0415  (as launch checks it)
 
     check_namespace(namespace)
+    init(list(ros_args))
     with _signals() as stop:
         node = RosNode(node_name(MANAGER, namespace), key=key_from_env())
         log = node.get_logger()
@@ -120,9 +122,9 @@ def manage(namespace: str = NAMESPACE, startup_timeout: float = DEFAULT_STARTUP_
             raise GraphError(f"start-up: {e}", node=e.node) from None
         except KeyboardInterrupt:
             log.info("stopping: deactivating and shutting down the nodes")
-        finally:
+        finally:  # (under ros2 launch the nodes got the same SIGINT and deactivate themselves: short waits)
             manager.check = lambda: None
-            manager.bring_down(3.0)
+            manager.bring_down(1.5)
             node.shutdown()
     return 0
 

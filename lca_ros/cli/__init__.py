@@ -40,8 +40,9 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     args.ros_args = ros_args
     try:
-        if ros_args and args.command not in ("run", "launch"):
-            raise CliError("--ros-args is for `lca-ros run NODE ...` and `lca-ros launch ...` (every node)")
+        if ros_args and args.command not in ("run", "launch", "manage"):
+            raise CliError("--ros-args is for `lca-ros run NODE ...`, `lca-ros launch ...` (every node) and "
+                           "`lca-ros manage` (its node)")
         if getattr(args, "seed", 0) < 0:
             raise CliError(f"--seed must be >= 0, got {args.seed}")
         if args.command in GRAPH_COMMANDS:  # before any node (a DDS participant) exists

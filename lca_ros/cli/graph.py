@@ -164,7 +164,9 @@ def cmd_manage(args) -> int:
     except ValueError as e:
         raise CliError(str(e)) from None
     try:
-        return manage(args.namespace, args.startup_timeout, args.timeout)
+        return manage(args.namespace, args.startup_timeout, args.timeout, args.ros_args)
+    except ValueError as e:  # its --ros-args, as rcl refuses them
+        raise CliError(str(e)) from None
     except GraphError as e:
         print(f"lca-ros: error: {e}", file=sys.stderr)
         return e.code

@@ -10,6 +10,7 @@ ends its solve; the plant aborts its goals), ``cleanup`` destroys what ``configu
 from __future__ import annotations
 
 import os
+import time
 
 from ..api.problems import resolve
 from ..api.spec import InputError, split_overrides
@@ -103,6 +104,18 @@ class ManagedNode:
         if on_exit is not None:
             on_exit()
 
+    def wind_down(self, seconds: float = 0.5) -> None:
+        """SIGINT or SIGTERM while active (a ``ros2 launch`` Ctrl-C reaches every node at once, before
+        any manager can deactivate it): stop serving first (the plant aborts its goals, ``inactive``,
+        and their results go out while the node spins ``seconds`` more; a robot stands), then exit."""
+        if self.obj is None or self.node.lifecycle_state != "active":
+            return
+        self.node.get_logger().info("stopping while active: serving no more")
+        self._serve(False)
+        end = time.monotonic() + seconds
+        while time.monotonic() < end and not self.node.is_shutdown:
+            self.node.spin_once(0.05)
+
 
 def build_node(name: str, target: str, ic: int = 0, seed: int = 0, overrides: dict | None = None,
                ros_args: list[str] | None = None, serve: bool = False):
@@ -173,6 +186,8 @@ def run_node(name: str, target: str, ic: int = 0, seed: int = 0, overrides: dict
                            f"{', managed: unconfigured' if isinstance(obj, ManagedNode) else ''})")
     try:
         spin_until(node, flag)
+        if isinstance(obj, ManagedNode):
+            obj.wind_down()
     except InfeasiblePlanError as e:
         node.get_logger().error(f"infeasible planning problem: {e}")
         return 2

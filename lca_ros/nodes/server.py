@@ -308,10 +308,11 @@ class SolveServer:
             handle.abort()
         result = self.result(run)
         self.completed += 1
+        solved = run.final is not None or bool(run.duals)
         self.last = {"last_goal": run.outcome, "last_stop_reason": result.stop_reason,
-                     "last_iterations": result.iterations if run.final is not None else None,
-                     "last_primal_residual": result.dual.primal_residual if run.final is not None else None,
-                     "last_dual_residual": result.dual.dual_residual if run.final is not None else None}
+                     "last_iterations": result.iterations if solved else None,
+                     "last_primal_residual": result.dual.primal_residual if solved else None,
+                     "last_dual_residual": result.dual.dual_residual if solved else None}
         del self.runs[run.goal_id]
         nxt = self.queue.finish(run.goal_id)
         if nxt is not None:
@@ -386,8 +387,8 @@ class SolveServer:
         if run is None or run.outcome is not None or run.solve_id is None:
             return
         latest = max(run.duals, default=None)
-        if (latest, run.step) == run.sent[:2]:
-            return
+        if (latest, run.step) == run.sent[:2] or (latest is None and not self.executing()):
+            return  # nothing new (no feedback before the solve's first Dual)
         fb = self.Solve.Feedback(executing=run.solution is not None and run.execute, step=run.step,
                                  tracking_error=run.tracking_error)
         if latest is not None:
@@ -399,13 +400,16 @@ class SolveServer:
 
     # ---- the answer ------------------------------------------------------------------------------
     def result(self, run: GoalRun):
+        """The goal's answer: what its solve did (a canceled or aborted one: its iterations so far,
+        the latest Dual's duals and residuals; no trajectory unless its solution had come)."""
         R = self.Solve.Result()
         R.detail = run.detail
-        if run.final is not None:
-            d = run.final
+        last = run.final if run.final is not None else run.duals.get(max(run.duals, default=-1))
+        if last is not None:
+            d = last
             R.dual = d
             R.converged, R.iterations, R.oracle_calls = bool(d.converged), int(d.iteration), int(d.oracle_calls)
-            R.solve_time = run.t_final - run.t_request
+            R.solve_time = (run.t_final or time.monotonic()) - run.t_request
             duals = [run.duals[k] for k in sorted(run.duals) if k <= d.iteration]
             R.primal_residual_history = [m.primal_residual for m in duals[1:]]
             R.dual_residual_history = [m.dual_residual for m in duals[1:]]

@@ -151,7 +151,8 @@ class SolverNode:
         """What ``/diagnostics`` says of the layer (:mod:`.health`): the solve under way, if any."""
         s = self.solve
         return Health(values={"solving": self.running(), "solve_id": None if s is None else s.solve_id,
-                              "iteration": None if s is None else s.k, "serving": self.serving})
+                              "iteration": None if s is None else s.k,
+                              "serving": "yes" if self.serving else "no (inactive)"})
 
     @property
     def current(self) -> int:

@@ -112,6 +112,7 @@ def test_cancel_mid_solve_then_a_new_goal(graph):
     a = graph.client.result(handle, spec.problem, timeout=30)
     assert a.status == "canceled" and a.stop_reason == "canceled" and time.monotonic() - t0 < 5
     assert max(f.iteration for f in feedback) < 1000
+    assert 5 <= a.message.iterations < 1000 and a.result is None  # what it did until then; no trajectory
     b = answer_of(graph, 4)  # the graph is ready for the next goal, and its answer is its own
     _, ref = reference(4)
     assert b.status == "succeeded" and b.result.iterations == ref.iterations
