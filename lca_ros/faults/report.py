@@ -87,15 +87,18 @@ def run_report(trials: int = 3, kinds: list[str] | None = None, seed: int = 0, p
     rng = np.random.default_rng(seed)
     rows = []
     bar = tqdm(total=trials * len(names), file=sys.stderr, disable=not progress, unit="trial")
-    for name in names:
-        results = []
-        for i in range(trials):
-            bar.set_description(name[:40])
-            results.append(run_trial(TRIAL_KINDS[name][1], ctx, rng, i,
-                                     TRIAL_LIMIT_S.get(name, DEFAULT_TRIAL_LIMIT_S)))
-            bar.update(1)
-        rows.append(_row(name, TRIAL_KINDS[name][0], results))
-    bar.close()
+    try:
+        for name in names:
+            results = []
+            for i in range(trials):
+                bar.set_description(name[:40])
+                results.append(run_trial(TRIAL_KINDS[name][1], ctx, rng, i,
+                                         TRIAL_LIMIT_S.get(name, DEFAULT_TRIAL_LIMIT_S)))
+                bar.update(1)
+            rows.append(_row(name, TRIAL_KINDS[name][0], results))
+    finally:
+        ctx.close()  # the serving graphs the input and forged-ids trials shared
+        bar.close()
     return {"scenario": ctx.scenario, "loopback_run_s": ctx.baseline_s, "loopback_iterations": ctx.iterations,
             "trials_per_kind": trials, "total_s": time.monotonic() - t0, "rows": rows}
 
@@ -123,7 +126,8 @@ def format_table(report: dict) -> str:
     out = [fmt(head), fmt(["-" * w for w in width]), *(fmt(l) for l in lines)]
     out.append(f"{report['scenario']}: loopback run {report['loopback_run_s']:.1f} s, "
                f"{report['loopback_iterations']} ADMM iterations; {report['total_s'] / 60:.1f} min in all. "
-               "Penalty: hostile input, extra wall time over the loopback run; node faults, fault to exit; "
+               "Penalty: hostile input and forged ids (one serving graph per kind), the executed goal's extra "
+               "wall time over the same goal on that graph without the fault; node faults, fault to exit; "
                "two hosts and loss, the graph's solve time over the loopback one's.")
     for r in report["rows"]:
         for f in r["failures"]:

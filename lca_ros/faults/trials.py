@@ -28,7 +28,7 @@ from .. import api
 from ..api.launcher import GraphError, launch
 from ..graph.node import RosNode
 from ..graph.qos import QOS_READER
-from ..graph.topics import TOPICS, node_name
+from ..graph.topics import NAMESPACE, TOPICS, node_name
 from ..nodes import protocol as c
 from . import netns
 from .hostile import KINDS, Injector, hostile_batches
@@ -79,6 +79,8 @@ class Context:
     log_root: str | None = None
     fault_iterations: int = 0  # ADMM iterations of the node-fault trials' solve (FAULT_SOLVE)
     mpc: dict = field(default_factory=dict)  # the closed loop of FORGED_MPC without an attack (mpc_baseline)
+    serving: dict = field(default_factory=dict)  # key -> the ServingGraph its trials share (at most one up)
+    serving_base: dict = field(default_factory=dict)  # key -> (its executed goal's wall s, closed loop) without a fault
 
     @classmethod
     def create(cls, scenario: str = SCENARIO, log_root: str | None = None) -> "Context":
@@ -99,6 +101,49 @@ class Context:
 
     def log_dir(self, name: str, index: int) -> str | None:
         return None if self.log_root is None else os.path.join(self.log_root, f"{name}-{index}")
+
+    def serving_graph(self, key: str, *args: str):
+        """The serving graph the trials of ``key`` share (``lca-ros launch SCENARIO --serve ARGS`` in the
+        default namespace, where the hostile participants speak), started on first use; a health check
+        before each trial: one a trial left broken (its launcher gone, or not serving within 30 s) is
+        started again. Only one serving graph is up at a time (the namespace is one)."""
+        from ..client import ClientError  # noqa: PLC0415  (rclpy only where a trial runs)
+        from ..experiments.serving import ServingGraph  # noqa: PLC0415  (as above)
+
+        for other in [k for k in self.serving if k != key]:
+            self.serving.pop(other).__exit__(None, None, None)
+        g = self.serving.get(key)
+        if g is not None:
+            try:
+                if g.proc.poll() is not None:
+                    raise ClientError("its launcher exited")
+                g.client.wait_until_serving(30.0)
+            except ClientError:
+                self.serving.pop(key).__exit__(None, None, None)
+                self.serving_base.pop(key, None)
+                g = None
+        if g is None:
+            log = self.log_dir(f"serving-{key}", 0)
+            g = self.serving[key] = ServingGraph(self.scenario, NAMESPACE, *args,
+                                                 *(["--log-dir", log] if log else [])).__enter__()
+        if key not in self.serving_base:  # the same goal without a fault: warm, then timed
+            x0 = api.resolve(self.scenario, 0, 0).problem.x0
+            g.client.solve(x0, execute=True)
+            t0 = time.monotonic()
+            a = g.client.solve(x0, execute=True)
+            self.serving_base[key] = (time.monotonic() - t0, a.closed_loop)
+        return g
+
+    def serving_log(self, key: str, node: str) -> str | None:
+        """The log of node ``node`` of the serving graph of ``key`` (with a ``log_root``)."""
+        log = self.log_dir(f"serving-{key}", 0)
+        return None if log is None else os.path.join(log, f"{node}.log")
+
+    def close(self) -> None:
+        """Stop the serving graphs the trials shared."""
+        for g in self.serving.values():
+            g.__exit__(None, None, None)
+        self.serving.clear()
 
 
 def same_answer(out: dict, ref: dict, atol: float = 1e-9) -> bool:
@@ -246,23 +291,42 @@ def launcher_kill(ctx: Context, rng, index: int) -> Trial:
 
 
 # ---- hostile input --------------------------------------------------------------------------------
-def hostile_input(ctx: Context, rng, index: int, kind: str, count: int = 1000, authenticate: bool = True) -> Trial:
+def hostile_input(ctx: Context, rng, index: int, kind: str, count: int = 1000, authenticate: bool = True,
+                  fresh: bool = False) -> Trial:
     """``count`` hostile samples of ``kind`` per topic the nodes read (:mod:`.hostile`), sent by a
-    foreign participant once the first solve starts: no node may die, and the answer is the
-    loopback run's (``authenticate``: the launch's setting; without a key the samples reach the
-    nodes' checks of their content)."""
+    foreign participant while an executed goal runs on the serving graph the input trials share
+    (:meth:`Context.serving_graph`): no node may die (the graph still serves), and the goal's answer is
+    the loopback run's (``authenticate``: the graph's setting; without a key the samples reach the
+    nodes' checks of their content). Penalty: the goal's wall time over the same goal without it.
+    ``fresh``: on a serving graph started for this trial (its logs then hold this trial's lines only:
+    :meth:`Context.serving_log`)."""
+    from ..client import ClientError  # noqa: PLC0415  (rclpy only where a trial runs)
 
     problem = api.resolve(ctx.scenario, 0, 0).problem
     batches = hostile_batches(kind, problem, count, seed=int(rng.integers(2**31)))
-    t0 = time.monotonic()
+    key = "input" if authenticate else "input-unsigned"
+    if fresh and key in ctx.serving:
+        ctx.serving.pop(key).__exit__(None, None, None)
+        ctx.serving_base.pop(key, None)
+    try:
+        g = ctx.serving_graph(key, "--set", "node_timeout=20", "--set", f"authenticate={str(authenticate).lower()}")
+    except (GraphError, ClientError) as e:
+        return Trial(False, False, None, f"{kind}: the serving graph: {str(e).splitlines()[0]}")
     try:
         with Injector(batches) as inj:
-            out = launch(ctx.scenario, verbose=False, overrides={"node_timeout": 20.0, "authenticate": authenticate},
-                         log_dir=ctx.log_dir(f"input-{kind}", index))
-    except GraphError as e:
+            deadline = time.monotonic() + 15.0  # it floods once matched (the graph's requests are latched)
+            while inj.started_at is None and time.monotonic() < deadline:
+                time.sleep(0.02)
+            t0 = time.monotonic()
+            a = g.client.solve(problem.x0, execute=True, problem=problem, timeout=120)
+            wall = time.monotonic() - t0
+    except ClientError as e:
         return Trial(False, False, None, f"{kind}: {str(e).splitlines()[0]}")
-    wall = time.monotonic() - t0
-    return Trial(True, same_answer(out, ctx.baseline), wall - ctx.baseline_s,
+    serving = g.proc.poll() is None and a.status == "succeeded"
+    if a.result is None:
+        return Trial(False, False, None, f"{kind}: the goal was {a.status} ({a.stop_reason} {a.detail})")
+    out = api.summary(api.resolve(ctx.scenario, 0, 0), a.result)
+    return Trial(serving, same_answer(out, ctx.baseline), wall - ctx.serving_base[key][0],
                  f"{kind}: {inj.sent} sent in {((inj.ended_at or 0) - (inj.started_at or 0)):.2f} s")
 
 
@@ -305,31 +369,45 @@ class _Forger:
 
 def forged_requests(ctx: Context, rng, index: int, authenticate: bool = True) -> Trial:
     """Three forged SolveRequests with the plant's next three solve ids during receding MPC
-    (:data:`FORGED_MPC`), their graph id cycling with ``index`` through 0, a foreign one and the
-    graph's own (without ``authenticate``: 0 and a foreign one; the graph's own then passes for
-    the graph's, which a key prevents). Survived: re-planning goes on, at most 5 overruns more
-    than without the attack and a terminal error within twice its; penalty: the extra wall time."""
-    base = ctx.mpc_baseline()
+    (:data:`FORGED_MPC`: an executed goal on the serving graph these trials share), their graph id
+    cycling with ``index`` through 0, a foreign one and the graph's own (without ``authenticate``: 0
+    and a foreign one; the graph's own then passes for the graph's, which a key prevents). Survived:
+    re-planning goes on, at most 5 overruns more than the same goal without the attack and a terminal
+    error within twice its; penalty: the goal's extra wall time over that one's."""
+    from ..client import ClientError  # noqa: PLC0415  (rclpy only where a trial runs)
+
+    key = "forged-ids" if authenticate else "forged-ids-unsigned"
+    args = ["--mpc", "--set", f"authenticate={str(authenticate).lower()}",
+            *(a for k, v in FORGED_MPC.items() for a in ("--set", f"{k}={v}"))]
     kinds = [0, int(rng.integers(1, 2**62)), None] if authenticate else [0, int(rng.integers(1, 2**62))]
-    forger = _Forger(api.resolve(ctx.scenario, 0, 0).problem, kinds[index % len(kinds)])
+    try:
+        g = ctx.serving_graph(key, *args)
+    except (GraphError, ClientError) as e:
+        return Trial(False, None, None, f"the serving graph: {str(e).splitlines()[0]}")
+    base_wall, base = ctx.serving_base[key]
+    problem = api.resolve(ctx.scenario, 0, 0).problem
+    forger = _Forger(problem, kinds[index % len(kinds)])
     forger.thread.start()
     t0 = time.monotonic()
     try:
-        out = launch(ctx.scenario, mpc=True, overrides={**FORGED_MPC, "authenticate": authenticate}, verbose=False,
-                     log_dir=ctx.log_dir(f"forged-ids{'' if authenticate else '-unsigned'}", index))
-    except GraphError as e:
+        a = g.client.solve(problem.x0, execute=True, timeout=120)
+    except ClientError as e:
         return Trial(False, None, None, f"graph id {kinds[index % len(kinds)]}: {str(e).splitlines()[0]}")
     finally:
         forger.stop.set()
         forger.thread.join(timeout=10)
-    cl, wall = out["closed_loop"], time.monotonic() - t0
+    wall = time.monotonic() - t0
+    if a.closed_loop is None:
+        return Trial(False, None, None, f"graph id {kinds[index % len(kinds)]}: the goal was {a.status} "
+                     f"({a.stop_reason} {a.detail})")
+    cl = a.closed_loop
     which = {0: "0", None: "the graph's own"}.get(kinds[index % len(kinds)], "a foreign one")
     detail = (f"graph id {which}: {len(forger.sent)} sent at step {FORGED_AT_STEP}; overruns {cl['mpc_overruns']} "
               f"(without: {base['mpc_overruns']}), solves {cl['mpc_solves']} ({base['mpc_solves']}), terminal "
               f"error {cl['terminal_error']:.3g} ({base['terminal_error']:.3g})")
     ok = (len(forger.sent) == 3 and cl["mpc_overruns"] <= base["mpc_overruns"] + 5
           and cl["terminal_error"] <= 2 * base["terminal_error"] and cl["steps"] == base["steps"])
-    return Trial(ok, None, wall - base["wall_s"], detail)
+    return Trial(ok, None, wall - base_wall, detail)
 
 
 # ---- two hosts and loss ------------------------------------------------------------------------

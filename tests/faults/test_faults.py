@@ -33,7 +33,9 @@ pytestmark = [pytest.mark.graph, pytest.mark.timeout(600)]
 
 @pytest.fixture(scope="module")
 def ctx(tmp_path_factory):
-    return T.Context.create(log_root=str(tmp_path_factory.mktemp("faults")))
+    c = T.Context.create(log_root=str(tmp_path_factory.mktemp("faults")))
+    yield c
+    c.close()  # the serving graphs the input and forged-ids trials shared
 
 
 # ---- pure parts ------------------------------------------------------------------------------------
@@ -140,10 +142,9 @@ def test_hostile_input_is_survived_with_the_loopback_answer(ctx, kind):
 def test_bad_samples_are_logged_once_per_topic_and_reason(ctx, authenticate):
     """1,000 References one value short: one line (rate limited, within 10 s), naming the field
     where the nodes have no key, else refused as not authenticated before their content is read."""
-    log_dir = ctx.log_dir("input-length", 99)  # (each run writes its logs afresh)
-    r = T.hostile_input(ctx, np.random.default_rng(12), 99, "length", authenticate=authenticate)
+    r = T.hostile_input(ctx, np.random.default_rng(12), 99, "length", authenticate=authenticate, fresh=True)
     assert r.survived and r.identical, r.detail
-    with open(f"{log_dir}/tracker.log") as fh:
+    with open(ctx.serving_log("input" if authenticate else "input-unsigned", "tracker")) as fh:  # (its own graph)
         text = fh.read()
     why = "not authenticated (no tag" if authenticate else "Reference.r"
     lines = [l for l in text.splitlines() if "rejected a sample on /lca/reference" in l and why in l]
