@@ -19,7 +19,7 @@ from ..graph.qos import QOS_LATCHED, QOS_PROTOCOL, QOS_READER
 from ..graph.topics import TOPICS as GRAPH_TOPICS
 from ..nodes import protocol as c
 
-__all__ = ["KINDS", "READERS", "T", "TOPICS", "hostile_batches", "Injector"]
+__all__ = ["KINDS", "READERS", "SERVING_READERS", "T", "TOPICS", "hostile_batches", "Injector"]
 
 #: every topic of the graph by its table name, as its full name (in the default namespace)
 T = {name: t.full() for name, t in GRAPH_TOPICS.items()}
@@ -50,6 +50,9 @@ READERS = {
     T["solve_request"]: 4, T["reference"]: 2, T["trajectory"]: 2, T["dual"]: 3,  # planner, tracker, dual, launcher
     T["solution/reference"]: 2, T["solution/trajectory"]: 2, T["goal"]: 1, T["plant/summary"]: 1, T["plant/state"]: 1,
 }
+#: The same for a serving graph: no launcher reads its topics, the plant reads every Dual.
+SERVING_READERS = {**READERS, T["solve_request"]: 3, T["solution/reference"]: 1, T["solution/trajectory"]: 1,
+                   T["plant/summary"]: 0, T["plant/state"]: 0}
 
 
 def _pose(x: float, y: float):

@@ -31,7 +31,7 @@ from ..graph.qos import QOS_READER
 from ..graph.topics import NAMESPACE, TOPICS, node_name
 from ..nodes import protocol as c
 from . import netns
-from .hostile import KINDS, Injector, hostile_batches
+from .hostile import KINDS, SERVING_READERS, Injector, hostile_batches
 from .impostor import IMPOSTOR_SOLVE, Impostor
 from .split import SplitError, solve_split
 
@@ -313,13 +313,14 @@ def hostile_input(ctx: Context, rng, index: int, kind: str, count: int = 1000, a
     except (GraphError, ClientError) as e:
         return Trial(False, False, None, f"{kind}: the serving graph: {str(e).splitlines()[0]}")
     try:
-        with Injector(batches) as inj:
-            deadline = time.monotonic() + 15.0  # it floods once matched (the graph's requests are latched)
-            while inj.started_at is None and time.monotonic() < deadline:
-                time.sleep(0.02)
+        with Injector(batches, readers=SERVING_READERS) as inj:  # it floods once it sees this goal's request
             t0 = time.monotonic()
             a = g.client.solve(problem.x0, execute=True, problem=problem, timeout=120)
             wall = time.monotonic() - t0
+            deadline = time.monotonic() + 30.0
+            while inj.ended_at is None and time.monotonic() < deadline:  # the whole flood, then the health check
+                time.sleep(0.05)
+        g.client.wait_until_serving(30.0)
     except ClientError as e:
         return Trial(False, False, None, f"{kind}: {str(e).splitlines()[0]}")
     serving = g.proc.poll() is None and a.status == "succeeded"
