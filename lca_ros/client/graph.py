@@ -79,6 +79,8 @@ class GraphAnswer:
 
 
 _STATUS = {4: "succeeded", 5: "canceled", 6: "aborted"}  # action_msgs/GoalStatus
+#: The reasons of a graph that does not serve (lca_ros.nodes.server): a fan-out sends its goals elsewhere.
+NOT_SERVING = ("inactive", "layer_inactive:", "node_lost:", "not_ready", "unconfigured")
 #: A server whose action has been gone from the graph this long is lost (a goal's wait ends).
 LOST_AFTER_S = 2.0
 
@@ -370,10 +372,27 @@ def solve_all(clients: dict, goals: list, problem=None, in_flight: int = 4, on_e
                     todo.pop(0)
                 for i, f in list(pending[ns].items()):
                     if f.done():
+                        a = c.answer(f.result().status, f.result().result, problem)
+                        if a.status == "aborted" and a.detail.startswith(NOT_SERVING):  # sent again, with the rest
+                            raise GoalRejected(f"{ns} aborted a goal: {a.detail}", a.detail)
                         del pending[ns][i]
-                        answers[i] = c.answer(f.result().status, f.result().result, problem)
+                        answers[i] = a
                 c.check_server("while its goals were under way")
                 c.spin(0.005)
+            except GoalRejected as e:
+                if (e.reason or "").startswith("queue_full"):  # full for now (other clients): later
+                    c.spin(0.05)
+                    continue
+                if not (e.reason or "").startswith(NOT_SERVING):
+                    raise  # the goal itself (malformed): no graph would take it
+                lost = sorted(pending.pop(ns))  # the graph stopped serving: its goals go elsewhere
+                del live[ns]
+                todo = sorted(set(todo) | set(lost))
+                say(f"graph {ns} stopped serving ({e.reason}); {len(lost)} goal(s) sent again to "
+                    f"{', '.join(live) or 'no other graph'}")
+                if not live:
+                    raise FleetError(f"no graph serves any more; {sum(a is not None for a in answers)} of "
+                                     f"{len(goals)} goal(s) answered", answers) from None
             except (ServerLost, NoServer) as e:
                 lost = sorted(pending.pop(ns))
                 del live[ns]

@@ -96,6 +96,7 @@ def run_report(trials: int = 3, kinds: list[str] | None = None, seed: int = 0, p
                                          TRIAL_LIMIT_S.get(name, DEFAULT_TRIAL_LIMIT_S)))
                 bar.update(1)
             rows.append(_row(name, TRIAL_KINDS[name][0], results))
+            ctx.close()  # a kind's serving graph goes with it (the next kind may launch its own in /lca)
     finally:
         ctx.close()  # the serving graphs the input and forged-ids trials shared
         bar.close()

@@ -31,11 +31,26 @@ TOP = {name: t.full() for name, t in TOPICS.items()}
 pytestmark = [pytest.mark.graph, pytest.mark.timeout(600)]
 
 
+_CONTEXTS: list = []
+
+
 @pytest.fixture(scope="module")
 def ctx(tmp_path_factory):
     c = T.Context.create(log_root=str(tmp_path_factory.mktemp("faults")))
+    _CONTEXTS.append(c)
     yield c
     c.close()  # the serving graphs the input and forged-ids trials shared
+    _CONTEXTS.remove(c)
+
+
+@pytest.fixture(autouse=True)
+def _one_graph_in_lca(request):
+    """The serving graph the input and forged-ids trials share lives in /lca, where every other test
+    here launches its own graph: it is stopped before a test that is not one of those trials."""
+    if request.node.get_closest_marker("serving_graph") is None:
+        for c in _CONTEXTS:
+            c.close()
+    yield
 
 
 # ---- pure parts ------------------------------------------------------------------------------------
@@ -129,6 +144,7 @@ def test_sigkill_of_the_launcher_nodes_exit_on_their_own(ctx):
 
 
 # ---- hostile input (item 5) ------------------------------------------------------------------------
+@pytest.mark.serving_graph
 @pytest.mark.parametrize("kind", list(KINDS))
 def test_hostile_input_is_survived_with_the_loopback_answer(ctx, kind):
     """1,000 samples per topic the nodes read (10,000 for the floods): no node dies, the answer
@@ -138,6 +154,7 @@ def test_hostile_input_is_survived_with_the_loopback_answer(ctx, kind):
     assert r.identical, r.detail
 
 
+@pytest.mark.serving_graph
 @pytest.mark.parametrize("authenticate", [True, False])
 def test_bad_samples_are_logged_once_per_topic_and_reason(ctx, authenticate):
     """1,000 References one value short: one line (rate limited, within 10 s), naming the field
@@ -200,6 +217,7 @@ def test_future_solve_id_does_not_hijack_mpc(tmp_path, authenticate):
 
 
 # ---- issue 20: forged requests, impostors ----------------------------------------------------------
+@pytest.mark.serving_graph
 @pytest.mark.parametrize("authenticate, index", [(True, 0), (True, 1), (True, 2), (False, 0), (False, 1)],
                          ids=["graph id 0", "a foreign graph id", "the graph's own id", "unsigned, graph id 0",
                               "unsigned, a foreign graph id"])
