@@ -48,8 +48,8 @@ def _one_graph_in_lca(request):
     """The serving graph the input and forged-ids trials share lives in /lca, where every other test
     here launches its own graph: it is stopped before a test that is not one of those trials."""
     if request.node.get_closest_marker("serving_graph") is None:
-        for c in _CONTEXTS:
-            c.close()
+        for context in _CONTEXTS:
+            context.close()
     yield
 
 

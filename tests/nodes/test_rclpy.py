@@ -200,8 +200,9 @@ def test_plant_parameters_are_read_only_and_logs_reach_rosout(cli, run_cli, wait
         goals = probe.create_publisher(c.PoseStamped, T["goal"])
         echo = cli("topic", "echo", "/rosout", "--once", "--timeout", "120")
         deadline = time.monotonic() + 120
-        while probe.rclpy_node.count_subscribers("/rosout") < 1 and time.monotonic() < deadline:
-            probe.spin_once(0.05)  # the echo's reader is discovered
+        while probe.rclpy_node.count_subscribers("/rosout") < 1 and echo.poll() is None \
+                and time.monotonic() < deadline:  # the echo's reader is discovered (or it has read a line
+            probe.spin_once(0.05)  # already: /rosout is transient local, and the CLI starts in under a second)
         far = c.PoseStamped(header=c.make_header(), pose=c.Pose(position=c.Point(x=1e6, y=0.0, z=0.0),
                                                                  orientation=c.Quaternion(w=1.0)))
         while echo.poll() is None and time.monotonic() < deadline:

@@ -402,7 +402,8 @@ def test_starts_spread_over_two_graphs_equal_one_process_and_survive_a_lost_grap
         os.killpg(g2.proc.pid, signal.SIGKILL)
         stdout, stderr = sweep.communicate(timeout=240)
         assert sweep.returncode == 0, stderr
-        assert "graph /srv2 lost" in stderr, stderr
+        # (its nodes see their launcher gone and stop serving first: the goals it held come back, sent again)
+        assert "graph /srv2 lost" in stderr or "graph /srv2 stopped serving" in stderr, stderr
         results = json.loads(stdout)["results"]
         assert len(results) == 40 and all(r["converged"] for r in results)
         _, ref = reference(39, tol=1e-4)
