@@ -361,6 +361,18 @@ def solve_all(clients: dict, goals: list, problem=None, in_flight: int = 4, on_e
     live = dict(clients)
     pending: dict = {ns: {} for ns in live}  # ns -> {goal index: result future}
     say = on_event or (lambda text: None)
+
+    def drop(ns: str, what: str) -> None:
+        """Graph ``ns`` is out (``what`` happened): its goals go to the others (FleetError if none is left)."""
+        nonlocal todo
+        lost = sorted(pending.pop(ns))
+        del live[ns]
+        todo = sorted(set(todo) | set(lost))
+        say(f"graph {ns} {what}; {len(lost)} goal(s) sent again to {', '.join(live) or 'no other graph'}")
+        if not live:
+            raise FleetError(f"no graph left (the last, {ns}, {what}); {sum(a is not None for a in answers)} of "
+                             f"{len(goals)} goal(s) answered", answers) from None
+
     while todo or any(pending.values()):
         for ns in list(live):
             c = live[ns]
@@ -385,21 +397,7 @@ def solve_all(clients: dict, goals: list, problem=None, in_flight: int = 4, on_e
                     continue
                 if not (e.reason or "").startswith(NOT_SERVING):
                     raise  # the goal itself (malformed): no graph would take it
-                lost = sorted(pending.pop(ns))  # the graph stopped serving: its goals go elsewhere
-                del live[ns]
-                todo = sorted(set(todo) | set(lost))
-                say(f"graph {ns} stopped serving ({e.reason}); {len(lost)} goal(s) sent again to "
-                    f"{', '.join(live) or 'no other graph'}")
-                if not live:
-                    raise FleetError(f"no graph serves any more; {sum(a is not None for a in answers)} of "
-                                     f"{len(goals)} goal(s) answered", answers) from None
+                drop(ns, f"stopped serving ({e.reason})")  # its goals go elsewhere
             except (ServerLost, NoServer) as e:
-                lost = sorted(pending.pop(ns))
-                del live[ns]
-                todo = sorted(set(todo) | set(lost))
-                say(f"graph {ns} lost ({e}); {len(lost)} goal(s) sent again to "
-                    f"{', '.join(live) or 'no other graph'}")
-                if not live:
-                    raise FleetError(f"every graph was lost; {sum(a is not None for a in answers)} of {len(goals)} "
-                                     f"goal(s) answered", answers) from None
+                drop(ns, f"lost ({e})")
     return answers
