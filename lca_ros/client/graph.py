@@ -140,8 +140,6 @@ class GraphClient:
         else:
             time.sleep(period)
 
-    _spin = spin
-
     def check_server(self, what: str) -> None:
         """ServerLost once the action server has been absent from the graph for :data:`LOST_AFTER_S`."""
         now = time.monotonic()
@@ -163,7 +161,7 @@ class GraphClient:
             if timeout is not None and now - t0 > timeout:
                 raise (ServerLost if server_check else NoServer)(
                     f"no answer from {full_name('solve', self.namespace)} {what} within {timeout:g} s")
-            self._spin()
+            self.spin()
 
     def _authentic(self, msg, topic: str) -> str | None:
         """``msg``'s data if it may be taken: with the key, only a sample the graph signed (else None,
@@ -247,7 +245,7 @@ class GraphClient:
             digest = goal_digest(goal)
             deadline = time.monotonic() + 1.0
             while digest not in self._rejections and time.monotonic() < deadline:
-                self._spin()
+                self.spin()
             reason = self._rejections.get(digest)
             raise GoalRejected(f"{full_name('solve', self.namespace)} rejected the goal: {reason or 'no reason given'}",
                                reason)

@@ -28,11 +28,12 @@ from .. import api
 from ..api.launcher import GraphError, launch
 from ..graph.node import RosNode
 from ..graph.qos import QOS_READER
-from ..graph.topics import NAMESPACE, TOPICS, node_name
+from ..graph.topics import TOPICS, node_name
 from ..nodes import protocol as c
 from . import netns
 from .hostile import KINDS, SERVING_READERS, Injector, hostile_batches
 from .impostor import IMPOSTOR_SOLVE, Impostor
+from .shared import SharedGraphs
 from .split import SplitError, solve_split
 
 __all__ = ["ALL_NODES", "DEFAULT_TRIAL_LIMIT_S", "FAULT_SOLVE", "FORGED_MPC", "LAPSE_AT_STEP", "LAYER_NODES",
@@ -79,8 +80,7 @@ class Context:
     log_root: str | None = None
     fault_iterations: int = 0  # ADMM iterations of the node-fault trials' solve (FAULT_SOLVE)
     mpc: dict = field(default_factory=dict)  # the closed loop of FORGED_MPC without an attack (mpc_baseline)
-    serving: dict = field(default_factory=dict)  # key -> the ServingGraph its trials share (at most one up)
-    serving_base: dict = field(default_factory=dict)  # key -> (its executed goal's wall s, closed loop) without a fault
+    shared: SharedGraphs | None = None  # the serving graphs the input and forged-ids trials share
 
     @classmethod
     def create(cls, scenario: str = SCENARIO, log_root: str | None = None) -> "Context":
@@ -102,48 +102,20 @@ class Context:
     def log_dir(self, name: str, index: int) -> str | None:
         return None if self.log_root is None else os.path.join(self.log_root, f"{name}-{index}")
 
-    def serving_graph(self, key: str, *args: str):
-        """The serving graph the trials of ``key`` share (``lca-ros launch SCENARIO --serve ARGS`` in the
-        default namespace, where the hostile participants speak), started on first use; a health check
-        before each trial: one a trial left broken (its launcher gone, or not serving within 30 s) is
-        started again. Only one serving graph is up at a time (the namespace is one)."""
-        from ..client import ClientError  # noqa: PLC0415  (rclpy only where a trial runs)
-        from ..experiments.serving import ServingGraph  # noqa: PLC0415  (as above)
-
-        for other in [k for k in self.serving if k != key]:
-            self.serving.pop(other).__exit__(None, None, None)
-        g = self.serving.get(key)
-        if g is not None:
-            try:
-                if g.proc.poll() is not None:
-                    raise ClientError("its launcher exited")
-                g.client.wait_until_serving(30.0)
-            except ClientError:
-                self.serving.pop(key).__exit__(None, None, None)
-                self.serving_base.pop(key, None)
-                g = None
-        if g is None:
-            log = self.log_dir(f"serving-{key}", 0)
-            g = self.serving[key] = ServingGraph(self.scenario, NAMESPACE, *args,
-                                                 *(["--log-dir", log] if log else [])).__enter__()
-        if key not in self.serving_base:  # the same goal without a fault: warm, then timed
-            x0 = api.resolve(self.scenario, 0, 0).problem.x0
-            g.client.solve(x0, execute=True)
-            t0 = time.monotonic()
-            a = g.client.solve(x0, execute=True)
-            self.serving_base[key] = (time.monotonic() - t0, a.closed_loop)
-        return g
+    def shared_graphs(self) -> SharedGraphs:
+        """The serving graphs the input and forged-ids trials share (:mod:`.shared`), made on first use."""
+        if self.shared is None:
+            self.shared = SharedGraphs(self.scenario, self.log_dir)
+        return self.shared
 
     def serving_log(self, key: str, node: str) -> str | None:
-        """The log of node ``node`` of the serving graph of ``key`` (with a ``log_root``)."""
-        log = self.log_dir(f"serving-{key}", 0)
-        return None if log is None else os.path.join(log, f"{node}.log")
+        """The log of node ``node`` of the shared serving graph of ``key`` (with a ``log_root``)."""
+        return self.shared_graphs().log(key, node)
 
     def close(self) -> None:
         """Stop the serving graphs the trials shared."""
-        for g in self.serving.values():
-            g.__exit__(None, None, None)
-        self.serving.clear()
+        if self.shared is not None:
+            self.shared.close()
 
 
 def same_answer(out: dict, ref: dict, atol: float = 1e-9) -> bool:
@@ -295,7 +267,7 @@ def hostile_input(ctx: Context, rng, index: int, kind: str, count: int = 1000, a
                   fresh: bool = False) -> Trial:
     """``count`` hostile samples of ``kind`` per topic the nodes read (:mod:`.hostile`), sent by a
     foreign participant while an executed goal runs on the serving graph the input trials share
-    (:meth:`Context.serving_graph`): no node may die (the graph still serves), and the goal's answer is
+    (:mod:`.shared`): no node may die (the graph still serves), and the goal's answer is
     the loopback run's (``authenticate``: the graph's setting; without a key the samples reach the
     nodes' checks of their content). Penalty: the goal's wall time over the same goal without it.
     ``fresh``: on a serving graph started for this trial (its logs then hold this trial's lines only:
@@ -305,11 +277,9 @@ def hostile_input(ctx: Context, rng, index: int, kind: str, count: int = 1000, a
     problem = api.resolve(ctx.scenario, 0, 0).problem
     batches = hostile_batches(kind, problem, count, seed=int(rng.integers(2**31)))
     key = "input" if authenticate else "input-unsigned"
-    if fresh and key in ctx.serving:
-        ctx.serving.pop(key).__exit__(None, None, None)
-        ctx.serving_base.pop(key, None)
     try:
-        g = ctx.serving_graph(key, "--set", "node_timeout=20", "--set", f"authenticate={str(authenticate).lower()}")
+        g, (base_wall, _) = ctx.shared_graphs().graph(key, "--set", "node_timeout=20", "--set",
+                                                      f"authenticate={str(authenticate).lower()}", fresh=fresh)
     except (GraphError, ClientError) as e:
         return Trial(False, False, None, f"{kind}: the serving graph: {str(e).splitlines()[0]}")
     try:
@@ -327,7 +297,7 @@ def hostile_input(ctx: Context, rng, index: int, kind: str, count: int = 1000, a
     if a.result is None:
         return Trial(False, False, None, f"{kind}: the goal was {a.status} ({a.stop_reason} {a.detail})")
     out = api.summary(api.resolve(ctx.scenario, 0, 0), a.result)
-    return Trial(serving, same_answer(out, ctx.baseline), wall - ctx.serving_base[key][0],
+    return Trial(serving, same_answer(out, ctx.baseline), wall - base_wall,
                  f"{kind}: {inj.sent} sent in {((inj.ended_at or 0) - (inj.started_at or 0)):.2f} s")
 
 
@@ -382,10 +352,9 @@ def forged_requests(ctx: Context, rng, index: int, authenticate: bool = True) ->
             *(a for k, v in FORGED_MPC.items() for a in ("--set", f"{k}={v}"))]
     kinds = [0, int(rng.integers(1, 2**62)), None] if authenticate else [0, int(rng.integers(1, 2**62))]
     try:
-        g = ctx.serving_graph(key, *args)
+        g, (base_wall, base) = ctx.shared_graphs().graph(key, *args)
     except (GraphError, ClientError) as e:
         return Trial(False, None, None, f"the serving graph: {str(e).splitlines()[0]}")
-    base_wall, base = ctx.serving_base[key]
     problem = api.resolve(ctx.scenario, 0, 0).problem
     forger = _Forger(problem, kinds[index % len(kinds)])
     forger.thread.start()
