@@ -129,7 +129,8 @@ def format_table(report: dict) -> str:
                f"{report['loopback_iterations']} ADMM iterations; {report['total_s'] / 60:.1f} min in all. "
                "Penalty: hostile input and forged ids (one serving graph per kind), the executed goal's extra "
                "wall time over the same goal on that graph without the fault; node faults, fault to exit; "
-               "two hosts and loss, the graph's solve time over the loopback one's.")
+               "two hosts and loss (one split serving graph per kind), the goal's solve time over the same "
+               "goal's on a loopback serving graph.")
     for r in report["rows"]:
         for f in r["failures"]:
             out.append(f"  failed: {r['kind']}: {f}")

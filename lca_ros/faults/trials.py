@@ -34,7 +34,7 @@ from . import netns
 from .hostile import KINDS, SERVING_READERS, Injector, hostile_batches
 from .impostor import IMPOSTOR_SOLVE, Impostor
 from .shared import SharedGraphs
-from .split import SplitError, solve_split
+from .split import SplitError
 
 __all__ = ["ALL_NODES", "DEFAULT_TRIAL_LIMIT_S", "FAULT_SOLVE", "FORGED_MPC", "LAPSE_AT_STEP", "LAYER_NODES",
            "MPC_STEPS", "NODE_TIMEOUT_S", "SCENARIO", "SPLIT_NODE_TIMEOUT_S", "T", "TRIAL_KINDS", "TRIAL_LIMIT_S",
@@ -385,23 +385,25 @@ SPLIT_NODE_TIMEOUT_S = 60.0  # a lost sample is repaired at the writer's next he
 
 
 def split_trial(ctx: Context, rng, index: int, loss: int) -> Trial:
-    """One solve split across two hosts (:func:`.netns.two_hosts`: planner and dual in one network
-    namespace, tracker and plant in the other, a veth pair between, static peers, UDP only), with
-    ``loss`` % of the UDP packets entering the second dropped at random (nftables): the answer must
-    be the loopback run's; the penalty is the graph's solve time over the loopback one's."""
+    """One goal to the serving graph split across two hosts that the trials of a kind share
+    (:meth:`.shared.SharedGraphs.split`: planner and dual in one network namespace, tracker and
+    plant in the other, a veth pair between, static peers, UDP only), with ``loss`` % of the UDP
+    packets entering the second dropped at random (nftables) while it runs: the graph must still
+    serve and the answer must be the loopback run's; the penalty is the goal's solve time (the
+    plant's request to final Dual) over the same goal's on a loopback serving graph."""
+
+    from ..client import ClientError  # noqa: PLC0415  (rclpy only where a trial runs)
 
     why = netns.missing()
     if why:
         return Trial(False, None, None, f"skipped: {why}", skipped=True)
     try:
-        with netns.two_hosts() as hosts:
-            run = solve_split(hosts, ctx.scenario, overrides={"node_timeout": SPLIT_NODE_TIMEOUT_S}, loss=loss,
-                              log_dir=ctx.log_dir(f"split-{loss}", index))
-    except (SplitError, netns.NetnsError) as e:
+        g, base_s = ctx.shared_graphs().split({"node_timeout": SPLIT_NODE_TIMEOUT_S})
+        run = g.solve(loss)
+    except (SplitError, netns.NetnsError, GraphError, ClientError) as e:
         return Trial(False, False, None, f"loss {loss} %: {str(e).splitlines()[0]}")
     crossed = run.crossed.tx_packets + run.crossed.rx_packets
-    return Trial(True, same_answer(run.summary, ctx.baseline),
-                 run.solve_s - float(ctx.baseline["graph"]["solve_time_s"]),
+    return Trial(g.alive(), same_answer(run.summary, ctx.baseline), run.solve_s - base_s,
                  f"loss {loss} %: {run.dropped} packets dropped, {crossed} crossed the veth")
 
 
