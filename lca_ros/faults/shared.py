@@ -90,7 +90,8 @@ class SharedGraphs:
         for other in list(self.graphs):
             self._stop(other)
         p = api.resolve(self.scenario, 0, 0).problem
-        with ServingGraph(self.scenario, NAMESPACE, *(a for k, v in overrides.items() for a in ("--set", f"{k}={v}"))) as g:
+        args = [a for k, v in overrides.items() for a in ("--set", f"{k}={v}")]
+        with ServingGraph(self.scenario, NAMESPACE, *args) as g:
             g.client.solve(p.x0)  # warm
             return float(g.client.solve(p.x0, problem=p).result.wall_time_s)
 

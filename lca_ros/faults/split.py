@@ -19,9 +19,9 @@ from __future__ import annotations
 import contextlib
 import json
 import os
-import signal
 import shlex
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
