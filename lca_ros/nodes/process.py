@@ -10,7 +10,8 @@ from ..graph.auth import TAG_SEP
 from ..graph.liveliness import Alive, Watch, watched_by
 from ..graph.ratelog import RateLimitedLog
 
-__all__ = ["StopFlag", "announce_ready", "install_shutdown", "parse_ready", "spin_until", "start_liveness"]
+__all__ = ["StopFlag", "announce_ready", "ignore_late_interrupts", "install_shutdown", "parse_ready", "spin_until",
+           "start_liveness"]
 
 
 class StopFlag:
@@ -39,6 +40,14 @@ def install_shutdown(node, watch_parent: bool = False) -> StopFlag:
 
         node.create_timer(0.5, check)
     return flag
+
+
+def ignore_late_interrupts() -> None:
+    """The node is gone; what is left is the interpreter's teardown (JAX's takes a while), which
+    Python runs with SIGINT's default action back: a second SIGINT then kills the process (exit
+    -2). ``ros2 launch`` sends one after the terminal's Ctrl-C has reached the whole group, so from
+    here on SIGINT is ignored (SIGTERM keeps its default: launch's escalation still ends a stuck exit)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def spin_until(node, flag: StopFlag, period: float = 0.1) -> None:

@@ -22,7 +22,7 @@ from ..graph.node import shutdown as rclpy_shutdown
 from ..graph.stderr_limit import limit_stderr
 from ..graph.topics import NODES, ROBOT, node_name
 from .health import node_health
-from .process import install_shutdown, spin_until, start_liveness
+from .process import ignore_late_interrupts, install_shutdown, spin_until, start_liveness
 from .solver import ProblemCache
 
 __all__ = ["NODES", "ManagedNode", "build_node", "node_class", "run_node"]
@@ -197,4 +197,5 @@ def run_node(name: str, target: str, ic: int = 0, seed: int = 0, overrides: dict
             on_exit()
         node.shutdown()
         rclpy_shutdown()
+        ignore_late_interrupts()
     return 0

@@ -367,6 +367,23 @@ def test_a_managed_node_runs_every_transition_and_shutdown_exits_zero(cli, wait_
         node.shutdown()
 
 
+def test_sigint_after_sigint_still_exits_zero(cli, wait_stderr):
+    """A Ctrl-C under ``ros2 launch`` reaches a node twice: the terminal's, to the whole group, then
+    launch's own. SIGINT every 20 ms until the node exits: one lands in the interpreter's teardown,
+    which without :func:`~lca_ros.nodes.process.ignore_late_interrupts` ends it with -2 (seen: ros2
+    launch logged every node of a serving graph as ``process has died ... exit code -2``)."""
+    proc = cli("run", "dual", "unicycle", "--serve", "--ros-args", "-r", "__ns:=/sg")
+    wait_stderr(proc, r"managed: unconfigured")
+    deadline = time.monotonic() + 60
+    sent = 0
+    while proc.poll() is None and time.monotonic() < deadline:
+        proc.send_signal(signal.SIGINT)
+        sent += 1
+        time.sleep(0.02)
+    assert proc.wait(timeout=30) == 0, f"exit {proc.returncode} after {sent} SIGINTs"
+    assert sent >= 2
+
+
 def test_graphs_lists_the_serving_graph_with_its_settings_and_health(graph, run_cli):
     out = run_cli("graphs", "--json", "--wait", "2")
     assert out.returncode == 0, out.stderr
