@@ -67,7 +67,6 @@ class SharedGraphs:
     def split(self, overrides: dict, timeout: float = 300.0):
         """``(ServingSplit, loopback solve s)``: the serving graph split across two hosts (started on
         first use, or anew when a process of it exited) and the same goal's solve time on loopback."""
-
         from . import netns  # noqa: PLC0415  (namespaces only where a split trial runs)
         from .split import ServingSplit  # noqa: PLC0415  (as above)
 
