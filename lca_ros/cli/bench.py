@@ -6,6 +6,10 @@ __all__ = ["add_commands", "cmd_bench"]
 
 
 def cmd_bench(args) -> int:
+    if args.fleet:
+        from ..faults.fleet import print_fleet  # noqa: PLC0415  (netns and rclpy only with --fleet)
+
+        return print_fleet(args.fleet)
     from ..experiments.bench import main as bench_main  # noqa: PLC0415  (a command loads what it runs)
 
     return bench_main(args)
@@ -25,5 +29,8 @@ def add_commands(sub) -> None:
                    help="instead: the in-process rows for git commit REF beside the working tree, in one run")
     p.add_argument("--startup", action="store_true",
                    help="instead: only the start-up row (lca-ros --help, a refusal, solve unicycle: whole processes)")
+    p.add_argument("--fleet", type=int, nargs="+", default=None, metavar="N",
+                   help="instead: N serving graphs on N hosts (network namespaces; root, ip) and one client: the "
+                        "fan-out against one graph, and one host killed mid-sweep")
     p.add_argument("--sizes", type=int, nargs="+", default=None, metavar="B", help="batch sizes for --batch")
     p.set_defaults(func=cmd_bench)

@@ -1,10 +1,13 @@
-"""Two "hosts" on one Linux machine: two network namespaces joined by a veth pair.
+"""Hosts on one Linux machine: network namespaces joined by a veth pair (two) or a bridge (many).
 
 :func:`two_hosts` creates namespaces ``A`` and ``B`` (unique names), moves one end of a new veth
 pair into each, gives them the two usable addresses of a private ``/30`` that no interface of the
 calling namespace has, brings up ``lo`` and the veth in both, and removes everything on exit, also
 when the body raised. Deleting a namespace deletes its veth end, and the pair with it; processes
 started in a namespace are stopped first (SIGTERM, then SIGKILL of their process group).
+:func:`switched_hosts` does the same for ``n`` hosts on one private subnet (a ``/28``): each host's
+veth pair has its other end on a bridge in a namespace of its own (the switch), so no interface
+is added to the calling namespace.
 
 :meth:`TwoHosts.loss` drops a fraction of the UDP packets that enter one namespace through its
 veth, at random, with one nftables rule (``numgen random mod 100 < P drop``) in a table of that
@@ -27,8 +30,8 @@ import uuid
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 
-__all__ = ["NetnsError", "Host", "LinkCounters", "TwoHosts", "missing", "machine_networks", "free_subnet",
-           "two_hosts"]
+__all__ = ["NetnsError", "Host", "LinkCounters", "TwoHosts", "SwitchedHosts", "missing", "machine_networks",
+           "free_subnet", "two_hosts", "switched_hosts"]
 
 #: where :func:`free_subnet` looks for a /30 (private, RFC 1918)
 DEFAULT_POOL = "10.251.0.0/16"
@@ -77,18 +80,18 @@ def machine_networks() -> list[ipaddress.IPv4Network]:
 
 
 def free_subnet(pool: str = DEFAULT_POOL, taken: Sequence[ipaddress.IPv4Network] | None = None,
-                start: int | None = None) -> ipaddress.IPv4Network:
-    """A ``/30`` of ``pool`` that overlaps none of ``taken`` (default: :func:`machine_networks`),
-    searched from the ``start``-th /30 (default: one derived from the pid, so that concurrent
-    sessions tend to pick different ones). NetnsError when every /30 overlaps."""
+                start: int | None = None, prefix: int = 30) -> ipaddress.IPv4Network:
+    """A ``/prefix`` (default ``/30``) of ``pool`` that overlaps none of ``taken`` (default:
+    :func:`machine_networks`), searched from the ``start``-th one (default: one derived from the
+    pid, so that concurrent sessions tend to pick different ones). NetnsError when every one overlaps."""
     taken = machine_networks() if taken is None else list(taken)
-    subnets = list(ipaddress.ip_network(pool).subnets(new_prefix=30))
+    subnets = list(ipaddress.ip_network(pool).subnets(new_prefix=prefix))
     first = (os.getpid() if start is None else start) % len(subnets)
     for k in range(len(subnets)):
         net = subnets[(first + k) % len(subnets)]
         if not any(net.overlaps(t) for t in taken):
             return net
-    raise NetnsError(f"every /30 of {pool} overlaps an address of this machine")
+    raise NetnsError(f"every /{prefix} of {pool} overlaps an address of this machine")
 
 
 @dataclass(frozen=True)
@@ -209,6 +212,10 @@ class TwoHosts:
         """The other host."""
         return self.b if host is self.a else self.a
 
+    def peers(self, host: Host) -> list[str]:
+        """The addresses ``host`` names as its static peers: the other host's."""
+        return [self.peer(host).address]
+
     def set_loss(self, percent: int, into: str = "b") -> None:
         """Drop ``percent`` % of the UDP packets entering host ``into`` through its veth, at random
         (replaces an earlier rule there); 0 removes the rule."""
@@ -284,4 +291,60 @@ def two_hosts(subnet: str | ipaddress.IPv4Network | None = None, prefix: str = "
         for h in (a, b):
             h.stop_processes()
         for name in created:
+            subprocess.run(["ip", "netns", "delete", name], capture_output=True)
+
+
+@dataclass
+class SwitchedHosts:
+    """``hosts`` on one bridge (the namespace ``switch``) on ``subnet`` (see :func:`switched_hosts`)."""
+
+    hosts: list[Host]
+    switch: str
+    subnet: ipaddress.IPv4Network
+
+    def peers(self, host: Host) -> list[str]:
+        """The addresses ``host`` names as its static peers: every other host's."""
+        return [h.address for h in self.hosts if h is not host]
+
+
+@contextlib.contextmanager
+def switched_hosts(n: int, subnet: str | ipaddress.IPv4Network | None = None,
+                   prefix: str = "lca") -> Iterator[SwitchedHosts]:
+    """``n`` namespaces (2..14) on one bridge: host ``k`` has the ``k+1``-th address of ``subnet`` (a
+    /28 of the caller's choice, default :func:`free_subnet`), its veth's other end on the bridge of
+    a switch namespace. Everything is removed on exit, whatever happened (processes first)."""
+    if not 2 <= int(n) <= 14:
+        raise ValueError(f"switched_hosts takes 2..14 hosts (a /28), got {n!r}")
+    net = free_subnet(prefix=28) if subnet is None else ipaddress.ip_network(subnet)
+    if net.prefixlen != 28 or net.version != 4:
+        raise ValueError(f"switched_hosts needs an IPv4 /28, got {net}")
+    clash = [t for t in machine_networks() if net.overlaps(t)]
+    if clash:
+        raise NetnsError(f"{net} overlaps this machine's {clash[0]}")
+    tag = uuid.uuid4().hex[:6]
+    addresses = [str(a) for a in net.hosts()]
+    switch = f"{prefix}-{tag}-sw"
+    hosts = [Host(f"{prefix}-{tag}-{k}", f"v{tag}h{k}", addresses[k]) for k in range(int(n))]
+    created: list[str] = []
+    try:
+        _cmd(["ip", "netns", "add", switch])
+        created.append(switch)
+        _cmd(["ip", "netns", "exec", switch, "ip", "link", "add", "br0", "type", "bridge"])
+        _cmd(["ip", "netns", "exec", switch, "ip", "link", "set", "br0", "up"])
+        for k, h in enumerate(hosts):
+            _cmd(["ip", "netns", "add", h.netns])
+            created.append(h.netns)
+            port = f"v{tag}s{k}"
+            _cmd(["ip", "link", "add", h.iface, "netns", h.netns, "type", "veth", "peer", "name", port,
+                  "netns", switch])
+            _cmd(["ip", "netns", "exec", switch, "ip", "link", "set", port, "master", "br0"])
+            _cmd(["ip", "netns", "exec", switch, "ip", "link", "set", port, "up"])
+            h.run(["ip", "link", "set", "lo", "up"])
+            h.run(["ip", "addr", "add", f"{h.address}/{net.prefixlen}", "dev", h.iface])
+            h.run(["ip", "link", "set", h.iface, "up"])
+        yield SwitchedHosts(hosts, switch, net)
+    finally:
+        for h in hosts:
+            h.stop_processes()
+        for name in reversed(created):
             subprocess.run(["ip", "netns", "delete", name], capture_output=True)

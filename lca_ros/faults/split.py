@@ -59,12 +59,13 @@ class SplitRun:
     dropped: int
 
 
-def host_env(host: Host, hosts: TwoHosts, base: Mapping[str, str] | None = None) -> dict[str, str]:
-    """The environment of the graph's processes on ``host``: ``base`` (default ``os.environ``) with
-    discovery on loopback plus the other host as static peer (``FASTDDS_BUILTIN_TRANSPORTS=UDPv4`` as
+def host_env(host: Host, hosts, base: Mapping[str, str] | None = None) -> dict[str, str]:
+    """The environment of the graph's processes on ``host`` of ``hosts`` (:class:`~.netns.TwoHosts` or
+    :class:`~.netns.SwitchedHosts`): ``base`` (default ``os.environ``) with discovery on loopback plus
+    the other hosts as static peers (``FASTDDS_BUILTIN_TRANSPORTS=UDPv4`` as
     env.py sets it; within one namespace Fast DDS still uses shared memory)."""
     env = dict(os.environ if base is None else base)
-    env.update(ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_STATIC_PEERS=hosts.peer(host).address,
+    env.update(ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", ROS_STATIC_PEERS=";".join(hosts.peers(host)),
                FASTDDS_BUILTIN_TRANSPORTS="UDPv4", PYTHONUNBUFFERED="1")
     env.pop("ROS_LOCALHOST_ONLY", None)
     return env

@@ -117,3 +117,24 @@ def test_everything_is_removed_even_when_the_body_fails(needs_netns):
     assert not any(n in _namespaces() for n in names)
     time.sleep(0.1)
     assert hosts.a.iface not in subprocess.run(["ip", "link"], capture_output=True, text=True).stdout
+
+
+def test_switched_hosts_reach_each_other_through_the_bridge_and_leave_nothing(needs_netns):
+    """Four hosts on one bridge: UDP from the first to the last arrives; each host's static peers
+    are the other three; the namespaces (switch included) are gone afterwards, also after a failure."""
+    with pytest.raises(RuntimeError, match="body failed"), netns.switched_hosts(4) as sw:
+        names = [h.netns for h in sw.hosts] + [sw.switch]
+        assert sw.subnet.prefixlen == 28 and len({h.address for h in sw.hosts}) == 4
+        assert sw.peers(sw.hosts[1]) == [sw.hosts[k].address for k in (0, 2, 3)]
+        first, last = sw.hosts[0], sw.hosts[-1]
+        sink = last.popen([sys.executable, "-c", SINK], stdout=subprocess.PIPE, text=True)
+        assert sink.stdout.readline().strip() == "bound"
+        first.run([sys.executable, "-c", SEND, last.address, "100"])
+        out, _ = sink.communicate(timeout=30)
+        assert int(out.strip()) == 100
+        raise RuntimeError("body failed")
+    left = _namespaces()
+    assert not [n for n in names if n in left]
+    with pytest.raises(ValueError, match="2..14"):
+        with netns.switched_hosts(15):
+            pass
