@@ -41,6 +41,9 @@ def add_commands(sub) -> None:
     p.add_argument("--graph-ics", type=int, default=None,
                    help="closed-loop: starts of the node-graph MPC row per system, each an executed goal to one "
                         "serving graph per system (default: --ics, all; 0: none)")
+    p.add_argument("--graphs", default=None, metavar="all|NS,NS",
+                   help="closed-loop: the node-graph rows on serving graphs already up (all: every one on the "
+                        "domain; each system's starts spread over the graphs serving it, started with --serve --mpc)")
     p.set_defaults(func=cmd_experiment)
 
 
@@ -133,6 +136,13 @@ def cmd_closed_loop(args) -> int:
         return _error(f"--ics must be >= 1, got {args.ics}")
     if args.graph_ics is not None and args.graph_ics < 0:
         return _error(f"--graph-ics must be >= 0, got {args.graph_ics}")
+    graphs = args.graphs
+    if graphs is not None and graphs != "all":
+        graphs = [n.strip() for n in graphs.split(",") if n.strip()]
+        bad = [n for n in graphs if not n.startswith("/")] or (not graphs and [args.graphs])
+        if bad or len(set(graphs)) != len(graphs):
+            return _error(f"--graphs takes all or a comma-separated list of absolute namespaces without repeats, got "
+                          f"{args.graphs!r}")
 
     from tqdm import tqdm  # noqa: PLC0415  (a command loads what it runs)
 
@@ -148,7 +158,7 @@ def cmd_closed_loop(args) -> int:
         bar.update(1)
 
     try:
-        out = run(args.ics, args.seed, graph_ics, out_dir=out_dir, progress=progress)
+        out = run(args.ics, args.seed, graph_ics, out_dir=out_dir, progress=progress, graphs=graphs)
     finally:
         bar.close()
     text = out["table"] + f"\nfigure: {out['figure']}; {out['elapsed_s']:.1f} s"

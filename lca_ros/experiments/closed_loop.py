@@ -166,31 +166,54 @@ def run_system(system: str, n_ics: int, seed: int, progress: Callable[[str], Non
     return rows
 
 
-def run_graph_row(system: str, graph_ics: int, seed: int, progress=None) -> dict:
-    """The MPC row at the nominal plant through the node graph, from starts ``0 .. graph_ics-1``:
-    one serving graph (``lca-ros launch SYSTEM --serve --mpc``), each start an executed Solve goal."""
+def run_graph_row(system: str, graph_ics: int, seed: int, progress=None, graphs=None) -> dict:
+    """The MPC row at the nominal plant through the node graph, from starts ``0 .. graph_ics-1``,
+    each start an executed Solve goal: to one serving graph of its own (``lca-ros launch SYSTEM
+    --serve --mpc``), or with ``graphs`` (``"all"`` or namespaces) spread over the serving graphs
+    of ``system`` among them (:func:`lca_ros.client.solve_all`; each must serve with ``--mpc``)."""
     from ..api.launcher import GraphError  # noqa: PLC0415  (rclpy only for the graph row)
-    from ..client import ClientError  # noqa: PLC0415  (as above)
+    from ..client import ClientError, FleetError, solve_all  # noqa: PLC0415  (as above)
     from .serving import ServingGraph  # noqa: PLC0415  (as above)
 
     errors, violations, failures = [], [], []
     x0s = scenarios.initial_states(system, graph_ics, seed) if graph_ics else []
-    with ServingGraph(system, f"/study_{system.replace('-', '_')}", "--mpc") as g:
-        for i in range(graph_ics):
+
+    def take(i: int, a) -> None:
+        cl = None if a is None else a.closed_loop
+        if cl is None:  # a failed goal is a failed start, its reason kept in the row
+            why = "not answered (every graph lost)" if a is None else f"the goal was {a.status}: {a.stop_reason} " \
+                f"{a.detail}"
+            failures.append(f"ic {i}: {why.strip()}")
+            errors.append(np.inf)
+            violations.append(0)
+            return
+        errors.append(np.inf if cl["terminal_error"] is None else float(cl["terminal_error"]))
+        violations.append(int(cl["constraint_violations"]))
+        if progress is not None:
+            progress(f"{system} mpc graph ic {i}")
+
+    if graphs is None:
+        with ServingGraph(system, f"/study_{system.replace('-', '_')}", "--mpc") as g:
+            for i in range(graph_ics):
+                try:
+                    take(i, g.client.solve(x0s[i], execute=True))
+                except (GraphError, ClientError) as e:
+                    failures.append(f"ic {i}: {str(e).splitlines()[0]}")
+                    errors.append(np.inf)
+                    violations.append(0)
+    else:
+        clients = study_clients(system, graphs)
+        try:
+            goals = [next(iter(clients.values())).goal(x0, execute=True) for x0 in x0s]
             try:
-                a = g.client.solve(x0s[i], execute=True)
-                if a.closed_loop is None:
-                    raise GraphError(f"the goal was {a.status}: {a.stop_reason} {a.detail}")
-                cl = a.closed_loop
-            except (GraphError, ClientError) as e:  # a failed goal is a failed start, its reason kept in the row
-                failures.append(f"ic {i}: {str(e).splitlines()[0]}")
-                errors.append(np.inf)
-                violations.append(0)
-                continue
-            errors.append(np.inf if cl["terminal_error"] is None else float(cl["terminal_error"]))
-            violations.append(int(cl["constraint_violations"]))
-            if progress is not None:
-                progress(f"{system} mpc graph ic {i}")
+                answers = solve_all(clients, goals)
+            except FleetError as e:
+                answers = e.answers
+            for i, a in enumerate(answers):
+                take(i, a)
+        finally:
+            for c in clients.values():
+                c.close()
 
     problem = api.resolve(system, seed=seed).problem
     radius = problem.success_radius
@@ -198,12 +221,50 @@ def run_graph_row(system: str, graph_ics: int, seed: int, progress=None) -> dict
     row = _row(system, "mpc", Setting("mismatch", 1.0, 0.0), "graph", errors, radius, violations,
                constrained, range(graph_ics))
     row["graph_failures"] = failures
+    if graphs is not None:
+        row["graphs"] = sorted(clients)
     return row
 
 
+def study_clients(system: str, graphs, wait: float = 5.0) -> dict:
+    """``{namespace: GraphClient}`` of the serving graphs of ``system`` among ``graphs`` (``"all"``:
+    every one on the domain; else namespaces, those of other scenarios left to their own systems).
+    InputError when none serves ``system``, or one of them serves it without ``--mpc`` or with
+    other settings than the study's (named)."""
+    from ..api.spec import InputError, server_settings, settings_differences  # noqa: PLC0415  (as above)
+    from ..client import GraphClient, discover  # noqa: PLC0415  (rclpy only for the graph row)
+
+    seen = discover(wait)
+    wanted = None if graphs == "all" else set(graphs)
+    mine = [g for g in seen if g["scenario"] == system and g["serving"] == "yes"
+            and (wanted is None or g["namespace"] in wanted)]
+    if not mine:
+        what = "; ".join(f"{g['namespace']} ({g['scenario']}, serving: {g['serving']})" for g in seen) or "nothing"
+        raise InputError(f"--graphs: no graph serving {system} among {graphs if wanted is None else sorted(wanted)}; "
+                         f"seen on the domain: {what}")
+    expected = server_settings(system, {}, api.resolve(system).options)
+    clients = {}
+    try:
+        for g in mine:
+            c = clients[g["namespace"]] = GraphClient(g["namespace"], server_timeout=60.0)
+            info = c.wait_until_serving()
+            if not info.get("mpc"):
+                raise InputError(f"--graphs: {g['namespace']} serves {system} without --mpc (the study's graph row "
+                                 "is MPC: lca-ros launch SYSTEM --serve --mpc)")
+            diff = settings_differences(expected, info["settings"])
+            if diff:
+                raise InputError(f"--graphs: {g['namespace']} serves {system} with other settings: " + "; ".join(diff))
+    except BaseException:
+        for c in clients.values():
+            c.close()
+        raise
+    return clients
+
+
 def run(n_ics: int = 20, seed: int = 0, graph_ics: int = 0, systems=SYSTEMS, out_dir=None,
-        progress: Callable[[str], None] | None = None) -> dict:
-    """The whole study: its rows, the Markdown table, the figure (in ``out_dir`` if given)."""
+        progress: Callable[[str], None] | None = None, graphs=None) -> dict:
+    """The whole study: its rows, the Markdown table, the figure (in ``out_dir`` if given);
+    ``graphs`` (``"all"`` or namespaces): the graph rows on those serving graphs (:func:`run_graph_row`)."""
     t0 = time.perf_counter()
     rows = []
     for system in systems:
@@ -212,7 +273,7 @@ def run(n_ics: int = 20, seed: int = 0, graph_ics: int = 0, systems=SYSTEMS, out
         Path(out_dir).mkdir(parents=True, exist_ok=True)
         (Path(out_dir) / "results.json").write_text(json.dumps({"rows": rows, "n_ics": n_ics, "seed": seed}))
     for system in systems if graph_ics else ():
-        g = run_graph_row(system, min(graph_ics, n_ics), seed, progress)
+        g = run_graph_row(system, min(graph_ics, n_ics), seed, progress, graphs)
         ref = in_process_row(rows, system)
         g["in_process_n_success"] = int(sum(ref["success"][i] for i in g["starts"]))
         g["within_one_start"] = abs(g["n_success"] - g["in_process_n_success"]) <= 1

@@ -109,6 +109,7 @@ class SolveServer:
         self.queue = GoalQueue()
         self.runs: dict[bytes, GoalRun] = {}
         self.active = False  # the plant's own lifecycle state
+        self.mpc = bool(prm["mpc"])  # an executed goal re-solves (server_info says so: the studies check it)
         self.layer_state: dict[str, str] = {}  # layer node name -> its lifecycle state label
         self.lost: dict[str, str] = {}  # node -> why, while lost
         self.names: dict[str, str] = {}  # layer role -> node name (announced on ready)
@@ -136,7 +137,7 @@ class SolveServer:
                 "host": socket.gethostname(), "namespace": self.node.namespace, "node": self.node.full_name,
                 "action": f"{self.node.namespace.rstrip('/')}/solve", "state_dim": p.n, "input_dim": p.m,
                 "horizon": p.N, "goal_dim": len(p.goal_index), "queue_limit": self.queue.limit,
-                "robot": self.plant.robot is not None, "authenticated": self.node.tag_key is not None}
+                "robot": self.plant.robot is not None, "mpc": self.mpc, "authenticated": self.node.tag_key is not None}
 
     def publish_info(self) -> None:
         """``server_info``, latched, with whether the graph serves now (``serving``: ``yes`` or the reason)."""

@@ -14,7 +14,7 @@ import time
 import numpy as np
 import pytest
 
-from lca_ros import api
+from lca_ros import api, scenarios
 from lca_ros.client import GoalRejected, GraphClient
 
 pytestmark = [pytest.mark.graph, pytest.mark.timeout(420)]
@@ -382,6 +382,29 @@ def test_sigint_after_sigint_still_exits_zero(cli, wait_stderr):
         time.sleep(0.02)
     assert proc.wait(timeout=30) == 0, f"exit {proc.returncode} after {sent} SIGINTs"
     assert sent >= 2
+
+
+def test_the_study_graph_row_runs_on_serving_graphs_already_up(graph, cli, wait_stderr):
+    """``lca-ros experiment closed-loop --graphs NS``: the graph row's starts go as executed goals to
+    the serving graphs of that system among those named; one without ``--mpc`` is refused naming it;
+    each start's closed loop is the one the graph answers to the same goal sent on its own."""
+    from lca_ros.api.spec import InputError
+    from lca_ros.experiments.closed_loop import run_graph_row
+
+    with pytest.raises(InputError, match="/srv serves unicycle without --mpc"):
+        run_graph_row("unicycle", 1, 0, graphs=["/srv"])
+    with pytest.raises(InputError, match="no graph serving cartpole"):
+        run_graph_row("cartpole", 1, 0, graphs=["/srv"])
+    g = Serving(cli, wait_stderr, "/srv_mpc", "unicycle", "--mpc", "--set", "mpc_lockstep=true")  # (deterministic)
+    try:
+        row = run_graph_row("unicycle", 2, 0, graphs=["/srv_mpc"])
+        assert row["graphs"] == ["/srv_mpc"] and row["graph_failures"] == [] and row["n_ics"] == 2
+        x0 = scenarios.initial_states("unicycle", 2, 0)[1]
+        alone = g.client.solve(x0, execute=True).closed_loop
+        assert alone["mpc_solves"] > 1
+        assert row["terminal_errors"][1] == pytest.approx(alone["terminal_error"], abs=1e-9)
+    finally:
+        g.close()
 
 
 def test_graphs_lists_the_serving_graph_with_its_settings_and_health(graph, run_cli):
