@@ -148,6 +148,8 @@ ROWS = [
     # ---- experiment closed-loop ---------------------------------------------------------------
     (("experiment", "closed-loop", "--ics", "0"), {}, "--ics must be >= 1, got 0"),
     (("experiment", "closed-loop", "--graph-ics", "-1"), {}, "--graph-ics must be >= 0, got -1"),
+    (("experiment", "closed-loop", "--graphs", "/a,/a"), {}, "--graphs takes all or a comma-separated list"),
+    (("experiment", "closed-loop", "--graphs", "fleet0"), {}, "--graphs takes all or a comma-separated list"),
     # ---- the serving graph: launch --serve, manage, solve --graph --------------------------------
     ((*L, "--serve", "--record", "{tmp}/bag"), {}, "--record is for a one-shot launch"),
     ((*L, "--serve", "--json"), {}, "--json is for a one-shot launch"),
