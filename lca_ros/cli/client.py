@@ -141,8 +141,15 @@ def solve_on_graph(args, ic, overrides: dict) -> int:
     except _NoGraph as e:
         print(f"lca-ros: error: {e}", file=sys.stderr)
         return EXIT_ERROR
-    except FleetError as e:
-        missing = [k for k, a in zip(starts, e.answers) if a is None]
+    except FleetError as e:  # what was answered is printed (nothing computed is lost), then the rest named
+        got = [(k, x0, a) for k, x0, a in zip(starts, x0s, e.answers) if a is not None and a.result is not None]
+        if got:
+            done = [api.summary(api.with_x0(spec, x0), a.result) for _, x0, a in got]
+            if args.json:
+                print(jsonsafe.dumps({"results": done, "starts": [k for k, _, _ in got]}))
+            else:
+                print_batch(done, [k for k, _, _ in got], "ic", sum(a.result.wall_time_s for _, _, a in got))
+        missing = [k for k, a in zip(starts, e.answers) if a is None or a.result is None]
         print(f"lca-ros: error: {e}; starts not answered: {missing}", file=sys.stderr)
         return EXIT_ERROR
     except ClientError as e:

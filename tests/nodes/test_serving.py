@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -419,6 +420,31 @@ def test_graphs_lists_the_serving_graph_with_its_settings_and_health(graph, run_
     assert table.returncode == 0 and "/srv " in table.stdout and info["settings_hash"] in table.stdout
 
 
+def goals_completed(g, more_than: int = -1, timeout: float = 240.0) -> int:
+    """Graph ``g``'s completed goals from its plant's /diagnostics (1 Hz), once more than
+    ``more_than``: a graph killed "mid-sweep" after a fixed sleep was killed before a client
+    started on a loaded machine had even read its server_info."""
+    from lca_ros.graph.msgs import message_class
+
+    done = [-1]
+
+    def take(m) -> None:
+        for st in m.status:
+            if st.name == f"{g.ns}/plant":
+                done[0] = int({kv.key: kv.value for kv in st.values}.get("goals_completed", 0))
+
+    node = g.client._node.rclpy_node
+    sub = node.create_subscription(message_class("diagnostic_msgs/msg/DiagnosticArray"), "/diagnostics", take, 10)
+    deadline = time.monotonic() + timeout
+    try:
+        while done[0] <= more_than:
+            assert time.monotonic() < deadline, f"{g.ns} completed {done[0]} goals in {timeout:g} s"
+            g.client.spin(0.05)
+    finally:
+        node.destroy_subscription(sub)
+    return done[0]
+
+
 def test_starts_spread_over_two_graphs_equal_one_process_and_survive_a_lost_graph(graph, cli, wait_stderr, run_cli,
                                                                                   processes, node_env):
     g2 = Serving(cli, wait_stderr, "/srv2", "unicycle")
@@ -436,9 +462,10 @@ def test_starts_spread_over_two_graphs_equal_one_process_and_survive_a_lost_grap
         none = run_cli("solve", "linear2d", "--graphs", "all", "--graph-timeout", "3")
         assert none.returncode == 1 and "no graph serving linear2d" in none.stderr and "/srv (unicycle" in none.stderr
         # a graph killed mid-sweep: its starts go to the other, each answered once
+        before = goals_completed(g2)
         sweep = processes.start([sys.executable, "-m", "lca_ros", "solve", "unicycle", "--graphs", "/srv,/srv2",
                                  "--ic", "0:40", "--json", "--set", "tol=1e-4"], env=node_env)
-        time.sleep(4.0)
+        goals_completed(g2, more_than=before + 1)  # two of the sweep's goals answered there
         os.killpg(g2.proc.pid, signal.SIGKILL)
         stdout, stderr = sweep.communicate(timeout=240)
         assert sweep.returncode == 0, stderr
@@ -450,6 +477,23 @@ def test_starts_spread_over_two_graphs_equal_one_process_and_survive_a_lost_grap
         assert np.max(np.abs(np.asarray(results[39]["x"]) - ref.x)) <= 1e-9
     finally:
         g2.close()
+    # every graph lost mid-sweep: exit 1, the answered starts printed, the others named
+    g3 = Serving(cli, wait_stderr, "/srv3", "unicycle")
+    try:
+        sweep = processes.start([sys.executable, "-m", "lca_ros", "solve", "unicycle", "--graphs", "/srv3",
+                                 "--ic", "0:200", "--json", "--set", "tol=1e-4"], env=node_env)
+        goals_completed(g3, more_than=1)
+        os.killpg(g3.proc.pid, signal.SIGKILL)
+        stdout, stderr = sweep.communicate(timeout=240)
+        assert sweep.returncode == 1, stderr
+        missing = json.loads(re.search(r"starts not answered: (\[.*\])", stderr).group(1))
+        done = json.loads(stdout)
+        assert missing and sorted(done["starts"] + missing) == list(range(200)), stderr
+        for k, r in zip(done["starts"][:3], done["results"]):
+            _, ref = reference(k, tol=1e-4)
+            assert r["admm_iterations"] == ref.iterations, k
+    finally:
+        g3.close()
 
 
 def test_a_foreign_writer_that_asserts_once_and_falls_silent_leaves_the_graph_serving(graph):
