@@ -7,14 +7,15 @@ pure). A goal's life:
    now (not serving, the queue full: :meth:`~.goals.GoalQueue.refusal`) is rejected, its reason
    logged and published on ``solve_rejected`` (the goal response has no field for it);
 2. **accepted**: it starts at once or waits in the queue (FIFO);
-3. **executing** (the ``execute`` coroutine, which only awaits: the node's executor keeps
-   asserting liveliness): the plant restarts its loop from the goal's ``x0`` (empty: the state
-   now, the robot's odometry), sends ``SolveRequest`` (the goal's ``max_iters``, ``tol`` and what is
-   left of its deadline) and, when the goal asks, executes the solution in closed loop (MPC
-   re-solves included) until the run ends; feedback at most every :data:`FEEDBACK_PERIOD_S` and
-   once per ADMM iteration (or plant step);
-4. **result**: the first solve's final Reference, Trajectory and Dual, its residual history, the
-   closed loop's summary; signed under the graph's key (``signature``).
+3. **executing** (:meth:`SolveServer.start`; nothing waits in a callback and no coroutine waits
+   either, :func:`mark_executing`: the node's executor keeps asserting liveliness): the plant
+   restarts its loop from the goal's ``x0`` (empty: the state now, the robot's odometry), sends
+   ``SolveRequest`` (the goal's ``max_iters``, ``tol`` and what is left of its deadline) and, when
+   the goal asks, executes the solution in closed loop (MPC re-solves included) until the run
+   ends; feedback at most every :data:`FEEDBACK_PERIOD_S` and once per ADMM iteration (or plant step);
+4. **result** (:meth:`SolveServer.answer`, the action's execute callback, once the goal has ended):
+   the first solve's final Reference, Trajectory and Dual, its residual history, the closed loop's
+   summary; signed under the graph's key (``signature``).
 
 Cancel stops the executing goal's solve within one ADMM iteration (``SolveRequest(cancel)`` to every
 layer node) or its execution within one plant step (a zero Twist to a robot), and drops a waiting
@@ -98,6 +99,21 @@ class GoalRun:
             self.future.set_result(outcome)
 
 
+def mark_executing(handle) -> None:
+    """Goal ``handle`` ACCEPTED -> EXECUTING (its status published) without scheduling the execute
+    callback, which :meth:`SolveServer.start` schedules once the goal has ended. A coroutine that
+    awaited the solve instead (rclpy's pattern) costs a whole core while it waits: rclpy 7.1.6's
+    EventsExecutor runs a Task blocked on a Future again and again (measured: 2.0 s of CPU over 2.0 s
+    of waiting), and that core was the layer nodes' (a serving goal's ADMM iteration took 4.2 ms
+    against the one-shot graph's 3.0). This is the state change ``ServerGoalHandle.execute`` makes
+    before it schedules the callback (rclpy's private ``_update_state``; Jazzy's rclpy is pinned by
+    the wheels)."""
+    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy  # noqa: PLC0415  (rclpy's goal events)
+
+    if not handle.is_cancel_requested:
+        handle._update_state(_rclpy.GoalEvent.EXECUTE)
+
+
 class SolveServer:
     """The plant's action server (see the module docstring); ``plant`` the :class:`~.plant.PlantNode`."""
 
@@ -118,7 +134,7 @@ class SolveServer:
         self.completed = 0
         self.last: dict = {}  # the last finished goal's figures (diagnostics)
         node = self.node
-        self.action = ActionServer(node.rclpy_node, Solve, "solve", self.execute, goal_callback=self.on_goal_request,
+        self.action = ActionServer(node.rclpy_node, Solve, "solve", self.answer, goal_callback=self.on_goal_request,
                                    handle_accepted_callback=self.on_accepted, cancel_callback=self.on_cancel)
         self.pub_rejected = node.publisher(TOPICS["solve_rejected"])
         self.pub_info = node.publisher(TOPICS["server_info"])
@@ -266,7 +282,7 @@ class SolveServer:
         self.runs[run.goal_id] = run
         decision = self.queue.submit(run.goal_id)
         if decision.action == "start":
-            handle.execute()
+            self.start(run)
         elif decision.action == "reject":  # the graph stopped serving since the goal callback
             run.end("aborted", decision.reason)
             handle.execute()
@@ -295,12 +311,16 @@ class SolveServer:
         self.plant.stepping = False
         run.end(outcome, why)
 
-    async def execute(self, handle):
-        """A goal's turn: start its solve, await its end, answer. Only awaits (see the module docstring)."""
+    def start(self, run: GoalRun) -> None:
+        """Goal ``run``'s turn: EXECUTING, its solve begun; its answer goes out when it ends."""
+        mark_executing(run.handle)
+        run.future.add_done_callback(lambda _: self.action.notify_execute(run.handle, None))
+        self.begin(run)
+
+    def answer(self, handle):
+        """The action's execute callback, called once the goal has ended (never while it runs: see
+        :func:`mark_executing`): its final state and result; the next goal's turn."""
         run = self.runs[bytes(handle.goal_id.uuid)]
-        if run.outcome is None:
-            self.begin(run)
-        await run.future
         if run.outcome == "canceled" and handle.is_cancel_requested:
             handle.canceled()
         elif run.outcome == "succeeded":
@@ -317,7 +337,7 @@ class SolveServer:
         del self.runs[run.goal_id]
         nxt = self.queue.finish(run.goal_id)
         if nxt is not None:
-            self.runs[nxt].handle.execute()
+            self.start(self.runs[nxt])
         return result
 
     def begin(self, run: GoalRun) -> None:

@@ -11,6 +11,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -98,6 +99,43 @@ def test_an_executed_goal_runs_the_closed_loop(graph):
     # the in-process closed loop of the same solution: the same figures
     loop = api.closed_loop(spec, ref)
     assert abs(loop["terminal_error"] - a.closed_loop["terminal_error"]) <= 1e-9
+
+
+def _child_cpu_s(parent: int, role: str) -> float:
+    """CPU seconds (user + system) so far of ``parent``'s child process ``lca_ros run ROLE``."""
+    for d in os.listdir("/proc"):
+        if not d.isdigit():
+            continue
+        try:
+            stat = Path(f"/proc/{d}/stat").read_text().rsplit(")", 1)[1].split()
+            cmd = Path(f"/proc/{d}/cmdline").read_text().split("\0")
+        except OSError:
+            continue
+        if int(stat[1]) == parent and "run" in cmd and cmd[cmd.index("run") + 1] == role:
+            return (int(stat[11]) + int(stat[12])) / os.sysconf("SC_CLK_TCK")
+    raise AssertionError(f"no {role} process under {parent}")
+
+
+def test_a_running_goal_is_executing_and_its_plant_does_not_spin_while_it_waits(graph):
+    """While a goal's solve runs, its status is EXECUTING and the plant is mostly idle: it only
+    takes each Dual. (An execute coroutine awaiting the solve made rclpy 7.1.6's EventsExecutor
+    run it again and again: the plant took a whole core, 3.9 ms of CPU per ADMM iteration, from the
+    layer nodes; now about 0.6.)"""
+    from action_msgs.msg import GoalStatus
+
+    spec = api.resolve("unicycle", ic=0)
+    c = graph.client
+    before, t0 = _child_cpu_s(graph.proc.pid, "plant"), time.monotonic()
+    handle = c.send(c.goal(spec.problem.x0, max_iters=300, tol=1e-300))
+    seen = set()
+    future = handle.get_result_async()
+    while not future.done():
+        seen.add(handle.status)
+        c.spin(0.01)
+    wall, cpu = time.monotonic() - t0, _child_cpu_s(graph.proc.pid, "plant") - before
+    assert future.result().result.iterations == 300
+    assert GoalStatus.STATUS_EXECUTING in seen, seen
+    assert cpu < 0.5 * wall, f"the plant took {cpu:.2f} s of CPU over the goal's {wall:.2f} s"
 
 
 def test_cancel_mid_solve_then_a_new_goal(graph):
