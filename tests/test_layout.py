@@ -137,6 +137,49 @@ def test_folder_imports_what_it_may(name):
             f"{name} imports middleware {sorted(GRAPH[name] & set(MIDDLEWARE))}"
 
 
+#: The imports between api/ and nodes/, the one pair of folders that import each other, each with its
+#: reason: the launcher (api) starts and reads the graph the nodes make up; a node process resolves
+#: the scenario and its settings as the launcher does (``api.resolve`` is deterministic).
+CROSSINGS = {
+    ("lca_ros.api.collector", "lca_ros.nodes.process"): "the launcher's listening node announces itself and reads "
+                                                       "the nodes' ready announcements with the nodes' own code",
+    ("lca_ros.api.collector", "lca_ros.nodes.protocol"): "it parses the nodes' messages (Dual, Reference, "
+                                                        "Trajectory) with the protocol's own parsers",
+    ("lca_ros.api.collector", "lca_ros.nodes.rejections"): "it logs a sample it refuses as the nodes do",
+    ("lca_ros.api.collector", "lca_ros.nodes.summary"): "it checks the plant's summary with the plant's check",
+    ("lca_ros.api.launcher", "lca_ros.nodes.params"): "the launcher checks every node's parameters before it starts "
+                                                     "a process (exit code 2, nothing started)",
+    ("lca_ros.nodes.params", "lca_ros.api.spec"): "a node's parameters are the graph settings, declared once there",
+    ("lca_ros.nodes.plant", "lca_ros.api.jsonsafe"): "the plant's summary is the command line's strict JSON",
+    ("lca_ros.nodes.run", "lca_ros.api.problems"): "a node process resolves its scenario as the launcher did",
+    ("lca_ros.nodes.run", "lca_ros.api.spec"): "its overrides are split and refused as the launcher's are",
+    ("lca_ros.nodes.server", "lca_ros.api.spec"): "the serving plant publishes the settings (and their hash) that a "
+                                                 "client checks its own against",
+    ("lca_ros.nodes.solver", "lca_ros.api.problems"): "a goal's problem is the scenario re-resolved with that goal",
+    ("lca_ros.nodes.solver", "lca_ros.api.spec"): "a goal the scenario refuses is its InputError",
+}
+
+
+def test_api_and_nodes_import_each_other_only_for_a_stated_reason():
+    """Issue 30, item 5: every import from nodes/ in api/ and from api/ in nodes/ is in
+    :data:`CROSSINGS` with its reason, and every entry there is still an import."""
+    found = {(n, m) for n, deps in GRAPH.items() for m in deps
+             if m.startswith("lca_ros.") and {folder(n), folder(m)} == {"api", "nodes"}}
+    unstated, gone = sorted(found - CROSSINGS.keys()), sorted(CROSSINGS.keys() - found)
+    assert not unstated, f"imports between api/ and nodes/ without a reason in CROSSINGS: {unstated}"
+    assert not gone, f"reasons in CROSSINGS for imports that are gone: {gone}"
+
+
+def test_the_iteration_and_the_dual_step_load_without_jax():
+    """Issue 30, item 3 (and 32, item 1): the pure functions of one ADMM iteration and the dual
+    step's NumPy form (:mod:`lca_ros.core.dual`), and the request policy, import no JAX."""
+    script = ("import sys\nimport lca_ros.core.dual, lca_ros.nodes.arbiter\n"
+              "print(sorted(m for m in ('jax', 'cvxpy', 'rclpy') if m in sys.modules))")
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(PACKAGE.parent), os.environ.get("PYTHONPATH", "")]))
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env, timeout=120)
+    assert out.returncode == 0 and out.stdout.strip() == "[]", out.stdout + out.stderr
+
+
 def test_nothing_imports_the_cli():
     importers = sorted(n for n, deps in GRAPH.items() if folder(n) not in ("cli", "__main__")
                        and any(folder(d) == "cli" for d in deps))

@@ -23,8 +23,11 @@ Termination, in this order:
 3. non-finite residuals (the iterates diverged): ``converged = False``, ``stop_reason = "non_finite"``;
 4. ``max_iters`` iterations done: ``converged = False`` (no exception; the answer is returned).
 
-``oracle_calls`` is the paper's count, ``sum_k (1 + i_k)`` with ``i_k`` the tracker iterations
-(1 for the exact linear solve). The node graph runs the same three layer objects, one per process.
+(:func:`~.dual.continues`; the graph's dual node adds a request's deadline, :func:`~.dual.past_deadline`.)
+
+``oracle_calls`` is the paper's count, ``sum_k (1 + i_k)`` (:func:`~.dual.oracle_count`) with ``i_k``
+the tracker iterations (1 for the exact linear solve). The node graph runs the same three layer
+objects, one per process.
 """
 
 from __future__ import annotations
@@ -35,7 +38,7 @@ from dataclasses import replace
 import numpy as np
 
 from . import fused
-from .dual import DualLayer, DualSettings, relax_at, relaxed
+from .dual import DualLayer, DualSettings, continues, oracle_count, planner_input, relax_at, relaxed
 from .options import VARIANTS, ADMMOptions, stall_iters
 from .planner import Planner
 from .problem import Problem
@@ -119,22 +122,21 @@ def solve_admm(problem: Problem, options: ADMMOptions = DEFAULT_OPTIONS, *, u_in
     for k in range(1, int(options.max_iters) + 1):
         rho = dual.rho
         Cx = x @ C.T
-        plan = planner.update(Cx + dual.v, rho, (u + dual.w) if use_a else None)
+        y_r, y_a = planner_input(Cx, dual.v, u, dual.w if use_a else None)
+        plan = planner.update(y_r, rho, y_a)
         track = relaxed_track(tracker, relax_at(options.relax, k), problem.x0, plan.r, plan.a, dual.v, dual.w, rho, Cx,
                               u)
         x, u = track.x, track.u
         upd = dual.step(x @ C.T, plan.r, u, plan.a)
-        oracle_calls += 1 + int(track.iterations)
+        oracle_calls = oracle_count(oracle_calls, int(track.iterations))
         hist["primal_residual"].append(upd.primal_residual)
         hist["dual_residual"].append(upd.dual_residual)
         hist["rho"].append(rho)
         hist["tracker_iterations"].append(int(track.iterations))
         if callback is not None:
             callback(k, upd)
-        if upd.converged:
-            converged = True
-            break
-        if upd.stalled or upd.non_finite:
+        converged = upd.converged
+        if not continues(k, options.max_iters, upd.converged, upd.stalled, upd.non_finite):
             break
     hist["stop_reason"] = stop_reason(converged, upd.stalled, upd.non_finite)
     return SolveResult(

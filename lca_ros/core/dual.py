@@ -55,6 +55,19 @@ The step itself is one pure function, :func:`dual_step` (named state :class:`Dua
 state out), written once with the array module as an argument: NumPy in the layered loop and the
 dual node (:class:`DualLayer` holds the state; no JAX dispatch per iteration), ``jax.numpy`` inside
 the fused loop's ``jax.jit``; the same operations in the same order, so the two cannot drift.
+
+The rest of one iteration is here too, each written once for both array modules and called by the
+layered loop (:func:`~.admm.solve_admm`), the fused one (:mod:`.fused`) and the three nodes:
+
+- :func:`planner_input`: the r-update's input ``(y_r, y_a) = (C x^k + v^k, u^k + w^k)`` (6a);
+- :func:`tracker_costs`: the (x, u)-update's cost arrays (6b) toward ``(h, h_a)``;
+- :func:`oracle_count`: the paper's count ``sum_k (1 + i_k)``;
+- :func:`finished`, :func:`continues`, :func:`past_deadline`: the stop rules (the iteration limit,
+  the stall rule, non-finite residuals and a request's deadline, which only the graph's dual node
+  has; convergence is :func:`dual_step`'s).
+
+This module imports NumPy only (no JAX at import: ``xp=jax.numpy`` is the caller's), so a
+process that runs the NumPy forms (the dual node) need not load JAX.
 """
 
 from __future__ import annotations
@@ -62,15 +75,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import NamedTuple
 
-import jax
 import numpy as np
 
-from .. import _jax  # noqa: F401  (float64 + the compile cache, before any tracing)
 from .options import ADMMOptions
 
-__all__ = ["RHO_MIN", "STALL_FACTOR", "STALL_NEVER", "balanced_rho", "dual_residual", "dual_step", "DualLayer",
-           "DualOutcome", "DualSettings", "DualState", "DualUpdate", "primal_residual", "relax_at", "relaxed",
-           "spectral_rho", "SpectralMemory"]
+__all__ = ["RHO_MIN", "STALL_FACTOR", "STALL_NEVER", "balanced_rho", "continues", "dual_residual", "dual_step",
+           "DualLayer", "DualOutcome", "DualSettings", "DualState", "DualUpdate", "finished", "oracle_count",
+           "past_deadline", "planner_input", "primal_residual", "relax_at", "relaxed", "spectral_rho",
+           "SpectralMemory", "tracker_costs"]
 
 
 STALL_FACTOR = 0.99
@@ -223,12 +235,22 @@ def _stack(a, b, scale=1.0):
     return (scale * a,) if b is None else (scale * a, scale * b)
 
 
+def _where(cond, a, b, xp):
+    """``xp.where(cond, a, b)`` leaf by leaf through tuples (named ones too); None stays None."""
+    if a is None:
+        return None
+    if isinstance(a, tuple):
+        leaves = [_where(cond, x, y, xp) for x, y in zip(a, b)]
+        return type(a)(*leaves) if hasattr(a, "_fields") else tuple(leaves)
+    return xp.where(cond, a, b)
+
+
 def _if(cond, then, other, xp):
     """``then()`` where ``cond`` holds, else ``other()``: a Python branch on NumPy (one side runs),
     ``where`` of both sides, leaf by leaf, under ``jax.numpy``."""
     if xp is np:
         return then() if cond else other()
-    return jax.tree_util.tree_map(lambda a, b: xp.where(cond, a, b), then(), other())
+    return _where(cond, then(), other(), xp)
 
 
 def dual_step(s: DualState, Cx, r, u, a, cfg: DualSettings, xp=np) -> tuple[DualState, DualOutcome]:
@@ -278,6 +300,55 @@ def dual_step(s: DualState, Cx, r, u, a, cfg: DualSettings, xp=np) -> tuple[Dual
     state = DualState(k, v * scale, None if w is None else w * scale, new_rho, r, a, Cx, u, best, since, k0)
     bad = xp.logical_not(xp.logical_and(xp.isfinite(p), xp.isfinite(d)))
     return state, DualOutcome(p, d, conv, stalled, bad)
+
+
+def planner_input(Cx, v, u=None, w=None):
+    """The r-update's input (6a): ``(y_r, y_a) = (C x^k + v^k, u^k + w^k)``, ``y_r [N+1, q]``,
+    ``y_a [N, m]`` (None without an input reference, ``w`` None)."""
+    return Cx + v, (None if w is None else u + w)
+
+
+def tracker_costs(rho, h, v, R, u_ref, N: int, h_a=None, w=None, xp=np):
+    """The (x, u)-update's cost (6b, with eqs. 21-22) in tracking form, toward the over-relaxed
+    ``h [N+1, q]`` (and ``h_a [N, m]``)::
+
+        sum_t ||C x_t - y_t||^2_{W_t} + sum_t ||u_t - c_t||^2_S
+        W_t = rho/2 I_q,  y = h - v,  S = R (+ rho/2 I_m),  c_t = S^{-1} (R u_ref (+ rho/2 (h_a,t - w_t)))
+
+    (up to a constant). ``R [m, m]``, ``u_ref [m]``; ``h_a``, ``w`` None without an input
+    reference. Returns ``(W [N+1, q, q], y [N+1, q], S [m, m], c [N, m])``."""
+    q, m = h.shape[-1], R.shape[-1]
+    W = xp.broadcast_to(0.5 * rho * xp.eye(q), (N + 1, q, q))
+    base = xp.broadcast_to(R @ u_ref, (N, m))
+    if h_a is None:
+        S, rhs = R, base
+    else:
+        S = R + 0.5 * rho * xp.eye(m)
+        rhs = base + 0.5 * rho * (h_a - w)
+    return W, h - v, S, xp.linalg.solve(S, rhs.T).T
+
+
+def oracle_count(calls, tracker_iterations):
+    """The paper's oracle count after one more iteration: ``calls + 1 + i_k`` (one r-update, ``i_k``
+    tracker iterations: 1 for the exact linear solve)."""
+    return calls + 1 + tracker_iterations
+
+
+def past_deadline(now: float, t_last: float, deadline: float | None) -> bool:
+    """A request's time budget (the graph's dual node): another iteration as long as the last one
+    (``now - t_last``, seconds) would end after ``deadline`` (a time like ``now``; None: none)."""
+    return deadline is not None and now + (now - t_last) > deadline
+
+
+def finished(k, max_iters, stalled, non_finite, late=False, xp=np):
+    """Iteration ``k`` (1-based) ends the solve whether or not it converged: the iteration limit
+    ``k >= max_iters``, the stall rule, non-finite residuals, or (the graph's) deadline ``late``."""
+    return xp.logical_or(xp.logical_or(k >= max_iters, stalled), xp.logical_or(non_finite, late))
+
+
+def continues(k, max_iters, converged, stalled, non_finite, late=False, xp=np):
+    """Another iteration follows iteration ``k``: neither converged nor :func:`finished`."""
+    return xp.logical_not(xp.logical_or(converged, finished(k, max_iters, stalled, non_finite, late, xp=xp)))
 
 
 @dataclass(frozen=True)

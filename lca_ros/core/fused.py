@@ -37,9 +37,9 @@ import numpy as np
 from jax import lax
 
 from .. import _jax  # noqa: F401  (float64 + the compile cache, before any tracing)
-from .dual import DualSettings, DualState, dual_step, relaxed
+from .dual import DualSettings, DualState, continues, dual_step, oracle_count, planner_input, relaxed, tracker_costs
 from .options import ADMMOptions, stall_iters
-from .planner.closed_form import axis_boxes, closed_form_r
+from .planner.closed_form import closed_form_bounds, closed_form_r
 from .problem import Problem
 from .result import DualStart, SolveResult, initial_guess, stop_reason
 from .tracker import ILQRGains
@@ -50,21 +50,9 @@ __all__ = ["LoopArgs", "LoopState", "compile_batch", "eligible", "planner_bounds
 
 
 def planner_bounds(problem: Problem):
-    """``(lo, hi)``, each ``[N, q]`` for steps ``1..N``, of the clipped closed-form r-update
-    (``+-inf`` where unbounded), or None where the r-update needs a solver: obstacles, a
-    constraint row that is not an axis bound, a non-diagonal ``Q_t``, or crossing bounds (the
-    layered planner then names the infeasible sets)."""
-    N, q = problem.N, problem.q
-    if problem.obstacles:
-        return None
-    cons = [(c, tuple(sorted(s for s in set(c.steps) if s >= 1))) for c in problem.state_constraints]
-    cons = [(c, s) for c, s in cons if s]
-    if not cons:
-        return np.full((N, q), -np.inf), np.full((N, q), np.inf)
-    box = axis_boxes(cons, np.asarray(problem.Q, dtype=float), N=N, q=q)
-    if box is None or not np.all(box[0] <= box[1]):
-        return None
-    return box
+    """The clipped closed form's bounds, or None where the r-update needs a solver: the planner's
+    own rule, :func:`~.planner.closed_form.closed_form_bounds`."""
+    return closed_form_bounds(problem)
 
 
 def eligible(problem: Problem) -> bool:
@@ -147,31 +135,28 @@ def _init(sh: _Shape, x0, args: LoopArgs) -> LoopState:
                      jnp.full((4, sh.cap), jnp.nan), f0, f0, dual)
 
 
-def _running(args: LoopArgs, s: LoopState):
-    return (s.dual.k < args.max_iters) & ~s.conv & ~s.stalled & ~s.bad
+def _running(args: LoopArgs, s: LoopState, xp=jnp):
+    """:func:`~.dual.continues` after ``s.dual.k`` iterations (at 0: nothing stopped it yet)."""
+    return continues(s.dual.k, args.max_iters, s.conv, s.stalled, s.bad, xp=xp)
 
 
 def _body(sh: _Shape, x0, args: LoopArgs, s: LoopState) -> LoopState:
     """One ADMM iteration: (6a) the clipped closed form (and ``a = clip(u + w)``), (6b) iLQR
     toward the over-relaxed target, (6c) :func:`~.dual.dual_step`."""
-    d, m, q = s.dual, sh.m, sh.C.shape[0]
+    d = s.dual
     C = jnp.asarray(sh.C)
-    r = closed_form_r(args.Q, args.g, d.cx_prev + d.v, d.rho, C @ x0, xp=jnp)                  # (6a)
+    y_r, y_a = planner_input(d.cx_prev, d.v, s.U, d.w if sh.use_a else None)
+    r = closed_form_r(args.Q, args.g, y_r, d.rho, C @ x0, xp=jnp)                              # (6a)
     r = jnp.concatenate([r[:1], jnp.clip(r[1:], args.r_lo, args.r_hi)])                         # axis bounds
+    a = jnp.clip(y_a, args.a_lo, args.a_hi) if sh.use_a else None                               # (6a), a = u
     alpha = jnp.where(d.k == 0, 1.0, args.dual.relax)                                           # relax_at
-    h = relaxed(alpha, r, d.cx_prev)                                                            # over-relaxation
-    if sh.use_a:
-        a = jnp.clip(s.U + d.w, args.a_lo, args.a_hi)                                           # (6a), a = u
-        S = args.R + 0.5 * d.rho * jnp.eye(m)
-        c = jnp.linalg.solve(S, (args.R @ args.u_ref + 0.5 * d.rho * (relaxed(alpha, a, s.U) - d.w)).T).T
-    else:
-        a, S, c = None, args.R, jnp.broadcast_to(args.u_ref, (sh.N, m))
-    W = d.rho * jnp.broadcast_to(0.5 * jnp.eye(q), (sh.N + 1, q, q))
-    X, U, K, iters, _ = ilqr_solve(sh.dynamics, sh.C, x0, s.U, W, h - d.v, S, c, args.tracker_iters,   # (6b)
+    h, h_a = relaxed(alpha, r, d.cx_prev), (relaxed(alpha, a, s.U) if sh.use_a else None)     # over-relaxation
+    W, y, S, c = tracker_costs(d.rho, h, d.v, args.R, args.u_ref, sh.N, h_a, d.w if sh.use_a else None, xp=jnp)
+    X, U, K, iters, _ = ilqr_solve(sh.dynamics, sh.C, x0, s.U, W, y, S, c, args.tracker_iters,          # (6b)
                                    tol=args.tracker_tol, P=args.Qx, z=args.x_ref)
     dual, out = dual_step(d, X @ C.T, r, U if sh.use_a else None, a, args.dual, xp=jnp)         # (6c)
     hist = s.hist.at[:, d.k].set(jnp.stack([out.primal_residual, out.dual_residual, d.rho, iters.astype(float)]))
-    return LoopState(X, U, K, s.oracle + 1 + iters, out.converged, out.stalled, out.non_finite, hist,
+    return LoopState(X, U, K, oracle_count(s.oracle, iters), out.converged, out.stalled, out.non_finite, hist,
                      out.primal_residual, out.dual_residual, dual)
 
 
@@ -244,7 +229,7 @@ def _run_compacted(key, x0s, args: LoopArgs):
     leaves = [np.array(a) for a in leaves]
     while floor:
         state = jax.tree_util.tree_unflatten(tree, leaves)
-        live = np.flatnonzero((state.dual.k < int(args.max_iters)) & ~state.conv & ~state.stalled & ~state.bad)
+        live = np.flatnonzero(_running(args, state, xp=np))
         if len(live) == 0:
             break
         size, floor = floor, _next_stage(floor)

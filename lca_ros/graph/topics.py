@@ -15,7 +15,9 @@ subscriber); ``recorded``; ``bridged``: ``"default"`` (``--foxglove``), ``"all"`
 (``--foxglove-all`` only) or ``""``; ``awaited``: with a recorder, the launcher waits until it
 hears a publisher of it; ``authenticated``: its samples are signed and checked under the graph's
 message key (:mod:`.auth`); ``alive``: a node's liveliness topic (:mod:`.liveliness`), its signs of life
-(written and read by :mod:`.liveliness` itself, which signs and checks them).
+(written and read by :mod:`.liveliness` itself, which signs and checks them); ``writers`` / ``readers``:
+the graph's nodes, by role, that write and read it on the solve path (the ring and its answer), from
+which each node's readiness follows (:func:`awaited`).
 A name that starts with ``/`` is absolute, in any namespace: a robot's standard interfaces
 (``/cmd_vel``, ``/odom``, RViz's ``/goal_pose``), as a base in the root namespace has them (remap
 them for a namespaced robot: ``--ros-args -r /cmd_vel:=/robot1/cmd_vel``).
@@ -38,8 +40,8 @@ from .qos import (
     QoSProfile,
 )
 
-__all__ = ["BASE_FRAME", "FRAME", "LAUNCHER", "MANAGER", "NAMESPACE", "NODES", "ROBOT", "TOPICS", "Topic",
-           "alive_topic", "bridged", "full_name", "node_name", "recorded"]
+__all__ = ["BASE_FRAME", "FRAME", "LAUNCHER", "MANAGER", "NAMESPACE", "NODES", "ROBOT", "STARTER", "TOPICS", "Topic",
+           "alive_topic", "awaited", "bridged", "full_name", "node_name", "recorded"]
 
 NAMESPACE = "/lca"
 #: The layer nodes and the plant, by role (their node names in the namespace).
@@ -47,6 +49,9 @@ NODES = ("planner", "tracker", "dual", "plant")
 LAUNCHER = "launcher"
 #: The lifecycle manager of a serving graph under ``ros2 launch ... serve:=true`` (``lca-ros manage``).
 MANAGER = "lifecycle_manager"
+#: The node that starts the graph's solves, once every other node said it is ready: no node waits
+#: for its readers (it reads nothing before its first request).
+STARTER = "plant"
 #: The frame of every stamped message and path.
 FRAME = "map"
 #: The stand-in robot (``lca-ros run robot unicycle``): not a node of the graph, a robot's stand-in.
@@ -70,6 +75,8 @@ class Topic:
     bridged: str = ""
     awaited: bool = False
     authenticated: bool = False
+    writers: tuple[str, ...] = ()
+    readers: tuple[str, ...] = ()
 
     @property
     def kind(self) -> str:
@@ -80,9 +87,9 @@ class Topic:
         return full_name(self.name, namespace)
 
 
-def _protocol(name: str, type_: str, doc: str, bridged: str = "all") -> Topic:
+def _protocol(name: str, type_: str, doc: str, writers: tuple, readers: tuple, bridged: str = "all") -> Topic:
     return Topic(name, type_, doc, QOS_PROTOCOL, QOS_READER, durable=True, bridged=bridged, awaited=True,
-                 authenticated=True)
+                 authenticated=True, writers=writers, readers=readers)
 
 
 def _alive(role: str) -> Topic:
@@ -92,15 +99,20 @@ def _alive(role: str) -> Topic:
 
 
 TOPICS = {t.name: t for t in (
-    _protocol("solve_request", "lca_msgs/msg/SolveRequest", "the plant's solve requests (x0, warm start, goal)"),
-    _protocol("reference", "lca_msgs/msg/Reference", "the planner's r (and a) per ADMM iteration, eq. (6a)"),
-    _protocol("trajectory", "lca_msgs/msg/Trajectory", "the tracker's x, u and gains per ADMM iteration, eq. (6b)"),
+    _protocol("solve_request", "lca_msgs/msg/SolveRequest", "the plant's solve requests (x0, warm start, goal)",
+              ("plant",), ("planner", "tracker", "dual")),
+    _protocol("reference", "lca_msgs/msg/Reference", "the planner's r (and a) per ADMM iteration, eq. (6a)",
+              ("planner",), ("tracker", "dual")),
+    _protocol("trajectory", "lca_msgs/msg/Trajectory", "the tracker's x, u and gains per ADMM iteration, eq. (6b)",
+              ("tracker",), ("planner", "dual")),
     _protocol("dual", "lca_msgs/msg/Dual", "the duals, residuals, rho and status per ADMM iteration, eq. (6c)",
-              bridged="default"),
+              ("dual",), ("planner", "tracker", "plant"), bridged="default"),  # the plant: serving, every Dual
     Topic("solution/reference", "lca_msgs/msg/Reference", "each solve's final Reference (latched)", QOS_SOLUTION,
-          QOS_READER, durable=True, latched=True, bridged="default", awaited=True, authenticated=True),
+          QOS_READER, durable=True, latched=True, bridged="default", awaited=True, authenticated=True,
+          writers=("dual",), readers=("plant",)),
     Topic("solution/trajectory", "lca_msgs/msg/Trajectory", "each solve's final Trajectory (latched)", QOS_SOLUTION,
-          QOS_READER, durable=True, latched=True, bridged="default", awaited=True, authenticated=True),
+          QOS_READER, durable=True, latched=True, bridged="default", awaited=True, authenticated=True,
+          writers=("dual",), readers=("plant",)),
     Topic("plant/state", "lca_msgs/msg/PlantState", "the plant's state, input and tracking error each step",
           bridged="default", awaited=True, authenticated=True),
     Topic("plant/summary", "std_msgs/msg/String", "the closed loop's summary as JSON (latched)", QOS_LATCHED,
@@ -152,6 +164,23 @@ def alive_topic(role: str) -> Topic:
 def recorded(namespace: str = NAMESPACE) -> dict[str, Topic]:
     """``{full name: topic}`` of what ``--record`` writes."""
     return {t.full(namespace): t for t in TOPICS.values() if t.recorded}
+
+
+def awaited(role: str) -> list[tuple[Topic, str, tuple[str, ...]]]:
+    """What node ``role`` waits for before it says it is ready, from the table's ``writers`` and
+    ``readers``: ``(topic, "readers", roles)`` for each topic it writes that other graph nodes read
+    (the :data:`STARTER` aside), ``(topic, "writers", roles)`` for each topic it reads that graph
+    nodes write. A reader or writer that is no graph node (a ``topic echo``, the recorder, the
+    Foxglove bridge, a foreign client) is none of these roles."""
+    out = []
+    for t in TOPICS.values():
+        readers = tuple(r for r in t.readers if r not in (role, STARTER))
+        if role in t.writers and readers:
+            out.append((t, "readers", readers))
+        writers = tuple(w for w in t.writers if w != role)
+        if role in t.readers and writers:
+            out.append((t, "writers", writers))
+    return out
 
 
 def bridged(everything: bool = False, namespace: str = NAMESPACE) -> dict[str, Topic]:

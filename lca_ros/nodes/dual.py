@@ -13,7 +13,8 @@ On ``Trajectory(s, k)`` and ``Reference(s, k)`` (buffered by ``(solve_id, iterat
 
     (v, w, rho, residuals, converged) = dual.step(C x^k, r^k, u^k, a^k)  ->  Dual(s, k)
 
-with ``finished = (k == max_iters or stalled or non-finite residuals)`` (as ``solve_admm`` stops),
+with ``finished = (k == max_iters or stalled or non-finite residuals)`` (as ``solve_admm`` stops:
+:func:`~lca_ros.core.dual.finished`, the deadline :func:`~lca_ros.core.dual.past_deadline`),
 ``max_iters`` lowered to the request's ``max_iterations`` where it sets one, ``tol`` the request's
 where it sets one, and with a request ``deadline`` also finished when another iteration as long as
 this one would end after it (the last Dual's ``stop_reason`` says which:
@@ -32,12 +33,12 @@ import time
 import numpy as np
 
 from ..core.admm import DualStart, initial_guess, make_dual_layer
-from ..core.dual import DualLayer
+from ..core.dual import DualLayer, finished, oracle_count, past_deadline
 from ..core.result import stop_reason
 from ..core.shrinking import shifted_duals
 from ..graph.topics import TOPICS
 from .params import validator, with_params
-from .process import announce_ready
+from .process import announce_ready, ready_checks
 from .protocol import dual_msg, parse_reference
 from .rejections import guarded
 from .solver import ProblemCache, SolverNode
@@ -47,14 +48,17 @@ __all__ = ["DualNode"]
 
 class DualNode(SolverNode):
     role = "dual"
-    buffers = ("refs", "trajs")
     first_iteration = 1
 
     def __init__(self, spec, cache: ProblemCache, node) -> None:
         super().__init__(spec, cache, node)
         self.layer: DualLayer | None = None
         self.rho_set = spec.options.rho  # the rho parameter when the last solve started
-        self.oracle_calls = 0
+        self.oracle_calls = 0  # the solve's oracle count so far (core.dual.oracle_count)
+        self.max_iters = int(spec.options.max_iters)  # the solve's iteration limit (the request's, if lower)
+        self.deadline: float | None = None  # the solve's deadline (wall clock), None: none
+        self.t_iteration = 0.0  # wall clock of the solve's last Dual
+        self.last: dict = {}  # the last solve's outcome, for /diagnostics
         node.add_validator(validator(node, self.role, spec.options))
         self.pub_dual = node.publisher(TOPICS["dual"])
         self.pub_solution_ref = node.publisher(TOPICS["solution/reference"])
@@ -64,10 +68,9 @@ class DualNode(SolverNode):
         self.sub_ref = node.subscription(TOPICS["reference"], self.on_reference)
         self.sub_traj = node.subscription(TOPICS["trajectory"], self.on_trajectory)
         initial_guess(spec.problem)  # compile the rollout before announcing readiness
-        announce_ready(node, self.pub_ready, [lambda: self.pub_dual.get_subscription_count() >= 2,
-                                                lambda: self.sub_ref.get_publisher_count() >= 1,
-                                                lambda: self.sub_traj.get_publisher_count() >= 1,
-                                                lambda: self.sub_req.get_publisher_count() >= 1], self.role)
+        entities = {"dual": self.pub_dual, "reference": self.sub_ref,
+                    "trajectory": self.sub_traj, "solve_request": self.sub_req}
+        announce_ready(node, self.pub_ready, ready_checks(node, self.role, entities), self.role)
 
     def started(self, s, msg) -> None:
         """A solve starts: its dual layer (warm-started from the previous solve's when asked) and Dual(s, 0)."""
@@ -96,14 +99,14 @@ class DualNode(SolverNode):
 
     def health(self):
         h = super().health()
-        h.values.update(getattr(self, "last", {}))
+        h.values.update(self.last)
         return h
 
     @guarded
     def on_reference(self, msg) -> None:
         r, a, _ = parse_reference(msg, self.spec.problem)
         if self.in_window(msg):
-            self.keep("refs", msg, (r, a, msg))
+            self.keep(self.refs, msg, (r, a, msg))
 
     def advance(self) -> None:
         """Dual-update every iteration whose reference and trajectory have arrived (eq. 6c)."""
@@ -116,16 +119,16 @@ class DualNode(SolverNode):
             C = np.asarray(s.problem.C, dtype=float)
             upd = self.layer.step(x @ C.T, r, u, a)
             now = time.time()
-            late = self.deadline is not None and now + (now - self.t_iteration) > self.deadline
-            finished = s.k >= self.max_iters or upd.stalled or upd.non_finite or late
-            why = stop_reason(upd.converged, upd.stalled, upd.non_finite, late) if upd.converged or finished else ""
+            late = past_deadline(now, self.t_iteration, self.deadline)
+            done = bool(finished(s.k, self.max_iters, upd.stalled, upd.non_finite, late))
+            why = stop_reason(upd.converged, upd.stalled, upd.non_finite, late) if upd.converged or done else ""
             self.t_iteration = now
-            self.oracle_calls += 1 + int(traj_msg.tracker_iterations)
+            self.oracle_calls = oracle_count(self.oracle_calls, int(traj_msg.tracker_iterations))
             self.pub_dual.publish(dual_msg(s.solve_id, s.k, upd.v, upd.w, upd.rho, upd.primal_residual,
-                                             upd.dual_residual, upd.converged, finished,
+                                             upd.dual_residual, upd.converged, done,
                                              traj_msg.tracker_iterations, self.oracle_calls, why))
             s.k += 1
-            if upd.converged or finished:
+            if upd.converged or done:
                 self.last = {"last_solve": s.solve_id, "last_iterations": s.k - 1, "last_stop_reason": why,
                              "last_primal_residual": upd.primal_residual, "last_dual_residual": upd.dual_residual,
                              "last_rho": upd.rho}

@@ -5,6 +5,8 @@ On ``SolveRequest(s)``: ``(x^0, u^0) = initial_guess(problem, u_init)``. On ``Du
 
     (r, a) = planner.update(C x^k + v^k, rho^k, u^k + w^k, x0)  ->  Reference(s, k+1)
 
+(the input from :func:`lca_ros.core.dual.planner_input`, as ``solve_admm``'s)
+
 until ``Dual(s, k).converged`` or ``.finished``. Also publishes ``r`` as a Path on
 ``/lca/viz/reference_path`` and, latched, the constraint sets as markers on ``/lca/viz/constraints``
 (:mod:`lca_ros.viz.markers`: at start,
@@ -18,10 +20,11 @@ import time
 import numpy as np
 
 from ..core.admm import initial_guess
+from ..core.dual import planner_input
 from ..core.planner import InfeasiblePlanError, Planner
 from ..graph.topics import TOPICS
 from ..viz.markers import marker_array, scene
-from .process import announce_ready
+from .process import announce_ready, ready_checks
 from .protocol import parse_dual, path_msg, positions, reference_msg, stamp_now
 from .rejections import guarded
 from .solver import ProblemCache, SolverNode
@@ -34,7 +37,6 @@ PATH_PERIOD_S = 0.1  # the reference Path for viewers: 10 Hz during a solve
 
 class PlannerNode(SolverNode):
     role = "planner"
-    buffers = ("duals", "trajs")
 
     def __init__(self, spec, cache: ProblemCache, node) -> None:
         super().__init__(spec, cache, node)
@@ -49,10 +51,9 @@ class PlannerNode(SolverNode):
         self.pub_markers = node.publisher(TOPICS["viz/constraints"])
         self.warm_up()
         self.publish_markers(spec.problem, None, log_skipped=True)
-        announce_ready(node, self.pub_ready, [lambda: self.pub_ref.get_subscription_count() >= 2,
-                                                lambda: self.sub_dual.get_publisher_count() >= 1,
-                                                lambda: self.sub_traj.get_publisher_count() >= 1,
-                                                lambda: self.sub_req.get_publisher_count() >= 1], self.role)
+        entities = {"reference": self.pub_ref, "dual": self.sub_dual,
+                    "trajectory": self.sub_traj, "solve_request": self.sub_req}
+        announce_ready(node, self.pub_ready, ready_checks(node, self.role, entities), self.role)
 
     def warm_up(self) -> None:
         """Build the cvxpy problem and run the r-update twice (JIT compiles and first-call costs
@@ -79,7 +80,7 @@ class PlannerNode(SolverNode):
     def on_dual(self, msg) -> None:
         v, w = parse_dual(msg, self.spec.problem)
         if self.in_window(msg):
-            self.keep("duals", msg, (v, w, msg))
+            self.keep(self.duals, msg, (v, w, msg))
 
     def advance(self) -> None:
         """Run every iteration whose inputs have arrived (eq. 6a)."""
@@ -98,9 +99,8 @@ class PlannerNode(SolverNode):
                 self.end(s)
                 return
             p = s.problem
-            C = np.asarray(p.C, dtype=float)
-            use_a = p.has_input_reference
-            plan = self.planner(s.key, s.start).update(s.x @ C.T + v, msg.rho, (s.u + w) if use_a else None, s.x0)
+            y_r, y_a = planner_input(s.x @ np.asarray(p.C, dtype=float).T, v, s.u, w if p.has_input_reference else None)
+            plan = self.planner(s.key, s.start).update(y_r, msg.rho, y_a, s.x0)
             s.k += 1
             self.pub_ref.publish(reference_msg(s.solve_id, s.k, plan.r, plan.a, msg.rho))
             self.last_r = plan.r

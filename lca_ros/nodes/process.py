@@ -7,10 +7,12 @@ import os
 import signal
 
 from ..graph.auth import TAG_SEP
-from ..graph.liveliness import Alive, Watch, watched_by
+from ..graph.liveliness import Alive, Watch, watched_by, writers
 from ..graph.ratelog import RateLimitedLog
+from ..graph.topics import alive_topic, awaited, full_name
 
-__all__ = ["StopFlag", "announce_ready", "install_shutdown", "parse_ready", "spin_until", "start_liveness"]
+__all__ = ["StopFlag", "announce_ready", "install_shutdown", "parse_ready", "ready_checks", "role_nodes",
+           "spin_until", "start_liveness"]
 
 
 class StopFlag:
@@ -65,6 +67,37 @@ def start_liveness(node, role: str, lease_s: float, on_change=None) -> Watch:
     alive.hooks.append(watch.poll)
     watch.alive = alive  # (the node's own writer: its GID and epoch)
     return watch
+
+
+def role_nodes(rclpy_node, role: str, namespace: str) -> set[str]:
+    """The full names of the nodes that write the liveliness topic of ``role`` in ``namespace``: the
+    graph's node of that role (each node writes its own, :func:`start_liveness`), whatever its
+    name; a ``topic echo``, the recorder or the Foxglove bridge writes none."""
+    return set(writers(rclpy_node, alive_topic(role).full(namespace)).values())
+
+
+def ready_checks(node, role: str, entities: dict) -> list:
+    """Node ``role``'s readiness, from the topic table (:func:`lca_ros.graph.topics.awaited`): for
+    each topic it writes, a reader of each graph role that reads it is on the graph (a node of that
+    role by :func:`role_nodes`) and the writer has matched at least that many readers; for each
+    topic it reads, a writer has matched. ``entities``: the node's publisher or subscription of
+    each such topic, by its table key (a missing one is a programming error: KeyError now)."""
+    checks = []
+    for topic, side, roles in awaited(role):
+        entity = entities[topic.name]
+        if side == "writers":
+            checks.append(lambda e=entity: e.get_publisher_count() >= 1)
+            continue
+
+        def readers(e=entity, name=topic.name, roles=roles) -> bool:
+            g = node.rclpy_node
+            there = {full_name(i.node_name, i.node_namespace)
+                     for i in g.get_subscriptions_info_by_topic(g.resolve_topic_name(name))}
+            return e.get_subscription_count() >= len(roles) and \
+                all(there & role_nodes(g, r, node.namespace) for r in roles)
+
+        checks.append(readers)
+    return checks
 
 
 def announce_ready(node, pub_ready, checks, role: str, period: float = 0.05, log: bool = True) -> None:

@@ -14,6 +14,7 @@ from ..api.spec import InputError
 from ..core import shrinking
 from ..core.admm import initial_guess
 from ..graph.diagnostics import Health
+from .arbiter import ABANDON_AFTER_S, ITERATION_WINDOW, OWN_IDS_AHEAD, SEEN_IDS, Request, RequestArbiter, Running
 from .params import declare
 from .protocol import parse_request, parse_trajectory
 from .rejections import guarded, reject
@@ -91,61 +92,41 @@ def drop_older(buf: dict, solve_id: int) -> None:
         del buf[key]
 
 
-#: A layer node takes iteration ``k`` of the solve it works on only for ``k`` in
-#: ``[s.k - 1, s.k + ITERATION_WINDOW]`` (the ring never runs further ahead); an early message of a
-#: solve whose request has not arrived yet only for ``k <= ITERATION_WINDOW``.
-ITERATION_WINDOW = 2
-#: A solve with no new iteration for this long is abandoned when another request waits for it.
-ABANDON_AFTER_S = 5.0
-SEEN_IDS = 4096  # request ids remembered (the graph's and foreign ones apart), to refuse duplicates and replays
-#: With a graph id, the solve ids up to this many beyond the graph's latest are the graph's (its
-#: plant counts them up by one): a foreign request there could collide with a solve of the graph's
-#: own (its protocol messages carry the id alone), so it is refused.
-OWN_IDS_AHEAD = 2**20
-
-
 class SolverNode:
-    """What the planner, tracker and dual nodes share: the solve in progress, its message
-    buffers (named in ``buffers``, keyed by ``(solve_id, iteration)``) and the SolveRequest
-    handling, which starts every layer from the same initial guess as ``solve_admm``.
+    """What the planner, tracker and dual nodes share: the solve in progress, its message buffers
+    (:attr:`refs`, :attr:`duals`, :attr:`trajs`, each keyed by ``(solve_id, iteration)``; a node
+    fills those it reads) and the SolveRequest handling, which starts every layer from the same
+    initial guess as ``solve_admm``.
 
-    Ordering without knowing who published a request (rclpy gives a subscription no publisher
-    gid): solve ids are not compared, so no id, however large, makes a later one stale. Whose a
-    request is comes first (the graph's own: ``SolveRequest.graph_id`` equal to the node's
-    ``graph_id`` parameter; every request, for a node without one), before any other rule: the
-    graph's and foreign requests have their ids apart, so a foreign request never burns an id
-    of the graph's, and a foreign id within :data:`OWN_IDS_AHEAD` of the graph's latest is
-    refused. A request whose id was seen already (among its kind) is a duplicate (ignored). One
-    solve runs at a time; a request that comes while one runs waits and starts when it ends (the
-    latest waiting request wins: a flood is coalesced); a solve without progress for
-    :data:`ABANDON_AFTER_S` while a request waits is abandoned. The graph's own requests come
-    first: one preempts a solve of a foreign request at once, and a foreign request neither
-    displaces a waiting own one nor abandons an own solve. Protocol messages are buffered only
-    for the solve in progress within its iteration window, or as early messages of a solve not
-    yet requested (bounded).
-
-    A ``cancel`` request (the graph's own only) ends the solve of its id at once, or drops it from
-    waiting: no final Dual follows (the plant canceled or aborted its goal). While the node is not
-    ``serving`` (a managed node that is inactive: ``lca-ros launch --serve``) it refuses every request
-    and ends the solve under way."""
+    Which request starts, waits, preempts or is refused, and which protocol messages are taken, is
+    the pure :class:`~.arbiter.RequestArbiter`'s (:attr:`arbiter`; the policy is its module's
+    docstring); the node asks it and does what it answers: starts a solve, ends one (preempted,
+    canceled, abandoned or no longer serving) or logs a rejection."""
 
     role = ""  # the node's role (planner, tracker, dual): which settings it declares
-    buffers: tuple[str, ...] = ()
     first_iteration = 0  # the iteration whose input the node waits for first
 
     def __init__(self, spec, cache: "ProblemCache", node) -> None:
         self.spec, self.cache, self.node = spec, cache, node
         self.params = declare(node, self.role, spec.options)  # its ROS parameters (graph_id, its options)
         self.solve: SolveState | None = None
-        self.waiting = None  # the latest SolveRequest that came while a solve was running
-        self.seen: dict[int, None] = {}  # the graph's request ids seen, oldest first (bounded)
-        self.seen_foreign: dict[int, None] = {}  # foreign request ids seen (bounded)
-        self.own_latest = 0  # the graph's latest request id
         self.graph_id = int(self.params["graph_id"])
-        self.serving = True  # a managed node between activate and deactivate (always, unmanaged)
-        for name in self.buffers:
-            setattr(self, name, {})
+        self.arbiter = RequestArbiter(self.graph_id)
+        self.refs: dict = {}  # Reference(s, k) -> the node's parse of it (tracker, dual)
+        self.duals: dict = {}  # Dual(s, k) -> the node's parse of it (planner, tracker)
+        self.trajs: dict = {}  # Trajectory(s, k) -> (x, u, msg) (planner, dual)
         node.create_timer(0.5, self.abandon_stalled)
+
+    @property
+    def waiting(self):
+        """The SolveRequest that waits for the solve in progress (None: none)."""
+        w = self.arbiter.waiting
+        return None if w is None else w.payload
+
+    @property
+    def serving(self) -> bool:
+        """A managed node between activate and deactivate (always, unmanaged)."""
+        return self.arbiter.serving
 
     def health(self):
         """What ``/diagnostics`` says of the layer (:mod:`.health`): the solve under way, if any."""
@@ -162,77 +143,45 @@ class SolverNode:
     def running(self) -> bool:
         return self.solve is not None and self.solve.active
 
+    def under_way(self) -> Running | None:
+        """The solve in progress as the arbiter sees it (None: none)."""
+        s = self.solve
+        return Running(s.solve_id, s.own, s.k, s.progress_at) if self.running() else None
+
     def own(self, msg) -> bool:
         """Whether SolveRequest ``msg`` is this node's graph's (every request is, without a graph_id)."""
-        return self.graph_id == 0 or int(msg.graph_id) == self.graph_id
+        return self.arbiter.own(int(msg.graph_id))
 
     @guarded
     def on_request(self, msg) -> None:
-        """SolveRequest: start it now, or let it wait for the solve in progress (see the class)."""
-        if msg.cancel:
-            self.cancel(msg)
-            return
-        if not self.serving:
-            reject(self, msg, "inactive (a managed node that is not active)")
-            return
-        parse_request(msg, self.spec.problem)
-        sid, own = int(msg.solve_id), self.own(msg)
-        why = self.refused(sid, own)
-        if why is not None:
-            reject(self, msg, why)
-            return
-        seen = self.seen if own else self.seen_foreign
-        seen[sid] = None
-        while len(seen) > SEEN_IDS:
-            del seen[next(iter(seen))]
-        if own:
-            self.own_latest = max(self.own_latest, sid)
+        """SolveRequest: what the arbiter decides (see the class)."""
+        if not msg.cancel and self.serving:
+            parse_request(msg, self.spec.problem)
+        req = Request(int(msg.solve_id), int(msg.graph_id), bool(msg.cancel), msg)
+        d = self.arbiter.decide(req, self.under_way())
         s = self.solve
-        if not self.running():
+        if d.action == "reject":
+            reject(self, msg, d.reason)
+        elif d.action == "start":
             self.begin(msg)
-        elif own and not s.own:  # the graph's own request preempts a foreign solve at once
-            self.node.get_logger().info(f"preempted solve {s.solve_id} (not this graph's request) for solve {sid}")
-            self.waiting = msg
+        elif d.action == "preempt":
+            self.node.get_logger().info(f"preempted solve {s.solve_id} (not this graph's request) for solve "
+                                        f"{req.solve_id}")
             self.end(s)
-        elif own or self.waiting is None or not self.own(self.waiting):
-            self.waiting = msg  # the latest wins, but never a foreign request over an own one
-        else:
-            reject(self, msg, "not this graph's request, and one of its own waits")
-
-    def cancel(self, msg) -> None:
-        """SolveRequest(cancel): the graph's own solve ``msg.solve_id`` ends now (or stops waiting)."""
-        sid = int(msg.solve_id)
-        if not self.own(msg):
-            reject(self, msg, "a cancel that is not this graph's")
-            return
-        if self.waiting is not None and int(self.waiting.solve_id) == sid:
-            self.waiting = None
-        s = self.solve
-        if s is not None and s.active and s.solve_id == sid:
-            self.node.get_logger().info(f"canceled solve {sid} at iteration {s.k}")
+        elif d.action == "cancel":
+            self.node.get_logger().info(f"canceled solve {s.solve_id} at iteration {s.k}")
             self.end(s)
 
     def set_serving(self, serving: bool) -> None:
         """Activate (True) or deactivate (False) the node: inactive, it ends its solve and takes no request."""
-        self.serving = bool(serving)
-        if not serving:
-            self.waiting = None
-            if self.running():
-                self.node.get_logger().info(f"inactive: ended solve {self.solve.solve_id} at iteration {self.solve.k}")
-                self.end(self.solve)
-
-    def refused(self, sid: int, own: bool) -> str | None:
-        """Why a request of id ``sid`` (the graph's own or not) is refused before any ordering, or None."""
-        if own:
-            return "duplicate solve id" if sid in self.seen else None
-        if self.graph_id and sid <= self.own_latest + OWN_IDS_AHEAD:
-            return (f"not this graph's request, with an id the graph's own may take (up to "
-                    f"{self.own_latest + OWN_IDS_AHEAD})")
-        return "duplicate solve id (not this graph's request)" if sid in self.seen_foreign else None
+        self.arbiter.set_serving(serving)
+        if not serving and self.running():
+            self.node.get_logger().info(f"inactive: ended solve {self.solve.solve_id} at iteration {self.solve.k}")
+            self.end(self.solve)
 
     def was_requested(self, sid: int) -> bool:
         """Whether a request of id ``sid`` (the graph's or foreign) was seen."""
-        return sid in self.seen or sid in self.seen_foreign
+        return self.arbiter.was_requested(sid)
 
     def begin(self, msg) -> "SolveState":
         """Start the solve of SolveRequest ``msg`` and run what its buffered inputs allow."""
@@ -246,8 +195,7 @@ class SolverNode:
         self.solve = SolveState(sid, problem, x0, x, u, k=self.first_iteration, key=key, start=start,
                                 own=self.own(msg))
         self.solve.progress_at = time.monotonic()
-        for name in self.buffers:  # what is left of other solves that were requested is stale
-            buf = getattr(self, name)
+        for buf in (self.refs, self.duals, self.trajs):  # what is left of other solves that were requested is stale
             for k in [k for k in buf if k[0] != sid and self.was_requested(k[0])]:
                 del buf[k]
         self.started(self.solve, msg)
@@ -258,27 +206,23 @@ class SolverNode:
         self.advance()
 
     def end(self, s: "SolveState") -> None:
-        """Solve ``s`` is over (converged, finished or abandoned): start the waiting request."""
+        """Solve ``s`` is over (converged, finished, canceled or abandoned): start the waiting request."""
         s.active = False
-        if self.waiting is not None:
-            msg, self.waiting = self.waiting, None
-            self.begin(msg)
+        req = self.arbiter.take_waiting()
+        if req is not None:
+            self.begin(req.payload)
 
     def abandon_stalled(self) -> None:
+        """The arbiter's stall rule, on a timer: a solve without progress ends for the waiting request."""
         s = self.solve
-        if self.waiting is not None and s is not None and s.active and (self.own(self.waiting) or not s.own) \
-                and time.monotonic() - s.progress_at > ABANDON_AFTER_S:
+        if self.arbiter.abandon(self.under_way(), time.monotonic()):
             self.node.get_logger().warn(f"abandoned solve {s.solve_id} at iteration {s.k} (no input for "
                                         f"{ABANDON_AFTER_S:g} s) for solve {self.waiting.solve_id}")
             self.end(s)
 
     def accepts(self, solve_id: int, k: int) -> bool:
-        """Whether iteration ``k`` of solve ``solve_id`` may be buffered (see the class)."""
-        s = self.solve
-        if s is not None and s.active and solve_id == s.solve_id:
-            return s.k - 1 <= k <= s.k + ITERATION_WINDOW
-        pending = not self.was_requested(solve_id) or (self.waiting is not None and solve_id == self.waiting.solve_id)
-        return pending and 0 <= k <= ITERATION_WINDOW
+        """Whether iteration ``k`` of solve ``solve_id`` may be buffered (the arbiter's window)."""
+        return self.arbiter.window(solve_id, k, self.under_way()) is None
 
     @guarded
     def on_trajectory(self, msg) -> None:
@@ -286,34 +230,25 @@ class SolverNode:
         the dual republishes the final ``msg`` as the solution)."""
         x, u, _ = parse_trajectory(msg, self.spec.problem)
         if self.in_window(msg):
-            self.keep("trajs", msg, (x, u, msg))
+            self.keep(self.trajs, msg, (x, u, msg))
 
     def in_window(self, msg) -> bool:
         """:meth:`accepts` for a protocol message; a refused one is logged (rate limited)."""
-        if self.accepts(int(msg.solve_id), int(msg.iteration)):
-            return True
-        sid, s = int(msg.solve_id), self.solve
-        if s is not None and s.active and sid == s.solve_id:
-            why = f"iteration outside the window of solve {sid} (at iteration {s.k})"
-        elif self.was_requested(sid):
-            why = "stale (that solve is over or was superseded)"
-        else:
-            why = f"iteration beyond {ITERATION_WINDOW} of a solve not requested"
-        reject(self, msg, why)
-        return False
+        why = self.arbiter.window(int(msg.solve_id), int(msg.iteration), self.under_way())
+        if why is not None:
+            reject(self, msg, why)
+        return why is None
 
-    def keep(self, buffer: str, msg, value) -> None:
-        """Buffer one message's arrays, then run whatever iterations are now complete."""
+    def keep(self, buf: dict, msg, value) -> None:
+        """Buffer one message's arrays in ``buf`` (one of the node's buffers), then run whatever
+        iterations are now complete."""
         s = self.solve
         key = (int(msg.solve_id), int(msg.iteration))
-        if key in getattr(self, buffer):  # the first sample of an iteration wins
+        if key in buf:  # the first sample of an iteration wins
             reject(self, msg, "duplicate iteration")
             return
-        waiting = None if self.waiting is None else int(self.waiting.solve_id)
-        # entries of the solve under way and of the waiting request are kept; early messages of
-        # solves not requested (bounded) go first
-        buffer_put(getattr(self, buffer), key, value,
-                   keep=lambda key: (s is not None and key[0] == s.solve_id) or key[0] == waiting)
+        current = None if s is None else s.solve_id
+        buffer_put(buf, key, value, keep=lambda key: self.arbiter.keeps(key[0], current))
         k = None if s is None else s.k
         self.advance()
         if s is not None and s.k != k:

@@ -21,7 +21,7 @@ from ..core.admm import initial_guess, make_tracker, relaxed_track
 from ..core.dual import relax_at
 from ..graph.topics import TOPICS
 from .params import validator, with_params
-from .process import announce_ready
+from .process import announce_ready, ready_checks
 from .protocol import parse_dual, parse_reference, trajectory_msg
 from .rejections import guarded
 from .solver import ProblemCache, SolverNode
@@ -31,7 +31,6 @@ __all__ = ["TrackerNode"]
 
 class TrackerNode(SolverNode):
     role = "tracker"
-    buffers = ("refs", "duals")
     first_iteration = 1
 
     def __init__(self, spec, cache: ProblemCache, node) -> None:
@@ -45,10 +44,9 @@ class TrackerNode(SolverNode):
         self.sub_ref = node.subscription(TOPICS["reference"], self.on_reference)
         self.sub_dual = node.subscription(TOPICS["dual"], self.on_dual)
         self.warm_up()
-        announce_ready(node, self.pub_ready, [lambda: self.pub_traj.get_subscription_count() >= 2,
-                                                lambda: self.sub_ref.get_publisher_count() >= 1,
-                                                lambda: self.sub_dual.get_publisher_count() >= 1,
-                                                lambda: self.sub_req.get_publisher_count() >= 1], self.role)
+        entities = {"trajectory": self.pub_traj, "reference": self.sub_ref,
+                    "dual": self.sub_dual, "solve_request": self.sub_req}
+        announce_ready(node, self.pub_ready, ready_checks(node, self.role, entities), self.role)
 
     def tracker(self, key):
         """The tracker of goal ``key`` with the current ``tracker_iters`` / ``tracker_tol``."""
@@ -80,13 +78,13 @@ class TrackerNode(SolverNode):
     def on_reference(self, msg) -> None:
         ref = parse_reference(msg, self.spec.problem)
         if self.in_window(msg):
-            self.keep("refs", msg, ref)
+            self.keep(self.refs, msg, ref)
 
     @guarded
     def on_dual(self, msg) -> None:
         v, w = parse_dual(msg, self.spec.problem)
         if self.in_window(msg):
-            self.keep("duals", msg, (v, w, msg.converged or msg.finished))
+            self.keep(self.duals, msg, (v, w, msg.converged or msg.finished))
 
     def advance(self) -> None:
         """Track every reference whose dual has arrived (eq. 6b); ``s.k`` is the next iteration."""

@@ -22,7 +22,10 @@ Structure used here (all exact, no approximation):
 
 Otherwise one DPP-parametrized cvxpy problem is built at construction (parameters: ``rho/2``,
 the linear term ``-(2 Q_t g_t + rho y_t)``, and ``r_0 = C x0``) and re-solved with warm start on
-every :meth:`Planner.update` (default solver OSQP with polishing, CLARABEL fallback).
+every :meth:`Planner.update` (default solver OSQP with polishing; a call it fails falls back to
+CLARABEL, that call only: :data:`~.qp.QP_SOLVERS`). Which of these paths a planner takes is decided
+once, when it is built (:attr:`Planner.path`); the closed forms' eligibility is
+:func:`closed_form_bounds`, the fused loop's rule too.
 
 Obstacles, two exact methods:
 
@@ -37,8 +40,8 @@ Obstacles, two exact methods:
   rounded and the convex QP re-solved accurately ("polish"). ~0.8-1.3 s per update.
 """
 
-from .closed_form import axis_boxes, closed_form_r
+from .closed_form import axis_boxes, closed_form_bounds, closed_form_r
 from .qp import Plan, Planner
 from .sets import InfeasiblePlanError, big_m
 
-__all__ = ["InfeasiblePlanError", "Plan", "Planner", "axis_boxes", "big_m", "closed_form_r"]
+__all__ = ["InfeasiblePlanError", "Plan", "Planner", "axis_boxes", "big_m", "closed_form_bounds", "closed_form_r"]

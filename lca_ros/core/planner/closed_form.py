@@ -4,13 +4,16 @@ With no constraint on ``r`` at steps >= 1 the r-update (6a) is :func:`closed_for
 axis-aligned bounds and diagonal ``Q_t`` it separates per coordinate and its exact solution is
 that minimiser clipped to the per-step bounds of :func:`axis_boxes`. Array operations only:
 the fused loop traces them under ``jax.jit`` (``xp=jax.numpy``).
+
+Whether the r-update has a closed form is decided once, here (:func:`closed_form_bounds`), for
+both the layered planner (:class:`~.qp.Planner`) and the fused loop (:mod:`lca_ros.core.fused`).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["axis_boxes", "closed_form_r"]
+__all__ = ["axis_boxes", "closed_form_bounds", "closed_form_r", "step_sets"]
 
 
 def closed_form_r(Q, goal_ref, y, rho, r0, xp=np):
@@ -53,3 +56,28 @@ def axis_boxes(cons, Q, N: int, q: int):
                 else:
                     lo[t - 1, i] = max(lo[t - 1, i], bound / coef)
     return lo, hi
+
+
+def step_sets(problem):
+    """``[(constraint, its steps >= 1)]`` of the problem's state constraints that act past step 0
+    (``r_0 = C x0`` is pinned: a set at step 0 only is no constraint of the r-update)."""
+    cons = [(c, tuple(sorted(s for s in set(c.steps) if s >= 1))) for c in problem.state_constraints]
+    return [(c, s) for c, s in cons if s]
+
+
+def closed_form_bounds(problem):
+    """The closed-form eligibility rule: ``(lo, hi)``, each ``[N, q]`` for steps ``1..N``, of the
+    (clipped) closed-form r-update (``+-inf`` where unbounded; every bound infinite without a
+    state constraint), or None where the r-update needs a solver: obstacles, a constraint row that
+    is not an axis bound, a non-diagonal ``Q_t``, or crossing bounds (the solver then names the
+    infeasible sets)."""
+    N, q = problem.N, problem.q
+    if problem.obstacles:
+        return None
+    cons = step_sets(problem)
+    if not cons:
+        return np.full((N, q), -np.inf), np.full((N, q), np.inf)
+    box = axis_boxes(cons, np.asarray(problem.Q, dtype=float), N=N, q=q)
+    if box is None or not np.all(box[0] <= box[1]):
+        return None
+    return box

@@ -13,21 +13,24 @@ import numpy as np
 import scipy.sparse as sp
 
 from ..problem import Problem
-from .closed_form import axis_boxes, closed_form_r
+from .closed_form import closed_form_bounds, closed_form_r, step_sets
 from .sets import InfeasiblePlanError, big_m, diagnose, feasible, outside_faces
 
 __all__ = ["Plan", "Planner"]
 
 QP_SOLVER = "OSQP"
 # OSQP with solution polishing (an active-set refinement) is exact to ~1e-10 on the measured
-# problems and the fastest; unpolished or failed OSQP solves fall back to CLARABEL with tight
-# tolerances (CLARABEL's defaults leave ~1e-3 errors in r: the objective without its constant
-# is ~1e4 and the gap tolerance is relative).
+# problems and the fastest; a call whose OSQP solve fails, is unpolished or lands a hair outside a
+# face falls back to CLARABEL with tight tolerances, for that call only (CLARABEL's defaults leave
+# ~1e-3 errors in r: the objective without its constant is ~1e4 and the gap tolerance is relative).
 QP_OPTS = {
     "OSQP": dict(polish=True, eps_abs=1e-7, eps_rel=1e-7, max_iter=20000),
     "CLARABEL": dict(tol_gap_abs=1e-10, tol_gap_rel=1e-10, tol_feas=1e-10),
 }
 FALLBACK_QP_SOLVER = "CLARABEL"
+#: The fallback chain of the default planner: each call tries these in order and keeps the first
+#: accurate answer; the next call starts again at the first.
+QP_SOLVERS = (QP_SOLVER, FALLBACK_QP_SOLVER)
 MIQP_SOLVER = "SCIP"
 _OK = ("optimal",)
 # SCIP stopped at its gap limit reads "optimal_inaccurate" in cvxpy; its point is feasible and
@@ -52,7 +55,8 @@ class Planner:
     Parameters
     ----------
     problem: the OCP.
-    qp_solver: cvxpy solver for the convex case (default CLARABEL).
+    qp_solver: cvxpy solver for the convex case (default OSQP, polished); the chain a call goes
+        down is :attr:`qp_solvers`: this solver, then CLARABEL where it fails (that call only).
     miqp_solver: cvxpy solver for obstacles (default SCIP).
     tol: the largest constraint violation accepted on the output (default 1e-6).
     input_in_qp: put ``a`` in the cvxpy problem instead of the exact projection ``clip``.
@@ -62,6 +66,9 @@ class Planner:
     obstacle_method: ``"enumerate"`` (default: exact disjunctive form, one QP, see
         :meth:`_build_enumeration`) or ``"bigm"`` (the paper's MIQP with workspace big-M, SCIP,
         then a polishing QP with the binaries fixed).
+
+    The solve path (:attr:`path`: ``"closed_form"``, ``"qp"``, ``"enumerate"`` or ``"bigm"``) is
+    picked here, once, and every :meth:`update` takes it.
     """
 
     def __init__(
@@ -79,6 +86,7 @@ class Planner:
         self.N, self.q, self.m = problem.N, problem.q, problem.m
         self.tol = float(tol)
         self.qp_solver, self.miqp_solver = qp_solver, miqp_solver
+        self.qp_solvers = (qp_solver,) + tuple(x for x in (FALLBACK_QP_SOLVER,) if x != qp_solver)
         self.solver_opts = dict(solver_opts or {})
         self._C = np.asarray(problem.C, dtype=float)
         self._Q = np.asarray(problem.Q, dtype=float)
@@ -87,11 +95,7 @@ class Planner:
         box = problem.input_box
         self._lo = None if box is None else np.asarray(box.lower, dtype=float)
         self._hi = None if box is None else np.asarray(box.upper, dtype=float)
-        # state constraints at steps >= 1 only (r_0 is pinned)
-        self._cons = [
-            (c, tuple(sorted(s for s in set(c.steps) if s >= 1))) for c in problem.state_constraints
-        ]
-        self._cons = [(c, s) for c, s in self._cons if s]
+        self._cons = step_sets(problem)  # state constraints at steps >= 1 only (r_0 is pinned)
         self._obstacles = tuple(problem.obstacles)
         self._workspace = None
         if self._obstacles:
@@ -99,22 +103,26 @@ class Planner:
             self._workspace = (lo, hi)
         # [n_obstacles, 4] per-face big-M, derived from the workspace (see :func:`big_m`)
         self.big_M = np.array([big_m(ob, problem.workspace) for ob in self._obstacles]).reshape(-1, 4)
-        self.r_closed_form = not (self._cons or self._obstacles)
-        # axis-aligned bounds with diagonal weights: the r-update separates per coordinate and
-        # its exact solution is the unconstrained minimiser clipped to the bounds (no solver)
-        self._box = None if (self._obstacles or not exact_boxes) else axis_boxes(self._cons, self._Q, N=self.N,
-                                                                                 q=self.q)
-        if self._box is not None and np.all(self._box[0] <= self._box[1]):
-            self.r_closed_form = True
+        # the closed-form rule (the fused loop's too): with axis-aligned bounds and diagonal weights
+        # the r-update separates per coordinate and its exact solution is the unconstrained
+        # minimiser clipped to the bounds (no solver); exact_boxes=False keeps the solver for them
+        bounds = closed_form_bounds(problem)
+        self.r_closed_form = bounds is not None and (exact_boxes or not self._cons)
+        self._box = bounds if self.r_closed_form and self._cons else None
         self.input_in_qp = bool(input_in_qp and box is not None)
         self.closed_form = problem.planner_is_closed_form or (self.r_closed_form and not self.input_in_qp)
         if obstacle_method not in ("enumerate", "bigm"):
             raise ValueError(f"obstacle_method must be 'enumerate' or 'bigm', got {obstacle_method!r}")
         self.obstacle_method = obstacle_method if self._obstacles else None
+        self.path = "closed_form" if self.closed_form else (self.obstacle_method or "qp")
+        self._update = {"closed_form": self._closed_form, "qp": self._qp, "enumerate": self._enumerated,
+                        "bigm": self._big_m}[self.path]
         self.n_builds = 0
-        self.n_fallbacks = 0
+        self.n_fallbacks = 0  # calls that went past the first solver of their chain
+        self.last_solver: str | None = None  # the solver that answered the last call (None: no solver)
         self.prob = None
         self.polish_prob = None
+        self._copies: dict = {}  # (problem id, solver) -> the same cvxpy problem, compiled for that solver
         if not self.closed_form:
             self._build()
 
@@ -264,58 +272,104 @@ class Planner:
             if y_a.shape != (N, m):
                 raise ValueError(f"y_a has shape {y_a.shape}, expected {(N, m)}")
 
-        if self.closed_form:
-            r = closed_form_r(self._Q, self._g, y_r, rho, r0)
-            if self._box is not None:
-                r[1:] = np.clip(r[1:], self._box[0], self._box[1])
-            a = np.clip(y_a, self._lo, self._hi) if a_needed else None
-            self._verify(r, a, "closed_form")
-            return Plan(r, a, time.perf_counter() - t_start, "closed_form")
+        r, a, status = self._update(y_r, rho, y_a if a_needed else None, r0)
+        if a is None and a_needed:
+            a = np.clip(y_a, self._lo, self._hi)
+        self._verify(r, a, status)
+        return Plan(r, a, time.perf_counter() - t_start, status)
 
+    def _closed_form(self, y_r, rho, y_a, r0):
+        """Path ``closed_form``: :func:`closed_form_r`, clipped to the axis bounds where there are any."""
+        r = closed_form_r(self._Q, self._g, y_r, rho, r0)
+        if self._box is not None:
+            r[1:] = np.clip(r[1:], self._box[0], self._box[1])
+        self.last_solver = None
+        return r, None, "closed_form"
+
+    def _set_parameters(self, y_r, rho, y_a, r0) -> None:
         self._r0.value = r0
         self._rho_half.value = 0.5 * rho
         self._lin_r.value = -(self._Qg2 + rho * y_r[1:]).ravel()
         if self.input_in_qp:
             self._lin_a.value = -(rho * y_a).ravel()
-        if self.obstacle_method == "enumerate":
-            if not self._combo_feasible.any(axis=1).all():
-                raise InfeasiblePlanError(self.diagnose() or self._solver_failure("no feasible face"))
-            status = self._solve(self.prob, self.qp_solver)
-            if status not in _OK:
-                raise InfeasiblePlanError(self.diagnose() or self._solver_failure(status))
-            r = np.empty((N + 1, q))
-            r[0] = r0
-            cands = np.stack([np.asarray(R.value, dtype=float) for R in self._R], axis=1)  # [N, c, q]
-            d = cands - self._g[1:, None, :]
-            e = cands - y_r[1:, None, :]
-            cost = np.einsum("tci,tij,tcj->tc", d, self._Q[1:], d) + 0.5 * rho * np.sum(e * e, axis=2)
-            cost = np.where(self._combo_feasible, cost, np.inf)
-            r[1:] = cands[np.arange(N), np.argmin(cost, axis=1)]
-        else:
-            status = self._solve(self.prob, self.miqp_solver if self._obstacles else self.qp_solver)
-            if self._obstacles and status in _MIQP_OK:
-                for b, bf in zip(self._b, self._b_fixed):
-                    bf.value = np.clip(np.round(b.value), 0.0, 1.0)
-                status = self._solve(self.polish_prob, self.qp_solver)
-            if status not in _OK:
-                raise InfeasiblePlanError(self.diagnose() or self._solver_failure(status))
+
+    def _answer(self, r0, status):
+        """``(r, a, status)`` from the solved cvxpy problem (``a`` None: the caller's clip)."""
+        r = np.array(self._r.value, dtype=float)
+        r[0] = r0
+        return r, (np.array(self._a.value, dtype=float) if self.input_in_qp else None), status
+
+    def _qp(self, y_r, rho, y_a, r0):
+        """Path ``qp``: the convex QP, down the solver chain until an answer is accurate (an
+        "optimal" first-order solution a hair outside a face is not)."""
+        self._set_parameters(y_r, rho, y_a, r0)
+
+        def accurate():
             r = np.array(self._r.value, dtype=float)
             r[0] = r0
-            if not self._obstacles and self.qp_solver != FALLBACK_QP_SOLVER and self._violates(r):
-                # an "optimal" first-order solution a hair outside a face: re-solve accurately
+            return not self._violates(r)
+
+        status = self._solve_qp(self.prob, accurate)
+        if status not in _OK:
+            raise InfeasiblePlanError(self.diagnose() or self._solver_failure(status))
+        return self._answer(r0, status)
+
+    def _enumerated(self, y_r, rho, y_a, r0):
+        """Path ``enumerate``: one QP over every feasible face choice, the cheapest per step."""
+        N, q = self.N, self.q
+        if not self._combo_feasible.any(axis=1).all():
+            raise InfeasiblePlanError(self.diagnose() or self._solver_failure("no feasible face"))
+        self._set_parameters(y_r, rho, y_a, r0)
+        status = self._solve_qp(self.prob)
+        if status not in _OK:
+            raise InfeasiblePlanError(self.diagnose() or self._solver_failure(status))
+        r = np.empty((N + 1, q))
+        r[0] = r0
+        cands = np.stack([np.asarray(R.value, dtype=float) for R in self._R], axis=1)  # [N, c, q]
+        d = cands - self._g[1:, None, :]
+        e = cands - y_r[1:, None, :]
+        cost = np.einsum("tci,tij,tcj->tc", d, self._Q[1:], d) + 0.5 * rho * np.sum(e * e, axis=2)
+        cost = np.where(self._combo_feasible, cost, np.inf)
+        r[1:] = cands[np.arange(N), np.argmin(cost, axis=1)]
+        return r, (np.array(self._a.value, dtype=float) if self.input_in_qp else None), status
+
+    def _big_m(self, y_r, rho, y_a, r0):
+        """Path ``bigm``: the MIQP (SCIP), then the QP with its binaries fixed (the chain)."""
+        self._set_parameters(y_r, rho, y_a, r0)
+        status = self._solve(self.prob, self.miqp_solver)
+        if status in _MIQP_OK:
+            for b, bf in zip(self._b, self._b_fixed):
+                bf.value = np.clip(np.round(b.value), 0.0, 1.0)
+            status = self._solve_qp(self.polish_prob)
+        if status not in _OK:
+            raise InfeasiblePlanError(self.diagnose() or self._solver_failure(status))
+        return self._answer(r0, status)
+
+    def _solve_qp(self, prob, accurate=None) -> str:
+        """``prob`` down :attr:`qp_solvers`: the first status that is optimal (and ``accurate()``,
+        where given) ends the call; the next call starts at the first solver again. Each solver
+        has its own copy of the problem (the same variables and parameters), so a fallback does
+        not make cvxpy compile the problem again for the other solver on the next call."""
+        status = "no solver"
+        for i, solver in enumerate(self.qp_solvers):
+            if i == 1:
                 self.n_fallbacks += 1
-                self.qp_solver = FALLBACK_QP_SOLVER
-                status = self._solve(self.prob, FALLBACK_QP_SOLVER)
-                if status not in _OK:
-                    raise InfeasiblePlanError(self.diagnose() or self._solver_failure(status))
-                r = np.array(self._r.value, dtype=float)
-                r[0] = r0
-        if self.input_in_qp:
-            a = np.array(self._a.value, dtype=float)
-        else:
-            a = np.clip(y_a, self._lo, self._hi) if a_needed else None
-        self._verify(r, a, status)
-        return Plan(r, a, time.perf_counter() - t_start, status)
+            status = self._solve(self._for(prob, solver, i), solver)
+            self.last_solver = solver
+            if status in _OK and (accurate is None or accurate()):
+                return status
+        return status
+
+    def _for(self, prob, solver: str, i: int):
+        """``prob`` itself for the first solver, a copy compiled for ``solver`` for a later one."""
+        if i == 0:
+            return prob
+        import cvxpy as cp  # noqa: PLC0415  (cvxpy only where the r-update needs a solver: never on the batched path)
+
+        key = (id(prob), solver)
+        if key not in self._copies:
+            self._copies[key] = cp.Problem(prob.objective, prob.constraints)
+        return self._copies[key]
 
     def _solve(self, prob, solver: str) -> str:
         import cvxpy as cp  # noqa: PLC0415  (cvxpy only where the r-update needs a solver: never on the batched path)
@@ -337,16 +391,10 @@ class Planner:
             info = getattr(prob.solver_stats.extra_stats, "info", None)
             if getattr(info, "status_polish", 1) != 1:  # polish failed: not accurate enough
                 status = "unpolished"
-        if status not in _OK and solver == "OSQP" and solver != FALLBACK_QP_SOLVER:
-            # stay on the fallback: cvxpy keeps the compiled problem of one solver only, so
-            # alternating would re-canonicalise the problem on every update
-            self.n_fallbacks += 1
-            self.qp_solver = FALLBACK_QP_SOLVER
-            return self._solve(prob, FALLBACK_QP_SOLVER)
         return status
 
     def _solver_failure(self, status: str) -> str:
-        solver = self.miqp_solver if self._obstacles else self.qp_solver
+        solver = self.miqp_solver if self.path == "bigm" else " then ".join(self.qp_solvers)
         return (
             f"{self.problem.name}: planner solver {solver} failed ({status}) although every step's "
             f"constraint set is non-empty"

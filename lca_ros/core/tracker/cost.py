@@ -26,6 +26,7 @@ from typing import Union
 
 import numpy as np
 
+from ..dual import tracker_costs
 from ..problem import Problem
 
 __all__ = ["admm_tracking_cost", "ILQRGains", "LinearGains", "objective_cost", "TrackingCost", "TrackResult"]
@@ -61,18 +62,10 @@ def admm_tracking_cost(
     a: np.ndarray | None = None,
     w: np.ndarray | None = None,
 ) -> TrackingCost:
-    """The (x, u)-update's cost, eq. (6b) (with eqs. 21-22), in tracking form."""
-    N, q, m = problem.N, problem.q, problem.m
-    W = np.broadcast_to(0.5 * rho * np.eye(q), (N + 1, q, q))
-    y = np.asarray(r, dtype=float) - np.asarray(v, dtype=float)
-    R = np.asarray(problem.R, dtype=float)
-    base = np.broadcast_to(R @ problem.u_ref, (N, m))
-    if a is None:
-        S, rhs = R, base
-    else:
-        S = R + 0.5 * rho * np.eye(m)
-        rhs = base + 0.5 * rho * (np.asarray(a, dtype=float) - np.asarray(w, dtype=float))
-    c = np.linalg.solve(S, rhs.T).T
+    """The (x, u)-update's cost, eq. (6b) (with eqs. 21-22), in tracking form
+    (:func:`~lca_ros.core.dual.tracker_costs`, the fused loop's arithmetic too)."""
+    f = lambda x: None if x is None else np.asarray(x, dtype=float)  # noqa: E731
+    W, y, S, c = tracker_costs(rho, f(r), f(v), f(problem.R), f(problem.u_ref), problem.N, f(a), f(w))
     return TrackingCost(W=np.array(W), y=y, S=np.array(S), c=np.array(c), **_free(problem))
 
 
