@@ -1,5 +1,5 @@
-"""The graph commands of ``lca-ros``: ``run``, ``launch`` (``--serve``), ``manage``, ``topic list|echo|hz``,
-``node list|info``, ``param list|get|set|dump``.
+"""The graph commands of ``lca-ros``: ``run``, ``launch`` (``--serve``), ``graphs``, ``manage``,
+``topic list|echo|hz``, ``node list|info``, ``param list|get|set|dump``.
 
 Exit codes as ``lca-ros solve``: 0 converged, 3 not converged, 2 bad input, 1 a node failed.
 """
@@ -237,7 +237,7 @@ def cmd_param(args) -> int:
 
 
 def add_commands(sub) -> None:
-    """Add ``run``, ``launch``, ``topic``, ``node`` to the ``lca-ros`` sub-parsers."""
+    """Add ``run``, ``launch``, ``graphs``, ``manage``, ``topic``, ``node``, ``param`` to ``lca-ros``'s sub-parsers."""
     from ..graph.topics import NAMESPACE, NODES, ROBOT  # noqa: PLC0415  (a command loads what it runs)
 
     node_params = ("--set also takes the node settings: the plant's (plant_rate_hz, mpc_every, noise_std, ...) and "

@@ -81,10 +81,14 @@ def ready_checks(node, role: str, entities: dict) -> list:
     each topic it writes, a reader of each graph role that reads it is on the graph (a node of that
     role by :func:`role_nodes`) and the writer has matched at least that many readers; for each
     topic it reads, a writer has matched. ``entities``: the node's publisher or subscription of
-    each such topic, by its table key (a missing one is a programming error: KeyError now)."""
+    each such topic, by its table key; ``None`` for a topic the node has none of in its mode (the
+    plant reads ``dual`` only while serving), which is then not awaited. A key missing altogether is
+    a programming error (KeyError)."""
     checks = []
     for topic, side, roles in awaited(role):
         entity = entities[topic.name]
+        if entity is None:
+            continue
         if side == "writers":
             checks.append(lambda e=entity: e.get_publisher_count() >= 1)
             continue

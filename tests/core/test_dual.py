@@ -144,3 +144,57 @@ def test_spectral_layer_updates_every_t_f_iterations_and_rescales_the_duals():
 def test_bad_rho_rule_raises():
     with pytest.raises(ValueError, match="rho_rule"):
         make_layer(np.zeros((2, 1)), None, 1.0, np.zeros((2, 1)), rho_rule="magic")
+
+
+# ---- the iteration's other pure steps (issue 30, item 3) ------------------------------------
+def test_the_stop_rules_in_their_order():
+    from lca_ros.core.dual import continues, finished, past_deadline
+
+    assert continues(1, 5, False, False, False) and not finished(1, 5, False, False, False)
+    assert not continues(5, 5, False, False, False) and finished(5, 5, False, False, False)  # max_iters
+    assert not continues(2, 5, True, False, False) and not finished(2, 5, False, False, False)  # converged
+    for flags in ((True, False, False), (False, True, False), (False, False, True)):  # stalled, non-finite, late
+        assert finished(2, 5, *flags) and not continues(2, 5, False, *flags)
+    assert not past_deadline(10.0, 9.0, None)  # no deadline
+    assert not past_deadline(10.0, 9.0, 11.5) and past_deadline(10.0, 9.0, 10.5)  # one more 1 s iteration
+
+
+def test_the_stop_rules_and_the_oracle_count_trace_under_jax():
+    import jax
+    import jax.numpy as jnp
+
+    from lca_ros.core.dual import continues, oracle_count
+
+    f = jax.jit(lambda k, c, s, b: continues(k, 5, c, s, b, xp=jnp))
+    cases = [(1, False, False, False), (5, False, False, False), (2, True, False, False), (2, False, True, False)]
+    for k, c, s, b in cases:
+        assert bool(f(k, c, s, b)) == bool(continues(k, 5, c, s, b))
+    assert int(jax.jit(oracle_count)(jnp.int32(7), jnp.int32(3))) == oracle_count(7, 3) == 11
+
+
+@pytest.mark.parametrize("with_a", [False, True])
+def test_tracker_costs_are_eq_6b_and_the_same_on_numpy_and_jax(with_a):
+    import jax.numpy as jnp
+
+    import lca_ros._jax  # noqa: F401  (float64 before any tracing)
+    from lca_ros.core.dual import planner_input, tracker_costs
+
+    rng = np.random.default_rng(1)
+    N, q, m, rho = 4, 2, 3, 2.5
+    h, v = rng.standard_normal((N + 1, q)), rng.standard_normal((N + 1, q))
+    A = rng.standard_normal((m, m))
+    R, u_ref = A @ A.T + np.eye(m), rng.standard_normal(m)
+    h_a, w = (rng.standard_normal((N, m)), rng.standard_normal((N, m))) if with_a else (None, None)
+    W, y, S, c = tracker_costs(rho, h, v, R, u_ref, N, h_a, w)
+    np.testing.assert_array_equal(W, np.broadcast_to(rho / 2 * np.eye(q), (N + 1, q, q)))
+    np.testing.assert_array_equal(y, h - v)
+    np.testing.assert_array_equal(S, R + (rho / 2 * np.eye(m) if with_a else 0.0))
+    want = R @ u_ref + (rho / 2 * (h_a - w) if with_a else 0.0)  # S c_t = R u_ref (+ rho/2 (h_a - w)): eq. (6b)
+    np.testing.assert_allclose(c @ S.T, np.broadcast_to(want, (N, m)), atol=1e-12)
+    j = tracker_costs(rho, jnp.asarray(h), jnp.asarray(v), jnp.asarray(R), jnp.asarray(u_ref), N,
+                      None if h_a is None else jnp.asarray(h_a), None if w is None else jnp.asarray(w), xp=jnp)
+    for a, b in zip((W, y, S, c), j):
+        np.testing.assert_allclose(np.asarray(b), a, rtol=1e-13, atol=1e-15)
+    y_r, y_a = planner_input(h, v, h_a, w)
+    np.testing.assert_array_equal(y_r, h + v)
+    assert (y_a is None) == (not with_a) and (y_a is None or np.array_equal(y_a, h_a + w))

@@ -302,3 +302,48 @@ def test_axis_bounds_are_solved_exactly_without_a_solver(full_order):
     np.testing.assert_allclose(a.r, b.r, atol=1e-6)
     np.testing.assert_allclose(a.a, b.a, atol=1e-9)
     assert max(fast.violation(a.r, a.a).values()) <= 0.0
+
+
+# ---- the solve path and the solver chain (issue 30, item 5) ---------------------------------
+def test_the_solve_path_is_picked_once_by_the_closed_form_rule_the_fused_loop_shares():
+    from lca_ros.core.fused import eligible
+    from lca_ros.core.planner import closed_form_bounds
+
+    slanted = AffineConstraint(np.array([[1.0, 1.0]]), np.array([4.0]), tuple(range(1, N + 1)), "slanted")
+    cases = {"closed_form": [unicycle(), unicycle(state_constraints=corridor(2))],
+             "qp": [unicycle(state_constraints=(slanted,))],
+             "enumerate": [unicycle(obstacles=(OBSTACLE,), workspace=WORKSPACE)]}
+    for path, problems in cases.items():
+        for p in problems:
+            planner = Planner(p)
+            assert planner.path == path
+            assert (closed_form_bounds(p) is not None) == (path == "closed_form") == eligible(p)
+    assert Planner(unicycle(state_constraints=corridor(2)), exact_boxes=False).path == "qp"
+    assert Planner(unicycle(obstacles=(OBSTACLE,), workspace=WORKSPACE), obstacle_method="bigm").path == "bigm"
+
+
+def test_a_failed_solve_falls_back_for_that_call_only():
+    """The chain OSQP -> CLARABEL is not sticky: the call after a fallback tries OSQP first again
+    (and each solver keeps its own compiled copy of the problem)."""
+    p = unicycle(state_constraints=corridor(2))
+    planner = Planner(p, exact_boxes=False)
+    assert planner.qp_solvers == ("OSQP", "CLARABEL")
+    real, tried = planner._solve, []
+
+    def fail_osqp_once(prob, solver):
+        tried.append(solver)
+        if solver == "OSQP" and tried.count("OSQP") == 1:
+            return "solver_error: forced"
+        return real(prob, solver)
+
+    planner._solve = fail_osqp_once
+    rng = np.random.default_rng(5)
+    ys = [straight_y(p, rng, 0.2) for _ in range(3)]
+    plans = [planner.update(y, RHO) for y in ys]
+    assert tried == ["OSQP", "CLARABEL", "OSQP", "OSQP"]
+    assert planner.n_fallbacks == 1 and planner.last_solver == "OSQP" and planner.qp_solver == "OSQP"
+    assert planner.n_builds == 1 and len(planner._copies) == 1
+    exact = Planner(p)  # axis bounds: the clipped closed form is the exact r-update
+    for i, (y, plan) in enumerate(zip(ys, plans)):  # each call's answer is the r-update's, whichever solver gave it
+        # (polished OSQP to ~1e-12 here; CLARABEL at QP_OPTS's tolerances to ~1e-6)
+        np.testing.assert_allclose(plan.r, exact.update(y, RHO).r, atol=1e-5 if i == 0 else 1e-9, rtol=0)
