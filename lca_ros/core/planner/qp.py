@@ -56,7 +56,8 @@ class Planner:
     ----------
     problem: the OCP.
     qp_solver: cvxpy solver for the convex case (default OSQP, polished); the chain a call goes
-        down is :attr:`qp_solvers`: this solver, then CLARABEL where it fails (that call only).
+        down is :attr:`qp_solvers`: this solver, then the rest of :data:`QP_SOLVERS` (CLARABEL)
+        where it fails (that call only).
     miqp_solver: cvxpy solver for obstacles (default SCIP).
     tol: the largest constraint violation accepted on the output (default 1e-6).
     input_in_qp: put ``a`` in the cvxpy problem instead of the exact projection ``clip``.
@@ -86,7 +87,7 @@ class Planner:
         self.N, self.q, self.m = problem.N, problem.q, problem.m
         self.tol = float(tol)
         self.qp_solver, self.miqp_solver = qp_solver, miqp_solver
-        self.qp_solvers = (qp_solver,) + tuple(x for x in (FALLBACK_QP_SOLVER,) if x != qp_solver)
+        self.qp_solvers = (qp_solver,) + tuple(x for x in QP_SOLVERS[1:] if x != qp_solver)
         self.solver_opts = dict(solver_opts or {})
         self._C = np.asarray(problem.C, dtype=float)
         self._Q = np.asarray(problem.Q, dtype=float)
