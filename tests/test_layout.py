@@ -27,7 +27,8 @@ ALLOWED = {
     "scenarios": {"core", "systems"},
     "graph": set(),
     "api": {"core", "systems", "scenarios", "graph", "nodes", "viz"},  # viz: the launcher's Foxglove bridge
-    "nodes": {"core", "systems", "api", "graph", "scenarios", "viz"},  # viz: the planner's markers
+    "nodes": {"core", "systems", "api", "graph", "scenarios", "viz", "mujoco"},  # viz: the planner's markers
+    "mujoco": {"core", "systems"},  # MuJoCo as the plant and the robot (imported only where they run it)
     "experiments": {"core", "systems", "scenarios", "api", "graph", "nodes", "client"},  # client: serving rows
     "faults": {"core", "systems", "scenarios", "api", "graph", "nodes", "experiments", "client"},
     "viz": {"core", "systems", "scenarios", "api", "graph", "nodes"},
@@ -132,9 +133,20 @@ def test_folder_imports_what_it_may(name):
     allowed = ALLOWED[own] | {own}
     bad = sorted(m for m in GRAPH[name] if m.startswith("lca_ros.") and folder(m) not in allowed)
     assert not bad, f"{name} ({own}/) imports {bad}; {own}/ may import {sorted(ALLOWED[own])}"
-    if own in ("core", "systems", "scenarios", "api", "_jax"):
+    if own in ("core", "systems", "scenarios", "api", "_jax", "mujoco"):
         assert not GRAPH[name] & set(MIDDLEWARE) or name == "lca_ros.api.launcher", \
             f"{name} imports middleware {sorted(GRAPH[name] & set(MIDDLEWARE))}"
+
+
+def test_the_core_never_imports_mujoco():
+    """MuJoCo is the plant's and the robot's (lca_ros/mujoco/), never the core's, not even lazily."""
+    for name, path in MODULES.items():
+        if folder(name) != "core":
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            names = [a.name for a in node.names] if isinstance(node, ast.Import) else \
+                [node.module or ""] if isinstance(node, ast.ImportFrom) and not node.level else []
+            assert not [n for n in names if n.split(".")[0] == "mujoco"], f"{name}:{node.lineno} imports mujoco"
 
 
 def test_nothing_imports_the_cli():

@@ -34,6 +34,19 @@ class RobotSettings:
                                       "stops, commands still taken (a sensor fault; 0: never)", "[0, 1e6]",
                                       owner="robot", read_only=True)
 
+    robot_sim: str = setting("kinematic", "stand-in robot: what it is, the kinematic unicycle or a differential-drive "
+                             "base on MuJoCo (robot_model; docs/robot.md)", choices=("kinematic", "mujoco"),
+                             owner="robot", read_only=True)
+    robot_model: str = setting("diffdrive.xml", "stand-in robot, robot_sim=mujoco: the base's MJCF file (a bare name: "
+                               "sim/models/NAME)", owner="robot", read_only=True)
+    robot_odom_source: str = setting("truth", "stand-in robot, robot_sim=mujoco: its odometry, the chassis' true pose "
+                                     "or dead reckoning from the wheels' joint angles (drifts when they slip)",
+                                     choices=("truth", "encoders"), owner="robot", read_only=True)
+    robot_wheel_friction: float = setting(0.0, "stand-in robot, robot_sim=mujoco: the tires' and the floor's sliding "
+                                          "friction (0: the model's)", "[0, 10]", owner="robot", read_only=True)
+    robot_torque_limit: float = setting(0.0, "stand-in robot, robot_sim=mujoco: each wheel motor's torque limit, N m "
+                                        "(0: the model's)", "[0, 1e6]", owner="robot", read_only=True)
+
     def __post_init__(self):
         for name, s in settings_of(self).items():
             object.__setattr__(self, name, check_value(s, getattr(self, name)))

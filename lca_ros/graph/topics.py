@@ -127,6 +127,8 @@ TOPICS = {t.name: t for t in (
           "to the input limits; a zero Twist on every stop"),
     Topic("/odom", "nav_msgs/msg/Odometry", "plant_interface=robot: the robot's pose, the state the plant executes "
           "from (read best effort: sensor-data writers match)", QOS_SENSOR, QOS_SENSOR),
+    Topic("/joint_states", "sensor_msgs/msg/JointState", "the stand-in robot on MuJoCo (robot_sim=mujoco): its "
+          "wheels' angles, speeds and motor torques, with each odometry"),
     Topic("/goal_pose", "geometry_msgs/msg/PoseStamped", "RViz's 2D Goal Pose: a goal as on goal (in the odometry's "
           "frame with plant_interface=robot)"),
 )}

@@ -18,6 +18,15 @@ the latest odometry is repeated at 10 Hz (a sign of life, and a repair of a lost
 takes an odometry only once by its stamp). Without noise the closed loop through it is the
 built-in plant's.
 
+``robot_sim: mujoco``: a differential-drive base on MuJoCo (:mod:`lca_ros.mujoco.base`, the model
+``robot_model``) instead: each step sets its wheels' target speeds from the command and runs its
+physics over the step (lockstep: dt; real time: ``1 / robot_rate_hz``); its odometry is the
+chassis' pose and twist (``robot_odom_source: truth``) or the wheels' dead reckoning
+(``encoders``), and it publishes the wheels' ``sensor_msgs/JointState`` on ``/joint_states``
+with each odometry. Real time, a step that begins more than half a period after its time (the
+one before it ran long, or the executor was late) is an overrun: counted, the first one logged,
+the count and the worst lateness in the exit line (with the physics' real-time factor).
+
 ``robot_odom_fault`` injects a sensor fault: its odometry stops that many seconds after the first
 command, while it still takes commands. It logs each stop (a zero command after motion) and, at
 exit, the commands it got and the largest.
@@ -26,6 +35,7 @@ exit, the commands it got and the largest.
 from __future__ import annotations
 
 import collections
+import time
 
 import numpy as np
 
@@ -33,6 +43,7 @@ from ..core.plant import ProcessNoise, make_step
 from ..core.robot import RobotSettings, check_robot_problem, robot_step, yaw_quaternion
 from ..graph.topics import BASE_FRAME, FRAME, ROBOT, TOPICS
 from ..scenarios import plant_settings
+from ..scenarios.data import sim_dir
 from .params import declare
 
 __all__ = ["RobotNode"]
@@ -49,11 +60,15 @@ class RobotNode:
         self.s = RobotSettings(**declare(node, self.role, RobotSettings()))
         plant = plant_settings({k: node.override(k) for k in _PLANT_KEYS if node.override(k) is not None})
         self.dt = float(p.dt) if self.s.robot_lockstep else 1.0 / self.s.robot_rate_hz
-        self.step_fn = make_step(p, plant.plant_integrator, plant.plant_substeps, plant.mismatch) \
-            if self.s.robot_lockstep else robot_step(p, self.dt, plant.plant_substeps)
-        self.noise = ProcessNoise(p, False, self.s.robot_noise_std, np.random.default_rng(self.s.robot_noise_seed))
         self.x = np.asarray(p.x0, dtype=float)
-        self.step_fn(self.x, np.zeros(2))  # compile
+        self.base = self.mujoco_base() if self.s.robot_sim == "mujoco" else None
+        if self.base is None:
+            self.step_fn = make_step(p, plant.plant_integrator, plant.plant_substeps, plant.mismatch) \
+                if self.s.robot_lockstep else robot_step(p, self.dt, plant.plant_substeps)
+            self.noise = ProcessNoise(p, False, self.s.robot_noise_std, np.random.default_rng(self.s.robot_noise_seed))
+            self.step_fn(self.x, np.zeros(2))  # compile
+        self.due = self.wall0 = None  # real time: when this step should begin; the wall clock at the first
+        self.overruns, self.worst_late = 0, 0.0
         self.cmd = np.zeros(2)  # the command applied now
         self.queue: collections.deque = collections.deque()  # (time it applies, command, its number), real time
         self.last_cmd = self.first_cmd = None  # arrival (node clock) of the last command, of the first
@@ -62,12 +77,37 @@ class RobotNode:
         self.max_abs = [0.0, 0.0]
         self.moving = False
         self.pub = node.publisher(TOPICS["/odom"])
+        self.joints_pub = node.publisher(TOPICS["/joint_states"]) if self.base is not None else None
         self.sub = node.subscription(TOPICS["/cmd_vel"], self.on_cmd)
         self.odom = self.odometry()
         node.create_timer(0.1 if self.s.robot_lockstep else self.dt, self.tick)
-        node.get_logger().info(f"robot at {self.x.tolist()} ({'lockstep' if self.s.robot_lockstep else 'real time'}"
-                               f", dt {self.dt:g} s, latency {self.s.robot_latency:g} s, "
-                               f"noise {self.s.robot_noise_std:g})")
+        sim = "kinematic" if self.base is None else (f"MuJoCo {self.base.path.name}: wheel radius "
+                                                     f"{self.base.radius:g} m, track {self.base.track:g} m, odometry "
+                                                     f"{self.s.robot_odom_source}")
+        mode = "lockstep" if self.s.robot_lockstep else "real time"
+        node.get_logger().info(f"robot at {self.x.tolist()} ({sim}; {mode}, dt {self.dt:g} s, latency "
+                               f"{self.s.robot_latency:g} s, noise {self.s.robot_noise_std:g})")
+
+    def mujoco_base(self):
+        """The MuJoCo base of ``robot_sim: mujoco`` (MuJoCo loads only here)."""
+        from ..mujoco.base import DiffDriveBase  # noqa: PLC0415  (MuJoCo only for a MuJoCo robot)
+
+        s = self.s
+        if s.robot_noise_std:
+            raise ValueError("robot_noise_std is the kinematic robot's (robot_sim=mujoco: its physics is the error)")
+        path = sim_dir() / "models" / s.robot_model if "/" not in s.robot_model else s.robot_model
+        base = DiffDriveBase(path, self.x, s.robot_wheel_friction or None, s.robot_torque_limit or None)
+        base.steps(self.dt)  # a whole number of its physics steps (ValueError otherwise)
+        for name, value, unit in (("robot_wheel_friction", s.robot_wheel_friction, ""),
+                                  ("robot_torque_limit", s.robot_torque_limit, " N m")):
+            if value:
+                self.node.get_logger().info(f"{name} {value:g}{unit} (the model's own value overridden)")
+        self.x = self.base_state(base)
+        return base
+
+    def base_state(self, base) -> np.ndarray:
+        """The MuJoCo base's state as its odometry reports it (``robot_odom_source``)."""
+        return base.encoders.pose.copy() if self.s.robot_odom_source == "encoders" else base.pose()
 
     def now(self) -> float:
         """The node's clock in seconds (ROS time: ``/clock`` under ``use_sim_time``)."""
@@ -97,10 +137,29 @@ class RobotNode:
         self.cmd = u
 
     def advance(self) -> None:
-        self.x = self.noise(self.step_fn(self.x, self.cmd))
+        if self.base is None:
+            self.x = self.noise(self.step_fn(self.x, self.cmd))
+        else:
+            self.base.command(*self.cmd)
+            self.base.step(self.dt)
+            self.x = self.base_state(self.base)
         self.steps += 1
         self.odom = self.odometry()
         self.publish()
+
+    def overrun(self, now: float) -> None:
+        """Real time: count this step as an overrun if it begins more than half a period after its time."""
+        if self.due is None:
+            self.due, self.wall0 = now, time.monotonic()
+        late = now - self.due
+        if late > self.dt / 2.0:
+            self.overruns += 1
+            self.worst_late = max(self.worst_late, late)
+            if self.overruns == 1:
+                self.node.get_logger().warn(f"overrun: step {self.steps + 1} began {late:.3g} s late (its period "
+                                            f"{self.dt:g} s); counting them")
+            self.due = now
+        self.due += self.dt
 
     def publish(self) -> None:
         fault = self.s.robot_odom_fault
@@ -110,12 +169,15 @@ class RobotNode:
                 self.node.get_logger().warn(f"odometry fault (robot_odom_fault {fault:g} s): no more odometry")
             return
         self.pub.publish(self.odom)
+        if self.joints_pub is not None:
+            self.joints_pub.publish(self.joint_state())
 
     def tick(self) -> None:
         if self.s.robot_lockstep:
             self.publish()  # the latest again (same stamp)
             return
         now = self.now()
+        self.overrun(now)
         while self.queue and self.queue[0][0] <= now:
             self.apply(*self.queue.popleft()[1:])
         timeout = self.s.robot_cmd_timeout
@@ -136,9 +198,30 @@ class RobotNode:
         pose.position.x, pose.position.y = float(self.x[0]), float(self.x[1])
         q = yaw_quaternion(float(self.x[2]))
         pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w = q
-        msg.twist.twist.linear.x, msg.twist.twist.angular.z = float(self.cmd[0]), float(self.cmd[1])
+        if self.base is None:
+            twist = self.cmd
+        else:
+            twist = self.base.twist() if self.s.robot_odom_source == "truth" else self.base.encoder_twist()
+        msg.twist.twist.linear.x, msg.twist.twist.angular.z = float(twist[0]), float(twist[1])
+        return msg
+
+    def joint_state(self):
+        """The MuJoCo base's wheels: names, angles (rad), speeds (rad/s), motor torques (N m); the odometry's stamp."""
+        msg = self.joints_pub.msg_type()
+        msg.header.stamp = self.odom.header.stamp
+        names, msg.position, msg.velocity, msg.effort = self.base.joint_state()
+        msg.name = list(names)
+        msg.position, msg.velocity, msg.effort = (list(map(float, a)) for a in (msg.position, msg.velocity, msg.effort))
         return msg
 
     def on_exit(self) -> None:
-        self.node.get_logger().info(f"robot done: {self.commands} commands, {self.steps} steps, max |v| "
-                                    f"{self.max_abs[0]:.6g}, max |omega| {self.max_abs[1]:.6g}, at {self.x.tolist()}")
+        where = self.x.tolist() if self.base is None else self.base.pose().tolist()  # (MuJoCo: the truth)
+        line = (f"robot done: {self.commands} commands, {self.steps} steps, max |v| {self.max_abs[0]:.6g}, max |omega| "
+                f"{self.max_abs[1]:.6g}, at {where}")
+        if self.base is not None and self.s.robot_odom_source == "encoders":
+            line += f"; its encoders said {self.x.tolist()}"
+        if self.wall0 is not None:
+            factor = self.steps * self.dt / max(time.monotonic() - self.wall0, 1e-9)
+            worst = f" (worst {self.worst_late:.3g} s late)" if self.overruns else ""
+            line += f"; {self.overruns} overrun(s) of the {self.dt:g} s step{worst}, real-time factor {factor:.3g}"
+        self.node.get_logger().info(line)

@@ -1,0 +1,96 @@
+"""The MuJoCo diff-drive base (lca_ros/mujoco/base.py, sim/models/diffdrive.xml), pure: no ROS.
+
+A commanded (v, omega) below the torque limit on flat ground is what the chassis does (v to 1 %
+once the motors have settled; the yaw rate to 3 %: turning in place scrubs the tires); the
+encoders' dead reckoning is the truth while the wheels roll (1 cm over 2 m) and drifts when they
+slip (low friction); a torque limit that binds caps the acceleration at what the limit allows
+(2 T / (r m)); a model without the names the base needs is refused, naming them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from lca_ros.mujoco import base
+from lca_ros.scenarios.data import sim_dir
+
+MODEL = sim_dir() / "models" / "diffdrive.xml"
+
+
+def test_the_kinematics_come_from_the_model():
+    b = base.DiffDriveBase(MODEL)
+    assert b.radius == pytest.approx(0.05) and b.track == pytest.approx(0.25)
+    w_l, w_r = base.wheel_speeds(1.0, 2.0, b.radius, b.track)
+    assert (w_l, w_r) == pytest.approx((15.0, 25.0))  # (v -+ omega b / 2) / r
+
+
+@pytest.mark.parametrize("cmd", [(0.5, 0.0), (0.8, 0.6), (0.0, -1.0)])
+def test_the_chassis_follows_a_command_below_the_torque_limit(cmd):
+    b = base.DiffDriveBase(MODEL, (0.3, -0.2, 1.0))
+    b.command(*cmd)
+    b.step(1.5)
+    v, w = b.twist()
+    assert v == pytest.approx(cmd[0], abs=0.01 * max(1.0, abs(cmd[0])))
+    assert w == pytest.approx(cmd[1], abs=0.03 * max(1.0, abs(cmd[1])))  # turning in place scrubs the tires: 2.6 %
+
+
+def _drift(friction=None, cmd=(1.0, 0.5), seconds=2.0):
+    b = base.DiffDriveBase(MODEL, (0.0, 0.0, 0.3), friction=friction)
+    b.command(*cmd)
+    b.step(seconds)
+    return b, b.encoders.pose - b.pose()
+
+
+def test_the_encoders_are_the_truth_while_the_wheels_roll_and_drift_when_they_slip():
+    b, e = _drift()
+    assert np.hypot(*b.pose()[:2]) > 1.5  # it went about 2 m
+    assert np.hypot(*e[:2]) < 0.01 and abs(e[2]) < 0.01
+    _, slip = _drift(friction=0.05)  # ice: the wheels spin up faster than the tires can push
+    assert np.hypot(*slip[:2]) > 0.3  # the encoders think it went much further than it did
+
+
+def test_a_binding_torque_limit_caps_the_acceleration():
+    limit = 0.1  # N m per wheel: 2 T / r = 4 N on a 4.65 kg base
+    b = base.DiffDriveBase(MODEL, torque_limit=limit)
+    mass = float(b.model.body_subtreemass[b.chassis])
+    b.command(2.0, 0.0)
+    b.step(0.5)
+    v, _ = b.twist()
+    assert np.allclose(np.abs(b.joint_state()[3]), limit)  # both motors at the limit
+    cap = 2 * limit / b.radius / mass  # m/s^2 (the wheels' own inertia takes a little of it)
+    assert 0.8 * cap * 0.5 < v <= cap * 0.5
+    free = base.DiffDriveBase(MODEL)  # the model's 0.4 N m: four times as fast
+    free.command(2.0, 0.0)
+    free.step(0.5)
+    assert free.twist()[0] > 3 * v
+
+
+def test_the_pose_starts_where_it_is_put():
+    b = base.DiffDriveBase(MODEL, (1.0, -2.0, -2.5))
+    np.testing.assert_allclose(b.pose(), [1.0, -2.0, -2.5], atol=1e-4)
+    np.testing.assert_allclose(b.encoders.pose, b.pose(), atol=0)
+
+
+def test_a_model_missing_or_without_the_names_is_refused_naming_them(tmp_path):
+    with pytest.raises(ValueError, match="no such file"):
+        base.DiffDriveBase(tmp_path / "nope.xml")
+    bad = tmp_path / "bad.xml"
+    bad.write_text(MODEL.read_text().replace('"right_wheel"', '"rw"').replace('name="left_motor"', 'name="lm"'))
+    with pytest.raises(ValueError, match=r"lacks joint 'right_wheel', actuator 'left_motor'"):
+        base.DiffDriveBase(bad)
+    bad.write_text("<mujoco><worldbody><geom type='nope'/></worldbody></mujoco>")
+    with pytest.raises(ValueError, match="does not load"):
+        base.DiffDriveBase(bad)
+    bad.write_text(MODEL.read_text().replace('<velocity name="left_motor"', '<motor name="left_motor"')
+                   .replace('kv="1" forcerange="-0.4 0.4"/>\n    <velocity name="right', 'forcerange="-1 1"/>\n    '
+                            '<velocity name="right'))
+    with pytest.raises(ValueError, match="'left_motor' is not a velocity actuator"):
+        base.DiffDriveBase(bad)
+
+
+def test_a_step_must_be_whole_physics_steps():
+    b = base.DiffDriveBase(MODEL)
+    assert b.steps(0.1) == 50
+    with pytest.raises(ValueError, match="not a whole number"):
+        b.steps(0.0031)
