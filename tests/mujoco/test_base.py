@@ -1,8 +1,8 @@
 """The MuJoCo diff-drive base (lca_ros/mujoco/base.py, sim/models/diffdrive.xml), pure: no ROS.
 
 A commanded (v, omega) below the torque limit on flat ground is what the chassis does (v to 1 %
-once the motors have settled; the yaw rate to 3 %: turning in place scrubs the tires); the
-encoders' dead reckoning is the truth while the wheels roll (1 cm over 2 m) and drifts when they
+once the motors have settled; the yaw rate to 2 %: turning in place scrubs the tires); the
+encoders' dead reckoning is the truth while the wheels roll (1 cm over 3 m) and drifts when they
 slip (low friction); a torque limit that binds caps the acceleration at what the limit allows
 (2 T / (r m)); a model without the names the base needs is refused, naming them.
 """
@@ -29,14 +29,18 @@ def test_the_kinematics_come_from_the_model():
 def test_the_chassis_follows_a_command_below_the_torque_limit(cmd):
     b = base.DiffDriveBase(MODEL, (0.3, -0.2, 1.0))
     b.command(*cmd)
-    b.step(1.5)
-    v, w = b.twist()
-    assert v == pytest.approx(cmd[0], abs=0.01 * max(1.0, abs(cmd[0])))
-    assert w == pytest.approx(cmd[1], abs=0.03 * max(1.0, abs(cmd[1])))  # turning in place scrubs the tires: 2.6 %
+    b.step(1.5)  # the motors settle
+    before = b.pose()
+    b.step(0.5)
+    after = b.pose()
+    v, w = np.hypot(*(after - before)[:2]) / 0.5, (after - before)[2] / 0.5  # (the contacts jitter: an average)
+    assert v == pytest.approx(abs(cmd[0]), abs=0.01 * max(1.0, abs(cmd[0])))
+    assert w == pytest.approx(cmd[1], abs=0.02 * max(1.0, abs(cmd[1])))  # turning in place scrubs the tires: 1 %
+    assert b.twist() == pytest.approx(cmd, abs=0.05)  # the odometry's twist: the chassis' velocity now
 
 
-def _drift(friction=None, cmd=(1.0, 0.5), seconds=2.0):
-    b = base.DiffDriveBase(MODEL, (0.0, 0.0, 0.3), friction=friction)
+def _drift(friction=None, cmd=(1.5, 0.3), seconds=2.0):
+    b = base.DiffDriveBase(MODEL, (0.0, 0.0, 0.64), friction=friction)  # (pyramidal cones: 0.2 rad off from here)
     b.command(*cmd)
     b.step(seconds)
     return b, b.encoders.pose - b.pose()
@@ -44,7 +48,7 @@ def _drift(friction=None, cmd=(1.0, 0.5), seconds=2.0):
 
 def test_the_encoders_are_the_truth_while_the_wheels_roll_and_drift_when_they_slip():
     b, e = _drift()
-    assert np.hypot(*b.pose()[:2]) > 1.5  # it went about 2 m
+    assert np.hypot(*b.pose()[:2]) > 2.5  # it went about 3 m
     assert np.hypot(*e[:2]) < 0.01 and abs(e[2]) < 0.01
     _, slip = _drift(friction=0.05)  # ice: the wheels spin up faster than the tires can push
     assert np.hypot(*slip[:2]) > 0.3  # the encoders think it went much further than it did
