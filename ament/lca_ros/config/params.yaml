@@ -56,3 +56,8 @@
     robot_noise_seed: 0  # stand-in robot: seed of its noise; [0, 2147483647]
     robot_cmd_timeout: 0.5  # stand-in robot: with no command for this many seconds it stops, as a base does (0: never; real time); [0, 1e6]
     robot_odom_fault: 0.0  # stand-in robot: seconds after its first command at which its odometry stops, commands still taken (a sensor fault; 0: never); [0, 1e6]
+    robot_sim: kinematic  # stand-in robot: what it is, the kinematic unicycle or a differential-drive base on MuJoCo (robot_model; docs/robot.md); kinematic / mujoco
+    robot_model: diffdrive.xml  # stand-in robot, robot_sim=mujoco: the base's MJCF file (a bare name: sim/models/NAME)
+    robot_odom_source: truth  # stand-in robot, robot_sim=mujoco: its odometry, the chassis' true pose or dead reckoning from the wheels' joint angles (drifts when they slip); truth / encoders
+    robot_wheel_friction: 0.0  # stand-in robot, robot_sim=mujoco: the tires' and the floor's sliding friction (0: the model's); [0, 10]
+    robot_torque_limit: 0.0  # stand-in robot, robot_sim=mujoco: each wheel motor's torque limit, N m (0: the model's); [0, 1e6]
