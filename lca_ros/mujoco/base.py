@@ -26,6 +26,7 @@ without slipping and drifts when they slip.
 
 from __future__ import annotations
 
+import logging
 import math
 from pathlib import Path
 
@@ -40,6 +41,10 @@ ACTUATORS = ("left_motor", "right_motor")
 TIRES = ("left_tire", "right_tire")
 FLOOR = "floor"
 SETTLE = 0.3  # s of physics at zero command before the first step: the base comes to rest on its contacts
+#: MuJoCo's warnings a step that could not be integrated raises (MuJoCo then resets the data to the model's start)
+_BAD_STATE = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQACC)
+#: MuJoCo's warning text to this module's logger, not appended to MUJOCO_LOG.TXT in the working directory
+mujoco.set_mju_user_warning(logging.getLogger(__name__).warning)
 
 
 def wheel_speeds(v: float, omega: float, radius: float, track: float) -> tuple[float, float]:
@@ -121,6 +126,10 @@ class DiffDriveBase:
         self.time = 0.0  # s of physics since the start (after settling)
         for _ in range(round(SETTLE / m.opt.timestep)):
             mujoco.mj_step(m, d)
+        bad = [mujoco.mjtWarning(w).name for w in _BAD_STATE if d.warning[w].number]
+        if bad or not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
+            raise ValueError(f"diff-drive model {path}: its state went non-finite while it settled at rest "
+                             f"({', '.join(bad) or 'qpos/qvel'})")
         self.encoders = EncoderOdometry(self.radius, self.track, self.pose(), self.angles())
 
     @staticmethod
@@ -170,14 +179,20 @@ class DiffDriveBase:
         return n
 
     def step(self, seconds: float) -> None:
-        """``seconds`` of physics with the command as it is (FloatingPointError on a non-finite state)."""
+        """``seconds`` of physics with the command as it is. FloatingPointError, naming the time and
+        MuJoCo's warning, on a state that went non-finite or that MuJoCo could not integrate (it
+        resets its data then: the base would jump back to the model's start)."""
         m, d = self.model, self.data
-        for _ in range(self.steps(seconds)):
+        before = [d.warning[w].number for w in _BAD_STATE]
+        for k in range(self.steps(seconds)):
             mujoco.mj_step(m, d)
+            bad = [mujoco.mjtWarning(w).name for w, n in zip(_BAD_STATE, before) if d.warning[w].number > n]
+            if bad or not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
+                t = self.time + (k + 1) * m.opt.timestep
+                raise FloatingPointError(f"the MuJoCo base's state went non-finite at t = {t:g} s "
+                                         f"({', '.join(bad) or 'qpos/qvel'})")
             self.encoders.update(self.angles())
         self.time += seconds
-        if not (np.all(np.isfinite(d.qpos)) and np.all(np.isfinite(d.qvel))):
-            raise FloatingPointError(f"the MuJoCo base's state is not finite at t = {self.time:g} s")
 
     def angles(self) -> np.ndarray:
         """The wheels' joint angles ``(phi_l, phi_r)`` (rad)."""

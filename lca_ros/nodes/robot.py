@@ -25,7 +25,9 @@ chassis' pose and twist (``robot_odom_source: truth``) or the wheels' dead recko
 (``encoders``), and it publishes the wheels' ``sensor_msgs/JointState`` on ``/joint_states``
 with each odometry. Real time, a step that begins more than half a period after its time (the
 one before it ran long, or the executor was late) is an overrun: counted, the first one logged,
-the count and the worst lateness in the exit line (with the physics' real-time factor).
+the count and the worst lateness in the exit line (with the physics' real-time factor). A MuJoCo
+state that goes non-finite (or that MuJoCo cannot integrate) ends the process with exit code 4, the
+step and the last finite pose logged.
 
 ``robot_odom_fault`` injects a sensor fault: its odometry stops that many seconds after the first
 command, while it still takes commands. It logs each stop (a zero command after motion) and, at
@@ -48,6 +50,7 @@ from .params import declare
 
 __all__ = ["RobotNode"]
 
+EXIT_NON_FINITE = 4  # lca-ros's exit code for a state that went non-finite (lca_ros.cli.common)
 _PLANT_KEYS = ("plant_integrator", "plant_substeps", "mismatch")  # the integrator the robot shares with the plant
 
 
@@ -74,6 +77,8 @@ class RobotNode:
         self.last_cmd = self.first_cmd = None  # arrival (node clock) of the last command, of the first
         self.faulted = False
         self.steps = self.commands = 0
+        self.exit_code = 0  # the process's (run_node): EXIT_NON_FINITE once the MuJoCo base's state went non-finite
+        self.stop_flag = None  # run_node's (set: the spin loop ends)
         self.max_abs = [0.0, 0.0]
         self.moving = False
         self.pub = node.publisher(TOPICS["/odom"])
@@ -140,8 +145,18 @@ class RobotNode:
         if self.base is None:
             self.x = self.noise(self.step_fn(self.x, self.cmd))
         else:
+            if self.exit_code:
+                return  # (its state went non-finite: it stands, and its process is ending)
             self.base.command(*self.cmd)
-            self.base.step(self.dt)
+            try:
+                self.base.step(self.dt)
+            except FloatingPointError as e:
+                self.node.get_logger().error(f"step {self.steps + 1}: {e}; last finite pose {self.x.tolist()}: "
+                                             "stopping")
+                self.exit_code = EXIT_NON_FINITE
+                if self.stop_flag is not None:
+                    self.stop_flag.set()
+                return
             self.x = self.base_state(self.base)
         self.steps += 1
         self.odom = self.odometry()
@@ -215,7 +230,7 @@ class RobotNode:
         return msg
 
     def on_exit(self) -> None:
-        where = self.x.tolist() if self.base is None else self.base.pose().tolist()  # (MuJoCo: the truth)
+        where = self.x.tolist() if self.base is None or self.exit_code else self.base.pose().tolist()  # (MuJoCo: truth)
         line = (f"robot done: {self.commands} commands, {self.steps} steps, max |v| {self.max_abs[0]:.6g}, max |omega| "
                 f"{self.max_abs[1]:.6g}, at {where}")
         if self.base is not None and self.s.robot_odom_source == "encoders":

@@ -182,6 +182,8 @@ def run_node(name: str, target: str, ic: int = 0, seed: int = 0, overrides: dict
     flag = install_shutdown(node, watch_parent=bool(os.environ.get("LCA_ROS_WATCH_PARENT")))
     if isinstance(obj, ManagedNode):
         obj.stop = flag
+    elif hasattr(obj, "stop_flag"):  # a node that ends itself (the stand-in robot on a non-finite state)
+        obj.stop_flag = flag
     node.get_logger().info(f"started ({target}, ic {ic}, seed {seed}, pid {os.getpid()}"
                            f"{', managed: unconfigured' if isinstance(obj, ManagedNode) else ''})")
     try:
@@ -197,4 +199,4 @@ def run_node(name: str, target: str, ic: int = 0, seed: int = 0, overrides: dict
             on_exit()
         node.shutdown()
         rclpy_shutdown()
-    return 0
+    return int(getattr(obj, "exit_code", 0) or 0)

@@ -98,3 +98,11 @@ def test_a_step_must_be_whole_physics_steps():
     assert b.steps(0.1) == 50
     with pytest.raises(ValueError, match="not a whole number"):
         b.steps(0.0031)
+
+
+def test_a_state_that_goes_non_finite_is_said_not_reset():
+    b = base.DiffDriveBase(MODEL)
+    b.step(0.1)
+    b.data.qvel[0] = np.inf  # (MuJoCo would reset its data to the start and go on)
+    with pytest.raises(FloatingPointError, match=r"went non-finite at t = 0.102 s \(mjWARN_BADQVEL\)"):
+        b.step(0.1)

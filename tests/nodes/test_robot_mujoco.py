@@ -18,6 +18,8 @@ import numpy as np
 import pytest
 
 from lca_ros.api.launcher import launch
+from lca_ros.graph.node import RosNode
+from lca_ros.graph.topics import TOPICS
 from lca_ros.scenarios.data import sim_dir
 
 pytestmark = [pytest.mark.graph, pytest.mark.timeout(600)]
@@ -97,3 +99,25 @@ def test_a_model_that_does_not_fit_or_is_missing_is_refused_naming_what(run_cli,
     assert out.returncode == 2 and "actuator 'left_motor' does not drive joint 'left_wheel'" in out.stderr, out.stderr
     out = run_cli("run", "robot", TARGET, "--set", "robot_sim=mujoco", "--set", f"robot_model={tmp_path / 'no.xml'}")
     assert out.returncode == 2 and "no.xml: no such file" in out.stderr, out.stderr
+
+
+def test_a_state_that_goes_non_finite_ends_the_robot_with_exit_4_naming_the_step(cli, wait_stderr, tmp_path):
+    wild = tmp_path / "wild.xml"  # motors of gain 1e12: the first command's torque makes qacc huge
+    wild.write_text((sim_dir() / "models" / "diffdrive.xml").read_text()
+                    .replace('kv="1" forcerange="-0.4 0.4"', 'kv="1e12" forcerange="-1e13 1e13"'))
+    robot = _robot(cli, wait_stderr, f"robot_model={wild}", "robot_lockstep=true")
+    node = RosNode("/lca_test/teleop")
+    try:
+        pub = node.publisher(TOPICS["/cmd_vel"])
+        deadline = time.monotonic() + 30
+        while pub.get_subscription_count() < 1 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        msg = pub.msg_type()
+        msg.linear.x = 1.0
+        pub.publish(msg)
+        m = wait_stderr(robot, r"step 1: the MuJoCo base's state went non-finite at t = (\S+) s \(mjWARN_BADQACC\); "
+                               r"last finite pose \[", timeout=60)
+    finally:
+        node.shutdown()
+    assert 0 < float(m[1]) <= 0.1
+    assert robot.wait(timeout=60) == 4  # lca-ros's non-finite exit code
