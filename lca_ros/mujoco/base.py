@@ -33,7 +33,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-__all__ = ["ACTUATORS", "DiffDriveBase", "EncoderOdometry", "FREE_JOINT", "JOINTS", "TIRES", "wheel_speeds"]
+__all__ = ["ACTUATORS", "BaseStepper", "DiffDriveBase", "EncoderOdometry", "FREE_JOINT", "JOINTS", "TIRES",
+           "wheel_speeds"]
 
 FREE_JOINT = "base"
 JOINTS = ("left_wheel", "right_wheel")
@@ -218,3 +219,44 @@ class DiffDriveBase:
     def joint_state(self) -> tuple[tuple[str, str], np.ndarray, np.ndarray, np.ndarray]:
         """The wheels' ``(names, positions (rad), velocities (rad/s), efforts (N m))``."""
         return JOINTS, self.angles(), self.data.qvel[self.vadr].copy(), self.data.actuator_force[self.act].copy()
+
+
+class BaseStepper:
+    """The unicycle's plant map ``x_{t+1} = f(x_t, u_t)`` executed on the MuJoCo base (``dt`` of its physics
+    with the command ``gain * u``): the closed-loop study's plant for the unicycle on the MuJoCo base.
+
+    The base has a state the unicycle's ``x = (x, y, theta)`` lacks (velocities, the wheels' speeds):
+    the map keeps it between calls. A state that is not the one it returned last is put on the base:
+    one more than ``RESTART`` m from it (a new run's start) on a fresh base at rest there; a nearer
+    one (process noise added to its last) by moving the chassis' pose, its velocities kept. Returns
+    the chassis' truth, its yaw unwrapped to the turn nearest the state it was given.
+    """
+
+    RESTART = 0.5  # m
+
+    def __init__(self, path, dt: float, gain: float = 1.0) -> None:
+        self.path, self.dt, self.gain = Path(path), float(dt), float(gain)
+        self.base: DiffDriveBase | None = None
+        self.last: np.ndarray | None = None
+
+    def _place(self, x) -> None:
+        if self.base is None or self.last is None or np.hypot(*(x[:2] - self.last[:2])) > self.RESTART:
+            self.base = DiffDriveBase(self.path, x)
+            self.base.steps(self.dt)
+            return
+        q = self.base.data.qpos
+        a = self.base.fadr
+        q[a:a + 2] = x[:2]
+        q[a + 3:a + 7] = (math.cos(x[2] / 2.0), 0.0, 0.0, math.sin(x[2] / 2.0))
+        mujoco.mj_forward(self.base.model, self.base.data)
+
+    def __call__(self, x, u) -> np.ndarray:
+        x = np.asarray(x, dtype=float)
+        if self.last is None or not np.array_equal(x, self.last):
+            self._place(x)
+        self.base.command(*(self.gain * np.asarray(u, dtype=float)))
+        self.base.step(self.dt)
+        p = self.base.pose()
+        p[2] += 2.0 * math.pi * round((x[2] - p[2]) / (2.0 * math.pi))
+        self.last = p.copy()
+        return p

@@ -106,3 +106,23 @@ def test_a_state_that_goes_non_finite_is_said_not_reset():
     b.data.qvel[0] = np.inf  # (MuJoCo would reset its data to the start and go on)
     with pytest.raises(FloatingPointError, match=r"went non-finite at t = 0.102 s \(mjWARN_BADQVEL\)"):
         b.step(0.1)
+
+
+def test_the_studys_map_is_the_base_and_restarts_it_at_a_new_start():
+    step = base.BaseStepper(MODEL, 0.1, gain=1.0)
+    ref = base.DiffDriveBase(MODEL, (0.0, 0.0, 0.5))
+    x = np.array([0.0, 0.0, 0.5])
+    for _ in range(5):
+        x = step(x, (0.8, 0.3))
+        ref.command(0.8, 0.3)
+        ref.step(0.1)
+    np.testing.assert_allclose(x, ref.pose(), atol=1e-12)  # the same physics, its velocities kept between calls
+    nudged = step(x + [0.01, 0.0, 0.0], (0.8, 0.3))  # noise: the pose moved, still moving
+    assert np.hypot(*(nudged - x)[:2]) > 0.05
+    x = step(np.array([5.0, 5.0, 0.0]), (0.0, 0.0))  # a new start: at rest there
+    np.testing.assert_allclose(x, [5.0, 5.0, 0.0], atol=1e-4)
+    half = base.BaseStepper(MODEL, 0.1, gain=0.5)  # the study's mismatch: a gain on the command
+    y = np.zeros(3)
+    for _ in range(15):
+        y = half(y, (1.0, 0.0))
+    assert 0.6 < y[0] < 0.75  # 0.5 m/s for 1.5 s, less the spin-up
