@@ -71,9 +71,11 @@ def build_editable(wheel_directory, config_settings=None, metadata_directory=Non
 
 
 def _sim_files() -> dict[str, Path]:
-    """The top-level ``sim/`` (scenarios, experiments, plant defaults) as package data ``lca_ros/_sim/``."""
+    """The top-level ``sim/`` (scenarios, experiments, plant defaults, MJCF models) as package data
+    ``lca_ros/_sim/``."""
     sim = HERE.parent / "sim"
-    return {f"lca_ros/_sim/{f.relative_to(sim).as_posix()}": f for f in sorted(sim.rglob("*.yaml"))}
+    files = [*sim.rglob("*.yaml"), *sim.rglob("*.xml")]  # (xml: the MJCF models, sim/models/)
+    return {f"lca_ros/_sim/{f.relative_to(sim).as_posix()}": f for f in sorted(files)}
 
 
 # ---------------------------------------------------------------------------------------------

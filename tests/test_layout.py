@@ -27,12 +27,15 @@ ALLOWED = {
     "scenarios": {"core", "systems"},
     "graph": set(),
     "api": {"core", "systems", "scenarios", "graph", "nodes", "viz"},  # viz: the launcher's Foxglove bridge
-    "nodes": {"core", "systems", "api", "graph", "scenarios", "viz"},  # viz: the planner's markers
-    "experiments": {"core", "systems", "scenarios", "api", "graph", "nodes", "client"},  # client: serving rows
+    "nodes": {"core", "systems", "api", "graph", "scenarios", "viz", "mujoco"},  # viz: the planner's markers
+    # client: serving rows; mujoco: the closed-loop study's MuJoCo rows
+    "experiments": {"core", "systems", "scenarios", "api", "graph", "nodes", "client", "mujoco"},
+    "mujoco": {"core", "systems", "scenarios"},  # the physics engine's plant and robot (sim/models/)
     "faults": {"core", "systems", "scenarios", "api", "graph", "nodes", "experiments", "client"},
     "viz": {"core", "systems", "scenarios", "api", "graph", "nodes"},
     "client": {"core", "graph", "nodes"},  # the serving graph's client: messages -> the core's result
-    "cli": {"core", "systems", "scenarios", "api", "graph", "nodes", "experiments", "faults", "viz", "client"},
+    "cli": {"core", "systems", "scenarios", "api", "graph", "nodes", "experiments", "faults", "viz", "client",
+            "mujoco"},  # mujoco: --render
     "__main__": {"cli"},
     "__init__": set(),
 }
@@ -135,6 +138,32 @@ def test_folder_imports_what_it_may(name):
     if own in ("core", "systems", "scenarios", "api", "_jax"):
         assert not GRAPH[name] & set(MIDDLEWARE) or name == "lca_ros.api.launcher", \
             f"{name} imports middleware {sorted(GRAPH[name] & set(MIDDLEWARE))}"
+
+
+def _third_party(name: str) -> set[str]:
+    """The top-level packages module ``name`` imports anywhere in its body (absolute imports only)."""
+    out = set()
+    for node in ast.walk(ast.parse(MODULES[name].read_text())):
+        if isinstance(node, ast.Import):
+            out.update(a.name.split(".")[0] for a in node.names)
+        elif isinstance(node, ast.ImportFrom) and not node.level and node.module:
+            out.add(node.module.split(".")[0])
+    return out
+
+
+#: the modules that may import lca_ros.mujoco: where a plant or robot runs MuJoCo, the launcher's pre-flight
+#: check goes through the plant's, the closed-loop study's MuJoCo rows, and --render
+MUJOCO_USERS = {"lca_ros.nodes.plant", "lca_ros.nodes.robot", "lca_ros.experiments.closed_loop", "lca_ros.cli.graph"}
+
+
+def test_only_the_plant_and_the_robot_import_mujoco():
+    """The core stays free of the physics engine: ``mujoco`` is imported in lca_ros/mujoco/ only, and that
+    package only by :data:`MUJOCO_USERS`."""
+    engine = sorted(n for n in MODULES if "mujoco" in _third_party(n) and folder(n) != "mujoco")
+    assert not engine, f"{engine} import mujoco (only lca_ros/mujoco/ may)"
+    users = sorted(n for n, deps in GRAPH.items() if folder(n) != "mujoco" and any(folder(d) == "mujoco" for d in deps))
+    assert set(users) <= MUJOCO_USERS, f"{sorted(set(users) - MUJOCO_USERS)} import lca_ros.mujoco"
+    assert not any(folder(n) == "core" for n in users)
 
 
 def test_nothing_imports_the_cli():

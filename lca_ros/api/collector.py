@@ -42,6 +42,7 @@ class Collector:
         self.summary = None
         self.steps = 0
         self.plan_solve = 0  # the solve whose plan the plant executes (its latest PlantState)
+        self.states: dict[int, list] = {}  # the plant's state after each step (its PlantState), by step
         self.iteration: dict[int, int] = {}  # the latest Dual iteration of each solve
         self.ready_at: dict[str, float] = {}
         self.names = {role: node_name(role, node.namespace) for role in NODES}
@@ -131,6 +132,7 @@ class Collector:
 
     def on_state(self, m) -> None:
         self.steps, self.plan_solve = int(m.step), int(m.solve_id)
+        self.states[self.steps] = [float(v) for v in m.x]
         self._progress("state")
 
     def on_summary(self, m) -> None:

@@ -126,7 +126,12 @@ def preflight(target: str, ic: int, seed: int, overrides: dict | None, mpc: bool
     spec = resolve(target, ic=ic, seed=seed, overrides=ov.problem)
     try:  # the plant's and the graph's settings, checked before anything starts
         plant, graph = node_settings(ov.node)
-        make_step(spec.problem, plant.plant_integrator, plant.plant_substeps, plant.mismatch)
+        if plant.plant_integrator == "mujoco":  # the model file read and matched to the problem
+            from ..nodes.plant import plant_stepper  # noqa: PLC0415  (mujoco only where the plant runs it)
+
+            plant_stepper(spec.problem, plant)
+        else:
+            make_step(spec.problem, plant.plant_integrator, plant.plant_substeps, plant.mismatch)
         if plant.plant_interface == "robot":  # a robot it does not simulate: a diff-drive base (core/robot.py)
             check_robot_problem(spec.problem)
     except (ValueError, TypeError, AttributeError) as e:
@@ -384,6 +389,8 @@ def _answer(plan: Launch, col: Collector, times: dict, bridge, foxglove_port) ->
     res = first_solve(plan.spec, col)
     out = summary(plan.spec, res)
     out["closed_loop"] = {k: v for k, v in col.summary.items() if k != "x_final"}
+    # the executed states after steps 1 .. steps (None: a PlantState the launcher did not receive)
+    out["closed_loop"]["x"] = [col.states.get(t) for t in range(1, int(col.summary["steps"]) + 1)]
     solves = {s: {"iterations": col.final[s][0], "solve_time_s": col.final[s][1] - col.requests[s]}
               for s in sorted(col.final) if s in col.requests}
     t = times

@@ -2,7 +2,7 @@
 
 A :class:`Spec` is a problem with its ADMM options. The ``--set KEY=VALUE`` pairs split
 (:func:`split_overrides`) into ADMM options (:class:`~lca_ros.core.options.ADMMOptions`' fields),
-build keys (``horizon``, ``x0``, ``cost_form``, ``goal``), node settings (the plant's,
+build keys (``horizon``, ``x0``, ``cost_form``, ``goal``, ``mujoco_model``), node settings (the plant's,
 :class:`~lca_ros.core.plant_settings.PlantSettings`, and the graph's, :class:`GraphSettings`) and the rest,
 the system's parameters. :class:`InputError` is bad input from the user: the CLI's exit 2.
 """
@@ -51,7 +51,7 @@ class GraphSettings:
 
 
 OPTION_KEYS = tuple(settings_of(ADMMOptions))
-BUILD_KEYS = ("horizon", "x0", "cost_form", "goal")
+BUILD_KEYS = ("horizon", "x0", "cost_form", "goal", "mujoco_model")
 #: ``--set`` keys that are node settings (the plant's and the graph's), not problem overrides
 NODE_KEYS = (*settings_of(PlantSettings), *settings_of(GraphSettings), *settings_of(RobotSettings))
 HORIZON = Setting("the horizon N", "[1, inf)", name="horizon", kind=int)

@@ -208,8 +208,9 @@ def non_finite_line(s: dict) -> str | None:
     if cl.get("stop_reason") == "non_finite":
         bad = cl.get("non_finite") or {}
         what = "state" if bad.get("input_finite", True) else "input"
+        said = f"; MuJoCo: {bad['mujoco_warning']}" if bad.get("mujoco_warning") else ""
         return (f"the closed loop stopped at step {bad.get('step')}: the plant's {what} went non-finite (node "
-                f"{bad.get('node', node_name('plant'))}); last finite state {bad.get('last_finite_state')}")
+                f"{bad.get('node', node_name('plant'))}{said}); last finite state {bad.get('last_finite_state')}")
     bad = s.get("non_finite")
     if bad is None:
         return None

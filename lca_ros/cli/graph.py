@@ -88,6 +88,8 @@ def cmd_launch(args) -> int:
     if args.serve:
         return cmd_serve(args)
 
+    if args.render is not None:
+        check_render(args.render)
     from ..api.launcher import GraphError, launch  # noqa: PLC0415  (a command loads what it runs)
 
     limit_stderr(burst=20)  # the launcher's reader of the graph's topics: bounded under a flood as the nodes are
@@ -102,12 +104,47 @@ def cmd_launch(args) -> int:
     except KeyboardInterrupt:
         print("interrupted: graph stopped", file=sys.stderr)
         return 130
-    return emit_summary(s, args.json)
+    code = emit_summary(s, args.json)
+    if args.render is not None:
+        render(args, overrides, s)
+    return code
+
+
+def check_render(path: str) -> None:
+    """``--render FILE.gif``: a GIF path, and MuJoCo's off-screen renderer opens (exit 2 naming the Debian
+    package where its OpenGL back end is missing), before the run."""
+    if not path.lower().endswith(".gif"):
+        raise CliError(f"--render {path}: writes a GIF (FILE.gif)")
+    from ..mujoco.render import GLMissing, check_gl  # noqa: PLC0415  (mujoco only to render)
+
+    try:
+        check_gl()
+    except GLMissing as e:
+        raise CliError(str(e)) from None
+
+
+def render(args, overrides: dict, s: dict) -> None:
+    """The closed loop's recorded states (``closed_loop.x``, from ``x0``) drawn through the scenario's
+    ``mujoco_model`` with the first plan (``x``), to ``args.render`` (:mod:`lca_ros.mujoco.render`)."""
+    import numpy as np  # noqa: PLC0415  (as below)
+
+    from .. import api  # noqa: PLC0415  (a command loads what it runs)
+    from ..api.spec import split_overrides  # noqa: PLC0415  (as above)
+    from ..mujoco.render import render_gif  # noqa: PLC0415  (mujoco only to render)
+
+    problem = api.resolve(args.scenario, ic=args.ic, seed=args.seed, overrides=split_overrides(overrides).problem
+                          ).problem.replace(x0=np.asarray(s["x0"], dtype=float))
+    try:
+        n = render_gif(args.render, problem, [s["x0"], *s["closed_loop"]["x"]], plan_x=s["x"])
+    except ValueError as e:
+        raise CliError(f"--render: {e}") from None
+    print(f"rendered {n} frames to {args.render}", file=sys.stderr)
 
 
 def cmd_serve(args) -> int:
     """``lca-ros launch SCENARIO --serve``: the graph stays up and serves its Solve action until Ctrl-C."""
-    for flag, given in (("--record", args.record), ("--foxglove", args.foxglove), ("--json", args.json)):
+    for flag, given in (("--record", args.record), ("--foxglove", args.foxglove), ("--json", args.json),
+                        ("--render", args.render)):
         if given:
             raise CliError(f"{flag} is for a one-shot launch; a serving graph answers each goal to its client")
 
@@ -269,6 +306,9 @@ def add_commands(sub) -> None:
     p.add_argument("--startup-timeout", type=positive_seconds, default=180.0, help="seconds allowed for start-up (JIT)")
     p.add_argument("--log-dir", default=None, help="directory for the node logs (default: a temporary one)")
     p.add_argument("--quiet", action="store_true", help="no launcher log lines on stderr")
+    p.add_argument("--render", metavar="FILE.gif", default=None,
+                   help="after the run, draw the closed loop (its recorded states, the plan in the scene) through the "
+                        "scenario's mujoco_model off-screen (MuJoCo, MUJOCO_GL=egl) to this GIF")
     p.add_argument("--foxglove", action="store_true",
                    help="serve the graph's topics to Foxglove over a WebSocket on 127.0.0.1 (foxglove-sdk)")
     p.add_argument("--foxglove-port", type=int, default=None, metavar="PORT", help="its port (default 8765)")

@@ -128,17 +128,19 @@ class PlantLoop:
     waits for and its measurements.
 
     ``for_goal(goal)`` is the problem of a goal (its success set: the summary's terminal error).
+    ``stepper`` is the true plant's one-step map ``x_{t+1} = stepper(x_t, u_t)`` (numpy in and out; default
+    :func:`.plant.make_step` of the settings; the MuJoCo plant's is :class:`lca_ros.mujoco.plant.MujocoStepper`).
     """
 
     def __init__(self, problem: Problem, settings: PlantSettings,
-                 for_goal: Callable[[np.ndarray], Problem] | None = None) -> None:
+                 for_goal: Callable[[np.ndarray], Problem] | None = None, stepper: Callable | None = None) -> None:
         p = self.problem = problem
         self.settings, self.for_goal = settings, for_goal or (lambda goal: problem)
         self.schedule = MPCSchedule.of(p, settings)
         if settings.mpc and not self.schedule.shrinking:
             check_mpc(p)
         self.deadline = settings.mpc_deadline * settings.mpc_every / settings.plant_rate_hz
-        self.step_fn = make_step(p, settings.plant_integrator, settings.plant_substeps, settings.mismatch)
+        self.step_fn = stepper or make_step(p, settings.plant_integrator, settings.plant_substeps, settings.mismatch)
         self.predict = make_step(p, "model")  # the model the solvers plan with (no mismatch, no noise)
         self.noise = ProcessNoise(p, settings.noise, settings.noise_std, np.random.default_rng(settings.noise_seed))
         self.K_lqr = lqr_gain(p.A, p.B, p.Q[0], p.R) if p.is_linear and p.H is not None else None

@@ -2,7 +2,8 @@
 
 The plant executes a plan's law (:mod:`.execution`) against its own dynamics: RK4 with
 ``plant_substeps`` sub-steps of the system's ODE (``plant_integrator="rk4"``), or the solver's own
-discretisation (``"model"``; linear systems always ``A x + B u``), with its parameters scaled by
+discretisation (``"model"``; linear systems always ``A x + B u``; ``"mujoco"``: a physics engine's step, which
+lives outside the core, :mod:`lca_ros.mujoco.plant`), with its parameters scaled by
 ``mismatch`` (``{m_p: 1.1}``; :data:`INPUT_GAIN` scales every input) and seeded process noise.
 :class:`PlantSettings` declares every setting once (:mod:`.settings`; in :mod:`.plant_settings`, without
 JAX); its defaults are the data file ``sim/plant.yaml`` (:func:`lca_ros.scenarios.plant_settings`). The
@@ -50,8 +51,10 @@ def _model_step(problem: Problem, integrator: str, substeps: int, mismatch: dict
     unknown = sorted(set(mismatch) - set(problem.params))
     if unknown:
         raise ValueError(f"mismatch: unknown parameter(s) {unknown}; {problem.name} has {sorted(problem.params)}")
+    if integrator == "mujoco":
+        raise ValueError("plant_integrator mujoco: the plant's stepper is lca_ros.mujoco.plant.MujocoStepper")
     if integrator not in INTEGRATORS:
-        raise ValueError(f"plant_integrator must be 'rk4' or 'model', got {integrator!r}")
+        raise ValueError(f"plant_integrator must be one of {list(INTEGRATORS)}, got {integrator!r}")
     params = {k: v * float(mismatch.get(k, 1.0)) for k, v in problem.params.items()}
     if integrator == "model" and not mismatch:
         f = problem.dynamics

@@ -19,7 +19,7 @@ __all__ = ["INPUT_GAIN", "INTEGRATORS", "INTERFACES", "MPC_MODES", "PlantSetting
 #: The ``mismatch`` key that scales the plant's inputs (a gain error of the actuators).
 INPUT_GAIN = "u_gain"
 MPC_MODES = ("shrinking", "receding")
-INTEGRATORS = ("rk4", "model")
+INTEGRATORS = ("rk4", "model", "mujoco")
 INTERFACES = ("sim", "robot")
 _ = dataclasses.MISSING  # a plant setting's default is the data file's
 
@@ -45,9 +45,11 @@ class PlantSettings:
                                  read_only=True)
     plant_rate_hz: float = setting(_, "plant steps per second (wall clock)", "[0.001, 10000]", owner="plant",
                                    read_only=True)
-    plant_integrator: str = setting(_, "'rk4' (plant_substeps per step) or 'model' (the solver's discretisation)",
+    plant_integrator: str = setting(_, "'rk4' (plant_substeps per step), 'model' (the solver's discretisation) or "
+                                    "'mujoco' (MuJoCo steps the scenario's mujoco_model, plant_substeps per step)",
                                     choices=INTEGRATORS, owner="plant", read_only=True)
-    plant_substeps: int = setting(_, "RK4 substeps per plant step", "[1, 10000]", owner="plant", read_only=True)
+    plant_substeps: int = setting(_, "RK4 (or MuJoCo) substeps per plant step", "[1, 10000]", owner="plant",
+                                  read_only=True)
     mismatch: dict = setting(_, "system parameters scaled in the plant, a YAML mapping, e.g. {m_p: 1.2} (u_gain: "
                              "every input)", owner="plant", read_only=True)
     noise: bool = setting(_, "process noise H w where the problem has H (linear2d-noise)", owner="plant",

@@ -105,6 +105,8 @@ class Problem:
         the integrator that discretised it (``"euler"``, ``"rk4"``, or ``"exact"`` for a
         discrete-time system, ``ode`` None); the plant integrates ``ode`` with RK4 sub-steps.
     params: the system parameters ``ode`` takes (model mismatch scales them).
+    mujoco_model: the MJCF file of the MuJoCo plant (``plant_integrator: mujoco``; the scenario key of the same
+        name): a name under ``sim/models/`` or a path; None: none (:mod:`lca_ros.mujoco.plant`).
     Qx, x_ref: a cost ``sum_t (x_t - x_ref)^T Qx_t (x_t - x_ref)`` on the state itself, ``Qx: [N+1, n, n]``
         (None: none): where a low-order reference leaves state coordinates free (a quadrotor's attitude
         and body rates), a small weight there keeps the problem well posed; it is the tracker's (6b).
@@ -137,6 +139,7 @@ class Problem:
     params: dict = field(default_factory=dict)
     Qx: np.ndarray | None = None
     x_ref: np.ndarray | None = None
+    mujoco_model: str | None = None
 
     # ---- derived sizes -------------------------------------------------------------------
     @property

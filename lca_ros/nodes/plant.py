@@ -54,7 +54,18 @@ from .rejections import guarded, reject, rejection_log
 from .robot_link import RobotLink
 from .solver import ProblemCache, drop_older
 
-__all__ = ["PlantNode"]
+__all__ = ["PlantNode", "plant_stepper"]
+
+
+def plant_stepper(problem, settings):
+    """The plant's one-step map where it is not the core's (:func:`lca_ros.core.plant.make_step`): the MuJoCo
+    stepper of ``plant_integrator: mujoco`` (:mod:`lca_ros.mujoco.plant`, imported only then); None otherwise.
+    ValueError for a model that is missing, does not parse or does not match the problem."""
+    if settings.plant_integrator != "mujoco" or settings.plant_interface != "sim":
+        return None
+    from ..mujoco.plant import MujocoStepper  # noqa: PLC0415  (mujoco only where the plant runs it)
+
+    return MujocoStepper(problem, None, settings.plant_substeps, settings.mismatch)
 
 
 class PlantNode:
@@ -71,7 +82,11 @@ class PlantNode:
         prm.pop("node_timeout")
         self.watched = not prm["wait_launcher"]  # no launcher: the plant acts on a lost layer node
         self.lost = None  # (node, why): the layer node whose loss ended the run
-        self.loop = PlantLoop(spec.problem, plant_settings(prm), for_goal=lambda goal: cache.base(goal)[1])
+        settings = plant_settings(prm)
+        self.stepper = plant_stepper(spec.problem, settings)
+        for note in getattr(self.stepper, "notes", ()):  # the model file's values the plant overrides
+            node.get_logger().info(f"mujoco_model {note}")
+        self.loop = PlantLoop(spec.problem, settings, for_goal=lambda goal: cache.base(goal)[1], stepper=self.stepper)
         self.robot = RobotLink(self, prm) if prm["plant_interface"] == "robot" else None  # :mod:`.robot_link`
         self.path = [positions(self.problem, self.loop.x)[0]]
         self.refs, self.trajs = {}, {}  # the solutions' Reference / Trajectory arrays by (solve id, iteration)
@@ -263,6 +278,8 @@ class PlantNode:
         s = self.loop.summary()
         if s["non_finite"] is not None:
             s["non_finite"] = {**s["non_finite"], "node": self.node.full_name}
+            if getattr(self.stepper, "warning", None):  # what MuJoCo said of the state it could not integrate
+                s["non_finite"]["mujoco_warning"] = self.stepper.warning
         if self.lost is not None:
             s.update(stop_reason="node_lost", lost_node=self.lost[0], success=False)
         if self.robot is not None:
@@ -280,8 +297,10 @@ class PlantNode:
         bad = self.loop.non_finite
         if bad is not None:
             what = "state" if bad["input_finite"] else "input"
+            said = getattr(self.stepper, "warning", None)
             self.node.get_logger().error(f"closed loop stopped at step {bad['step']}: the {what} went non-finite "
-                                         f"(node {self.node.full_name}); last finite state {bad['last_finite_state']}")
+                                         f"(node {self.node.full_name}{'; MuJoCo: ' + said if said else ''}); last "
+                                         f"finite state {bad['last_finite_state']}")
         summary = self.summary()
         text = jsonsafe.dumps(summary)  # valid JSON: a state driven to infinity is null, not Infinity
         self.pub_summary.publish(String(data=text))

@@ -37,9 +37,10 @@ class Scenario:
     summary: str
     data: dict = field(repr=False, default_factory=dict)
 
-    def build(self, x0=None, horizon=None, cost_form=None, goal=None, **params) -> Problem:
+    def build(self, x0=None, horizon=None, cost_form=None, goal=None, mujoco_model=None, **params) -> Problem:
         """The problem, with the build overrides over the file's values (:func:`.schema.build`)."""
-        return schema.build(self.data, x0=x0, horizon=horizon, cost_form=cost_form, goal=goal, **params)
+        return schema.build(self.data, x0=x0, horizon=horizon, cost_form=cost_form, goal=goal,
+                            mujoco_model=mujoco_model, **params)
 
     def sample_x0(self, rng: np.random.Generator) -> np.ndarray:
         return schema.sample_x0(self.data, rng)

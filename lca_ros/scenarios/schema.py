@@ -21,6 +21,7 @@ built-in with ``scenario: NAME`` and change any of them)::
     initial_state: {distribution: normal | uniform (low, high) | zeros}
     x0: [0, 0, 0]                 # a fixed start instead of the distribution
     options: {tol: 0.01}          # ADMM options (lca_ros.core.admm.ADMMOptions)
+    mujoco_model: cartpole.xml    # the MJCF model of plant_integrator: mujoco (a name under sim/models/, or a path)
     baseline_iters: 200           # the iLQR baseline's iteration limit
     constraints:
       bounds:                     # lower <= r_t[axis] <= upper at steps first..last (N: the horizon,
@@ -51,7 +52,7 @@ __all__ = ["CONSTRAINT_KEYS", "COST_FORMS", "DEFAULT_WORKSPACE", "KEYS", "SAMPLE
 
 KEYS = {"scenario", "name", "summary", "system", "integrator", "dt", "params", "noise", "horizon", "goal", "track",
         "success", "reference", "costs", "cost_form", "input_reference", "initial_state", "x0", "options",
-        "baseline_iters", "constraints"}
+        "baseline_iters", "constraints", "mujoco_model"}
 CONSTRAINT_KEYS = {"bounds", "obstacles", "workspace", "input"}
 COST_FORMS = ("goal", "authors")
 DEFAULT_WORKSPACE = 10.0
@@ -263,9 +264,9 @@ def _free_state_cost(weight: float, C: np.ndarray, N: int, state_goal) -> dict:
     return {"Qx": Qx, "x_ref": np.asarray(state_goal, dtype=float)}
 
 
-def build(data: dict, x0=None, horizon=None, cost_form=None, goal=None, **params) -> Problem:
+def build(data: dict, x0=None, horizon=None, cost_form=None, goal=None, mujoco_model=None, **params) -> Problem:
     """The :class:`~lca_ros.core.problem.Problem` a file describes, with the build overrides
-    (``x0``, ``horizon``, ``cost_form``, ``goal``, system ``params``) over its own values."""
+    (``x0``, ``horizon``, ``cost_form``, ``goal``, ``mujoco_model``, system ``params``) over its own values."""
     sys_name, system = system_of(data)
     p = _system_params(sys_name, system.params, {**_mapping(data, "params"), **params})
     N = int(data["horizon"] if horizon is None else horizon)
@@ -299,7 +300,8 @@ def build(data: dict, x0=None, horizon=None, cost_form=None, goal=None, **params
         name=str(data.get("name", sys_name)), x0=_x0(x0, system.n, sys_name), horizon=N, m=system.m, C=C, Q=Q,
         goal_ref=g, R=float(costs["input"]) * np.eye(system.m), u_ref=u_ref, goal=final, goal_index=index,
         angle_index=tuple(int(i) for i in success["angles"]), success_radius=float(success["radius"]),
-        dt=float(data.get("dt", 0.1)), **_constraints(_mapping(data, "constraints"), q, system.m, N), **free,
+        dt=float(data.get("dt", 0.1)), mujoco_model=_model_name(mujoco_model or data.get("mujoco_model")),
+        **_constraints(_mapping(data, "constraints"), q, system.m, N), **free,
     )
     if system.ode is None:  # a discrete linear system: exact step, A and B (and H with noise)
         noise = data.get("noise")
@@ -308,6 +310,13 @@ def build(data: dict, x0=None, horizon=None, cost_form=None, goal=None, **params
     method = data.get("integrator") or "euler"
     return Problem(dynamics=dynamics_for(sys_name, method, p, fields["dt"]), ode=system.ode, integrator=method,
                    params=p, **fields)
+
+
+def _model_name(v) -> str | None:
+    """``mujoco_model``: a file name or path (a string), or None."""
+    if v is None or (isinstance(v, str) and v):
+        return v
+    raise ValueError(f"mujoco_model must be an MJCF file name or path, got {v!r}")
 
 
 def sample_x0(data: dict, rng: np.random.Generator) -> np.ndarray:

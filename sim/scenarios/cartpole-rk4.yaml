@@ -13,3 +13,4 @@ costs: {stage: 0.1, terminal: 1000.0, input: 0.01}
 cost_form: goal
 initial_state: {distribution: uniform, low: 0.0, high: 1.0}
 params: {force_limit: 100.0}     # a force that can swing the pole up
+mujoco_model: cartpole.xml     # the MJCF model of `--set plant_integrator=mujoco` (sim/models/)

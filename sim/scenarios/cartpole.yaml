@@ -15,3 +15,4 @@ initial_state: {distribution: uniform, low: 0.0, high: 1.0}
 # mu = 3: with Boyd's mu = 10 the two residuals of this model stay within a factor 10 of each other for
 # hundreds of iterations, rho never moves and ADMM creeps at a fixed rate.
 options: {mu: 3.0}
+mujoco_model: cartpole.xml     # the MJCF model of `--set plant_integrator=mujoco` (sim/models/)

@@ -1,0 +1,128 @@
+"""``--render FILE.gif``: the MuJoCo closed loop drawn off-screen after the run, from its recorded states.
+
+Never inside the plant's tick: the launcher records the plant's states (``closed_loop.x``) and this module
+replays them through the scenario's ``mujoco_model`` (:class:`~.plant.MujocoStepper`'s kinematics, no
+stepping), one frame per plant step, with the plan drawn in the scene: the planned positions of the
+binding's tracked body (the cart-pole's pole mass) as small green spheres, the one planned for the frame's
+step larger and yellow. The camera follows the tracked body's root (the cart). ``MUJOCO_GL`` is ``egl``
+unless the user set it, before ``mujoco`` is imported (this module imports it only then, and ``--render``
+checks it before anything else imports it); :func:`check_gl` opens and closes a renderer first, so that a
+missing back end is an error (:class:`GLMissing`, naming the Debian package) before the run, not after it.
+The GIF is written with Pillow (matplotlib's dependency). ``mujoco.Renderer`` is closed after use (else its
+EGL context warns at exit).
+"""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from ..core.problem import Problem
+
+__all__ = ["GL_PACKAGES", "GLMissing", "check_gl", "frames", "render_gif", "write_png"]
+
+#: the Debian packages each MUJOCO_GL back end needs
+GL_PACKAGES = {"egl": "libegl1 libegl-mesa0 libgl1-mesa-dri libopengl0", "osmesa": "libosmesa6",
+               "glfw": "libglfw3 libgl1"}
+#: the body whose planned positions are drawn, by system
+TRACKED = {"cartpole": "pole"}
+HEIGHT, WIDTH = 240, 320
+
+
+class GLMissing(RuntimeError):
+    """No OpenGL back end for MuJoCo's off-screen renderer (the message names the Debian package)."""
+
+
+def _missing(e: Exception) -> GLMissing:
+    backend = os.environ.get("MUJOCO_GL", "egl")
+    detail = str(e).strip().splitlines()[0] if str(e).strip() else "no detail"
+    return GLMissing(f"--render: no OpenGL back end for MuJoCo (MUJOCO_GL={backend}: {type(e).__name__}: {detail}); "
+                     f"install the Debian package(s): apt-get install {GL_PACKAGES.get(backend, GL_PACKAGES['egl'])}")
+
+
+def _mujoco():
+    """``mujoco``, imported with ``MUJOCO_GL=egl`` unless set (GLMissing where its GL context cannot load)."""
+    os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is imported: the off-screen back end
+    try:
+        import mujoco  # noqa: PLC0415  (after MUJOCO_GL)
+    except (ImportError, RuntimeError, AttributeError, OSError) as e:  # PyOpenGL/EGL fail in many ways
+        raise _missing(e) from None
+    return mujoco
+
+
+def _renderer(model):
+    mujoco = _mujoco()
+    try:
+        return mujoco.Renderer(model, HEIGHT, WIDTH)
+    except Exception as e:  # noqa: BLE001  (PyOpenGL/EGL raise ImportError, AttributeError, RuntimeError, ...)
+        raise _missing(e) from None
+
+
+def check_gl() -> None:
+    """Open and close a renderer on an empty model (GLMissing where the back end is missing)."""
+    model = _mujoco().MjModel.from_xml_string("<mujoco><visual><global offwidth='320' offheight='240'/></visual>"
+                                              "<worldbody><geom size='1'/></worldbody></mujoco>")
+    _renderer(model).close()
+
+
+def frames(problem: Problem, states, plan_x=None, model: str | None = None) -> list[np.ndarray]:
+    """One ``HEIGHT x WIDTH x 3`` uint8 image per state of ``states`` (``[T, n]``; a None row, a step the
+    recording missed, repeats the last frame), the plan ``plan_x`` (``[N+1, n]``) drawn in each."""
+    mujoco = _mujoco()
+    from .plant import BINDINGS, MujocoStepper  # noqa: PLC0415  (mujoco after MUJOCO_GL)
+
+    stepper = MujocoStepper(problem, model)
+    m, d = stepper.model, stepper.data
+    body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, TRACKED[BINDINGS[problem.ode].system])
+    root = int(m.body_rootid[body]) if m.body_parentid[body] == 0 else int(m.body_parentid[body])
+    planned = []
+    for x in ([] if plan_x is None else np.asarray(plan_x, dtype=float)):
+        stepper.set_state(x)
+        planned.append(d.xipos[body].copy())
+    cam = mujoco.MjvCamera()
+    cam.distance, cam.azimuth, cam.elevation = 3.0, 90.0, -10.0
+    out, renderer = [], _renderer(m)
+    try:
+        for t, x in enumerate(states):
+            if x is None:
+                out.append(out[-1] if out else np.zeros((HEIGHT, WIDTH, 3), np.uint8))
+                continue
+            stepper.set_state(np.asarray(x, dtype=float))
+            cam.lookat[:] = [d.xpos[root][0], 0.0, -0.2]
+            renderer.update_scene(d, cam)
+            for k, pos in enumerate(planned):
+                _sphere(renderer.scene, pos, 0.035 if k == t else 0.015,
+                        (1.0, 0.85, 0.1, 0.9) if k == t else (0.1, 0.8, 0.2, 0.6))
+            out.append(renderer.render().copy())
+    finally:
+        renderer.close()
+    return out
+
+
+def _sphere(scene, pos, radius: float, rgba) -> None:
+    """A marker sphere in ``scene`` (skipped when its geom buffer is full)."""
+    mujoco = _mujoco()
+    if scene.ngeom >= scene.maxgeom:
+        return
+    mujoco.mjv_initGeom(scene.geoms[scene.ngeom], mujoco.mjtGeom.mjGEOM_SPHERE, np.array([radius, 0.0, 0.0]),
+                        np.asarray(pos, dtype=float), np.eye(3).ravel(), np.asarray(rgba, dtype=np.float32))
+    scene.ngeom += 1
+
+
+def render_gif(path, problem: Problem, states, plan_x=None, model: str | None = None) -> int:
+    """Write the closed loop's frames (:func:`frames`) to the GIF ``path``, one per plant step at ``dt``
+    (real time); returns the number of frames."""
+    from PIL import Image  # noqa: PLC0415  (Pillow only to write a render)
+
+    imgs = [Image.fromarray(f) for f in frames(problem, states, plan_x, model)]
+    imgs[0].save(path, save_all=True, append_images=imgs[1:], duration=int(round(1000 * float(problem.dt))),
+                 loop=0, optimize=True)
+    return len(imgs)
+
+
+def write_png(path, image: np.ndarray) -> None:
+    """One frame as a PNG (the docs' still)."""
+    from PIL import Image  # noqa: PLC0415  (as above)
+
+    Image.fromarray(image).save(path, optimize=True)
