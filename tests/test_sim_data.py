@@ -110,6 +110,7 @@ def test_a_built_wheel_carries_sim(tmp_path):
                          capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr[-2000:]
     assert (target / "lca_ros" / "_sim" / "scenarios" / "unicycle.yaml").is_file()
+    assert (target / "lca_ros" / "_sim" / "models" / "cartpole.xml").is_file()  # the MJCF models too
     probe = ("import json, lca_ros, lca_ros.scenarios.data as d, lca_ros.api as api;"
              "s = api.summary(*(lambda sp: (sp, api.solve(sp)))(api.resolve('unicycle', ic=1)));"
              "print(json.dumps({'file': lca_ros.__file__, 'sim': str(d.sim_dir()), 'iters': s['admm_iterations'],"

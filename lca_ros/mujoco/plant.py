@@ -85,8 +85,8 @@ def load_model(name: str) -> mujoco.MjModel:
         raise ValueError(f"mujoco_model {name!r}: no such file {path}")
     try:
         return mujoco.MjModel.from_xml_path(str(path))
-    except ValueError as e:  # MuJoCo's XML/compile error, first line
-        raise ValueError(f"mujoco_model {path}: does not parse: {str(e).strip().splitlines()[0]}") from None
+    except ValueError as e:  # MuJoCo's XML/compile error, on one line
+        raise ValueError(f"mujoco_model {path}: does not parse: {' '.join(str(e).split())}") from None
 
 
 def _id(model, kind, name: str) -> int:

@@ -14,7 +14,9 @@ EGL context warns at exit).
 
 from __future__ import annotations
 
+import gc
 import os
+import sys
 
 import numpy as np
 
@@ -36,7 +38,7 @@ class GLMissing(RuntimeError):
 
 def _missing(e: Exception) -> GLMissing:
     backend = os.environ.get("MUJOCO_GL", "egl")
-    detail = str(e).strip().splitlines()[0] if str(e).strip() else "no detail"
+    detail = (str(e).strip().splitlines() or ["no detail"])[0].split(": ")[0][:120]
     return GLMissing(f"--render: no OpenGL back end for MuJoCo (MUJOCO_GL={backend}: {type(e).__name__}: {detail}); "
                      f"install the Debian package(s): apt-get install {GL_PACKAGES.get(backend, GL_PACKAGES['egl'])}")
 
@@ -53,10 +55,17 @@ def _mujoco():
 
 def _renderer(model):
     mujoco = _mujoco()
+    # a half-made GL context's __del__ fails too: its complaint dropped (the error below says what failed)
+    hook, sys.unraisablehook = sys.unraisablehook, lambda _: None
     try:
-        return mujoco.Renderer(model, HEIGHT, WIDTH)
-    except Exception as e:  # noqa: BLE001  (PyOpenGL/EGL raise ImportError, AttributeError, RuntimeError, ...)
-        raise _missing(e) from None
+        try:
+            return mujoco.Renderer(model, HEIGHT, WIDTH)
+        except Exception as e:  # noqa: BLE001  (PyOpenGL/EGL raise ImportError, AttributeError, RuntimeError, ...)
+            err = _missing(e)
+        gc.collect()
+    finally:
+        sys.unraisablehook = hook
+    raise err
 
 
 def check_gl() -> None:

@@ -14,6 +14,9 @@
   <visual>
     <global offwidth="320" offheight="240"/>
   </visual>
+  <asset>
+    <texture name="sky" type="skybox" builtin="gradient" rgb1="0.75 0.85 0.95" rgb2="0.35 0.45 0.6" width="64" height="64"/>
+  </asset>
   <default>
     <joint damping="0" frictionloss="0" armature="0" limited="false"/>
     <geom contype="0" conaffinity="0"/>

@@ -40,8 +40,17 @@ FILES = {
     ),
 }
 
+_MJCF = (ROOT / "sim" / "models" / "cartpole.xml").read_text()
+FILES.update({  # MJCF models of the MuJoCo plant (plant_integrator mujoco): the cart-pole's, broken
+    "syntax.xml": _MJCF.replace("</worldbody>", "</wordbody>"),
+    "no_hinge.xml": _MJCF.replace('name="hinge"', 'name="pivot"'),
+    "no_motor.xml": _MJCF.replace('name="force"', 'name="push"'),
+    "ball.xml": _MJCF.replace('name="hinge" type="hinge" axis="0 -1 0"', 'name="hinge" type="ball"'),
+})
+
 S = ("solve", "unicycle")
 L = ("launch", "unicycle", "--quiet")
+M = ("launch", "cartpole-rk4", "--quiet", "--set", "plant_integrator=mujoco")
 DOMAIN = {"ROS_DOMAIN_ID": "999"}
 
 ROWS = [
@@ -113,7 +122,24 @@ ROWS = [
     ((*L, "--mpc", "--set", "mpc_hold=-1"), {}, "mpc_hold must be a number in [0, 1e+06], got -1"),
     ((*L, "--set", "mismatch={u_gain: 0}"), {}, "mismatch factors must be > 0, got {'u_gain': 0.0}"),
     ((*L, "--set", "mismatch={u_gain: -1.1}"), {}, "mismatch factors must be > 0, got {'u_gain': -1.1}"),
-    ((*L, "--set", "plant_integrator=euler"), {}, "plant_integrator must be one of ['rk4', 'model'], got 'euler'"),
+    ((*L, "--set", "plant_integrator=euler"), {}, "plant_integrator must be one of ['rk4', 'model', 'mujoco'], got "
+                                                "'euler'"),
+    # ---- the MuJoCo plant: its model, before any node starts ------------------------------------
+    ((*L, "--set", "plant_integrator=mujoco"), {}, "unicycle's system has no MuJoCo model binding (MuJoCo plants: "
+                                                 "cartpole)"),
+    ((*M, "--set", "mujoco_model=nosuch.xml"), {}, "mujoco_model 'nosuch.xml': no such file"),
+    ((*M, "--set", "mujoco_model={tmp}/syntax.xml"), {}, "syntax.xml: does not parse: XML parse error 14: "
+                                                       "Error=XML_ERROR_MISMATCHED_ELEMENT"),
+    ((*M, "--set", "mujoco_model={tmp}/no_hinge.xml"), {}, "no_hinge.xml: no joint 'hinge' (cartpole's state "
+                                                         "slider, hinge; the model's joints: ['slider', 'pivot'])"),
+    ((*M, "--set", "mujoco_model={tmp}/no_motor.xml"), {}, "no_motor.xml: no actuator 'force' (cartpole's input; "
+                                                         "the model's actuators: ['push'])"),
+    ((*M, "--set", "mujoco_model={tmp}/ball.xml"), {}, "ball.xml: joint 'hinge' is a mjJNT_BALL, expected a slide or "
+                                                     "hinge joint"),
+    ((*M, "--set", "mismatch={m_pole: 1.1}"), {}, "mismatch: unknown parameter(s) ['m_pole']"),
+    ((*M, "--render", "{tmp}/run.png"), {}, "--render {tmp}/run.png: writes a GIF (FILE.gif)"),
+    ((*M, "--render", "{tmp}/run.gif"), {"MUJOCO_GL": "osmesa"}, "--render: no OpenGL back end for MuJoCo "
+                                                              "(MUJOCO_GL=osmesa"),
     ((*L, "--set", "noise=maybe"), {}, "noise must be true or false, got 'maybe'"),
     ((*L, "--set", "mismatch=[1, 2]"), {}, "mismatch must be a mapping of names to numbers"),
     ((*L, "--set", "node_timeout=abc"), {}, "node_timeout must be a finite number > 0 (seconds), got 'abc'"),
@@ -206,6 +232,7 @@ SUBPROCESS = {
     (*L, "--namespace", "robot1"),
     ("run", "dual", "unicycle"),
     ("run", "plant", "unicycle", "--ros-args", "-p", "plant_substeps:=0"),
+    (*M, "--render", "{tmp}/run.gif"),  # MUJOCO_GL is read once, where mujoco is first imported
 }
 
 
