@@ -21,6 +21,8 @@ A state or control MuJoCo cannot integrate (a NaN, an infinity, or a magnitude p
 MuJoCo's own checks, after which it would silently zero the control or reset the data and go on; auto-reset is
 disabled here) comes back as a NaN state, so the plant's loop ends the run at that step (``stop_reason:
 non_finite``); :attr:`MujocoStepper.warning` names MuJoCo's warning (``mjWARN_BADCTRL``, ``mjWARN_BADQACC``, ...).
+MuJoCo's warning text goes to this module's :mod:`logging` logger (``mju_user_warning``), not to the
+``MUJOCO_LOG.TXT`` that MuJoCo would otherwise append to in the working directory.
 Bad input (a file that is missing or does not parse, a joint or an actuator the binding names that the model
 lacks or that has the wrong type, a system without a binding) is a ``ValueError`` naming it.
 """
@@ -30,6 +32,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
+
+import logging
 
 import mujoco
 import numpy as np
@@ -65,6 +69,9 @@ def _cartpole_force(u, params) -> np.ndarray:
 #: the systems MuJoCo can be the plant of, by their vector field
 BINDINGS = {cartpole.ode: Binding("cartpole", ("slider", "hinge"), ("force",), _cartpole_force,
                                   masses={"m_c": "cart", "m_p": "pole"}, lengths={"l": "pole"}, gravity="g")}
+
+#: MuJoCo's warnings (mju_warning): logged here instead of appended to MUJOCO_LOG.TXT in the working directory
+mujoco.set_mju_user_warning(logging.getLogger(__name__).warning)
 
 _JOINT_TYPES = (int(mujoco.mjtJoint.mjJNT_SLIDE), int(mujoco.mjtJoint.mjJNT_HINGE))
 #: MuJoCo's checks of what it integrates (past them it would zero the control or reset the data, and go on)
