@@ -28,6 +28,10 @@ solve from the current state (shrinking: a new task, its final time ``N`` steps 
 asks for the plan from the state now and the loop does not step until it is adopted (no
 deadline, no overrun, no look-ahead): the same closed loop however loaded the machine is.
 
+``mpc_margin`` > 0: the plant measures the one-step model error each step (the state reached against the
+model's step from the last state with the input applied) along the constraint normals, and each re-solve
+plans against the sets tightened by ``mpc_margin`` times its largest so far (:mod:`.tighten`).
+
 A state or input that becomes NaN or infinite ends the run at that step (``stop_reason:
 non_finite`` in the summary, with the step and the last finite state): nothing after it means
 anything, and a run that blew up is never reported as finished.
@@ -45,6 +49,7 @@ from .plant import PlantSettings, ProcessNoise, check_mpc, hold_steps, make_step
 from .problem import Problem
 from .result import shift_plan
 from .stochastic import lqr_gain
+from .tighten import model_error
 
 __all__ = ["MPCSchedule", "PlantLoop", "PlantStep", "SolveAsk"]
 
@@ -93,7 +98,8 @@ class SolveAsk:
     """A solve the plant asks for: from ``x0`` (to ``goal``, None: the problem's), warm-started from
     ``u_init`` (and the duals shifted by ``shift``; None: cold), in at most ``max_iterations`` ADMM
     iterations (0: no cap) and ``deadline`` s (0: none), for the plan that starts at original
-    step ``start_step`` (shrinking; 0: the problem as it is)."""
+    step ``start_step`` (shrinking; 0: the problem as it is), its sets tightened by ``margin``
+    (:mod:`.tighten`; 0: as they are)."""
 
     solve_id: int
     x0: np.ndarray
@@ -103,6 +109,7 @@ class SolveAsk:
     max_iterations: int
     deadline: float
     start_step: int
+    margin: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -149,6 +156,8 @@ class PlantLoop:
         if self.schedule.shrinking:  # the hold's linearisation, traced once before the loop runs
             hold_law(p, p.x0)
         self.solve_id = 0
+        # the largest one-step model error along the constraint normals (mpc_margin > 0; None: not measured)
+        self.model_error = None
         self.restart(p.x0)
 
     def restart(self, x0, goal=None) -> None:
@@ -183,8 +192,9 @@ class PlantLoop:
         start_step = self.schedule.start_step(self.t + ahead, self.task_start)
         self.outstanding = (self.solve_id, self.t + ahead, self.t, start_step)
         self.requested_goal = None if self.goal is None else self.goal.copy()
+        margin = self.settings.mpc_margin * (self.model_error or 0.0) if self.settings.mpc else 0.0
         return SolveAsk(self.solve_id, self.x if x0 is None else np.asarray(x0, dtype=float), u_init, self.goal,
-                        shift, int(max_iterations), float(deadline), start_step)
+                        shift, int(max_iterations), float(deadline), start_step, float(margin))
 
     def adopt(self, x, u, gains, r) -> SolveAsk | None:
         """The outstanding solve's solution: executed from its first step (it waits for it if that
@@ -277,11 +287,14 @@ class PlantLoop:
         if self.schedule.shrinking and self.plan_t >= self.plan["end"] and "hold" not in self.plan:
             self.plan["hold"] = hold_law(p, self.plan["x"][self.plan["end"]])  # past the final time: hold
         u = self.control(self.x)
-        ask = self._due_ask(u)
         with np.errstate(over="ignore", invalid="ignore"):  # a blow-up is measured, and said below
             x = self.noise(self.step_fn(self.x, u))
             err = float(np.linalg.norm(x - self.plan["x"][min(self.plan_t + 1, self.plan["end"])]))
             viol = violation(p, x, min(self.t + 1, p.N))
+            if self.settings.mpc_margin > 0 and np.all(np.isfinite(x)):  # the model's one-step error, measured
+                e = model_error(p, x - self.predict(self.x, u))
+                self.model_error = e if self.model_error is None else max(self.model_error, e)
+        ask = self._due_ask(u)  # (after this step's model error is measured: a re-solve asked now plans with it)
         if self.non_finite is None and not (np.all(np.isfinite(x)) and np.all(np.isfinite(u))):
             self.non_finite = {"step": self.t + 1, "input_finite": bool(np.all(np.isfinite(u))),
                                "last_finite_state": self.x.tolist()}
@@ -314,6 +327,8 @@ class PlantLoop:
             "mpc_overruns": int(self.overruns),
             # the re-solve the plant was still waiting for at the end (None: none)
             "outstanding_solve": None if self.outstanding is None else int(self.outstanding[0]),
+            # the largest one-step model error along the constraint normals (None: not measured, mpc_margin 0)
+            "model_error": None if self.model_error is None else float(self.model_error),
             "stop_reason": "non_finite" if self.non_finite is not None else "finished",
             "non_finite": self.non_finite,
             "x_final": self.x.tolist(),

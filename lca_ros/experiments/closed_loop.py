@@ -11,7 +11,9 @@ per step; the linear system exactly) by three laws (:func:`lca_ros.core.executio
 - ``mpc``: shrinking-horizon MPC: every :data:`MPC_EVERY` steps ``t < N`` the remaining steps to
   the final time re-solved in process from the measured state (:func:`lca_ros.core.shrinking.advance`),
   at most :data:`MPC_MAX_ITERS` ADMM iterations, warm-started from the last plan and duals at the
-  same original steps, then its 2DOF law.
+  same original steps, then its 2DOF law; each re-solve plans inside the constraints tightened by the plant's
+  ``mpc_margin`` times the largest one-step model error measured so far (:mod:`lca_ros.core.tighten`, as
+  the plant node does; :data:`MPC_MARGIN`, the plant's default).
 
 Every run lasts ``N`` steps and then holds for :data:`HOLD_S` seconds (the last law around the
 plan's final state); success is a terminal error (goal coordinates, angles wrapped) within the
@@ -45,9 +47,11 @@ from ..core.execution import hold_law, make_plan, plan_input
 from ..core.mpc import MPCSchedule
 from ..core.plant import INPUT_GAIN, ProcessNoise, hold_steps, make_step, violation
 from ..core.shrinking import advance, shifted_duals
+from ..core.tighten import model_error, tighten
+from ..scenarios import plant_settings
 from .figures import _figure, _save
 
-__all__ = ["HOLD_S", "LAWS", "MISMATCH_FACTORS", "MPC_EVERY", "MPC_MAX_ITERS", "NOISE_STDS",
+__all__ = ["HOLD_S", "LAWS", "MISMATCH_FACTORS", "MPC_EVERY", "MPC_MARGIN", "MPC_MAX_ITERS", "NOISE_STDS",
            "PLANT_SUBSTEPS", "SCALED_PARAMS", "SYSTEMS", "VIOLATION_TOL", "figure", "in_process_row", "markdown",
            "mismatch_for", "n_runs", "run", "run_graph_row", "run_law", "run_system", "Setting", "settings"]
 
@@ -62,6 +66,8 @@ MPC_EVERY = 5
 MPC_MAX_ITERS = 50
 HOLD_S = 1.0
 VIOLATION_TOL = 1e-6
+#: the MPC law's constraint margin, in one-step model errors: the plant's default (sim/plant.yaml)
+MPC_MARGIN = plant_settings({}).mpc_margin
 
 
 @dataclasses.dataclass(frozen=True)
@@ -91,10 +97,11 @@ def mismatch_for(system: str, factor: float) -> dict:
 
 
 def run_law(problem, options, nominal, law: str, step_fn: Callable, noise_std: float,
-            rng: np.random.Generator, hold: int) -> tuple[np.ndarray, int, int]:
+            rng: np.random.Generator, hold: int, margin: float = MPC_MARGIN) -> tuple[np.ndarray, int, int]:
     """One closed loop of ``law`` from ``problem.x0`` with the nominal solve ``nominal``: the
     final state (non-finite where the run blew up: it stops there), the steps whose state violated
-    a constraint, and the MPC re-solves."""
+    a constraint, and the MPC re-solves (their sets tightened by ``margin`` times the largest one-step
+    model error so far, :mod:`lca_ros.core.tighten`; 0: as they are)."""
 
     schedule = MPCSchedule(problem.N, MPC_EVERY, hold, shrinking=True, steps=problem.N)  # the plant's, in process
     noise = ProcessNoise(problem, False, noise_std, rng)
@@ -103,10 +110,12 @@ def run_law(problem, options, nominal, law: str, step_fn: Callable, noise_std: f
     mpc_options = dataclasses.replace(options, max_iters=MPC_MAX_ITERS)
     x = np.asarray(problem.x0, dtype=float)
     violations = resolves = 0
+    constrained = bool(problem.state_constraints or problem.obstacles)
+    predict, worst = make_step(problem, "model"), 0.0  # the solvers' model; the largest one-step error
     for t in range(schedule.total()):
         if law == "mpc" and t > 0 and schedule.due(t):  # (the nominal solve is the plan of step 0)
             shift = t - start
-            res = solve_admm(advance(problem, t, x), mpc_options, u_init=shift_plan(plan["u"], shift),
+            res = solve_admm(tighten(advance(problem, t, x), margin * worst), mpc_options, u_init=shift_plan(plan["u"], shift),
                              dual_start=shifted_duals(duals, shift))
             plan, start = make_plan(res.x, res.u, res.gains, res.r, end=schedule.last() - t), t
             duals = DualStart(res.v, res.w, res.rho)
@@ -114,11 +123,12 @@ def run_law(problem, options, nominal, law: str, step_fn: Callable, noise_std: f
         if t == schedule.last():  # the final time: hold the plan's final state
             plan["hold"] = hold_law(problem, plan["x"][plan["end"]])
         u = plan_input(plan, t - start, x, problem.input_box, feedback=law != "ff")
-        x = noise(step_fn(x, u))
+        x_prev, x = x, noise(step_fn(x, u))
         if not np.all(np.isfinite(x)):  # it blew up: nothing after this step means anything
             break
-        if (problem.state_constraints or problem.obstacles) and \
-                violation(problem, x, min(t + 1, problem.N)) > VIOLATION_TOL:
+        if constrained and law == "mpc" and margin > 0:
+            worst = max(worst, model_error(problem, x - predict(x_prev, u)))
+        if constrained and violation(problem, x, min(t + 1, problem.N)) > VIOLATION_TOL:
             violations += 1
     return x, violations, resolves
 

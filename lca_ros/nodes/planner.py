@@ -66,14 +66,14 @@ class PlannerNode(SolverNode):
         except InfeasiblePlanError:
             pass  # the first request reports it
 
-    def planner(self, key, start: int = 0):
+    def planner(self, key, start: int = 0, margin: float = 0.0):
         """The r-update of goal ``key``'s problem, advanced to original step ``start`` (shrinking
-        horizon; 0: the problem as it is), built once."""
-        if (key, start) not in self._planners:
+        horizon; 0: the problem as it is), its sets tightened by ``margin`` (0: as they are), built once."""
+        if (key, start, margin) not in self._planners:
             base = self.cache.base(None if key is None else np.asarray(key))[1]
-            problem = self.cache.advanced(key, base, start) if start else base
-            self._planners[(key, start)] = Planner(problem)
-        return self._planners[(key, start)]
+            problem = self.cache.advanced(key, base, start, margin) if start or margin else base
+            self._planners[(key, start, margin)] = Planner(problem)
+        return self._planners[(key, start, margin)]
 
     @guarded
     def on_dual(self, msg) -> None:
@@ -100,7 +100,8 @@ class PlannerNode(SolverNode):
             p = s.problem
             C = np.asarray(p.C, dtype=float)
             use_a = p.has_input_reference
-            plan = self.planner(s.key, s.start).update(s.x @ C.T + v, msg.rho, (s.u + w) if use_a else None, s.x0)
+            plan = self.planner(s.key, s.start, s.margin).update(s.x @ C.T + v, msg.rho, (s.u + w) if use_a else None,
+                                                                 s.x0)
             s.k += 1
             self.pub_ref.publish(reference_msg(s.solve_id, s.k, plan.r, plan.a, msg.rho))
             self.last_r = plan.r

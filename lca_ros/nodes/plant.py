@@ -151,7 +151,7 @@ class PlantNode:
         if ask is not None:
             self.pub_req.publish(request_msg(ask.solve_id, ask.x0, self.problem.m, ask.u_init, ask.goal, ask.shift,
                                              ask.max_iterations, ask.deadline, ask.start_step, self.graph_id,
-                                             self.tol))
+                                             self.tol, ask.margin))
 
     def cancel(self, solve_id: int) -> None:
         """Every layer node ends solve ``solve_id`` now (a canceled or aborted goal's)."""

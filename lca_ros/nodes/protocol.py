@@ -97,7 +97,7 @@ def parse_request(msg, problem) -> tuple[np.ndarray, np.ndarray | None, np.ndarr
     for name, value in (("x0", x0), ("u_init", u_init), ("goal", goal)):
         if value is not None and not np.all(np.isfinite(value)):
             raise ValueError(f"SolveRequest.{name}: not finite")
-    for name in ("deadline", "tol"):
+    for name in ("deadline", "tol", "margin"):
         if not np.isfinite(getattr(msg, name)) or getattr(msg, name) < 0:
             raise ValueError(f"SolveRequest.{name}: must be finite and >= 0, got {getattr(msg, name)}")
     if goal is not None:
@@ -169,18 +169,19 @@ def parse_trajectory(msg, problem):
 # ---- arrays -> message -----------------------------------------------------------------------
 def request_msg(solve_id: int, x0, m: int, u_init=None, goal=None, warm_shift: int | None = None,
                 max_iterations: int = 0, deadline: float = 0.0, start_step: int = 0, graph_id: int = 0,
-                tol: float = 0.0):
+                tol: float = 0.0, margin: float = 0.0):
     """``graph_id``: the requesting graph's (0: none); ``start_step``: the original time step the
     plan starts at (shrinking horizon; 0: none); ``warm_shift``: steps the previous plan
     advanced, to warm-start the duals (None: cold); ``max_iterations``: this solve's ADMM budget (0: the
     options' ``max_iters``); ``deadline``: its time budget in seconds from the stamp (0: none);
-    ``tol``: its tolerance on both squared residuals (0: the dual node's ``tol``)."""
+    ``tol``: its tolerance on both squared residuals (0: the dual node's ``tol``); ``margin``: the distance
+    its sets are tightened by (:mod:`lca_ros.core.tighten`; 0: none)."""
     x0 = np.asarray(x0, dtype=float)
     return SolveRequest(header=make_header(FRAME), solve_id=int(solve_id), state_dim=x0.size, x0=to_field(x0),
                         input_dim=int(m), u_init=to_field(u_init), goal=to_field(goal),
                         warm_start=warm_shift is not None, shift=int(warm_shift or 0),
                         max_iterations=int(max_iterations), deadline=float(deadline),
-                        start_step=int(start_step), graph_id=int(graph_id), tol=float(tol))
+                        start_step=int(start_step), graph_id=int(graph_id), tol=float(tol), margin=float(margin))
 
 
 def cancel_msg(solve_id: int, m: int, graph_id: int = 0):

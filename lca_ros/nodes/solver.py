@@ -13,6 +13,7 @@ from ..api.problems import resolve
 from ..api.spec import InputError
 from ..core import shrinking
 from ..core.admm import initial_guess
+from ..core.tighten import tighten
 from ..graph.diagnostics import Health
 from .params import declare
 from .protocol import parse_request, parse_trajectory
@@ -35,6 +36,7 @@ class SolveState:
     active: bool = True
     key: object = None  # goal key of the layer objects
     start: int = 0  # shrinking horizon: the original step the plan starts at (0: the problem as it is)
+    margin: float = 0.0  # the distance its sets are tightened by (lca_ros.core.tighten; 0: none)
     progress_at: float = 0.0  # time.monotonic() of its last new iteration
     own: bool = True  # requested by this node's graph (see SolverNode)
 
@@ -47,7 +49,7 @@ class ProblemCache:
         self.spec, self.target, self.ic, self.seed = spec, target, ic, seed
         self.overrides, self.logger = dict(overrides or {}), logger
         self._by_goal: dict = {None: spec.problem}
-        self._advanced: dict = {}  # (goal key, start step) -> the shrinking-horizon problem
+        self._advanced: dict = {}  # (goal key, start step, margin) -> the shrinking-horizon, tightened problem
 
     def base(self, goal=None):
         key = None if goal is None or np.allclose(goal, self.spec.problem.goal) else tuple(np.round(goal, 12))
@@ -60,18 +62,19 @@ class ProblemCache:
                 self._by_goal[key] = self.spec.problem
         return key, self._by_goal[key]
 
-    def advanced(self, key, base, start: int):
-        """``base`` (the problem of goal ``key``) advanced to original step ``start``, cached."""
-        if (key, start) not in self._advanced:
-            self._advanced[(key, start)] = shrinking.advance(base, start)
-        return self._advanced[(key, start)]
+    def advanced(self, key, base, start: int, margin: float = 0.0):
+        """``base`` (the problem of goal ``key``) advanced to original step ``start``, its sets tightened by
+        ``margin`` (:func:`lca_ros.core.tighten.tighten`), cached."""
+        if (key, start, margin) not in self._advanced:
+            self._advanced[(key, start, margin)] = tighten(shrinking.advance(base, start) if start else base, margin)
+        return self._advanced[(key, start, margin)]
 
-    def for_request(self, x0, goal=None, start: int = 0):
+    def for_request(self, x0, goal=None, start: int = 0, margin: float = 0.0):
         """The problem of a request: the goal's, advanced to original step ``start`` (shrinking
-        horizon, :func:`lca_ros.core.shrinking.advance`) and from ``x0``."""
+        horizon, :func:`lca_ros.core.shrinking.advance`), tightened by ``margin`` and from ``x0``."""
         key, base = self.base(goal)
-        if start:
-            return key, self.advanced(key, base, int(start)).replace(x0=np.asarray(x0, dtype=float))
+        if start or margin:
+            return key, self.advanced(key, base, int(start), float(margin)).replace(x0=np.asarray(x0, dtype=float))
         if np.array_equal(np.asarray(x0, dtype=float), np.asarray(base.x0, dtype=float)):
             return key, base
         return key, base.replace(x0=np.asarray(x0, dtype=float))
@@ -240,11 +243,12 @@ class SolverNode:
         start = int(msg.start_step)
         if start >= self.spec.problem.N:
             raise ValueError(f"SolveRequest.start_step: must be below the horizon {self.spec.problem.N}, got {start}")
-        key, problem = self.cache.for_request(x0, goal, start)
+        margin = float(msg.margin)
+        key, problem = self.cache.for_request(x0, goal, start, margin)
         x, u = initial_guess(problem, u_init)
         sid = int(msg.solve_id)
         self.solve = SolveState(sid, problem, x0, x, u, k=self.first_iteration, key=key, start=start,
-                                own=self.own(msg))
+                                own=self.own(msg), margin=margin)
         self.solve.progress_at = time.monotonic()
         for name in self.buffers:  # what is left of other solves that were requested is stale
             buf = getattr(self, name)

@@ -12,6 +12,7 @@ from lca_ros import api
 from lca_ros.core.admm import DualStart, solve_admm
 from lca_ros.core.mpc import MPCSchedule, PlantLoop
 from lca_ros.core.shrinking import advance, shifted_duals
+from lca_ros.core.tighten import tighten
 from lca_ros.experiments import closed_loop as study
 from lca_ros.scenarios import plant_settings
 
@@ -70,8 +71,9 @@ def test_the_schedule_of_a_shrinking_horizon():
 
 def test_lockstep_mpc_is_the_closed_loop_studys_mpc():
     """In lockstep the plant asks at each boundary for the plan from the state now and waits for
-    it; answered by the solver nodes' rule (the problem advanced to the start step, the plan and the
-    duals shifted), its closed loop is the in-process study's MPC law, step for step."""
+    it; answered by the solver nodes' rule (the problem advanced to the start step and tightened by the
+    request's margin, the plan and the duals shifted), its closed loop is the in-process study's MPC law,
+    step for step."""
     name = "unicycle-corridor"
     spec = api.resolve(name, 0, 0)
     p = spec.problem
@@ -87,7 +89,8 @@ def test_lockstep_mpc_is_the_closed_loop_studys_mpc():
     duals = {"now": DualStart(nominal.v, nominal.w, nominal.rho)}
 
     def solve(ask):
-        res = solve_admm(advance(p, ask.start_step, ask.x0), dataclasses.replace(opts, max_iters=ask.max_iterations),
+        res = solve_admm(tighten(advance(p, ask.start_step, ask.x0), ask.margin),
+                         dataclasses.replace(opts, max_iters=ask.max_iterations),
                          u_init=ask.u_init, dual_start=shifted_duals(duals["now"], ask.shift))
         duals["now"] = DualStart(res.v, res.w, res.rho)
         return res.x, res.u, res.gains, res.r
@@ -97,3 +100,59 @@ def test_lockstep_mpc_is_the_closed_loop_studys_mpc():
                                          np.random.default_rng(0), loop.schedule.hold)
     assert len(steps) == loop.schedule.total() and loop.solves - 1 == resolves == 3
     np.testing.assert_array_equal(steps[-1].x, x_study)
+
+
+def _corridor_mpc(margin: float):
+    """unicycle-corridor, shrinking lockstep MPC with the plant's defaults (the RK4 plant, re-solves every
+    5 steps, full ADMM budget) and ``mpc_margin`` = ``margin``, answered by the solver nodes' rule."""
+    spec = api.resolve("unicycle-corridor", 0, 0)
+    p = spec.problem
+    loop = PlantLoop(p, plant_settings({"mpc": True, "mpc_lockstep": True, "mpc_margin": margin}))
+    first = loop.ask()
+    nominal = solve_admm(tighten(p, first.margin), spec.options)
+    loop.adopt(nominal.x, nominal.u, nominal.gains, nominal.r)
+    duals = {"now": DualStart(nominal.v, nominal.w, nominal.rho)}
+    margins = [first.margin]
+
+    def solve(ask):
+        margins.append(ask.margin)
+        res = solve_admm(tighten(advance(p, ask.start_step, ask.x0), ask.margin), spec.options, u_init=ask.u_init,
+                         dual_start=shifted_duals(duals["now"], ask.shift))
+        duals["now"] = DualStart(res.v, res.w, res.rho)
+        return res.x, res.u, res.gains, res.r
+
+    _run(loop, solve)
+    return loop.summary(), margins
+
+
+def test_the_corridor_is_crossed_without_a_margin_and_held_with_one():
+    """The RK4 plant is not the solvers' Euler model: planned on the corridor's boundary, the closed loop
+    leaves it (mpc_margin 0, today's behaviour before the margin); with the default margin (one largest
+    one-step model error) every re-solve plans inside and no step leaves the corridor, and the goal is
+    still reached."""
+    bare, margins0 = _corridor_mpc(0.0)
+    assert bare["constraint_violations"] > 0 and bare["max_violation"] > 1e-3
+    assert bare["model_error"] is None and margins0 == [0.0] * 4
+    default = plant_settings({}).mpc_margin
+    assert default == 1.0
+    held, margins = _corridor_mpc(default)
+    assert held["constraint_violations"] == 0 and held["success"]
+    e = held["model_error"]
+    assert 0.01 < e < 0.2  # Euler against RK4 at dt 0.1: the measured one-step error, along x and y
+    assert margins[0] == 0.0 and all(0 < m <= default * e for m in margins[1:]) and margins[-1] == default * e
+
+
+def test_a_margin_tightens_constraints_and_grows_obstacles():
+    spec = api.resolve("unicycle-obstacle", 0, 0)
+    p = spec.problem
+    assert tighten(p, 0.0) is p
+    q = tighten(p, 0.1)
+    for a, b in zip(p.obstacles, q.obstacles):
+        np.testing.assert_allclose(np.subtract(b.lower, a.lower), -0.1)
+        np.testing.assert_allclose(np.subtract(b.upper, a.upper), 0.1)
+    c = api.resolve("unicycle-corridor", 0, 0).problem
+    for a, b in zip(c.state_constraints, tighten(c, 0.1).state_constraints):
+        np.testing.assert_allclose(a.h - b.h, 0.1 * np.linalg.norm(a.G, axis=1))
+    for bad in (-0.1, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="margin"):
+            tighten(c, bad)

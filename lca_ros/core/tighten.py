@@ -1,0 +1,64 @@
+"""Constraint tightening: MPC against a plant that is not the solver's model plans inside its sets.
+
+The plant steps ``x_{t+1} = f(x_t, u_t) + e_t``, ``f`` the solver's model and ``e_t`` the one-step model
+error (mismatch, integrator, physics, noise): a plan on a state constraint's boundary is crossed by the first
+``e_t`` that points outward (seen: unicycle-corridor, shrinking MPC, the RK4 plant). The planner instead plans
+against its sets moved inward by a distance ``delta``::
+
+    G_i r <= h_i - delta ||G_i||_2      every state-constraint row (its half-space, ``delta`` inside)
+    [lo - delta, hi + delta]             every obstacle, grown by ``delta`` on each side
+
+so the executed reference stays in the original sets while its deviation from the plan along each row's
+normal is at most ``delta``. The plant measures the error along those normals (:func:`model_error`),
+``epsilon_t = max_i |G_i C e_t| / ||G_i||`` (an obstacle's rows are its two axes), keeps its largest so far,
+and asks each re-solve for ``delta = mpc_margin * max_{s<t} epsilon_s`` (``mpc_margin`` a declared plant
+setting, 0: no tightening, the sets as they are; the default, 1, is one largest one-step error). The
+error of step ``t`` is measured before a re-solve asked at step ``t`` (one asked ahead, in real time, from
+the model's prediction) takes its margin. Between re-solves the deviation is the sum of the one-step errors
+the feedback has not removed, so a margin of a few one-step errors (``mpc_every`` at most) holds; seen on
+unicycle-corridor (Euler model, RK4 plant, shrinking MPC every 5 steps): ``epsilon`` = 0.088, 3 of 30 steps
+outside the corridor (by up to 0.024) at margin 0, none at 1 (lockstep and real time). A margin that leaves
+a set empty or out of reach makes the re-solve infeasible (the planner's error names the constraint), so
+``mpc_margin`` is best kept to a few. The first plan is asked for before any step, with nothing measured:
+its margin is 0.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from .problem import Problem, Rectangle
+
+__all__ = ["model_error", "tighten"]
+
+
+def tighten(problem: Problem, margin: float) -> Problem:
+    """``problem`` with its state constraints moved inward and its obstacles grown by ``margin`` (module
+    docstring; 0: ``problem`` itself). ValueError unless ``margin`` is a finite number >= 0."""
+    margin = float(margin)
+    if not (np.isfinite(margin) and margin >= 0):
+        raise ValueError(f"a constraint margin must be a finite number >= 0, got {margin:g}")
+    if margin == 0:
+        return problem
+    cons = tuple(dataclasses.replace(c, h=np.asarray(c.h, dtype=float)
+                                     - margin * np.linalg.norm(np.asarray(c.G, dtype=float), axis=1))
+                 for c in problem.state_constraints)
+    obstacles = tuple(Rectangle(tuple(float(v) - margin for v in ob.lower), tuple(float(v) + margin for v in ob.upper),
+                                ob.axes, ob.name)
+                      for ob in problem.obstacles)
+    return problem.replace(state_constraints=cons, obstacles=obstacles)
+
+
+def model_error(problem: Problem, e) -> float:
+    """``max_i |G_i C e| / ||G_i||`` over the rows of every state constraint and the axes of every obstacle
+    (0.0 where the problem has neither): the one-step model error ``e`` along the sets' normals."""
+    r = np.asarray(problem.C, dtype=float) @ np.asarray(e, dtype=float)
+    worst = 0.0
+    for c in problem.state_constraints:
+        G = np.asarray(c.G, dtype=float)
+        worst = max(worst, float(np.max(np.abs(G @ r) / np.linalg.norm(G, axis=1))))
+    for ob in problem.obstacles:
+        worst = max(worst, float(np.max(np.abs(r[list(ob.axes)]))))
+    return worst
