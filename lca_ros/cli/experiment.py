@@ -41,6 +41,8 @@ def add_commands(sub) -> None:
     p.add_argument("--graph-ics", type=int, default=None,
                    help="closed-loop: starts of the node-graph MPC row per system, each an executed goal to one "
                         "serving graph per system (default: --ics, all; 0: none)")
+    p.add_argument("--systems", default=None, metavar="NAME[,NAME...]",
+                   help="closed-loop: only these of its systems (default: all; SCENARIO@MODEL names a MuJoCo row)")
     p.set_defaults(func=cmd_experiment)
 
 
@@ -136,11 +138,17 @@ def cmd_closed_loop(args) -> int:
 
     from tqdm import tqdm  # noqa: PLC0415  (a command loads what it runs)
 
-    from ..experiments.closed_loop import n_runs, run  # noqa: PLC0415  (a command loads what it runs)
+    from ..experiments.closed_loop import SYSTEMS, n_runs, run  # noqa: PLC0415  (a command loads what it runs)
+
+    systems = SYSTEMS if args.systems is None else tuple(n.strip() for n in args.systems.split(",") if n.strip())
+    unknown = [n for n in systems if n not in SYSTEMS]
+    if unknown or not systems:
+        return _error(f"--systems: unknown {', '.join(unknown) or '(none given)'}; the study's systems: "
+                      f"{', '.join(SYSTEMS)}")
 
     graph_ics = args.ics if args.graph_ics is None else args.graph_ics
     out_dir = Path(args.out) if args.out else Path("results") / "closed-loop"
-    bar = tqdm(total=n_runs(args.ics, graph_ics), file=sys.stderr, unit="run", disable=args.no_progress,
+    bar = tqdm(total=n_runs(args.ics, graph_ics, systems), file=sys.stderr, unit="run", disable=args.no_progress,
                dynamic_ncols=True)
 
     def progress(what: str) -> None:
@@ -148,7 +156,7 @@ def cmd_closed_loop(args) -> int:
         bar.update(1)
 
     try:
-        out = run(args.ics, args.seed, graph_ics, out_dir=out_dir, progress=progress)
+        out = run(args.ics, args.seed, graph_ics, systems, out_dir=out_dir, progress=progress)
     finally:
         bar.close()
     text = out["table"] + f"\nfigure: {out['figure']}; {out['elapsed_s']:.1f} s"

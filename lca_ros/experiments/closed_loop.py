@@ -24,6 +24,13 @@ process noise (``noise_std`` on every state coordinate each step, one realisatio
 ``default_rng([seed, ic])``, the same for every law) at no mismatch. For the corridor, steps
 whose state violates the constraint of its step are counted.
 
+The MuJoCo rows (:data:`MUJOCO_SYSTEMS`, named ``SCENARIO@MODEL``) run the same laws on the scenario's
+plans with MuJoCo as the plant (:class:`lca_ros.mujoco.plant.MujocoStepper`, the MJCF ``MODEL`` under
+``sim/models/``, 10 sub-steps, ``plant_integrator: mujoco``), the mismatch scaling the model's masses and
+lengths; ``cartpole.xml`` is the paper's cart-pole (the RK4 plant to ~1e-13), ``cartpole-physical.xml`` adds
+what the project's model lacks (a distributed-mass pole, damping, friction, a force limit). They have no
+node-graph row (:data:`GRAPH_SYSTEMS`).
+
 With ``graph_ics > 0`` the MPC row of each system at the nominal plant also runs through the
 node graph (one serving graph per system, :class:`lca_ros.experiments.serving.ServingGraph` with ``--mpc``,
 each start an executed Solve goal: shrinking, the plant's deadline rules)
@@ -51,11 +58,16 @@ from ..core.tighten import model_error, tighten
 from ..scenarios import plant_settings
 from .figures import _figure, _save
 
-__all__ = ["HOLD_S", "LAWS", "MISMATCH_FACTORS", "MPC_EVERY", "MPC_MARGIN", "MPC_MAX_ITERS", "NOISE_STDS",
-           "PLANT_SUBSTEPS", "SCALED_PARAMS", "SYSTEMS", "VIOLATION_TOL", "figure", "in_process_row", "markdown",
+__all__ = ["HOLD_S", "LAWS", "GRAPH_SYSTEMS", "MISMATCH_FACTORS", "MPC_EVERY", "MPC_MARGIN", "MPC_MAX_ITERS", "NOISE_STDS",
+           "MUJOCO_SYSTEMS", "PLANT_SUBSTEPS", "plant_step", "SCALED_PARAMS", "SYSTEMS", "VIOLATION_TOL", "figure", "in_process_row", "markdown",
            "mismatch_for", "n_runs", "run", "run_graph_row", "run_law", "run_system", "Setting", "settings"]
 
-SYSTEMS = ("linear2d", "cartpole-rk4", "unicycle", "unicycle-corridor", "quadrotor")
+#: the MuJoCo rows: a study name -> (its scenario, its MJCF model under sim/models/)
+MUJOCO_SYSTEMS = {"cartpole-rk4@cartpole.xml": ("cartpole-rk4", "cartpole.xml"),
+                  "cartpole-rk4@cartpole-physical.xml": ("cartpole-rk4", "cartpole-physical.xml")}
+#: the systems with a node-graph row (graph_ics > 0)
+GRAPH_SYSTEMS = ("linear2d", "cartpole-rk4", "unicycle", "unicycle-corridor", "quadrotor")
+SYSTEMS = (*GRAPH_SYSTEMS, *MUJOCO_SYSTEMS)
 LAWS = {"ff": "feedforward only", "2dof": "feedforward + feedback", "mpc": "shrinking MPC"}
 MISMATCH_FACTORS = (0.8, 0.9, 1.0, 1.1, 1.2)
 NOISE_STDS = (0.01, 0.05)  # (noise 0 is the mismatch sweep's factor 1.0)
@@ -111,7 +123,9 @@ def run_law(problem, options, nominal, law: str, step_fn: Callable, noise_std: f
     x = np.asarray(problem.x0, dtype=float)
     violations = resolves = 0
     constrained = bool(problem.state_constraints or problem.obstacles)
-    predict, worst = make_step(problem, "model"), 0.0  # the solvers' model; the largest one-step error
+    measure = constrained and law == "mpc" and margin > 0
+    predict = make_step(problem, "model") if measure else None  # the solvers' model
+    worst = 0.0  # the largest one-step model error along the constraints' normals
     for t in range(schedule.total()):
         if law == "mpc" and t > 0 and schedule.due(t):  # (the nominal solve is the plan of step 0)
             shift = t - start
@@ -126,7 +140,7 @@ def run_law(problem, options, nominal, law: str, step_fn: Callable, noise_std: f
         x_prev, x = x, noise(step_fn(x, u))
         if not np.all(np.isfinite(x)):  # it blew up: nothing after this step means anything
             break
-        if constrained and law == "mpc" and margin > 0:
+        if measure:
             worst = max(worst, model_error(problem, x - predict(x_prev, u)))
         if constrained and violation(problem, x, min(t + 1, problem.N)) > VIOLATION_TOL:
             violations += 1
@@ -150,17 +164,29 @@ def _row(system, law, setting, source, errors, radius, violations, constrained, 
     }
 
 
+def plant_step(system: str, problem, factor: float) -> Callable:
+    """The plant of ``system``'s rows at mismatch ``factor``: RK4, or MuJoCo for a :data:`MUJOCO_SYSTEMS` name."""
+    scenario, model = MUJOCO_SYSTEMS.get(system, (system, None))
+    mismatch = mismatch_for(scenario, factor)
+    if model is None:
+        return make_step(problem, "rk4", PLANT_SUBSTEPS, mismatch)
+    from ..mujoco.plant import MujocoStepper  # noqa: PLC0415  (MuJoCo only for its rows)
+
+    return MujocoStepper(problem, model, PLANT_SUBSTEPS, mismatch)
+
+
 def run_system(system: str, n_ics: int, seed: int, progress: Callable[[str], None] | None = None) -> list[dict]:
     """The in-process rows of one system: every law under every :func:`settings` plant."""
 
-    spec = api.resolve(system, seed=seed)
-    x0s = scenarios.initial_states(system, n_ics, seed)
+    scenario = MUJOCO_SYSTEMS.get(system, (system, None))[0]
+    spec = api.resolve(scenario, seed=seed)
+    x0s = scenarios.initial_states(scenario, n_ics, seed)
     nominal = api.solve_batch(spec, x0s, note=lambda _: None)
     hold = hold_steps(HOLD_S, spec.problem.dt)
     constrained = bool(spec.problem.state_constraints or spec.problem.obstacles)
     rows = []
     for setting in settings():
-        step_fn = make_step(spec.problem, "rk4", PLANT_SUBSTEPS, mismatch_for(system, setting.factor))
+        step_fn = plant_step(system, spec.problem, setting.factor)
         for law in LAWS:
             errors, violations = [], []
             for i, (x0, res) in enumerate(zip(x0s, nominal)):
@@ -221,7 +247,7 @@ def run(n_ics: int = 20, seed: int = 0, graph_ics: int = 0, systems=SYSTEMS, out
     if out_dir is not None:  # the in-process rows kept before the (slower) graph rows run
         Path(out_dir).mkdir(parents=True, exist_ok=True)
         (Path(out_dir) / "results.json").write_text(json.dumps({"rows": rows, "n_ics": n_ics, "seed": seed}))
-    for system in systems if graph_ics else ():
+    for system in [s for s in systems if s in GRAPH_SYSTEMS] if graph_ics else ():
         g = run_graph_row(system, min(graph_ics, n_ics), seed, progress)
         ref = in_process_row(rows, system)
         g["in_process_n_success"] = int(sum(ref["success"][i] for i in g["starts"]))
@@ -306,4 +332,5 @@ def figure(rows: list[dict], path) -> Path:
 
 def n_runs(n_ics: int, graph_ics: int, systems=SYSTEMS) -> int:
     """Closed loops the study runs (the progress bar's total)."""
-    return len(systems) * (len(settings()) * len(LAWS) * n_ics + min(graph_ics, n_ics))
+    return (len(systems) * len(settings()) * len(LAWS) * n_ics
+            + sum(s in GRAPH_SYSTEMS for s in systems) * min(graph_ics, n_ics))

@@ -174,6 +174,8 @@ ROWS = [
     # ---- experiment closed-loop ---------------------------------------------------------------
     (("experiment", "closed-loop", "--ics", "0"), {}, "--ics must be >= 1, got 0"),
     (("experiment", "closed-loop", "--graph-ics", "-1"), {}, "--graph-ics must be >= 0, got -1"),
+    (("experiment", "closed-loop", "--systems", "cartpole-rk4@nosuch.xml"), {},
+     "--systems: unknown cartpole-rk4@nosuch.xml; the study's systems: linear2d, "),
     # ---- the serving graph: launch --serve, manage, solve --graph --------------------------------
     ((*L, "--serve", "--record", "{tmp}/bag"), {}, "--record is for a one-shot launch"),
     ((*L, "--serve", "--json"), {}, "--json is for a one-shot launch"),

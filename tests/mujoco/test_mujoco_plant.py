@@ -107,3 +107,19 @@ def test_a_system_without_a_binding_is_refused():
     p = api.resolve("unicycle", 0, 0).problem
     with pytest.raises(ValueError, match="unicycle's system has no MuJoCo model binding"):
         MujocoStepper(p, "cartpole.xml")
+
+
+def test_the_closed_loop_studys_mujoco_rows_step_mujoco_with_the_mismatch_on_the_model(cartpole):
+    """``cartpole-rk4@cartpole.xml``'s plant at factor 1.1 is MuJoCo with the model's masses and length
+    scaled, equal to the RK4 plant with the parameters scaled; the physical model's rows are another plant."""
+    from lca_ros.experiments import closed_loop as study
+
+    p = cartpole[0].problem
+    x, u = np.array([0.1, 2.0, 0.5, -1.0]), np.array([1.5])
+    mj = study.plant_step("cartpole-rk4@cartpole.xml", p, 1.1)
+    assert isinstance(mj, MujocoStepper) and mj.path.name == "cartpole.xml"
+    rk4 = make_step(p, "rk4", study.PLANT_SUBSTEPS, study.mismatch_for("cartpole-rk4", 1.1))
+    np.testing.assert_allclose(mj(x, u), rk4(x, u), rtol=0, atol=1e-9)
+    physical = study.plant_step("cartpole-rk4@cartpole-physical.xml", p, 1.0)
+    assert np.max(np.abs(physical(x, u) - make_step(p, "rk4", 10)(x, u))) > 1e-3
+    assert set(study.MUJOCO_SYSTEMS) <= set(study.SYSTEMS) and not set(study.MUJOCO_SYSTEMS) & set(study.GRAPH_SYSTEMS)
