@@ -58,9 +58,10 @@ from ..core.tighten import model_error, tighten
 from ..scenarios import plant_settings
 from .figures import _figure, _save
 
-__all__ = ["HOLD_S", "LAWS", "GRAPH_SYSTEMS", "MISMATCH_FACTORS", "MPC_EVERY", "MPC_MARGIN", "MPC_MAX_ITERS", "NOISE_STDS",
-           "MUJOCO_SYSTEMS", "PLANT_SUBSTEPS", "plant_step", "SCALED_PARAMS", "SYSTEMS", "VIOLATION_TOL", "figure", "in_process_row", "markdown",
-           "mismatch_for", "n_runs", "run", "run_graph_row", "run_law", "run_system", "Setting", "settings"]
+__all__ = ["GRAPH_SYSTEMS", "HOLD_S", "LAWS", "MISMATCH_FACTORS", "MPC_EVERY", "MPC_MARGIN", "MPC_MAX_ITERS",
+           "MUJOCO_SYSTEMS", "NOISE_STDS", "PLANT_SUBSTEPS", "SCALED_PARAMS", "SYSTEMS", "VIOLATION_TOL", "Setting",
+           "figure", "in_process_row", "markdown", "mismatch_for", "n_runs", "plant_step", "run", "run_graph_row",
+           "run_law", "run_system", "settings"]
 
 #: the MuJoCo rows: a study name -> (its scenario, its MJCF model under sim/models/)
 MUJOCO_SYSTEMS = {"cartpole-rk4@cartpole.xml": ("cartpole-rk4", "cartpole.xml"),
@@ -129,8 +130,8 @@ def run_law(problem, options, nominal, law: str, step_fn: Callable, noise_std: f
     for t in range(schedule.total()):
         if law == "mpc" and t > 0 and schedule.due(t):  # (the nominal solve is the plan of step 0)
             shift = t - start
-            res = solve_admm(tighten(advance(problem, t, x), margin * worst), mpc_options, u_init=shift_plan(plan["u"], shift),
-                             dual_start=shifted_duals(duals, shift))
+            res = solve_admm(tighten(advance(problem, t, x), margin * worst), mpc_options,
+                             u_init=shift_plan(plan["u"], shift), dual_start=shifted_duals(duals, shift))
             plan, start = make_plan(res.x, res.u, res.gains, res.r, end=schedule.last() - t), t
             duals = DualStart(res.v, res.w, res.rho)
             resolves += 1

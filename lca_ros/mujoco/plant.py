@@ -29,11 +29,10 @@ lacks or that has the wrong type, a system without a binding) is a ``ValueError`
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
-
-import logging
 
 import mujoco
 import numpy as np
