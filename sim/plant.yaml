@@ -8,8 +8,8 @@ mpc_every: 5
 mpc_steps: 0
 mpc_max_iters: 0
 mpc_deadline: 0.8
-mpc_lockstep: false
 mpc_margin: 1.0
+mpc_lockstep: false
 plant_rate_hz: 50.0
 plant_integrator: rk4
 plant_substeps: 10

@@ -17,10 +17,12 @@ error of step ``t`` is measured before a re-solve asked at step ``t`` (one asked
 the model's prediction) takes its margin. Between re-solves the deviation is the sum of the one-step errors
 the feedback has not removed, so a margin of a few one-step errors (``mpc_every`` at most) holds; seen on
 unicycle-corridor (Euler model, RK4 plant, shrinking MPC every 5 steps): ``epsilon`` = 0.088, 3 of 30 steps
-outside the corridor (by up to 0.024) at margin 0, none at 1 (lockstep and real time). A margin that leaves
-a set empty or out of reach makes the re-solve infeasible (the planner's error names the constraint), so
-``mpc_margin`` is best kept to a few. The first plan is asked for before any step, with nothing measured:
-its margin is 0.
+outside the corridor (by up to 0.024) at margin 0, none at 1 (lockstep and real time). Noise is model error
+too (the model does not predict it): it is measured with the rest. A constraint's margin is capped at
+:data:`KEEP` (45 %) of its narrowest slab (two opposite rows, e.g. a bound's lower and upper), so a large
+measured error narrows a corridor to a tenth of its width instead of emptying it (an empty set would make
+the re-solve infeasible); half-spaces without an opposite row and obstacles take the whole margin. The
+first plan is asked for before any step, with nothing measured: its margin is 0.
 """
 
 from __future__ import annotations
@@ -31,7 +33,10 @@ import numpy as np
 
 from .problem import Problem, Rectangle
 
-__all__ = ["model_error", "tighten"]
+__all__ = ["KEEP", "model_error", "tighten"]
+
+#: the most a margin takes of a constraint's slab width (opposite rows): the tightened set is never empty
+KEEP = 0.45
 
 
 def tighten(problem: Problem, margin: float) -> Problem:
@@ -42,13 +47,24 @@ def tighten(problem: Problem, margin: float) -> Problem:
         raise ValueError(f"a constraint margin must be a finite number >= 0, got {margin:g}")
     if margin == 0:
         return problem
-    cons = tuple(dataclasses.replace(c, h=np.asarray(c.h, dtype=float)
-                                     - margin * np.linalg.norm(np.asarray(c.G, dtype=float), axis=1))
-                 for c in problem.state_constraints)
+    cons = []
+    for c in problem.state_constraints:
+        G, h = np.asarray(c.G, dtype=float), np.asarray(c.h, dtype=float)
+        norms = np.linalg.norm(G, axis=1)
+        cons.append(dataclasses.replace(c, h=h - min(margin, KEEP * _width(G, h)) * norms))
     obstacles = tuple(Rectangle(tuple(float(v) - margin for v in ob.lower), tuple(float(v) + margin for v in ob.upper),
                                 ob.axes, ob.name)
                       for ob in problem.obstacles)
-    return problem.replace(state_constraints=cons, obstacles=obstacles)
+    return problem.replace(state_constraints=tuple(cons), obstacles=obstacles)
+
+
+def _width(G: np.ndarray, h: np.ndarray) -> float:
+    """The smallest distance between two opposite rows of ``G r <= h`` (``G_i / ||G_i|| = -G_j / ||G_j||``:
+    a slab of width ``h_i / ||G_i|| + h_j / ||G_j||``); inf where no two rows are opposite."""
+    n = np.linalg.norm(G, axis=1)
+    g, b = G / n[:, None], h / n
+    opposite = np.isclose(g @ g.T, -1.0, rtol=0, atol=1e-12)
+    return float(np.min(b[:, None] + b[None, :], where=opposite, initial=np.inf))
 
 
 def model_error(problem: Problem, e) -> float:

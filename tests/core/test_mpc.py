@@ -153,6 +153,10 @@ def test_a_margin_tightens_constraints_and_grows_obstacles():
     c = api.resolve("unicycle-corridor", 0, 0).problem
     for a, b in zip(c.state_constraints, tighten(c, 0.1).state_constraints):
         np.testing.assert_allclose(a.h - b.h, 0.1 * np.linalg.norm(a.G, axis=1))
+    for a, b in zip(c.state_constraints, tighten(c, 5.0).state_constraints):  # capped: never an empty set
+        assert a.G.shape[0] == 2  # a bound: its lower and upper rows, 1 apart
+        np.testing.assert_allclose(a.h - b.h, 0.45 * np.linalg.norm(a.G, axis=1))
+    tighten(spec.problem, 5.0)  # (the obstacle's workspace box: capped too)
     for bad in (-0.1, float("nan"), float("inf")):
         with pytest.raises(ValueError, match="margin"):
             tighten(c, bad)
