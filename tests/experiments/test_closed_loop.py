@@ -47,7 +47,7 @@ def test_experiment_closed_loop_writes_its_table_rows_and_figure(tmp_path):
     """``--ics 3`` (one start through the graph): every system x law x plant is a row; the
     graph's nominal MPC row is within one start of the in-process one; what the study shows
     holds on these starts: feedforward alone never holds the cart-pole or the quadrotor, the
-    shrinking MPC holds every system at the nominal plant."""
+    shrinking MPC holds every system at the nominal plant (the cart-pole on MuJoCo's nominal model too)."""
     out = subprocess.run([sys.executable, "-m", "lca_ros", "experiment", "closed-loop", "--ics", "3", "--graph-ics",
                           "1", "--out", str(tmp_path), "--json", "--no-progress"],
                          capture_output=True, text=True, timeout=900)
@@ -56,7 +56,7 @@ def test_experiment_closed_loop_writes_its_table_rows_and_figure(tmp_path):
     inproc = [r for r in rows if r["source"] == "in-process"]
     assert len(inproc) == len(cl.SYSTEMS) * len(cl.LAWS) * len(cl.settings())
     graph = [r for r in rows if r["source"] == "graph"]
-    assert sorted(g["system"] for g in graph) == sorted(cl.SYSTEMS)
+    assert sorted(g["system"] for g in graph) == sorted(cl.GRAPH_SYSTEMS)  # (the MuJoCo rows have none)
     assert all(g["within_one_start"] and g["n_ics"] == 1 for g in graph), graph
 
     def row(system, law, factor=1.0, noise=0.0):
@@ -65,8 +65,9 @@ def test_experiment_closed_loop_writes_its_table_rows_and_figure(tmp_path):
 
     for system in ("cartpole-rk4", "quadrotor"):
         assert all(row(system, "ff", f)["n_success"] == 0 for f in cl.MISMATCH_FACTORS)
-    for system in cl.SYSTEMS:
+    for system in (*cl.GRAPH_SYSTEMS, "cartpole-rk4@cartpole.xml"):  # (MuJoCo's nominal model: the RK4 plant)
         assert row(system, "mpc")["n_success"] == 3, row(system, "mpc")
+    assert row("cartpole-rk4@cartpole-physical.xml", "mpc")["n_ics"] == 3
     corridor = row("unicycle-corridor", "2dof")
     assert corridor["mean_violating_steps"] is not None and row("unicycle", "2dof")["mean_violating_steps"] is None
     assert (tmp_path / "table.md").read_text().count("| cartpole-rk4 |") == 3
