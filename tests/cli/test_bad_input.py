@@ -117,6 +117,7 @@ ROWS = [
     ((*L, "--set", "noise_std=-1"), {}, "noise_std must be a number in [0, 1e+06], got -1"),
     ((*L, "--set", "plant_substeps=0"), {}, "plant_substeps must be an integer in [1, 10000], got 0"),
     ((*L, "--mpc", "--set", "mpc_deadline=2"), {}, "mpc_deadline must be a number in [0, 1], got 2"),
+    ((*L, "--mpc", "--set", "mpc_margin=-1"), {}, "mpc_margin must be a number in [0, 1000], got -1"),
     ((*L, "--mpc", "--mpc-mode", "sideways"), {}, "invalid choice: 'sideways'"),
     ((*L, "--mpc", "--set", "mpc_mode=sideways"), {}, "mpc_mode must be one of ['shrinking', 'receding']"),
     ((*L, "--mpc", "--set", "mpc_hold=-1"), {}, "mpc_hold must be a number in [0, 1e+06], got -1"),
