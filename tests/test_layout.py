@@ -28,12 +28,14 @@ ALLOWED = {
     "graph": set(),
     "api": {"core", "systems", "scenarios", "graph", "nodes", "viz"},  # viz: the launcher's Foxglove bridge
     "nodes": {"core", "systems", "api", "graph", "scenarios", "viz", "mujoco"},  # viz: the planner's markers
-    "mujoco": {"core", "systems"},  # MuJoCo as the plant and the robot (imported only where they run it)
-    "experiments": {"core", "systems", "scenarios", "api", "graph", "nodes", "client"},  # client: serving rows
+    # client: serving rows; mujoco: the closed-loop study's MuJoCo rows
+    "experiments": {"core", "systems", "scenarios", "api", "graph", "nodes", "client", "mujoco"},
+    "mujoco": {"core", "systems", "scenarios"},  # the physics engine's plant and robot (sim/models/)
     "faults": {"core", "systems", "scenarios", "api", "graph", "nodes", "experiments", "client"},
     "viz": {"core", "systems", "scenarios", "api", "graph", "nodes"},
     "client": {"core", "graph", "nodes"},  # the serving graph's client: messages -> the core's result
-    "cli": {"core", "systems", "scenarios", "api", "graph", "nodes", "experiments", "faults", "viz", "client"},
+    "cli": {"core", "systems", "scenarios", "api", "graph", "nodes", "experiments", "faults", "viz", "client",
+            "mujoco"},  # mujoco: --render
     "__main__": {"cli"},
     "__init__": set(),
 }
@@ -148,6 +150,8 @@ CROSSINGS = {
                                                         "Trajectory) with the protocol's own parsers",
     ("lca_ros.api.collector", "lca_ros.nodes.rejections"): "it logs a sample it refuses as the nodes do",
     ("lca_ros.api.collector", "lca_ros.nodes.summary"): "it checks the plant's summary with the plant's check",
+    ("lca_ros.api.launcher", "lca_ros.nodes.plant"): "the launcher's pre-flight check builds the plant's MuJoCo "
+                                                    "stepper (the model file read and matched) before anything starts",
     ("lca_ros.api.launcher", "lca_ros.nodes.params"): "the launcher checks every node's parameters before it starts "
                                                      "a process (exit code 2, nothing started)",
     ("lca_ros.nodes.params", "lca_ros.api.spec"): "a node's parameters are the graph settings, declared once there",
@@ -181,15 +185,30 @@ def test_the_iteration_and_the_dual_step_load_without_jax():
     assert out.returncode == 0 and out.stdout.strip() == "[]", out.stdout + out.stderr
 
 
-def test_the_core_never_imports_mujoco():
-    """MuJoCo is the plant's and the robot's (lca_ros/mujoco/), never the core's, not even lazily."""
-    for name, path in MODULES.items():
-        if folder(name) != "core":
-            continue
-        for node in ast.walk(ast.parse(path.read_text())):
-            names = [a.name for a in node.names] if isinstance(node, ast.Import) else \
-                [node.module or ""] if isinstance(node, ast.ImportFrom) and not node.level else []
-            assert not [n for n in names if n.split(".")[0] == "mujoco"], f"{name}:{node.lineno} imports mujoco"
+def _third_party(name: str) -> set[str]:
+    """The top-level packages module ``name`` imports anywhere in its body (absolute imports only)."""
+    out = set()
+    for node in ast.walk(ast.parse(MODULES[name].read_text())):
+        if isinstance(node, ast.Import):
+            out.update(a.name.split(".")[0] for a in node.names)
+        elif isinstance(node, ast.ImportFrom) and not node.level and node.module:
+            out.add(node.module.split(".")[0])
+    return out
+
+
+#: the modules that may import lca_ros.mujoco: where a plant or robot runs MuJoCo, the launcher's pre-flight
+#: check goes through the plant's, the closed-loop study's MuJoCo rows, and --render
+MUJOCO_USERS = {"lca_ros.nodes.plant", "lca_ros.nodes.robot", "lca_ros.experiments.closed_loop", "lca_ros.cli.graph"}
+
+
+def test_only_the_plant_and_the_robot_import_mujoco():
+    """The core stays free of the physics engine: ``mujoco`` is imported in lca_ros/mujoco/ only, and that
+    package only by :data:`MUJOCO_USERS`."""
+    engine = sorted(n for n in MODULES if "mujoco" in _third_party(n) and folder(n) != "mujoco")
+    assert not engine, f"{engine} import mujoco (only lca_ros/mujoco/ may)"
+    users = sorted(n for n, deps in GRAPH.items() if folder(n) != "mujoco" and any(folder(d) == "mujoco" for d in deps))
+    assert set(users) <= MUJOCO_USERS, f"{sorted(set(users) - MUJOCO_USERS)} import lca_ros.mujoco"
+    assert not any(folder(n) == "core" for n in users)
 
 
 def test_nothing_imports_the_cli():

@@ -19,7 +19,7 @@ __all__ = ["INPUT_GAIN", "INTEGRATORS", "INTERFACES", "MPC_MODES", "PlantSetting
 #: The ``mismatch`` key that scales the plant's inputs (a gain error of the actuators).
 INPUT_GAIN = "u_gain"
 MPC_MODES = ("shrinking", "receding")
-INTEGRATORS = ("rk4", "model")
+INTEGRATORS = ("rk4", "model", "mujoco")
 INTERFACES = ("sim", "robot")
 _ = dataclasses.MISSING  # a plant setting's default is the data file's
 
@@ -40,14 +40,20 @@ class PlantSettings:
                                  read_only=True)
     mpc_deadline: float = setting(_, "a re-solve's time budget, as a fraction of the time to the next boundary "
                                   "(0: none)", "[0, 1]", owner="plant", read_only=True)
+    mpc_margin: float = setting(_, "tighten the planner's state constraints (and grow its obstacles) by this many "
+                                "times the largest one-step model error the plant has measured along their normals "
+                                "(core/tighten.py; 0: the sets as they are)", "[0, 1000]", owner="plant",
+                                read_only=True)
     mpc_lockstep: bool = setting(_, "simulated time: at each re-solve the plant waits for its plan, planned from the "
                                  "state now (false: wall clock, a late re-solve is an overrun)", owner="plant",
                                  read_only=True)
     plant_rate_hz: float = setting(_, "plant steps per second (wall clock)", "[0.001, 10000]", owner="plant",
                                    read_only=True)
-    plant_integrator: str = setting(_, "'rk4' (plant_substeps per step) or 'model' (the solver's discretisation)",
+    plant_integrator: str = setting(_, "'rk4' (plant_substeps per step), 'model' (the solver's discretisation) or "
+                                    "'mujoco' (MuJoCo steps the scenario's mujoco_model, plant_substeps per step)",
                                     choices=INTEGRATORS, owner="plant", read_only=True)
-    plant_substeps: int = setting(_, "RK4 substeps per plant step", "[1, 10000]", owner="plant", read_only=True)
+    plant_substeps: int = setting(_, "RK4 (or MuJoCo) substeps per plant step", "[1, 10000]", owner="plant",
+                                  read_only=True)
     mismatch: dict = setting(_, "system parameters scaled in the plant, a YAML mapping, e.g. {m_p: 1.2} (u_gain: "
                              "every input)", owner="plant", read_only=True)
     noise: bool = setting(_, "process noise H w where the problem has H (linear2d-noise)", owner="plant",

@@ -11,7 +11,9 @@ per step; the linear system exactly) by three laws (:func:`lca_ros.core.executio
 - ``mpc``: shrinking-horizon MPC: every :data:`MPC_EVERY` steps ``t < N`` the remaining steps to
   the final time re-solved in process from the measured state (:func:`lca_ros.core.shrinking.advance`),
   at most :data:`MPC_MAX_ITERS` ADMM iterations, warm-started from the last plan and duals at the
-  same original steps, then its 2DOF law.
+  same original steps, then its 2DOF law; each re-solve plans inside the constraints tightened by the plant's
+  ``mpc_margin`` times the largest one-step model error measured so far (:mod:`lca_ros.core.tighten`, as
+  the plant node does; :data:`MPC_MARGIN`, the plant's default).
 
 Every run lasts ``N`` steps and then holds for :data:`HOLD_S` seconds (the last law around the
 plan's final state); success is a terminal error (goal coordinates, angles wrapped) within the
@@ -21,6 +23,13 @@ parameters get the factor as a gain on every input, :data:`~lca_ros.core.plant.I
 process noise (``noise_std`` on every state coordinate each step, one realisation per start,
 ``default_rng([seed, ic])``, the same for every law) at no mismatch. For the corridor, steps
 whose state violates the constraint of its step are counted.
+
+The MuJoCo rows (:data:`MUJOCO_SYSTEMS`, named ``SCENARIO@MODEL``) run the same laws on the scenario's
+plans with MuJoCo as the plant (:class:`lca_ros.mujoco.plant.MujocoStepper`, the MJCF ``MODEL`` under
+``sim/models/``, 10 sub-steps, ``plant_integrator: mujoco``), the mismatch scaling the model's masses and
+lengths; ``cartpole.xml`` is the paper's cart-pole (the RK4 plant to ~1e-13), ``cartpole-physical.xml`` adds
+what the project's model lacks (a distributed-mass pole, damping, friction, a force limit). They have no
+node-graph row (:data:`GRAPH_SYSTEMS`).
 
 With ``graph_ics > 0`` the MPC row of each system at the nominal plant also runs through the
 node graph (one serving graph per system, :class:`lca_ros.experiments.serving.ServingGraph` with ``--mpc``,
@@ -45,13 +54,21 @@ from ..core.execution import hold_law, make_plan, plan_input
 from ..core.mpc import MPCSchedule
 from ..core.plant import INPUT_GAIN, ProcessNoise, hold_steps, make_step, violation
 from ..core.shrinking import advance, shifted_duals
+from ..core.tighten import model_error, tighten
+from ..scenarios import plant_settings
 from .figures import _figure, _save
 
-__all__ = ["HOLD_S", "LAWS", "MISMATCH_FACTORS", "MPC_EVERY", "MPC_MAX_ITERS", "NOISE_STDS",
-           "PLANT_SUBSTEPS", "SCALED_PARAMS", "SYSTEMS", "VIOLATION_TOL", "figure", "in_process_row", "markdown",
-           "mismatch_for", "n_runs", "run", "run_graph_row", "run_law", "run_system", "Setting", "settings"]
+__all__ = ["GRAPH_SYSTEMS", "HOLD_S", "LAWS", "MISMATCH_FACTORS", "MPC_EVERY", "MPC_MARGIN", "MPC_MAX_ITERS",
+           "MUJOCO_SYSTEMS", "NOISE_STDS", "PLANT_SUBSTEPS", "SCALED_PARAMS", "SYSTEMS", "VIOLATION_TOL", "Setting",
+           "figure", "in_process_row", "markdown", "mismatch_for", "n_runs", "plant_step", "run", "run_graph_row",
+           "run_law", "run_system", "settings"]
 
-SYSTEMS = ("linear2d", "cartpole-rk4", "unicycle", "unicycle-corridor", "quadrotor")
+#: the MuJoCo rows: a study name -> (its scenario, its MJCF model under sim/models/)
+MUJOCO_SYSTEMS = {"cartpole-rk4@cartpole.xml": ("cartpole-rk4", "cartpole.xml"),
+                  "cartpole-rk4@cartpole-physical.xml": ("cartpole-rk4", "cartpole-physical.xml")}
+#: the systems with a node-graph row (graph_ics > 0)
+GRAPH_SYSTEMS = ("linear2d", "cartpole-rk4", "unicycle", "unicycle-corridor", "quadrotor")
+SYSTEMS = (*GRAPH_SYSTEMS, *MUJOCO_SYSTEMS)
 LAWS = {"ff": "feedforward only", "2dof": "feedforward + feedback", "mpc": "shrinking MPC"}
 MISMATCH_FACTORS = (0.8, 0.9, 1.0, 1.1, 1.2)
 NOISE_STDS = (0.01, 0.05)  # (noise 0 is the mismatch sweep's factor 1.0)
@@ -62,6 +79,8 @@ MPC_EVERY = 5
 MPC_MAX_ITERS = 50
 HOLD_S = 1.0
 VIOLATION_TOL = 1e-6
+#: the MPC law's constraint margin, in one-step model errors: the plant's default (sim/plant.yaml)
+MPC_MARGIN = plant_settings({}).mpc_margin
 
 
 @dataclasses.dataclass(frozen=True)
@@ -91,10 +110,11 @@ def mismatch_for(system: str, factor: float) -> dict:
 
 
 def run_law(problem, options, nominal, law: str, step_fn: Callable, noise_std: float,
-            rng: np.random.Generator, hold: int) -> tuple[np.ndarray, int, int]:
+            rng: np.random.Generator, hold: int, margin: float = MPC_MARGIN) -> tuple[np.ndarray, int, int]:
     """One closed loop of ``law`` from ``problem.x0`` with the nominal solve ``nominal``: the
     final state (non-finite where the run blew up: it stops there), the steps whose state violated
-    a constraint, and the MPC re-solves."""
+    a constraint, and the MPC re-solves (their sets tightened by ``margin`` times the largest one-step
+    model error so far, :mod:`lca_ros.core.tighten`; 0: as they are)."""
 
     schedule = MPCSchedule(problem.N, MPC_EVERY, hold, shrinking=True, steps=problem.N)  # the plant's, in process
     noise = ProcessNoise(problem, False, noise_std, rng)
@@ -103,22 +123,27 @@ def run_law(problem, options, nominal, law: str, step_fn: Callable, noise_std: f
     mpc_options = dataclasses.replace(options, max_iters=MPC_MAX_ITERS)
     x = np.asarray(problem.x0, dtype=float)
     violations = resolves = 0
+    constrained = bool(problem.state_constraints or problem.obstacles)
+    measure = constrained and law == "mpc" and margin > 0
+    predict = make_step(problem, "model") if measure else None  # the solvers' model
+    worst = 0.0  # the largest one-step model error along the constraints' normals
     for t in range(schedule.total()):
         if law == "mpc" and t > 0 and schedule.due(t):  # (the nominal solve is the plan of step 0)
             shift = t - start
-            res = solve_admm(advance(problem, t, x), mpc_options, u_init=shift_plan(plan["u"], shift),
-                             dual_start=shifted_duals(duals, shift))
+            res = solve_admm(tighten(advance(problem, t, x), margin * worst), mpc_options,
+                             u_init=shift_plan(plan["u"], shift), dual_start=shifted_duals(duals, shift))
             plan, start = make_plan(res.x, res.u, res.gains, res.r, end=schedule.last() - t), t
             duals = DualStart(res.v, res.w, res.rho)
             resolves += 1
         if t == schedule.last():  # the final time: hold the plan's final state
             plan["hold"] = hold_law(problem, plan["x"][plan["end"]])
         u = plan_input(plan, t - start, x, problem.input_box, feedback=law != "ff")
-        x = noise(step_fn(x, u))
+        x_prev, x = x, noise(step_fn(x, u))
         if not np.all(np.isfinite(x)):  # it blew up: nothing after this step means anything
             break
-        if (problem.state_constraints or problem.obstacles) and \
-                violation(problem, x, min(t + 1, problem.N)) > VIOLATION_TOL:
+        if measure:
+            worst = max(worst, model_error(problem, x - predict(x_prev, u)))
+        if constrained and violation(problem, x, min(t + 1, problem.N)) > VIOLATION_TOL:
             violations += 1
     return x, violations, resolves
 
@@ -140,17 +165,29 @@ def _row(system, law, setting, source, errors, radius, violations, constrained, 
     }
 
 
+def plant_step(system: str, problem, factor: float) -> Callable:
+    """The plant of ``system``'s rows at mismatch ``factor``: RK4, or MuJoCo for a :data:`MUJOCO_SYSTEMS` name."""
+    scenario, model = MUJOCO_SYSTEMS.get(system, (system, None))
+    mismatch = mismatch_for(scenario, factor)
+    if model is None:
+        return make_step(problem, "rk4", PLANT_SUBSTEPS, mismatch)
+    from ..mujoco.plant import MujocoStepper  # noqa: PLC0415  (MuJoCo only for its rows)
+
+    return MujocoStepper(problem, model, PLANT_SUBSTEPS, mismatch)
+
+
 def run_system(system: str, n_ics: int, seed: int, progress: Callable[[str], None] | None = None) -> list[dict]:
     """The in-process rows of one system: every law under every :func:`settings` plant."""
 
-    spec = api.resolve(system, seed=seed)
-    x0s = scenarios.initial_states(system, n_ics, seed)
+    scenario = MUJOCO_SYSTEMS.get(system, (system, None))[0]
+    spec = api.resolve(scenario, seed=seed)
+    x0s = scenarios.initial_states(scenario, n_ics, seed)
     nominal = api.solve_batch(spec, x0s, note=lambda _: None)
     hold = hold_steps(HOLD_S, spec.problem.dt)
     constrained = bool(spec.problem.state_constraints or spec.problem.obstacles)
     rows = []
     for setting in settings():
-        step_fn = make_step(spec.problem, "rk4", PLANT_SUBSTEPS, mismatch_for(system, setting.factor))
+        step_fn = plant_step(system, spec.problem, setting.factor)
         for law in LAWS:
             errors, violations = [], []
             for i, (x0, res) in enumerate(zip(x0s, nominal)):
@@ -272,7 +309,7 @@ def run(n_ics: int = 20, seed: int = 0, graph_ics: int = 0, systems=SYSTEMS, out
     if out_dir is not None:  # the in-process rows kept before the (slower) graph rows run
         Path(out_dir).mkdir(parents=True, exist_ok=True)
         (Path(out_dir) / "results.json").write_text(json.dumps({"rows": rows, "n_ics": n_ics, "seed": seed}))
-    for system in systems if graph_ics else ():
+    for system in [s for s in systems if s in GRAPH_SYSTEMS] if graph_ics else ():
         g = run_graph_row(system, min(graph_ics, n_ics), seed, progress, graphs)
         ref = in_process_row(rows, system)
         g["in_process_n_success"] = int(sum(ref["success"][i] for i in g["starts"]))
@@ -357,4 +394,5 @@ def figure(rows: list[dict], path) -> Path:
 
 def n_runs(n_ics: int, graph_ics: int, systems=SYSTEMS) -> int:
     """Closed loops the study runs (the progress bar's total)."""
-    return len(systems) * (len(settings()) * len(LAWS) * n_ics + min(graph_ics, n_ics))
+    return (len(systems) * len(settings()) * len(LAWS) * n_ics
+            + sum(s in GRAPH_SYSTEMS for s in systems) * min(graph_ics, n_ics))

@@ -1,6 +1,5 @@
-"""MuJoCo as the plant and as the robot: the physics the closed loop runs on instead of its own model.
+"""MuJoCo as the plant and as the robot: the steppers that execute a law on a physics engine nobody here wrote.
 
-Imported only where a MuJoCo plant or robot runs (the plant and robot nodes, the closed-loop
-experiment), never by the core; ``import mujoco`` happens inside these modules, so a graph
-without MuJoCo never loads it. May import: core, systems (and the ``mujoco`` package).
+It imports the core, the systems and the scenarios (the data folder ``sim/models/``) and the ``mujoco`` package;
+only the plant and robot nodes, the launcher's pre-flight check, the closed-loop study and ``--render`` import it.
 """
