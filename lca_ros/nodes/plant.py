@@ -34,10 +34,10 @@ from ..api import jsonsafe
 from ..core.mpc import PlantLoop, SolveAsk
 from ..graph.arrays import to_field
 from ..graph.diagnostics import WARN, Health
-from ..graph.topics import LAUNCHER, TOPICS
+from ..graph.topics import LAUNCHER, STARTER, TOPICS
 from ..scenarios import plant_settings
 from .params import declare
-from .process import parse_ready
+from .process import parse_ready, ready_checks
 from .protocol import (
     PlantState,
     String,
@@ -104,6 +104,7 @@ class PlantNode:
         self.stepping = not serve  # serving: the loop steps only while a goal executes
         self.tol = 0.0  # the solves' tolerance (0: the dual node's; serving: the executing goal's)
         self.server = None
+        self._ready_checks = None  # (graph_ready: built on first use, once the server's Dual reader exists)
         if serve:
             from .server import SolveServer  # noqa: PLC0415  (rclpy.action only where it serves)
 
@@ -134,10 +135,15 @@ class PlantNode:
                     watch.expect(watch.names[announced[0]])
 
     def graph_ready(self) -> bool:
-        """Every node the plant needs announced readiness and every protocol topic is matched."""
-        subs = [self.sub_ref, self.sub_traj]
-        return self.need <= self.ready and self.pub_req.get_subscription_count() >= 3 \
-            and all(s.get_publisher_count() >= 1 for s in subs)
+        """Every node the plant needs announced readiness and every protocol topic is matched by the
+        graph's own nodes, by role, as the topic table says (:func:`~.process.ready_checks`; the
+        Dual only while serving, where the plant reads it)."""
+        if self._ready_checks is None:
+            dual = self.server.sub_dual if self.server is not None else None
+            self._ready_checks = ready_checks(self.node, STARTER, {
+                "solve_request": self.pub_req, "solution/reference": self.sub_ref,
+                "solution/trajectory": self.sub_traj, "dual": dual})
+        return self.need <= self.ready and all(check() for check in self._ready_checks)
 
     def try_start(self) -> None:
         if self.graph_ready() and (self.robot is None or self.robot.ready()):
