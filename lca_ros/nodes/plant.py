@@ -51,7 +51,7 @@ from .protocol import (
     request_msg,
 )
 from .rejections import guarded, reject, rejection_log
-from .robot_link import RobotLink
+from .robot_link import WAIT, RobotLink, SimulatedLink
 from .solver import ProblemCache, drop_older
 
 __all__ = ["PlantNode", "plant_stepper"]
@@ -88,6 +88,7 @@ class PlantNode:
             node.get_logger().info(f"mujoco_model {note}")
         self.loop = PlantLoop(spec.problem, settings, for_goal=lambda goal: cache.base(goal)[1], stepper=self.stepper)
         self.robot = RobotLink(self, prm) if prm["plant_interface"] == "robot" else None  # :mod:`.robot_link`
+        self.link = self.robot if self.robot is not None else SimulatedLink(self.loop)  # what tick() drives
         self.path = [positions(self.problem, self.loop.x)[0]]
         self.refs, self.trajs = {}, {}  # the solutions' Reference / Trajectory arrays by (solve id, iteration)
         self.ready: set[str] = set()  # the roles that announced readiness in the plant's namespace
@@ -238,17 +239,27 @@ class PlantNode:
             self.finish()
 
     def tick(self) -> None:
+        """One plant tick, the simulated plant's and a robot's alike (:attr:`link`, the state source
+        and command sink): the last step as the source measured it (published; the last one ends
+        the run), the re-solve that is due, one step of the law to the sink and the re-solve it asks
+        for. A simulated step is measured when it is made, so it is published at once."""
         if self.lost is not None or not self.stepping:
             return
-        if self.robot is not None:
-            self.robot.tick()
+        link = self.link
+        measured = link.sample()
+        if measured is WAIT:
             return
+        if measured is not None:
+            self.publish_step(measured)
+            if measured.done:
+                return
         self.request(self.loop.due())
-        step = self.loop.tick()
+        step = link.command()
         if step is None:
             return
         self.request(step.ask)
-        self.publish_step(step)
+        if link.measured_at_once:
+            self.publish_step(step)
 
     def positions_of(self, x):
         """The position of state ``x`` (the executed path's points)."""

@@ -1,4 +1,6 @@
-"""The plant's link to a robot it does not simulate (``plant_interface=robot``; unicycle problems).
+"""The plant tick's state source and command sink: the simulated plant's own model
+(:class:`SimulatedLink`) or a robot it does not simulate (:class:`RobotLink`,
+``plant_interface=robot``; unicycle problems). The tick itself is the plant's (``PlantNode.tick``).
 
 The plan's law goes out as ``geometry_msgs/Twist`` on ``/cmd_vel`` (``linear.x = v``,
 ``angular.z = omega``, clamped to the problem's input limits: :func:`~lca_ros.core.robot.clamp_command`)
@@ -26,7 +28,27 @@ from ..core.robot import MeasuredLoop, check_robot_problem, clamp_command, state
 from ..graph.topics import TOPICS
 from .rejections import rejection_log
 
-__all__ = ["RobotLink"]
+__all__ = ["WAIT", "RobotLink", "SimulatedLink"]
+
+#: :meth:`RobotLink.sample`'s "no step this tick"
+WAIT = object()
+
+
+class SimulatedLink:
+    """The simulated plant as the tick's state source and command sink: a commanded step is the
+    loop's own (:meth:`~lca_ros.core.mpc.PlantLoop.tick` integrates the plant's model), so it is
+    measured when it is made and there is nothing to sample in between."""
+
+    measured_at_once = True
+
+    def __init__(self, loop) -> None:
+        self.loop = loop
+
+    def sample(self):
+        return None
+
+    def command(self):
+        return self.loop.tick()
 
 
 class RobotLink:
@@ -106,32 +128,36 @@ class RobotLink:
                     "nothing)")
         return None
 
-    # ---- the closed loop ---------------------------------------------------------------------
-    def tick(self) -> None:
+    # ---- the closed loop: the plant's state source and command sink (PlantNode.tick) ----------------
+    measured_at_once = False  # a step is measured by the odometry that answers its command
+
+    def sample(self):
+        """The state now, each tick: :data:`WAIT` (no step now: stopped, no plan yet, or, lockstep,
+        the odometry that answers the last command is not here yet), else the last command's step
+        measured by the latest odometry (None: none was pending; that odometry is the state now).
+        Odometry older than ``odom_timeout`` stops the robot and ends the run (``odom_stale``)."""
         loop = self.plant.loop
         if self.stopped is not None or loop.plan is None or (loop.done and self.measured.pending is None):
-            return  # (the last step's measurement is still to come when the loop is done)
+            return WAIT  # (the last step's measurement is still to come when the loop is done)
         age = self.now() - self.received
         if age > self.timeout:
             self.abort("odom_stale", f"odometry on {TOPICS['/odom'].name} is {age:.2f} s old (odom_timeout "
                        f"{self.timeout:g} s)")
-            return
+            return WAIT
         if self.measured.pending is not None:
             if self.lockstep and self.seq == self.sent_seq:
-                return  # the odometry that answers the last command is not here yet
-            step = self.measured.measure(self.x)
-            self.plant.publish_step(step)  # (the last one ends the run: the plant's finish stops the robot)
-            if step.done:
-                return
-        else:
-            self.measured.measure(self.x)
-        self.plant.request(loop.due())
+                return WAIT
+            return self.measured.measure(self.x)
+        self.measured.measure(self.x)
+        return None
+
+    def command(self):
+        """One step of the law at the state now, its input sent as a Twist (None: no step)."""
         step = self.measured.command()
-        if step is None:
-            return
-        self.send(self.measured.u)
-        self.sent_seq = self.seq
-        self.plant.request(step.ask)
+        if step is not None:
+            self.send(self.measured.u)
+            self.sent_seq = self.seq
+        return step
 
     def send(self, u) -> None:
         v, w = clamp_command(u, self.box)
