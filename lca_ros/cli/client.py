@@ -1,5 +1,5 @@
 """``lca-ros solve SCENARIO --graph [NS]`` / ``--graphs all|NS,NS``: the starts as goals to serving graphs
-(:mod:`lca_ros.client`; several graphs: :func:`~lca_ros.client.solve_all`, each kept 4 goals deep, a
+(:mod:`lca_ros.client`; several graphs: :func:`~lca_ros.client.solve_all`, each kept ``IN_FLIGHT`` goals deep, a
 start whose graph is lost sent again to another, the answers in start order).
 
 It prints what the in-process ``solve`` prints (the same format and JSON fields; the values those of
@@ -20,10 +20,6 @@ from ..api import jsonsafe
 from .common import EXIT_ERROR, EXIT_NOT_CONVERGED, EXIT_OK, CliError, emit_summary, print_batch
 
 __all__ = ["solve_on_graph"]
-
-#: Goals a client keeps in flight to one server (its queue takes 8 behind the executing one).
-IN_FLIGHT = 4
-
 
 def _progress(label: str):
     """A feedback callback that writes at most ~4 progress lines a second to stderr."""
@@ -136,7 +132,7 @@ def solve_on_graph(args, ic, overrides: dict) -> int:
         goals = [next(iter(clients.values())).goal(x0, goal, max_iters=limits.get("max_iters", 0),
                                                    tol=limits.get("tol", 0.0)) for x0 in x0s]
         label = (lambda i: _progress(spec.name)) if len(x0s) == 1 else None
-        answers = solve_all(clients, goals, spec.problem, IN_FLIGHT, on_event=lambda t: print(
+        answers = solve_all(clients, goals, spec.problem, on_event=lambda t: print(
             f"lca-ros: note: {t}", file=sys.stderr), on_feedback=label)
     except _NoGraph as e:
         print(f"lca-ros: error: {e}", file=sys.stderr)

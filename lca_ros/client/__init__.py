@@ -6,6 +6,7 @@ and the core's result type; nothing below it imports the client but the CLI.
 """
 
 from .graph import (
+    IN_FLIGHT,
     ClientError,
     FleetError,
     GoalRejected,
@@ -17,5 +18,5 @@ from .graph import (
     solve_all,
 )
 
-__all__ = ["ClientError", "FleetError", "GoalRejected", "GraphAnswer", "GraphClient", "NoServer", "ServerLost",
-           "discover", "solve_all"]
+__all__ = ["IN_FLIGHT", "ClientError", "FleetError", "GoalRejected", "GraphAnswer", "GraphClient", "NoServer",
+           "ServerLost", "discover", "solve_all"]

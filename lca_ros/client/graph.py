@@ -34,8 +34,12 @@ from ..graph.node import RosNode
 from ..graph.qos import to_rclpy
 from ..graph.topics import NAMESPACE, TOPICS, full_name
 
-__all__ = ["ClientError", "FleetError", "GoalRejected", "GraphAnswer", "GraphClient", "NoServer", "ServerLost",
-           "discover", "solve_all"]
+__all__ = ["IN_FLIGHT", "ClientError", "FleetError", "GoalRejected", "GraphAnswer", "GraphClient", "NoServer",
+           "ServerLost", "discover", "solve_all"]
+
+
+#: Goals a client of :func:`solve_all` keeps in flight to one server (its queue takes 8 behind the executing one).
+IN_FLIGHT = 4
 
 
 class ClientError(RuntimeError):
@@ -347,7 +351,8 @@ class FleetError(ClientError):
         self.answers = answers
 
 
-def solve_all(clients: dict, goals: list, problem=None, in_flight: int = 4, on_event=None, on_feedback=None) -> list:
+def solve_all(clients: dict, goals: list, problem=None, in_flight: int = IN_FLIGHT, on_event=None,
+              on_feedback=None) -> list:
     """Every goal of ``goals`` (``Solve.Goal``s) to the serving graphs of ``clients`` (``{namespace:
     GraphClient}``), each graph kept ``in_flight`` goals deep; a goal whose graph was lost (it left the
     graph, or its server died mid-goal) goes again to another graph, said through ``on_event(text)``;

@@ -282,18 +282,21 @@ def main(args) -> int:
             t = launch("unicycle", verbose=False)["graph"]["timings"]
             print(f"{'lca-ros launch unicycle':<34}{t['graph_ready_s']:>12.2f}{t['total_s']:>15.2f}"
                   f"{t['first_solve_s']:>13.3f}", flush=True)
-        from .serving import bench_serving  # noqa: PLC0415  (rclpy only with --graph)
+        from ..client import IN_FLIGHT  # noqa: PLC0415  (rclpy only with --graph)
+        from .serving import bench_serving  # noqa: PLC0415  (as above)
 
         sv = bench_serving()
         print()
         print(f"{'serving graph (unicycle, 5 starts)':<34}{'one-shot ms':>12}{'goal ms':>10}{'added ms':>10}"
-              f"{'in plant ms':>12}{'goals/s':>9}{'2 clients/s':>13}")
+              f"{'in plant ms':>12}{'goals/s':>9}{'pipelined/s':>13}{'2 clients/s':>13}")
         print(f"{'median solve, client-side':<34}{sv['oneshot_ms']:>12.1f}{sv['serving_ms']:>10.1f}"
               f"{sv['serving_ms'] - sv['oneshot_ms']:>10.1f}{sv['serving_solve_ms']:>12.1f}{sv['rate_one']:>9.1f}"
-              f"{' + '.join(f'{r:.1f}' for r in sv['rate_two']):>13}")
+              f"{sv['rate_piped']:>13.1f}{' + '.join(f'{r:.1f}' for r in sv['rate_two']):>13}")
         print("(one-shot = a launch's first solve, SolveRequest to final Dual; goal = send_goal to result through"
               " lca_ros.client, 20 warm goals over the same starts; in plant = the plant's request to final Dual of"
-              f" those goals; 2 clients: each its own answers: {'yes' if sv['two_own'] else 'NO'})")
+              f" those goals; goals/s: one client, each answer before the next goal; pipelined: one client keeping"
+              f" {IN_FLIGHT} goals in flight, as `lca-ros solve --graph --ic 0:20`;"
+              f" 2 clients: each its own answers: {'yes' if sv['two_own'] else 'NO'})")
         print()
         print(f"{'MPC through the four nodes':<34}{'re-solves/s':>12}{'ms/re-solve':>13}{'ADMM it':>9}"
               f"{'overruns':>10}{'success':>9}")

@@ -78,12 +78,14 @@ class ServingGraph(contextlib.AbstractContextManager):
 
 
 def bench_serving(scenario: str = "unicycle", starts: int = 5, goals: int = 20, namespace: str = "/bench_serving"):
-    """``{"oneshot_ms", "serving_ms", "serving_solve_ms", "rate_one", "rate_two", "two_own"}``: the
-    medians (ms) of ``starts`` one-shot graph solves and of ``goals`` warm goals over the same starts,
+    """``{"oneshot_ms", "serving_ms", "serving_solve_ms", "rate_one", "rate_piped", "rate_two", "two_own"}``:
+    the medians (ms) of ``starts`` one-shot graph solves and of ``goals`` warm goals over the same starts,
     the plant's own request-to-final-Dual time of those goals, the goals per second of one client
-    and of each of two clients at once, and whether both got their own answers."""
+    waiting for each answer before the next goal, of one client keeping :data:`~lca_ros.client.IN_FLIGHT` goals
+    in flight (:func:`~lca_ros.client.solve_all`, as ``lca-ros solve --graph --ic A:B``), and of each of
+    two clients at once, and whether every client got its own answers."""
     from ..api.launcher import launch  # noqa: PLC0415  (rclpy only for the graph's rows)
-    from ..client import GraphClient  # noqa: PLC0415  (as above)
+    from ..client import GraphClient, solve_all  # noqa: PLC0415  (as above)
 
     specs = [api.resolve(scenario, ic=k) for k in range(starts)]
     expected = [api.solve(api.resolve(scenario, ic=k, overrides={"fused": False})).iterations for k in range(starts)]
@@ -103,6 +105,11 @@ def bench_serving(scenario: str = "unicycle", starts: int = 5, goals: int = 20, 
         for j in range(goals):
             client.solve(specs[j % starts].problem.x0)
         rate_one = goals / (time.perf_counter() - t0)
+        t0 = time.perf_counter()  # as `lca-ros solve --graph --ic 0:N` sends them: the next goal queued in the plant
+        piped = solve_all({namespace: client}, [client.goal(specs[j % starts].problem.x0) for j in range(goals)],
+                          specs[0].problem)
+        rate_piped = goals / (time.perf_counter() - t0)
+        piped_own = [a.result.iterations for a in piped] == [expected[j % starts] for j in range(goals)]
         rates, own = [0.0, 0.0], [False, False]
 
         def second(i: int) -> None:
@@ -119,5 +126,5 @@ def bench_serving(scenario: str = "unicycle", starts: int = 5, goals: int = 20, 
         for t in threads:
             t.join()
     return {"oneshot_ms": statistics.median(oneshot), "serving_ms": statistics.median(times),
-            "serving_solve_ms": statistics.median(inside), "rate_one": rate_one, "rate_two": rates,
-            "two_own": all(own)}
+            "serving_solve_ms": statistics.median(inside), "rate_one": rate_one, "rate_piped": rate_piped,
+            "rate_two": rates, "two_own": all(own) and piped_own}
