@@ -258,6 +258,18 @@ class TwoHosts:
             self.clear_loss(into)
 
 
+def _own_subnet(subnet, prefix: int, who: str) -> ipaddress.IPv4Network:
+    """``subnet`` (None: :func:`free_subnet` of that size) checked: an IPv4 /``prefix`` that overlaps
+    no address of this machine (ValueError / NetnsError naming ``who`` and what is wrong)."""
+    net = free_subnet(prefix=prefix) if subnet is None else ipaddress.ip_network(subnet)
+    if net.prefixlen != prefix or net.version != 4:
+        raise ValueError(f"{who} needs an IPv4 /{prefix}, got {net}")
+    clash = [t for t in machine_networks() if net.overlaps(t)]
+    if clash:
+        raise NetnsError(f"{net} overlaps this machine's {clash[0]}")
+    return net
+
+
 @contextlib.contextmanager
 def two_hosts(subnet: str | ipaddress.IPv4Network | None = None, prefix: str = "lca") -> Iterator[TwoHosts]:
     """Create two namespaces joined by a veth pair (see the module docstring) and yield them.
@@ -265,12 +277,7 @@ def two_hosts(subnet: str | ipaddress.IPv4Network | None = None, prefix: str = "
     ``subnet``: a /30 of the caller's choice (default: :func:`free_subnet`); refused when it overlaps
     an address of this machine. Everything created is removed on exit, whatever happened.
     """
-    net = free_subnet() if subnet is None else ipaddress.ip_network(subnet)
-    if net.prefixlen != 30 or net.version != 4:
-        raise ValueError(f"two_hosts needs an IPv4 /30, got {net}")
-    clash = [t for t in machine_networks() if net.overlaps(t)]
-    if clash:
-        raise NetnsError(f"{net} overlaps this machine's {clash[0]}")
+    net = _own_subnet(subnet, 30, "two_hosts")
     tag = uuid.uuid4().hex[:6]
     addr_a, addr_b = (str(h) for h in net.hosts())
     a = Host(f"{prefix}-{tag}-a", f"v{tag}a", addr_a)  # interface names: at most 15 characters
@@ -315,12 +322,7 @@ def switched_hosts(n: int, subnet: str | ipaddress.IPv4Network | None = None,
     a switch namespace. Everything is removed on exit, whatever happened (processes first)."""
     if not 2 <= int(n) <= 14:
         raise ValueError(f"switched_hosts takes 2..14 hosts (a /28), got {n!r}")
-    net = free_subnet(prefix=28) if subnet is None else ipaddress.ip_network(subnet)
-    if net.prefixlen != 28 or net.version != 4:
-        raise ValueError(f"switched_hosts needs an IPv4 /28, got {net}")
-    clash = [t for t in machine_networks() if net.overlaps(t)]
-    if clash:
-        raise NetnsError(f"{net} overlaps this machine's {clash[0]}")
+    net = _own_subnet(subnet, 28, "switched_hosts")
     tag = uuid.uuid4().hex[:6]
     addresses = [str(a) for a in net.hosts()]
     switch = f"{prefix}-{tag}-sw"
