@@ -76,3 +76,29 @@ def test_the_measured_loop_is_the_built_in_plants_when_it_measures_the_true_stat
     loop.adopt(*plan)
     robot.command()
     assert np.linalg.norm(loop.x - xs_sim[0]) > 1e-6
+
+
+def test_the_measured_loop_measures_the_robots_model_error_not_its_prediction():
+    """mpc_margin > 0: the one-step model error is the measured state against the model's step from the state
+    the command was made at (the built-in loop's on the same plant), not the prediction it stood in with (0)."""
+    spec = api.resolve("unicycle-corridor", 0, 0)
+    p, settings = spec.problem, plant_settings()
+    assert settings.mpc_margin > 0
+    sol = api.solve(spec)
+    true_step = make_step(p, "rk4", 10)
+    errors = {}
+    for measured in (True, False):
+        loop = PlantLoop(p, settings, stepper=true_step)
+        robot = MeasuredLoop(loop) if measured else None
+        loop.ask()
+        loop.adopt(sol.x, sol.u, sol.gains, sol.r)
+        while not loop.done:
+            if robot is None:
+                loop.tick()
+            else:
+                x = loop.x
+                robot.command()
+                robot.measure(true_step(x, robot.u))
+        errors[measured] = loop.summary()["model_error"]
+    assert errors[False] > 0.01  # (the RK4 plant against the Euler model: docs/mujoco.md's 0.088 on the MPC run)
+    assert errors[True] == pytest.approx(errors[False], rel=0, abs=1e-12)
