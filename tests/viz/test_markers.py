@@ -17,7 +17,7 @@ from lca_ros.viz import markers as mk
 
 POSITIONED = {"linear2d": 2, "linear2d-noise": 2, "unicycle": 2, "unicycle-corridor": 2, "unicycle-loworder": 2,
               "unicycle-loworder-corridor": 2, "unicycle-loworder-corridor-speed": 2, "unicycle-obstacle": 2,
-              "unicycle-base": 2,
+              "unicycle-base": 2, "unicycle-base-corridor": 2,
               "quadrotor": 3, "quadrotor-loworder": 3}
 
 
