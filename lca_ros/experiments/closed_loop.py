@@ -28,8 +28,13 @@ The MuJoCo rows (:data:`MUJOCO_SYSTEMS`, named ``SCENARIO@MODEL``) run the same 
 plans with MuJoCo as the plant (:class:`lca_ros.mujoco.plant.MujocoStepper`, the MJCF ``MODEL`` under
 ``sim/models/``, 10 sub-steps, ``plant_integrator: mujoco``), the mismatch scaling the model's masses and
 lengths; ``cartpole.xml`` is the paper's cart-pole (the RK4 plant to ~1e-13), ``cartpole-physical.xml`` adds
-what the project's model lacks (a distributed-mass pole, damping, friction, a force limit). They have no
-node-graph row (:data:`GRAPH_SYSTEMS`).
+what the project's model lacks (a distributed-mass pole, damping, friction, a force limit).
+``unicycle-base@diffdrive.xml`` is the unicycle on the differential-drive base (the stand-in robot's
+``robot_sim: mujoco``, :class:`lca_ros.mujoco.base.BaseStepper`): each step ``dt`` of the base's physics with
+the law's ``(v, omega)`` as its command, the state the chassis' true pose ``(x, y, theta)``, a fresh base at rest
+per run; its mismatch is a gain on the command, which is kinematically what a wheel radius off by the factor does (wheel
+speeds computed for radius ``r`` on wheels of radius ``factor r`` scale both ``v`` and ``omega``), and its noise
+moves the chassis' pose. They have no node-graph row (:data:`GRAPH_SYSTEMS`).
 
 With ``graph_ics > 0`` the MPC row of each system at the nominal plant also runs through the
 node graph (one serving graph per system, :class:`lca_ros.experiments.serving.ServingGraph` with ``--mpc``,
@@ -53,6 +58,7 @@ from ..core.admm import DualStart, shift_plan, solve_admm
 from ..core.execution import hold_law, make_plan, plan_input
 from ..core.mpc import MPCSchedule
 from ..core.plant import INPUT_GAIN, ProcessNoise, hold_steps, make_step, violation
+from ..core.robot import is_unicycle
 from ..core.shrinking import advance, shifted_duals
 from ..core.tighten import model_error, tighten
 from ..scenarios import plant_settings
@@ -65,7 +71,8 @@ __all__ = ["GRAPH_SYSTEMS", "HOLD_S", "LAWS", "MISMATCH_FACTORS", "MPC_EVERY", "
 
 #: the MuJoCo rows: a study name -> (its scenario, its MJCF model under sim/models/)
 MUJOCO_SYSTEMS = {"cartpole-rk4@cartpole.xml": ("cartpole-rk4", "cartpole.xml"),
-                  "cartpole-rk4@cartpole-physical.xml": ("cartpole-rk4", "cartpole-physical.xml")}
+                  "cartpole-rk4@cartpole-physical.xml": ("cartpole-rk4", "cartpole-physical.xml"),
+                  "unicycle-base@diffdrive.xml": ("unicycle-base", "diffdrive.xml")}
 #: the systems with a node-graph row (graph_ics > 0)
 GRAPH_SYSTEMS = ("linear2d", "cartpole-rk4", "unicycle", "unicycle-corridor", "quadrotor")
 SYSTEMS = (*GRAPH_SYSTEMS, *MUJOCO_SYSTEMS)
@@ -122,6 +129,8 @@ def run_law(problem, options, nominal, law: str, step_fn: Callable, noise_std: f
     duals = DualStart(nominal.v, nominal.w, nominal.rho)
     mpc_options = dataclasses.replace(options, max_iters=MPC_MAX_ITERS)
     x = np.asarray(problem.x0, dtype=float)
+    if hasattr(step_fn, "reset"):  # a plant with a state of its own (the MuJoCo base): a fresh one per run
+        step_fn.reset()
     violations = resolves = 0
     constrained = bool(problem.state_constraints or problem.obstacles)
     measure = constrained and law == "mpc" and margin > 0
@@ -166,14 +175,23 @@ def _row(system, law, setting, source, errors, radius, violations, constrained, 
 
 
 def plant_step(system: str, problem, factor: float) -> Callable:
-    """The plant of ``system``'s rows at mismatch ``factor``: RK4, or MuJoCo for a :data:`MUJOCO_SYSTEMS` name."""
+    """The plant of ``system``'s rows at mismatch ``factor``: RK4, or MuJoCo for a :data:`MUJOCO_SYSTEMS` name:
+    a unicycle's is the differential-drive base (:class:`lca_ros.mujoco.base.BaseStepper`, the factor a gain on
+    its command), any other system's its binding's model (:class:`lca_ros.mujoco.plant.MujocoStepper`)."""
     scenario, model = MUJOCO_SYSTEMS.get(system, (system, None))
     mismatch = mismatch_for(scenario, factor)
     if model is None:
         return make_step(problem, "rk4", PLANT_SUBSTEPS, mismatch)
-    from ..mujoco.plant import MujocoStepper  # noqa: PLC0415  (MuJoCo only for its rows)
+    from ..mujoco.plant import MujocoStepper, model_path  # noqa: PLC0415  (MuJoCo only for its rows)
 
-    return MujocoStepper(problem, model, PLANT_SUBSTEPS, mismatch)
+    if not is_unicycle(problem):
+        return MujocoStepper(problem, model, PLANT_SUBSTEPS, mismatch)
+    from ..mujoco.base import BaseStepper  # noqa: PLC0415  (as above)
+
+    if set(mismatch) - {INPUT_GAIN}:
+        raise ValueError(f"{system}: the MuJoCo base's mismatch is a gain on its command ({INPUT_GAIN}), "
+                         f"not {sorted(set(mismatch) - {INPUT_GAIN})}")
+    return BaseStepper(model_path(model), problem.dt, mismatch.get(INPUT_GAIN, 1.0))
 
 
 def run_system(system: str, n_ics: int, seed: int, progress: Callable[[str], None] | None = None) -> list[dict]:

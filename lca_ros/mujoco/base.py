@@ -239,6 +239,10 @@ class BaseStepper:
         self.base: DiffDriveBase | None = None
         self.last: np.ndarray | None = None
 
+    def reset(self) -> None:
+        """A new run: the next call puts a fresh base at rest on the state it is given, wherever that is."""
+        self.base = self.last = None
+
     def _place(self, x) -> None:
         if self.base is None or self.last is None or np.hypot(*(x[:2] - self.last[:2])) > self.RESTART:
             self.base = DiffDriveBase(self.path, x)

@@ -126,3 +126,49 @@ def test_the_studys_map_is_the_base_and_restarts_it_at_a_new_start():
     for _ in range(15):
         y = half(y, (1.0, 0.0))
     assert 0.6 < y[0] < 0.75  # 0.5 m/s for 1.5 s, less the spin-up
+
+
+def test_the_studys_base_row_is_the_base_with_the_factor_as_a_gain_on_its_command(monkeypatch):
+    """``unicycle-base@diffdrive.xml``'s plant at factor 1.2 is a fresh base per run stepped ``dt`` with
+    ``1.2 u``; a mismatch other than the input gain is refused."""
+    from lca_ros import api
+    from lca_ros.experiments import closed_loop as study
+
+    p = api.resolve("unicycle-base", 0, 0).problem
+    step = study.plant_step("unicycle-base@diffdrive.xml", p, 1.2)
+    assert isinstance(step, base.BaseStepper) and step.gain == 1.2 and step.path == MODEL and step.dt == p.dt
+    ref = base.DiffDriveBase(MODEL, p.x0)
+    x = np.asarray(p.x0, dtype=float)
+    for _ in range(3):
+        x = step(x, (0.5, 0.4))
+        ref.command(0.6, 0.48)
+        ref.step(p.dt)
+    np.testing.assert_allclose(x, ref.pose(), atol=1e-12)
+    step.reset()  # a new run: a fresh base at rest even where the last one stood
+    y = step(x, (0.0, 0.0))
+    np.testing.assert_allclose(y, x, atol=1e-4)
+    assert set(study.MUJOCO_SYSTEMS) <= set(study.SYSTEMS) and not set(study.MUJOCO_SYSTEMS) & set(study.GRAPH_SYSTEMS)
+    monkeypatch.setitem(study.SCALED_PARAMS, "unicycle-base", ("v_max",))  # (a parameter the base has no use for)
+    with pytest.raises(ValueError, match=r"the MuJoCo base's mismatch is a gain on its command \(u_gain\), not \['v_max'\]"):
+        study.plant_step("unicycle-base@diffdrive.xml", p, 1.1)
+
+
+def test_shrinking_mpc_on_the_base_holds_the_corridor_from_two_one_step_errors_not_one():
+    """unicycle-base-corridor from ic 0 (inside the corridor), the study's shrinking MPC on the base: the plan
+    rides the corridor's edge and the base's lag takes it out at margin 0 (5 steps, by up to 0.10 m); a margin of
+    one largest one-step error (0.08 m, the default) still leaves it on 4 steps (the errors add up over the steps
+    between re-solves: the base carries a velocity the model does not); two hold it, the goal reached (docs/mujoco.md)."""
+    from lca_ros import api
+    from lca_ros.core.plant import hold_steps
+    from lca_ros.experiments import closed_loop as study
+
+    spec = api.resolve("unicycle-base-corridor", 0, 0)
+    p, nominal = spec.problem, api.solve(spec)
+    step = study.plant_step("unicycle-base@diffdrive.xml", p, 1.0)
+    out = {}
+    for margin in (0.0, 1.0, 2.0):
+        xf, violations, resolves = study.run_law(p, spec.options, nominal, "mpc", step, 0.0, np.random.default_rng(0),
+                                                 hold_steps(study.HOLD_S, p.dt), margin=margin)
+        out[margin] = (violations, p.terminal_error(xf))
+        assert resolves == 9 and out[margin][1] < 0.15, (margin, out)
+    assert out[0.0][0] >= 3 and out[1.0][0] >= 1 and out[2.0][0] == 0, out
