@@ -4,7 +4,8 @@ real node processes over DDS, Twist on /cmd_vel and Odometry on /odom only.
 Lockstep with the chassis' true pose as odometry and in real time with the wheels' dead reckoning,
 the base reaches the goal (measured: terminal error 0.079 and 0.072, the tolerance 0.15 states
 what the physics costs over the kinematic robot's 0.05); the encoders stay within 2 cm of the
-truth on a floor that grips. A model too fine to step in real time counts its overruns in the
+truth on a floor that grips. Shrinking MPC holds unicycle-base-corridor's corridor on the base with a
+margin of two measured one-step errors. A model too fine to step in real time counts its overruns in the
 robot's exit line; a model without the base's joints, or no model, is refused before it starts.
 """
 
@@ -32,8 +33,8 @@ DONE = (r"robot done: (\d+) commands, (\d+) steps, max \|v\| \S+, max \|omega\| 
         r"real-time factor (\S+))?")
 
 
-def _robot(cli, wait_stderr, *sets):
-    proc = cli("run", "robot", TARGET, "--set", "robot_sim=mujoco", *[a for s in sets for a in ("--set", s)])
+def _robot(cli, wait_stderr, *sets, target=TARGET):
+    proc = cli("run", "robot", target, "--set", "robot_sim=mujoco", *[a for s in sets for a in ("--set", s)])
     wait_stderr(proc, r"robot at \[", timeout=120)
     return proc
 
@@ -61,6 +62,20 @@ def test_lockstep_the_graph_drives_the_base_to_the_goal_on_its_true_pose(cli, wa
     where = _floats(m[3])  # the chassis' truth, after the stop
     assert np.hypot(where[0] - GOAL[0], where[1] - GOAL[1]) < TOLERANCE, where
     assert m[5] is None  # lockstep: no deadlines, no overruns
+
+
+def test_lockstep_shrinking_mpc_holds_the_corridor_on_the_base_with_a_margin_of_two_one_step_errors(cli, wait_stderr):
+    """unicycle-base-corridor, ic 0: the plant measures the base's one-step model error from its odometry (0.076)
+    and plans each re-solve inside the corridor by twice it: no step leaves it, the goal reached. (At the
+    default margin 1 the same run leaves it on 4 steps by up to 0.073, at 0 on 5 by 0.10: docs/mujoco.md.)"""
+    robot = _robot(cli, wait_stderr, "robot_lockstep=true", target="unicycle-base-corridor")
+    cl = launch("unicycle-base-corridor", mpc=True, overrides={"plant_interface": "robot", "odom_lockstep": True,
+                                                               "mpc_lockstep": True, "mpc_margin": 2.0},
+                verbose=False)["closed_loop"]
+    _done(robot)
+    assert cl["stop_reason"] == "finished" and cl["success"] and cl["terminal_error"] < TOLERANCE, cl
+    assert cl["mpc_solves"] >= 9 and 0.05 < cl["model_error"] < 0.15, cl  # measured on the odometry, not 0
+    assert cl["constraint_violations"] == 0, cl
 
 
 def test_real_time_on_the_encoders_it_reaches_the_goal_and_they_stay_near_the_truth(cli, wait_stderr):
