@@ -125,17 +125,27 @@ def check_render(path: str) -> None:
 
 def render(args, overrides: dict, s: dict) -> None:
     """The closed loop's recorded states (``closed_loop.x``, from ``x0``) drawn through the scenario's
-    ``mujoco_model`` with the first plan (``x``), to ``args.render`` (:mod:`lca_ros.mujoco.render`)."""
+    ``mujoco_model`` with the first plan (``x``), to ``args.render`` (:mod:`lca_ros.mujoco.render`); a
+    unicycle's on the diff-drive base (``robot_model``) with its constraint sets and goal
+    (:func:`lca_ros.viz.markers.scene`'s areas)."""
     import numpy as np  # noqa: PLC0415  (as below)
 
     from .. import api  # noqa: PLC0415  (a command loads what it runs)
     from ..api.spec import split_overrides  # noqa: PLC0415  (as above)
+    from ..core.robot import RobotSettings, is_unicycle  # noqa: PLC0415  (as above)
     from ..mujoco.render import render_gif  # noqa: PLC0415  (mujoco only to render)
+    from ..viz.markers import scene  # noqa: PLC0415  (as above)
 
     problem = api.resolve(args.scenario, ic=args.ic, seed=args.seed, overrides=split_overrides(overrides).problem
                           ).problem.replace(x0=np.asarray(s["x0"], dtype=float))
+    model, areas = None, ()
+    if is_unicycle(problem):
+        model = overrides.get("robot_model", RobotSettings().robot_model)
+        areas = [(sh.kind, sh.center, sh.scale, sh.color) for sh in scene(problem, np.asarray(s["r"])).shapes
+                 if sh.kind in ("cube", "cylinder")]
     try:
-        n = render_gif(args.render, problem, [s["x0"], *s["closed_loop"]["x"]], plan_x=s["x"])
+        n = render_gif(args.render, problem, [s["x0"], *s["closed_loop"]["x"]], plan_x=s["x"], model=model,
+                       areas=areas)
     except ValueError as e:
         raise CliError(f"--render: {e}") from None
     print(f"rendered {n} frames to {args.render}", file=sys.stderr)

@@ -10,17 +10,27 @@ checks it before anything else imports it); :func:`check_gl` opens and closes a 
 missing back end is an error (:class:`GLMissing`, naming the Debian package) before the run, not after it.
 The GIF is written with Pillow (matplotlib's dependency). ``mujoco.Renderer`` is closed after use (else its
 EGL context warns at exit).
+
+A unicycle (the differential-drive base, ``plant_interface=robot``) is drawn on the base's model
+(``robot_model``, :mod:`.base`): each recorded pose ``(x, y, theta)`` put on the chassis (its height the
+base's at rest), the wheels turned by the arc between poses (what the encoders would read, not the physics:
+the recording has no wheel angles), seen from above and behind the path; the plan's positions as green
+spheres (the frame's step's larger and yellow), the poses already driven as small blue ones, and the flat
+areas ``areas`` (the constraint sets and the goal disc of :mod:`lca_ros.viz.markers`, passed by the caller:
+this module does not draw a problem's sets itself) as translucent boxes and discs on the floor.
 """
 
 from __future__ import annotations
 
 import gc
+import math
 import os
 import sys
 
 import numpy as np
 
 from ..core.problem import Problem
+from ..core.robot import is_unicycle
 
 __all__ = ["GL_PACKAGES", "GLMissing", "check_gl", "frames", "render_gif", "write_png"]
 
@@ -30,6 +40,8 @@ GL_PACKAGES = {"egl": "libegl1 libegl-mesa0 libgl1-mesa-dri libopengl0", "osmesa
 #: the body whose planned positions are drawn, by system
 TRACKED = {"cartpole": "pole"}
 HEIGHT, WIDTH = 240, 320
+BASE_HEIGHT, BASE_WIDTH = 360, 480  # the base's frames: a path of metres around a base of 30 cm
+BASE_MODEL = "diffdrive.xml"  # a unicycle's (the robot's robot_model default)
 
 
 class GLMissing(RuntimeError):
@@ -53,13 +65,13 @@ def _mujoco():
     return mujoco
 
 
-def _renderer(model):
+def _renderer(model, height: int = HEIGHT, width: int = WIDTH):
     mujoco = _mujoco()
     # a half-made GL context's __del__ fails too: its complaint dropped (the error below says what failed)
     hook, sys.unraisablehook = sys.unraisablehook, lambda _: None
     try:
         try:
-            return mujoco.Renderer(model, HEIGHT, WIDTH)
+            return mujoco.Renderer(model, height, width)
         except Exception as e:  # noqa: BLE001  (PyOpenGL/EGL raise ImportError, AttributeError, RuntimeError, ...)
             err = _missing(e)
         gc.collect()
@@ -75,9 +87,13 @@ def check_gl() -> None:
     _renderer(model).close()
 
 
-def frames(problem: Problem, states, plan_x=None, model: str | None = None) -> list[np.ndarray]:
+def frames(problem: Problem, states, plan_x=None, model: str | None = None, areas=()) -> list[np.ndarray]:
     """One ``HEIGHT x WIDTH x 3`` uint8 image per state of ``states`` (``[T, n]``; a None row, a step the
-    recording missed, repeats the last frame), the plan ``plan_x`` (``[N+1, n]``) drawn in each."""
+    recording missed, repeats the last frame), the plan ``plan_x`` (``[N+1, n]``) drawn in each; a unicycle's
+    on the base (module docstring; ``model`` its MJCF, default :data:`BASE_MODEL`) with ``areas``, each
+    ``(kind, center, size, rgba)``: ``cube`` (full extents) or ``cylinder`` (diameter, diameter, height)."""
+    if is_unicycle(problem):
+        return _base_frames(states, plan_x, model or BASE_MODEL, areas)
     mujoco = _mujoco()
     from .plant import BINDINGS, MujocoStepper  # noqa: PLC0415  (mujoco after MUJOCO_GL)
 
@@ -109,22 +125,90 @@ def frames(problem: Problem, states, plan_x=None, model: str | None = None) -> l
     return out
 
 
+def _base_frames(states, plan_x, model: str, areas) -> list[np.ndarray]:
+    """A unicycle's frames on the diff-drive base (module docstring)."""
+    mujoco = _mujoco()
+    from .base import DiffDriveBase  # noqa: PLC0415  (mujoco after MUJOCO_GL)
+    from .plant import model_path  # noqa: PLC0415  (as above)
+
+    rows = [np.asarray(x, dtype=float) for x in states if x is not None]
+    if not rows:
+        raise ValueError("no recorded state to render")
+    b = DiffDriveBase(model_path(model), rows[0])  # (at rest: its height on its wheels)
+    m, d = b.model, b.data
+    q, a = d.qpos, b.fadr
+    planned = [] if plan_x is None else [np.array([x[0], x[1], 0.02]) for x in np.asarray(plan_x, dtype=float)]
+    pts = np.array([p[:2] for p in planned] + [x[:2] for x in rows])
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    cam = mujoco.MjvCamera()
+    cam.lookat[:] = [(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, 0.0]
+    cam.distance, cam.azimuth, cam.elevation = float(np.max(hi - lo)) + 1.0, 90.0, -60.0
+    m.vis.headlight.ambient[:] = 0.45  # (the model's one light is above its origin)
+    out, renderer, last, driven = [], _renderer(m, BASE_HEIGHT, BASE_WIDTH), None, []
+    try:
+        for t, x in enumerate(states):
+            if x is None:
+                out.append(out[-1] if out else np.zeros((BASE_HEIGHT, BASE_WIDTH, 3), np.uint8))
+                continue
+            x = np.asarray(x, dtype=float)
+            if last is not None:  # the wheels turned by the arc from the last pose (what its encoders would read)
+                mid = (last[2] + x[2]) / 2.0
+                ds = float(np.dot(x[:2] - last[:2], (math.cos(mid), math.sin(mid))))
+                dth = float(x[2] - last[2])
+                q[b.qadr[0]] += (ds - dth * b.track / 2.0) / b.radius
+                q[b.qadr[1]] += (ds + dth * b.track / 2.0) / b.radius
+            q[a:a + 2] = x[:2]
+            q[a + 3:a + 7] = (math.cos(x[2] / 2.0), 0.0, 0.0, math.sin(x[2] / 2.0))
+            mujoco.mj_forward(m, d)
+            last = x
+            renderer.update_scene(d, cam)
+            for kind, center, size, rgba in areas:
+                _geom(renderer.scene, kind, center, size, rgba)
+            for k, pos in enumerate(planned):
+                _sphere(renderer.scene, pos, 0.05 if k == t else 0.025,
+                        (1.0, 0.85, 0.1, 0.9) if k == t else (0.1, 0.8, 0.2, 0.7))
+            for pos in driven:
+                _sphere(renderer.scene, pos, 0.015, (0.1, 0.3, 0.9, 0.9))
+            driven.append(np.array([x[0], x[1], 0.03]))
+            out.append(renderer.render().copy())
+    finally:
+        renderer.close()
+    return out
+
+
+def _geom(scene, kind: str, center, size, rgba) -> None:
+    """A flat ``cube`` (full extents ``size``) or ``cylinder`` (diameter, diameter, height) in ``scene``."""
+    mujoco = _mujoco()
+    size = np.asarray(size, dtype=float)
+    if kind == "cube":
+        _add(scene, mujoco.mjtGeom.mjGEOM_BOX, size / 2.0, center, rgba)
+    elif kind == "cylinder":
+        _add(scene, mujoco.mjtGeom.mjGEOM_CYLINDER, np.array([size[0] / 2.0, size[2] / 2.0, 0.0]), center, rgba)
+    else:
+        raise ValueError(f"an area is a cube or a cylinder, not {kind!r}")
+
+
 def _sphere(scene, pos, radius: float, rgba) -> None:
-    """A marker sphere in ``scene`` (skipped when its geom buffer is full)."""
+    """A marker sphere in ``scene``."""
+    _add(scene, _mujoco().mjtGeom.mjGEOM_SPHERE, np.array([radius, 0.0, 0.0]), pos, rgba)
+
+
+def _add(scene, kind, size, pos, rgba) -> None:
+    """A marker geom in ``scene`` (skipped when its geom buffer is full)."""
     mujoco = _mujoco()
     if scene.ngeom >= scene.maxgeom:
         return
-    mujoco.mjv_initGeom(scene.geoms[scene.ngeom], mujoco.mjtGeom.mjGEOM_SPHERE, np.array([radius, 0.0, 0.0]),
-                        np.asarray(pos, dtype=float), np.eye(3).ravel(), np.asarray(rgba, dtype=np.float32))
+    mujoco.mjv_initGeom(scene.geoms[scene.ngeom], kind, np.asarray(size, dtype=float), np.asarray(pos, dtype=float),
+                        np.eye(3).ravel(), np.asarray(rgba, dtype=np.float32))
     scene.ngeom += 1
 
 
-def render_gif(path, problem: Problem, states, plan_x=None, model: str | None = None) -> int:
+def render_gif(path, problem: Problem, states, plan_x=None, model: str | None = None, areas=()) -> int:
     """Write the closed loop's frames (:func:`frames`) to the GIF ``path``, one per plant step at ``dt``
     (real time); returns the number of frames."""
     from PIL import Image  # noqa: PLC0415  (Pillow only to write a render)
 
-    imgs = [Image.fromarray(f) for f in frames(problem, states, plan_x, model)]
+    imgs = [Image.fromarray(f) for f in frames(problem, states, plan_x, model, areas)]
     imgs[0].save(path, save_all=True, append_images=imgs[1:], duration=int(round(1000 * float(problem.dt))),
                  loop=0, optimize=True)
     return len(imgs)

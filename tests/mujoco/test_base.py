@@ -149,7 +149,7 @@ def test_the_studys_base_row_is_the_base_with_the_factor_as_a_gain_on_its_comman
     np.testing.assert_allclose(y, x, atol=1e-4)
     assert set(study.MUJOCO_SYSTEMS) <= set(study.SYSTEMS) and not set(study.MUJOCO_SYSTEMS) & set(study.GRAPH_SYSTEMS)
     monkeypatch.setitem(study.SCALED_PARAMS, "unicycle-base", ("v_max",))  # (a parameter the base has no use for)
-    with pytest.raises(ValueError, match=r"the MuJoCo base's mismatch is a gain on its command \(u_gain\), not \['v_max'\]"):
+    with pytest.raises(ValueError, match=r"base's mismatch is a gain on its command \(u_gain\), not \['v_max'\]"):
         study.plant_step("unicycle-base@diffdrive.xml", p, 1.1)
 
 
@@ -157,7 +157,8 @@ def test_shrinking_mpc_on_the_base_holds_the_corridor_from_two_one_step_errors_n
     """unicycle-base-corridor from ic 0 (inside the corridor), the study's shrinking MPC on the base: the plan
     rides the corridor's edge and the base's lag takes it out at margin 0 (5 steps, by up to 0.10 m); a margin of
     one largest one-step error (0.08 m, the default) still leaves it on 4 steps (the errors add up over the steps
-    between re-solves: the base carries a velocity the model does not); two hold it, the goal reached (docs/mujoco.md)."""
+    between re-solves: the base carries a velocity the model does not); two hold it, the goal reached
+    (docs/mujoco.md)."""
     from lca_ros import api
     from lca_ros.core.plant import hold_steps
     from lca_ros.experiments import closed_loop as study

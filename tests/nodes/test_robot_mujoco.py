@@ -11,6 +11,7 @@ robot's exit line; a model without the base's joints, or no model, is refused be
 
 from __future__ import annotations
 
+import json
 import re
 import signal
 import time
@@ -64,18 +65,34 @@ def test_lockstep_the_graph_drives_the_base_to_the_goal_on_its_true_pose(cli, wa
     assert m[5] is None  # lockstep: no deadlines, no overruns
 
 
-def test_lockstep_shrinking_mpc_holds_the_corridor_on_the_base_with_a_margin_of_two_one_step_errors(cli, wait_stderr):
+def test_lockstep_shrinking_mpc_holds_the_corridor_on_the_base_with_a_margin_of_two_one_step_errors(
+        cli, run_cli, wait_stderr, tmp_path):
     """unicycle-base-corridor, ic 0: the plant measures the base's one-step model error from its odometry (0.076)
     and plans each re-solve inside the corridor by twice it: no step leaves it, the goal reached. (At the
-    default margin 1 the same run leaves it on 4 steps by up to 0.073, at 0 on 5 by 0.10: docs/mujoco.md.)"""
-    robot = _robot(cli, wait_stderr, "robot_lockstep=true", target="unicycle-base-corridor")
-    cl = launch("unicycle-base-corridor", mpc=True, overrides={"plant_interface": "robot", "odom_lockstep": True,
-                                                               "mpc_lockstep": True, "mpc_margin": 2.0},
-                verbose=False)["closed_loop"]
+    default margin 1 the same run leaves it on 4 steps by up to 0.073, at 0 on 5 by 0.10: docs/mujoco.md.)
+    ``--render`` draws the run afterwards on the base's model, a frame per state."""
+    target, gif = "unicycle-base-corridor", tmp_path / "run.gif"
+    robot = _robot(cli, wait_stderr, "robot_lockstep=true", target=target)
+    out = run_cli("launch", target, "--mpc", "--quiet", "--json", "--render", str(gif),
+                  *[a for s in ("plant_interface=robot", "odom_lockstep=true", "mpc_lockstep=true", "mpc_margin=2")
+                    for a in ("--set", s)], timeout=300)
     _done(robot)
+    assert out.returncode == 0, out.stderr[-3000:]
+    cl = json.loads(out.stdout)["closed_loop"]
     assert cl["stop_reason"] == "finished" and cl["success"] and cl["terminal_error"] < TOLERANCE, cl
     assert cl["mpc_solves"] >= 9 and 0.05 < cl["model_error"] < 0.15, cl  # measured on the odometry, not 0
     assert cl["constraint_violations"] == 0, cl
+    from PIL import Image
+
+    frames = cl["steps"] + 1
+    assert f"rendered {frames} frames to {gif}" in out.stderr
+    with Image.open(gif) as im:  # (Pillow merges a still base's equal frames into one of their summed duration)
+        assert im.size == (480, 360) and 1 < im.n_frames <= frames
+        shown = 0
+        for k in range(im.n_frames):
+            im.seek(k)
+            shown += im.info["duration"]
+    assert shown == frames * 100  # a frame per state, dt = 0.1 s each
 
 
 def test_real_time_on_the_encoders_it_reaches_the_goal_and_they_stay_near_the_truth(cli, wait_stderr):
