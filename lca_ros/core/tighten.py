@@ -17,7 +17,9 @@ error of step ``t`` is measured before a re-solve asked at step ``t`` (one asked
 the model's prediction) takes its margin. Between re-solves the deviation is the sum of the one-step errors
 the feedback has not removed, so a margin of a few one-step errors (``mpc_every`` at most) holds; seen on
 unicycle-corridor (Euler model, RK4 plant, shrinking MPC every 5 steps): ``epsilon`` = 0.088, 3 of 30 steps
-outside the corridor (by up to 0.024) at margin 0, none at 1 (lockstep and real time). Noise is model error
+outside the corridor (by up to 0.024) at margin 0, none at 1 (lockstep and real time). A plant with a state the
+model lacks makes its errors add up instead: the MuJoCo diff-drive base (its velocity lags the command) on
+unicycle-base-corridor still leaves the corridor at 1 and is held at 2 (docs/mujoco.md). Noise is model error
 too (the model does not predict it): it is measured with the rest. A constraint's margin is capped at
 :data:`KEEP` (45 %) of its narrowest slab (two opposite rows, e.g. a bound's lower and upper), so a large
 measured error narrows a corridor to a tenth of its width instead of emptying it (an empty set would make
