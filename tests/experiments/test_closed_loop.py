@@ -47,7 +47,8 @@ def test_experiment_closed_loop_writes_its_table_rows_and_figure(tmp_path):
     """``--ics 3`` (one start through the graph): every system x law x plant is a row; the
     graph's nominal MPC row is within one start of the in-process one; what the study shows
     holds on these starts: feedforward alone never holds the cart-pole or the quadrotor, the
-    shrinking MPC holds every system at the nominal plant (the cart-pole on MuJoCo's nominal model too)."""
+    shrinking MPC holds every system at the nominal plant (the cart-pole on MuJoCo's nominal model too, and the
+    unicycle on the MuJoCo base, where feedforward alone does not)."""
     out = subprocess.run([sys.executable, "-m", "lca_ros", "experiment", "closed-loop", "--ics", "3", "--graph-ics",
                           "1", "--out", str(tmp_path), "--json", "--no-progress"],
                          capture_output=True, text=True, timeout=900)
@@ -68,6 +69,9 @@ def test_experiment_closed_loop_writes_its_table_rows_and_figure(tmp_path):
     for system in (*cl.GRAPH_SYSTEMS, "cartpole-rk4@cartpole.xml"):  # (MuJoCo's nominal model: the RK4 plant)
         assert row(system, "mpc")["n_success"] == 3, row(system, "mpc")
     assert row("cartpole-rk4@cartpole-physical.xml", "mpc")["n_ics"] == 3
+    base = "unicycle-base@diffdrive.xml"  # the MuJoCo base: every run finite; both feedback laws hold its nominal
+    assert all(r["n_non_finite"] == 0 and r["mean_violating_steps"] is None for r in inproc if r["system"] == base)
+    assert row(base, "mpc")["n_success"] == row(base, "2dof")["n_success"] == 3 > row(base, "ff")["n_success"]
     corridor = row("unicycle-corridor", "2dof")
     assert corridor["mean_violating_steps"] is not None and row("unicycle", "2dof")["mean_violating_steps"] is None
     assert (tmp_path / "table.md").read_text().count("| cartpole-rk4 |") == 3
