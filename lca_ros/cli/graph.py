@@ -318,7 +318,8 @@ def add_commands(sub) -> None:
     p.add_argument("--quiet", action="store_true", help="no launcher log lines on stderr")
     p.add_argument("--render", metavar="FILE.gif", default=None,
                    help="after the run, draw the closed loop (its recorded states, the plan in the scene) through the "
-                        "scenario's mujoco_model off-screen (MuJoCo, MUJOCO_GL=egl) to this GIF")
+                        "scenario's mujoco_model (a unicycle: the diff-drive base's robot_model) off-screen (MuJoCo, "
+                        "MUJOCO_GL=egl) to this GIF")
     p.add_argument("--foxglove", action="store_true",
                    help="serve the graph's topics to Foxglove over a WebSocket on 127.0.0.1 (foxglove-sdk)")
     p.add_argument("--foxglove-port", type=int, default=None, metavar="PORT", help="its port (default 8765)")
