@@ -27,6 +27,12 @@ class ProcessGroup:
     def start(self, argv, env=None, cwd=None, stop_signal=signal.SIGTERM) -> subprocess.Popen:
         proc = subprocess.Popen(argv, env=env, cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                                 text=True, start_new_session=True)
+        for stream in (proc.stdout, proc.stderr):
+            # readline() reads no further than its line (one byte at a time; an empty buffer below reads
+            # the pipe directly), so select() on the pipe says whether a line is unread. With the default
+            # 8 KiB chunk, two lines written at once (a loaded machine) left the second in Python's buffer
+            # while select() waited on an empty pipe: conftest's wait_stderr timed out on a line it had read.
+            stream._CHUNK_SIZE = 1
         self.procs.append((proc, stop_signal))
         return proc
 

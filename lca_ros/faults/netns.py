@@ -31,7 +31,7 @@ from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 
 __all__ = ["NetnsError", "Host", "LinkCounters", "TwoHosts", "SwitchedHosts", "missing", "machine_networks",
-           "free_subnet", "two_hosts", "switched_hosts"]
+           "free_subnet", "two_hosts", "switched_hosts", "wait_listening"]
 
 #: where :func:`free_subnet` looks for a /30 (private, RFC 1918)
 DEFAULT_POOL = "10.251.0.0/16"
@@ -142,9 +142,9 @@ class Host:
     def capture(self, path: str | os.PathLike, bpf: str = "udp") -> Iterator[str]:
         """tcpdump of this host's veth into the pcap file ``path`` while the body runs (needs tcpdump)."""
         proc = subprocess.Popen(self.argv(["tcpdump", "-i", self.iface, "-nn", "-U", "-w", str(path), bpf]),
-                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, bufsize=0, start_new_session=True)
         try:
-            if not _wait_listening(proc):
+            if not wait_listening(proc):
                 _signal_group(proc, signal.SIGKILL)
                 proc.wait()
                 raise NetnsError(f"tcpdump on {self.iface} did not start: "
@@ -174,8 +174,10 @@ class Host:
         self.procs.clear()
 
 
-def _wait_listening(proc: subprocess.Popen, timeout: float = 10.0) -> bool:
-    """True once tcpdump says on stderr that it is listening; False if it exits or ``timeout`` passes."""
+def wait_listening(proc: subprocess.Popen, timeout: float = 10.0) -> bool:
+    """True once tcpdump says on stderr that it is listening; False if it exits or ``timeout`` passes.
+    ``proc`` started with ``stderr=PIPE, bufsize=0``: an unbuffered pipe's readline() reads no further
+    than its line, so select() sees a second line written with the first (a buffered one kept it)."""
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         if select.select([proc.stderr], [], [], 0.1)[0]:

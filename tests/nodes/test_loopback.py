@@ -12,6 +12,8 @@ from pathlib import Path
 
 import pytest
 
+from lca_ros.faults.netns import wait_listening
+
 pytestmark = [pytest.mark.graph, pytest.mark.timeout(300)]
 
 
@@ -35,11 +37,10 @@ def test_no_dds_packet_leaves_loopback(tmp_path, run_cli):
     for iface in ifaces:
         pcap = tmp_path / f"{iface}.pcap"
         caps[iface] = (pcap, subprocess.Popen(["tcpdump", "-i", iface, "-nn", "-U", "-w", str(pcap), "udp"],
-                                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE))
+                                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, bufsize=0))
     try:
-        time.sleep(1.0)  # tcpdump is listening
-        for iface, (_, proc) in caps.items():
-            assert proc.poll() is None, f"tcpdump on {iface} failed: {proc.stderr.read().decode()[-300:]}"
+        for iface, (_, proc) in caps.items():  # each listening before the graph starts (not a fixed sleep)
+            assert wait_listening(proc), f"tcpdump on {iface} failed: {proc.stderr.read().decode()[-300:]}"
         out = launch("unicycle", verbose=False, log_dir=tmp_path / "logs")
         assert out["converged"]
         assert run_cli("node", "list", "--wait", "1").returncode == 0
@@ -129,11 +130,10 @@ def test_nodes_run_with_the_projects_fast_dds_profile(tmp_path):
     base = 7400 + 250 * domain_id()
     pcap = tmp_path / "lo.pcap"
     cap = subprocess.Popen(["tcpdump", "-i", "lo", "-nn", "-U", "-w", str(pcap), "udp", "portrange",
-                            f"{base}-{base + 249}"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+                            f"{base}-{base + 249}"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, bufsize=0)
     env = {k: v for k, v in os.environ.items() if not k.endswith("_DEFAULT_PROFILES_FILE")}
     try:
-        time.sleep(1.0)
-        assert cap.poll() is None, cap.stderr.read().decode()[-300:]
+        assert wait_listening(cap), cap.stderr.read().decode()[-300:]
         node = ("from lca_ros.graph.node import RosNode; import time; n = RosNode('/lca_test/profile'); "
                 "t = time.monotonic()\nwhile time.monotonic() - t < 1.5: n.spin_once(0.05)\nn.shutdown()")
         subprocess.run([sys.executable, "-c", node], env=ros_environment(env), check=True, timeout=120)
