@@ -4,7 +4,8 @@ Every module of lca_ros that uses JAX imports this first (it runs once; :mod:`lc
 does not, so that its declarations load without JAX). The cache lives in the user cache directory
 (``$XDG_CACHE_HOME/lca_ros/jax`` or ``~/.cache/lca_ros/jax``; ``LCA_ROS_JAX_CACHE`` overrides
 it, an empty value turns it off), so a second process solving the same scenario loads the
-compiled iLQR instead of compiling it again.
+compiled iLQR instead of compiling it again. ``jnp`` is ``jax.numpy``, configured: the systems take it
+from here when their vector fields are first evaluated (``from .._jax import jnp``).
 """
 
 from __future__ import annotations
@@ -13,8 +14,9 @@ import os
 from pathlib import Path
 
 import jax
+import jax.numpy as jnp
 
-__all__ = ["configure"]
+__all__ = ["configure", "jnp"]
 
 
 def _cache_dir() -> str | None:

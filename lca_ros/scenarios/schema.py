@@ -73,14 +73,14 @@ class System:
 
 
 #: the systems the files name, in the paper's order (the tables below, loaded on first use: the
-#: systems are JAX code, and the names are all a scenario's lookup needs)
+#: systems are JAX code, imported when first evaluated, and the names are all a scenario's lookup needs)
 SYSTEM_NAMES = ("linear2d", "cartpole", "unicycle", "quadrotor")
 
 
 @lru_cache(maxsize=None)
 def _tables() -> dict:
     """``SYSTEMS`` (name -> :class:`System`), ``SIGNALS`` (horizon -> s: [N+1, q]) and ``INPUT_REFERENCES``."""
-    from ..systems import cartpole, linear2d, quadrotor, unicycle  # noqa: PLC0415  (JAX: only to build or draw)
+    from ..systems import cartpole, linear2d, quadrotor, unicycle  # noqa: PLC0415  (the system modules: only to build or draw)
 
     systems = {
         "linear2d": System(2, 2, A=linear2d.A, B=linear2d.B, step=linear2d.step),
@@ -111,7 +111,7 @@ SAMPLERS = {
 def _discrete(system: str, method: str, dt: float, params: tuple) -> Callable:
     """One dynamics function per (system, integrator, dt, parameters): the jit caches key on it,
     so building a problem again (a new x0, a new horizon) never recompiles."""
-    from ..systems import discretize  # noqa: PLC0415  (JAX: only to build a problem)
+    from ..systems import discretize  # noqa: PLC0415  (the integrators: only to build a problem)
 
     ode, p = _tables()["SYSTEMS"][system].ode, dict(params)
     return discretize(lambda x, u: ode(x, u, p), dt, method)

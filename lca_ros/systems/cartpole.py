@@ -13,8 +13,6 @@ with ``force_limit = 5``, ``input_gain = 1`` by default.
 
 from __future__ import annotations
 
-import jax.numpy as jnp
-
 __all__ = ["PARAMS", "force", "ode"]
 
 PARAMS = {"m_c": 10.0, "m_p": 1.0, "l": 0.5, "g": 9.81, "force_limit": 5.0, "input_gain": 1.0}
@@ -23,11 +21,13 @@ N_STATE, N_INPUT = 4, 1
 
 def force(u, params=PARAMS):
     """The applied horizontal force ``force_limit * tanh(u / input_gain)``."""
+    from .._jax import jnp  # noqa: PLC0415  (JAX on first evaluation: a problem builds without it)
     return params["force_limit"] * jnp.tanh(u[0] / params["input_gain"])
 
 
 def ode(x, u, params=PARAMS):
     """``xdot = (qd, H^{-1} (F - C qd - G))``, with the 2x2 inverse written out."""
+    from .._jax import jnp  # noqa: PLC0415  (JAX on first evaluation: a problem builds without it)
     mc, mp, l, g = params["m_c"], params["m_p"], params["l"], params["g"]
     th, pd, thd = x[1], x[2], x[3]
     c, s = jnp.cos(th), jnp.sin(th)

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 from typing import Callable
 
-import jax.numpy as jnp
-
 __all__ = ["discretize", "euler_step", "rk4_step"]
 
 
@@ -36,6 +34,7 @@ def discretize(ode: Callable, dt: float, method: str = "euler", substeps: int = 
     step, h = steps[method], dt / substeps
 
     def f(x, u, t=0):
+        from .._jax import jnp  # noqa: PLC0415  (JAX on first evaluation: a problem builds without it)
         x = jnp.asarray(x)
         for _ in range(substeps):
             x = step(ode, x, u, h)

@@ -17,7 +17,6 @@ The input cost is centred on the hover input ``(m g, 0, 0, 0)`` (:func:`hover_in
 
 from __future__ import annotations
 
-import jax.numpy as jnp
 import numpy as np
 
 __all__ = ["PARAMS", "hover_input", "ode"]
@@ -31,6 +30,7 @@ def hover_input(params=PARAMS) -> np.ndarray:
 
 
 def ode(x, u, params=PARAMS):
+    from .._jax import jnp  # noqa: PLC0415  (JAX on first evaluation: a problem builds without it)
     m, g = params["m"], params["g"]
     J = jnp.array([params["Ixx"], params["Iyy"], params["Izz"]])
     phi, th, psi = x[6], x[7], x[8]

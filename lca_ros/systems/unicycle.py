@@ -5,8 +5,6 @@
 
 from __future__ import annotations
 
-import jax.numpy as jnp
-
 __all__ = ["PARAMS", "ode"]
 
 PARAMS: dict = {}
@@ -14,4 +12,5 @@ N_STATE, N_INPUT = 3, 2
 
 
 def ode(x, u, params=PARAMS):
+    from .._jax import jnp  # noqa: PLC0415  (JAX on first evaluation: a problem builds without it)
     return jnp.array([u[0] * jnp.cos(x[2]), u[0] * jnp.sin(x[2]), u[1]])
