@@ -38,11 +38,12 @@ from dataclasses import replace
 import numpy as np
 
 from . import fused
-from .dual import DualLayer, DualSettings, continues, oracle_count, planner_input, relax_at, relaxed
+from .dual import continues, make_dual_layer, oracle_count, planner_input, relax_at, relaxed
 from .options import VARIANTS, ADMMOptions, stall_iters
 from .planner import Planner
 from .problem import Problem
-from .result import DualStart, SolveResult, from_ilqr, initial_guess, shift_plan, stop_reason
+from .result import DualStart, SolveResult, from_ilqr, shift_plan, stop_reason
+from .rollout import initial_guess
 from .tracker import LinearGains, TrackResult
 from .tracker.ilqr import ILQRTracker, solve_ilqr_baseline
 from .tracker.lqr import LQRTracker, rebase_2dof
@@ -53,19 +54,6 @@ __all__ = ["VARIANTS", "ADMMOptions", "DualStart", "SolveResult", "initial_guess
 
 
 DEFAULT_OPTIONS = ADMMOptions()
-
-
-def make_dual_layer(problem: Problem, options: ADMMOptions, x0_traj, u0, start: DualStart | None = None) -> DualLayer:
-    """The dual layer at iteration 0: ``v^0 = w^0 = 0`` and ``rho^0 = options.rho`` (or the warm
-    ``start``), residuals measured from ``r^0 = C x^0`` (and ``a^0 = u^0``), every setting from
-    ``options`` (:meth:`~.dual.DualSettings.of`)."""
-    use_a = problem.has_input_reference
-    u0 = np.asarray(u0, dtype=float)
-    v0 = np.zeros((problem.N + 1, problem.q)) if start is None else start.v
-    w0 = (np.zeros_like(u0) if start is None or start.w is None else start.w) if use_a else None
-    return DualLayer(v0, w0, options.rho if start is None else start.rho,
-                     np.asarray(x0_traj) @ np.asarray(problem.C, dtype=float).T, u0 if use_a else None,
-                     DualSettings.of(options, stall_iters(problem, options)))
 
 
 def make_tracker(problem: Problem, options: ADMMOptions):

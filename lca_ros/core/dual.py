@@ -59,6 +59,7 @@ the fused loop's ``jax.jit``; the same operations in the same order, so the two 
 The rest of one iteration is here too, each written once for both array modules and called by the
 layered loop (:func:`~.admm.solve_admm`), the fused one (:mod:`.fused`) and the three nodes:
 
+- :func:`initial_duals`, :func:`make_dual_layer`: a solve's duals and dual layer at iteration 0;
 - :func:`planner_input`: the r-update's input ``(y_r, y_a) = (C x^k + v^k, u^k + w^k)`` (6a);
 - :func:`tracker_costs`: the (x, u)-update's cost arrays (6b) toward ``(h, h_a)``;
 - :func:`oracle_count`: the paper's count ``sum_k (1 + i_k)``;
@@ -77,12 +78,13 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .options import ADMMOptions
+from .options import ADMMOptions, stall_iters
+from .problem import Problem
 
 __all__ = ["RHO_MIN", "STALL_FACTOR", "STALL_NEVER", "balanced_rho", "continues", "dual_residual", "dual_step",
            "DualLayer", "DualOutcome", "DualSettings", "DualState", "DualUpdate", "finished", "oracle_count",
-           "past_deadline", "planner_input", "primal_residual", "relax_at", "relaxed", "spectral_rho",
-           "SpectralMemory", "tracker_costs"]
+           "initial_duals", "make_dual_layer", "past_deadline", "planner_input", "primal_residual", "relax_at",
+           "relaxed", "spectral_rho", "SpectralMemory", "tracker_costs"]
 
 
 STALL_FACTOR = 0.99
@@ -417,3 +419,24 @@ class DualLayer:
                           primal_residual=float(out.primal_residual), dual_residual=float(out.dual_residual),
                           converged=bool(out.converged), stalled=bool(out.stalled),
                           non_finite=bool(out.non_finite))
+
+
+def initial_duals(problem: Problem, options: ADMMOptions, start=None) -> tuple:
+    """``(v^0, w^0, rho^0)`` of a solve: zero duals (``w^0`` None without an input reference) and
+    ``options.rho``, or the warm ``start``'s (a :class:`~.result.DualStart`): what ``Dual(s, 0)`` carries."""
+    v0 = np.zeros((problem.N + 1, problem.q)) if start is None else start.v
+    w0 = None
+    if problem.has_input_reference:
+        w0 = np.zeros((problem.N, problem.m)) if start is None or start.w is None else start.w
+    return v0, w0, options.rho if start is None else start.rho
+
+
+def make_dual_layer(problem: Problem, options: ADMMOptions, x0_traj, u0, start=None) -> DualLayer:
+    """The dual layer at iteration 0: :func:`initial_duals` (``v^0 = w^0 = 0`` and ``rho^0 = options.rho``,
+    or the warm ``start``'s), residuals measured from ``r^0 = C x^0`` (and ``a^0 = u^0``), every setting
+    from ``options`` (:meth:`DualSettings.of`); the layered loop's and the dual node's."""
+    use_a = problem.has_input_reference
+    return DualLayer(*initial_duals(problem, options, start),
+                     np.asarray(x0_traj) @ np.asarray(problem.C, dtype=float).T,
+                     np.asarray(u0, dtype=float) if use_a else None,
+                     DualSettings.of(options, stall_iters(problem, options)))

@@ -41,7 +41,8 @@ from .dual import DualSettings, DualState, continues, dual_step, oracle_count, p
 from .options import ADMMOptions, stall_iters
 from .planner.closed_form import closed_form_bounds, closed_form_r
 from .problem import Problem
-from .result import DualStart, SolveResult, initial_guess, stop_reason
+from .result import DualStart, SolveResult, stop_reason
+from .rollout import initial_guess
 from .tracker import ILQRGains
 from .tracker.ilqr import ilqr_solve
 from .tracker.ilqr import rollout as traced_rollout

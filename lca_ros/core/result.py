@@ -1,4 +1,5 @@
-"""What a solve starts from and what it returns: the warm starts (primal, dual) and :class:`SolveResult`."""
+"""What a solve starts from and what it returns: the warm starts (primal, dual) and :class:`SolveResult`.
+It imports NumPy only (the initial guess's rollout is :func:`lca_ros.core.rollout.initial_guess`)."""
 
 from __future__ import annotations
 
@@ -7,10 +8,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .problem import Problem
-from .rollout import rollout
 from .tracker.cost import ILQRGains
 
-__all__ = ["DualStart", "from_ilqr", "initial_guess", "shift_plan", "SolveResult", "stop_reason"]
+__all__ = ["DualStart", "from_ilqr", "initial_inputs", "shift_plan", "SolveResult", "stop_reason"]
 
 
 @dataclass(frozen=True)
@@ -89,13 +89,14 @@ class DualStart:
                          float(rho))
 
 
-def initial_guess(problem: Problem, u_init=None) -> tuple[np.ndarray, np.ndarray]:
-    """``(x^0, u^0)``: the warm start (default ``u_ref`` at every step) and its rollout."""
+def initial_inputs(problem: Problem, u_init=None) -> np.ndarray:
+    """``u^0``: the warm start ``u_init`` (checked), default ``u_ref`` at every step; ``x^0`` is its
+    rollout (:func:`lca_ros.core.rollout.initial_guess`)."""
     N, m = problem.N, problem.m
     u0 = np.tile(np.asarray(problem.u_ref, dtype=float), (N, 1)) if u_init is None else np.asarray(u_init, dtype=float)
     if u0.shape != (N, m):
         raise ValueError(f"u_init has shape {u0.shape}, expected {(N, m)}")
-    return rollout(problem.dynamics, problem.x0, u0), u0
+    return u0
 
 
 def stop_reason(converged: bool, stalled: bool, non_finite: bool, deadline: bool = False) -> str:

@@ -24,8 +24,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .admm import DualStart, shift_plan
 from .problem import Problem
+from .result import DualStart, shift_plan
 
 __all__ = ["advance", "final_index", "shifted_duals", "check_start"]
 
