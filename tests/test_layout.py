@@ -316,3 +316,44 @@ def test_the_cli_helps_and_refuses_without_jax_cvxpy_or_rclpy(argv, code):
     got = json.loads(out.stderr.strip().splitlines()[-1])
     assert got["rc"] == code, out.stderr
     assert not got["heavy"], f"lca-ros {' '.join(argv)} imported {got['heavy']}"
+
+
+#: the layer nodes that load no JAX (their layers have NumPy forms; the dynamics are the tracker's and
+#: the plant's), each on scenarios of each planner path: closed form, clipped closed form, QP
+JAX_FREE_NODES = [(role, target) for role in ("planner", "dual")
+                  for target in ("unicycle", "unicycle-corridor", "unicycle-obstacle")]
+
+
+@pytest.mark.parametrize("role, target", JAX_FREE_NODES, ids=[f"{r}-{t}" for r, t in JAX_FREE_NODES])
+def test_the_planner_and_the_dual_node_load_no_jax_and_cvxpy_only_for_a_qp(role, target):
+    """Issue 32, item 1: in a fresh process, the node's module, then the node as ``lca-ros run`` builds it
+    (its problem, its ROS entities, the planner's warm-up r-updates) and, for the dual, the layer and one
+    step of a solve: no JAX and no cvxpy where no QP is solved (a closed form's path); a QP planner loads
+    cvxpy (and, through cvxpy's solver probe, JAX)."""
+    script = (
+        "import json, sys\nimport numpy as np\n"
+        f"import lca_ros.nodes.{role}\n"
+        "seen = {m: m in sys.modules for m in ('jax', 'cvxpy')}\n"
+        "from lca_ros.core.dual import make_dual_layer\nfrom lca_ros.core.result import initial_inputs\n"
+        "from lca_ros.nodes.run import build_node\n"
+        "node, obj = build_node(sys.argv[1], sys.argv[2])\n"
+        "p = obj.spec.problem\n"
+        "if sys.argv[1] == 'dual':\n"
+        "    u, Cx = initial_inputs(p), np.tile(np.asarray(p.x0) @ np.asarray(p.C).T, (p.N + 1, 1))\n"
+        "    a = u if p.has_input_reference else None\n"
+        "    make_dual_layer(p, obj.spec.options, np.tile(p.x0, (p.N + 1, 1)), u).step(Cx, Cx, u, a)\n"
+        "qp = sys.argv[1] == 'planner' and obj.planner(None).path != 'closed_form'\n"
+        "node.shutdown()\n"
+        "print(json.dumps({'module': seen, 'built': {m: m in sys.modules for m in ('jax', 'cvxpy')}, 'qp': qp}))\n")
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    env["PYTHONPATH"] = os.pathsep.join([str(PACKAGE.parent), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+    out = subprocess.run([sys.executable, "-c", script, role, target], capture_output=True, text=True, env=env,
+                         timeout=180)
+    assert out.returncode == 0, out.stdout + out.stderr
+    got = json.loads(out.stdout.strip().splitlines()[-1])
+    assert got["module"] == {"jax": False, "cvxpy": False}, f"lca_ros.nodes.{role} imports {got['module']}"
+    # (a planner that solves QPs gets JAX through cvxpy itself: importing cvxpy probes its solvers, and the
+    # probe of MPAX imports jax wherever jax is installed; cvxpy/reductions/solvers/defines.py)
+    assert not got["built"]["jax"] or got["qp"], f"the {role} node of {target} imported jax"
+    assert got["built"]["cvxpy"] == got["qp"], \
+        f"the {role} node of {target}: cvxpy imported {got['built']['cvxpy']}, a QP solved {got['qp']}"

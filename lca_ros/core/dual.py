@@ -59,7 +59,7 @@ the fused loop's ``jax.jit``; the same operations in the same order, so the two 
 The rest of one iteration is here too, each written once for both array modules and called by the
 layered loop (:func:`~.admm.solve_admm`), the fused one (:mod:`.fused`) and the three nodes:
 
-- :func:`initial_duals`, :func:`make_dual_layer`: a solve's duals and dual layer at iteration 0;
+- :func:`make_dual_layer`, :func:`initial_reference`: a solve's dual layer at iteration 0 and its ``C x^0``;
 - :func:`planner_input`: the r-update's input ``(y_r, y_a) = (C x^k + v^k, u^k + w^k)`` (6a);
 - :func:`tracker_costs`: the (x, u)-update's cost arrays (6b) toward ``(h, h_a)``;
 - :func:`oracle_count`: the paper's count ``sum_k (1 + i_k)``;
@@ -83,7 +83,7 @@ from .problem import Problem
 
 __all__ = ["RHO_MIN", "STALL_FACTOR", "STALL_NEVER", "balanced_rho", "continues", "dual_residual", "dual_step",
            "DualLayer", "DualOutcome", "DualSettings", "DualState", "DualUpdate", "finished", "oracle_count",
-           "initial_duals", "make_dual_layer", "past_deadline", "planner_input", "primal_residual", "relax_at",
+           "initial_reference", "make_dual_layer", "past_deadline", "planner_input", "primal_residual", "relax_at",
            "relaxed", "spectral_rho", "SpectralMemory", "tracker_costs"]
 
 
@@ -367,6 +367,10 @@ class DualUpdate:
     non_finite: bool = False
 
 
+def _as_array(x):
+    return None if x is None else np.array(x, dtype=float)
+
+
 class DualLayer:
     """The dual layer of the layered loop and the dual node: a :class:`DualState` and
     :func:`dual_step` on NumPy arrays.
@@ -375,16 +379,29 @@ class DualLayer:
       v0, w0: initial scaled duals (``w0`` None without an input reference).
       rho: initial penalty.
       r0, a0: ``C x^0`` (and ``u^0``): the reference the first dual residual is measured from and
-        the previous iterate of the first relaxation.
+        the previous iterate of the first relaxation; ``r0`` None: set by :meth:`begin` before the first
+        step (:attr:`awaiting` until then).
       settings: :meth:`DualSettings.of` the options (every setting comes from there).
     """
 
     def __init__(self, v0, w0, rho, r0, a0, settings: DualSettings):
         if not (np.isfinite(rho) and rho > 0):
             raise ValueError(f"rho must be positive and finite, got {rho}")
-        as_array = lambda x: None if x is None else np.array(x, dtype=float)  # noqa: E731
-        self.state = DualState.initial(as_array(v0), as_array(w0), float(rho), as_array(r0), as_array(a0))
+        v0, w0 = _as_array(v0), _as_array(w0)
+        self.awaiting = r0 is None  # C x^0 still to come (begin)
+        if self.awaiting:  # until begin: NaN, which no step could take for an iterate
+            r0, a0 = np.full_like(v0, np.nan), None if w0 is None else np.full_like(w0, np.nan)
+        self.state = DualState.initial(v0, w0, float(rho), _as_array(r0), _as_array(a0))
         self.settings = settings
+
+    def begin(self, r0, a0=None) -> None:
+        """Iteration 0's ``C x^0`` (and ``u^0``, :func:`initial_reference`) of a layer built without them,
+        before its first step: the dual node's come with the tracker's ``Trajectory(s, 0)``."""
+        if self.state.k:
+            raise ValueError("DualLayer.begin: the layer has already stepped")
+        s = self.state
+        self.state = DualState.initial(s.v, s.w, s.rho, _as_array(r0), _as_array(a0))
+        self.awaiting = False
 
     @property
     def v(self) -> np.ndarray:
@@ -409,6 +426,8 @@ class DualLayer:
     def step(self, Cx, r, u=None, a=None) -> DualUpdate:
         """:func:`dual_step` for the next iteration."""
         use_a = self.state.w is not None
+        if self.awaiting:
+            raise ValueError("this dual layer has no C x^0 yet: begin() first")
         if use_a and a is None:
             raise ValueError("this dual layer carries an input reference: pass u and a")
         arr = lambda x: np.asarray(x, dtype=float)  # noqa: E731
@@ -421,22 +440,23 @@ class DualLayer:
                           non_finite=bool(out.non_finite))
 
 
-def initial_duals(problem: Problem, options: ADMMOptions, start=None) -> tuple:
-    """``(v^0, w^0, rho^0)`` of a solve: zero duals (``w^0`` None without an input reference) and
-    ``options.rho``, or the warm ``start``'s (a :class:`~.result.DualStart`): what ``Dual(s, 0)`` carries."""
-    v0 = np.zeros((problem.N + 1, problem.q)) if start is None else start.v
-    w0 = None
-    if problem.has_input_reference:
-        w0 = np.zeros((problem.N, problem.m)) if start is None or start.w is None else start.w
-    return v0, w0, options.rho if start is None else start.rho
+def initial_reference(problem: Problem, x0_traj, u0) -> tuple:
+    """``(r^0, a^0) = (C x^0, u^0)`` (``a^0`` None without an input reference): what the first dual
+    residual is measured from and the first relaxation's previous iterate."""
+    a0 = np.asarray(u0, dtype=float) if problem.has_input_reference else None
+    return np.asarray(x0_traj) @ np.asarray(problem.C, dtype=float).T, a0
 
 
 def make_dual_layer(problem: Problem, options: ADMMOptions, x0_traj, u0, start=None) -> DualLayer:
-    """The dual layer at iteration 0: :func:`initial_duals` (``v^0 = w^0 = 0`` and ``rho^0 = options.rho``,
-    or the warm ``start``'s), residuals measured from ``r^0 = C x^0`` (and ``a^0 = u^0``), every setting
-    from ``options`` (:meth:`DualSettings.of`); the layered loop's and the dual node's."""
+    """The dual layer at iteration 0: ``v^0 = w^0 = 0`` and ``rho^0 = options.rho`` (or the warm
+    ``start``, a :class:`~.result.DualStart`), residuals measured from ``r^0 = C x^0`` (and ``a^0 = u^0``,
+    :func:`initial_reference`), every setting from ``options`` (:meth:`DualSettings.of`); the layered
+    loop's and the dual node's. ``x0_traj`` None: ``C x^0`` comes later, by :meth:`DualLayer.begin` (the
+    dual node publishes ``Dual(s, 0)`` before the tracker's ``x^0`` is in)."""
     use_a = problem.has_input_reference
-    return DualLayer(*initial_duals(problem, options, start),
-                     np.asarray(x0_traj) @ np.asarray(problem.C, dtype=float).T,
-                     np.asarray(u0, dtype=float) if use_a else None,
+    u0 = np.asarray(u0, dtype=float)
+    v0 = np.zeros((problem.N + 1, problem.q)) if start is None else start.v
+    w0 = (np.zeros_like(u0) if start is None or start.w is None else start.w) if use_a else None
+    r0, a0 = (None, None) if x0_traj is None else initial_reference(problem, x0_traj, u0)
+    return DualLayer(v0, w0, options.rho if start is None else start.rho, r0, a0,
                      DualSettings.of(options, stall_iters(problem, options)))

@@ -86,9 +86,11 @@ def _trajectory(m: Any) -> dict[str, tuple[int, ...]]:
         out["nu"] = (nm,)
     elif m.gain_type == "ilqr":
         out["nu"] = (0, nm)
+    elif m.gain_type == "none":  # iteration 0: the initial iterate, no feedback law
+        out.update(k_fb=(0,), k_ff=(0,), nu=(0,))
     else:
         raise ValueError(
-            f"Trajectory.gain_type: expected 'lqr_2dof' or 'ilqr', got {m.gain_type!r}"
+            f"Trajectory.gain_type: expected 'lqr_2dof', 'ilqr' or 'none', got {m.gain_type!r}"
         )
     return out
 

@@ -103,7 +103,8 @@ TOPICS = {t.name: t for t in (
               ("plant",), ("planner", "tracker", "dual")),
     _protocol("reference", "lca_msgs/msg/Reference", "the planner's r (and a) per ADMM iteration, eq. (6a)",
               ("planner",), ("tracker", "dual")),
-    _protocol("trajectory", "lca_msgs/msg/Trajectory", "the tracker's x, u and gains per ADMM iteration, eq. (6b)",
+    _protocol("trajectory", "lca_msgs/msg/Trajectory",
+              "the tracker's x, u and gains per ADMM iteration, eq. (6b) (iteration 0: x^0, u^0, no gains)",
               ("tracker",), ("planner", "dual")),
     _protocol("dual", "lca_msgs/msg/Dual", "the duals, residuals, rho and status per ADMM iteration, eq. (6c)",
               ("dual",), ("planner", "tracker", "plant"), bridged="default"),  # the plant: serving, every Dual

@@ -16,6 +16,8 @@ agree on the problem. Protocol (solve ``s``, iteration ``k``)::
 
     plant   SolveRequest(s, x0, u_init)                       -> planner, tracker, dual
     dual    Dual(s, 0): v^0 = w^0 = 0, rho^0                  -> planner, tracker, plant
+    tracker Trajectory(s, 0): x^0 = rollout(u^0), u^0         -> planner, dual  (no gains; the one rollout:
+                                                                 the planner and the dual load no JAX)
     planner Reference(s, k+1) from Dual(s, k) + Trajectory(s, k)
     tracker Trajectory(s, k)  from Reference(s, k) + Dual(s, k-1)
     dual    Dual(s, k)        from Reference(s, k) + Trajectory(s, k); converged / finished end it

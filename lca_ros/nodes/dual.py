@@ -2,9 +2,10 @@
 
 Parameters (ROS, the ADMM options it owns, :mod:`.params`): ``rho``, ``tol``, ``max_iters`` and the
 rho rule's settings; a change applies from the next solve. On ``SolveRequest(s)`` it builds the
-:class:`~lca_ros.core.dual.DualLayer` as
-:func:`~lca_ros.core.admm.solve_admm` does (:func:`~lca_ros.core.admm.make_dual_layer`)
-and publishes ``Dual(s, 0)``; a ``warm_start`` request (an MPC re-solve) starts from the previous
+:class:`~lca_ros.core.dual.DualLayer` as :func:`~lca_ros.core.admm.solve_admm` does
+(:func:`~lca_ros.core.dual.make_dual_layer`) and publishes ``Dual(s, 0)``; the layer's ``C x^0`` comes with
+the tracker's initial iterate ``Trajectory(s, 0)`` (:meth:`~lca_ros.core.dual.DualLayer.begin`: the dynamics
+are the tracker's, this node loads no JAX); a ``warm_start`` request (an MPC re-solve) starts from the previous
 solve's ``v``, ``w``, ``rho`` advanced by ``shift`` steps (with a ``start_step``, shrinking horizon:
 every multiplier moves with its original step, :func:`~lca_ros.core.shrinking.shifted_duals`); a
 ``rho`` parameter set since the previous solve started replaces that rho, with the scaled duals
@@ -32,9 +33,8 @@ import time
 
 import numpy as np
 
-from ..core.admm import DualStart, initial_guess, make_dual_layer
-from ..core.dual import DualLayer, finished, oracle_count, past_deadline
-from ..core.result import stop_reason
+from ..core.dual import DualLayer, finished, initial_reference, make_dual_layer, oracle_count, past_deadline
+from ..core.result import DualStart, stop_reason
 from ..core.shrinking import shifted_duals
 from ..graph.topics import TOPICS
 from .params import validator, with_params
@@ -67,13 +67,13 @@ class DualNode(SolverNode):
         self.sub_req = node.subscription(TOPICS["solve_request"], self.on_request)
         self.sub_ref = node.subscription(TOPICS["reference"], self.on_reference)
         self.sub_traj = node.subscription(TOPICS["trajectory"], self.on_trajectory)
-        initial_guess(spec.problem)  # compile the rollout before announcing readiness
         entities = {"dual": self.pub_dual, "reference": self.sub_ref,
                     "trajectory": self.sub_traj, "solve_request": self.sub_req}
         announce_ready(node, self.pub_ready, ready_checks(node, self.role, entities), self.role)
 
     def started(self, s, msg) -> None:
-        """A solve starts: its dual layer (warm-started from the previous solve's when asked) and Dual(s, 0)."""
+        """A solve starts: its dual layer (warm-started from the previous solve's when asked) and Dual(s, 0);
+        the layer's ``C x^0`` once the tracker's Trajectory(s, 0) is in (:meth:`advance`)."""
         prev = self.layer
         p, start = s.problem, None
         options = with_params(self.spec.options, self.node, self.role)  # as set now
@@ -86,7 +86,7 @@ class DualNode(SolverNode):
             # shrinking horizon: each multiplier stays at its original step; receding: v_N stays last
             start = shifted_duals(start, msg.shift) if s.start else start.shifted(msg.shift)
         self.rho_set = options.rho
-        self.layer = L = make_dual_layer(p, options, s.x, s.u, start)
+        self.layer = L = make_dual_layer(p, options, None, s.u, start)  # C x^0: the tracker's, Trajectory(s, 0)
         self.oracle_calls = 0
         self.max_iters = int(options.max_iters)
         if msg.max_iterations:
@@ -111,6 +111,11 @@ class DualNode(SolverNode):
     def advance(self) -> None:
         """Dual-update every iteration whose reference and trajectory have arrived (eq. 6c)."""
         s = self.solve
+        if s is not None and s.active and self.layer.awaiting:  # C x^0: the tracker's Trajectory(s, 0)
+            if (s.solve_id, 0) not in self.trajs:
+                return
+            s.x, s.u, _ = self.trajs.pop((s.solve_id, 0))
+            self.layer.begin(*initial_reference(s.problem, s.x, s.u))
         while s is not None and s.active:
             key = (s.solve_id, s.k)
             if key not in self.refs or key not in self.trajs:

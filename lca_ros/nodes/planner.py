@@ -1,7 +1,7 @@
 """``/lca/planner``: the trajectory generation layer, paper eq. (6a), one ADMM iteration per Dual.
 
-On ``SolveRequest(s)``: ``(x^0, u^0) = initial_guess(problem, u_init)``. On ``Dual(s, k)`` (with
-``Trajectory(s, k)`` for ``k >= 1``; messages are buffered by ``(solve_id, iteration)``)::
+On ``Dual(s, k)`` with ``Trajectory(s, k)`` (``k = 0``: the tracker's initial iterate ``(x^0, u^0)``, the
+rollout of the request's ``u_init``; messages are buffered by ``(solve_id, iteration)``)::
 
     (r, a) = planner.update(C x^k + v^k, rho^k, u^k + w^k, x0)  ->  Reference(s, k+1)
 
@@ -19,9 +19,9 @@ import time
 
 import numpy as np
 
-from ..core.admm import initial_guess
 from ..core.dual import planner_input
 from ..core.planner import InfeasiblePlanError, Planner
+from ..core.result import initial_inputs
 from ..graph.topics import TOPICS
 from ..viz.markers import marker_array, scene
 from .process import announce_ready, ready_checks
@@ -59,8 +59,8 @@ class PlannerNode(SolverNode):
         """Build the cvxpy problem and run the r-update twice (JIT compiles and first-call costs
         before the first request, not in its first iteration); the planner is pure."""
         p = self.spec.problem
-        x, u = initial_guess(p)
-        y = x @ np.asarray(p.C, dtype=float).T
+        u = initial_inputs(p)
+        y = np.tile(np.asarray(p.x0, dtype=float) @ np.asarray(p.C, dtype=float).T, (p.N + 1, 1))  # (no rollout)
         try:
             for shift in (0.0, 0.1):
                 self.planner(None).update(y + shift, self.spec.options.rho, u if p.has_input_reference else None)
@@ -87,7 +87,7 @@ class PlannerNode(SolverNode):
         s = self.solve
         while s is not None and s.active:
             d = self.duals.get((s.solve_id, s.k))
-            t = self.trajs.get((s.solve_id, s.k)) if s.k > 0 else (s.x, s.u, None)
+            t = self.trajs.get((s.solve_id, s.k))  # k = 0: the tracker's initial iterate x^0, u^0
             if d is None or t is None:
                 return
             v, w, msg = self.duals.pop((s.solve_id, s.k))

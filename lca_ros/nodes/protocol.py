@@ -21,9 +21,10 @@ from ..graph.msgs import messages
 from ..graph.topics import FRAME
 
 __all__ = ["MAX_GOAL_ABS", "Dual", "Header", "MarkerArray", "Path", "PlantState", "PoseStamped", "Reference",
-           "SolveRequest", "String", "Time", "Trajectory", "cancel_msg", "dual_msg", "goal_rejected", "make_header",
-           "parse_dual", "parse_reference", "parse_request", "parse_solve_result", "parse_trajectory", "path_msg",
-           "positions", "reference_msg", "request_msg", "stamp_now", "trajectory_msg"]
+           "SolveRequest", "String", "Time", "Trajectory", "cancel_msg", "dual_msg", "goal_rejected",
+           "initial_trajectory_msg", "make_header", "parse_dual", "parse_reference", "parse_request",
+           "parse_solve_result", "parse_trajectory", "path_msg", "positions", "reference_msg", "request_msg",
+           "stamp_now", "trajectory_msg"]
 
 # ---- the message classes (rosidl-generated: lca_msgs, std/geometry/nav/visualization msgs) -------
 _m = messages()
@@ -149,7 +150,8 @@ def parse_dual(msg, problem) -> tuple[np.ndarray, np.ndarray | None]:
 
 
 def parse_trajectory(msg, problem):
-    """Trajectory -> ``(x [N+1, n], u [N, m], gains)`` (LinearGains or ILQRGains)."""
+    """Trajectory -> ``(x [N+1, n], u [N, m], gains)`` (LinearGains or ILQRGains; None for the initial
+    iterate, iteration 0, :func:`initial_trajectory_msg`)."""
     check_dims(msg)
     N, n, m = problem.N, problem.n, problem.m
     _expect(msg, "horizon", N)
@@ -157,6 +159,8 @@ def parse_trajectory(msg, problem):
     _expect(msg, "input_dim", m)
     x = from_field(msg, "x", (N + 1, n))
     u = from_field(msg, "u", (N, m))
+    if msg.gain_type == "none":
+        return x, u, None
     K = from_field(msg, "k_fb", (N, m, n))
     if msg.gain_type == "lqr_2dof":
         gains = LinearGains(K_fb=K, K_ff=from_field(msg, "k_ff", (N, m, msg.ff_dim)),
@@ -218,6 +222,17 @@ def trajectory_msg(solve_id: int, k: int, track):
         return Trajectory(**common, gain_type="lqr_2dof", k_fb=to_field(g.K_fb), ff_dim=g.K_ff.shape[2],
                           k_ff=to_field(g.K_ff), nu=to_field(g.nu))
     return Trajectory(**common, gain_type="ilqr", k_fb=to_field(g.K), ff_dim=0, k_ff=[], nu=[])
+
+
+def initial_trajectory_msg(solve_id: int, x, u):
+    """Trajectory(s, 0): the tracker's initial iterate ``x^0`` (the rollout of ``u^0``), ``u^0``, no gains
+    (``gain_type`` ``none``). The planner's first r-update and the dual's first residuals start from it,
+    so only the tracker rolls the dynamics out."""
+    x, u = np.asarray(x), np.asarray(u)
+    N, m = u.shape
+    return Trajectory(header=make_header(FRAME), solve_id=int(solve_id), iteration=0, horizon=N,
+                      state_dim=x.shape[1], input_dim=m, x=to_field(x), u=to_field(u), tracker_iterations=0,
+                      gain_type="none", k_fb=[], ff_dim=0, k_ff=[], nu=[])
 
 
 def positions(problem, states, reference: bool = False) -> np.ndarray:

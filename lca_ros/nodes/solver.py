@@ -12,7 +12,7 @@ import numpy as np
 from ..api.problems import resolve
 from ..api.spec import InputError
 from ..core import shrinking
-from ..core.admm import initial_guess
+from ..core.result import initial_inputs
 from ..core.tighten import tighten
 from ..graph.diagnostics import Health
 from .arbiter import ABANDON_AFTER_S, ITERATION_WINDOW, OWN_IDS_AHEAD, SEEN_IDS, Request, RequestArbiter, Running
@@ -31,7 +31,7 @@ class SolveState:
     solve_id: int
     problem: object
     x0: np.ndarray
-    x: np.ndarray  # x^k
+    x: np.ndarray | None  # x^k (the planner and the dual: None until the tracker's Trajectory(s, 0) brings x^0)
     u: np.ndarray  # u^k
     k: int = 0
     active: bool = True
@@ -99,7 +99,8 @@ class SolverNode:
     """What the planner, tracker and dual nodes share: the solve in progress, its message buffers
     (:attr:`refs`, :attr:`duals`, :attr:`trajs`, each keyed by ``(solve_id, iteration)``; a node
     fills those it reads) and the SolveRequest handling, which starts every layer from the same
-    initial guess as ``solve_admm``.
+    initial guess as ``solve_admm`` (``u^0`` from the request, ``x^0`` its rollout by the tracker,
+    Trajectory(s, 0): the planner and the dual need no dynamics, so they load no JAX).
 
     Which request starts, waits, preempts or is refused, and which protocol messages are taken, is
     the pure :class:`~.arbiter.RequestArbiter`'s (:attr:`arbiter`; the policy is its module's
@@ -194,7 +195,7 @@ class SolverNode:
             raise ValueError(f"SolveRequest.start_step: must be below the horizon {self.spec.problem.N}, got {start}")
         margin = float(msg.margin)
         key, problem = self.cache.for_request(x0, goal, start, margin)
-        x, u = initial_guess(problem, u_init)
+        x, u = self.initial_iterate(problem, u_init)
         sid = int(msg.solve_id)
         self.solve = SolveState(sid, problem, x0, x, u, k=self.first_iteration, key=key, start=start,
                                 own=self.own(msg), margin=margin)
@@ -204,6 +205,12 @@ class SolverNode:
                 del buf[k]
         self.started(self.solve, msg)
         return self.solve
+
+    def initial_iterate(self, problem, u_init):
+        """``(x^0, u^0)`` of a solve: ``u^0`` as ``solve_admm``'s (:func:`~lca_ros.core.result.initial_inputs`),
+        ``x^0`` None: its rollout is the tracker's (the one layer with the dynamics), which publishes it as
+        Trajectory(s, 0) (:meth:`TrackerNode.initial_iterate <lca_ros.nodes.tracker.TrackerNode.initial_iterate>`)."""
+        return None, initial_inputs(problem, u_init)
 
     def started(self, s: "SolveState", msg) -> None:
         """What the node does when solve ``s`` starts (default: run what is buffered)."""

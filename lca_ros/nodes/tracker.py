@@ -9,7 +9,9 @@ On ``Reference(s, k)`` once ``Dual(s, k-1)`` is also held (buffered by ``(solve_
 over-relaxed ``h = relax r^k + (1 - relax) C x^{k-1}`` from ``k = 2`` on; linear gains are rewritten for ``r^k``)
 
 Parameters: ``tracker_iters``, ``tracker_tol`` (the ADMM options it owns, :mod:`.params`), from
-the next solve on. With ``u^0`` from ``initial_guess`` (computed on ``SolveRequest(s)``). The tracker is
+the next solve on. On ``SolveRequest(s)`` it rolls ``u^0`` out (``initial_guess``) and publishes the initial
+iterate ``(x^0, u^0)`` as ``Trajectory(s, 0)`` (no gains), which the planner and the dual start from: the
+dynamics (JAX) are this node's and the plant's only. The tracker is
 :func:`lca_ros.core.admm.make_tracker`'s: exact LQR (gains ``lqr_2dof``) or iLQR (``ilqr``).
 """
 
@@ -17,12 +19,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..core.admm import initial_guess, make_tracker, relaxed_track
+from ..core.admm import make_tracker, relaxed_track
 from ..core.dual import relax_at
+from ..core.rollout import initial_guess
 from ..graph.topics import TOPICS
 from .params import validator, with_params
 from .process import announce_ready, ready_checks
-from .protocol import parse_dual, parse_reference, trajectory_msg
+from .protocol import initial_trajectory_msg, parse_dual, parse_reference, trajectory_msg
 from .rejections import guarded
 from .solver import ProblemCache, SolverNode
 
@@ -70,8 +73,14 @@ class TrackerNode(SolverNode):
                                      float(self.spec.options.rho), u if use_a else None,
                                      np.zeros_like(u) if use_a else None, u_init=u)
 
+    def initial_iterate(self, problem, u_init):
+        """``(x^0, u^0)`` as ``solve_admm``'s (:func:`~lca_ros.core.rollout.initial_guess`): the rollout is
+        this node's, the one layer with the dynamics (published as Trajectory(s, 0) when the solve starts)."""
+        return initial_guess(problem, u_init)
+
     def started(self, s, msg) -> None:
         self.options = with_params(self.spec.options, self.node, self.role)  # as set now
+        self.pub_traj.publish(initial_trajectory_msg(s.solve_id, s.x, s.u))  # x^0, u^0: the planner's, the dual's
         self.advance()
 
     @guarded

@@ -72,7 +72,8 @@ def test_bag_has_every_topic(linear2d):
         counts[topic] = counts.get(topic, 0) + 1
     k = out["admm_iterations"]
     assert counts[T["solve_request"]] == 1
-    assert counts[T["reference"]] == k and counts[T["trajectory"]] == k and counts[T["dual"]] == k + 1
+    # Dual(s, 0) and Trajectory(s, 0) (the tracker's initial iterate x^0, u^0) open the solve
+    assert counts[T["reference"]] == k and counts[T["trajectory"]] == k + 1 and counts[T["dual"]] == k + 1
     assert counts[T["plant/state"]] == 20 and counts[T["plant/summary"]] == 1
     # the solution topics carry the final iteration's Reference and Trajectory, unchanged
     assert counts[T["solution/reference"]] == 1 and counts[T["solution/trajectory"]] == 1

@@ -10,7 +10,6 @@ import warnings
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
 
 from ..problem import Problem
 from .closed_form import closed_form_bounds, closed_form_r, step_sets
@@ -132,6 +131,8 @@ class Planner:
         """``sum_{t>=1} (r_t-g_t)^T Q_t (r_t-g_t) + rho/2 ||y_t - r_t||^2`` up to a constant, for
         ``R [N, q]`` holding ``r_1..r_N`` (DPP: ``rho/2`` times a parameter-free square, plus a
         parameter-linear term)."""
+
+        import scipy.sparse as sp  # noqa: PLC0415  (SciPy only where the r-update needs a solver, as cvxpy)
 
         z = cp.vec(R, order="C")
         Qbig = sp.block_diag(list(self._Q[1:]), format="csc")

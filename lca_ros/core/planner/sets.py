@@ -7,7 +7,6 @@ from __future__ import annotations
 import itertools
 
 import numpy as np
-from scipy.optimize import linprog
 
 from ..problem import Rectangle
 
@@ -52,6 +51,7 @@ def _ranges(steps) -> str:
 def feasible(G: np.ndarray, h: np.ndarray) -> bool:
     if G.shape[0] == 0:
         return True
+    from scipy.optimize import linprog  # noqa: PLC0415  (SciPy only where the r-update needs a solver)
 
     res = linprog(np.zeros(G.shape[1]), A_ub=G, b_ub=h, bounds=(None, None), method="highs")
     return res.status != 2  # 2 = infeasible; anything else: not proven empty

@@ -12,7 +12,7 @@ uint32 input_dim
 # States, (N+1)*n values row-major; inputs, N*m values row-major.
 float64[] x
 float64[] u
-# Gain kind: "lqr_2dof" (linear) or "ilqr".
+# Gain kind: "lqr_2dof" (linear), "ilqr", or "none" (iteration 0: the initial iterate, gains empty).
 string gain_type
 # Feedback gains, N*m*n values (K_fb for linear, K_t for iLQR), row-major [t][i][j].
 float64[] k_fb
