@@ -141,6 +141,26 @@ def test_spectral_layer_updates_every_t_f_iterations_and_rescales_the_duals():
     assert layer.rho_bounds[0] <= rhos[-1] <= layer.rho_bounds[1]
 
 
+def test_a_layer_given_its_c_x0_later_steps_as_one_built_with_it():
+    """The dual node builds the layer before the tracker's x^0 is in (Trajectory(s, 0)) and gives it
+    C x^0 by DualLayer.begin: the same steps, bit for bit; no step before begin."""
+    rng = np.random.default_rng(0)
+    v0, w0, r0, a0 = rng.normal(size=(4, 2)), rng.normal(size=(3, 2)), rng.normal(size=(4, 2)), rng.normal(size=(3, 2))
+    kw = dict(tol=1e-12, rho_rule="spectral", spectral_every=2, relax=1.6)
+    now, later = make_layer(v0, w0, 0.7, r0, a0, **kw), make_layer(v0, w0, 0.7, None, None, **kw)
+    assert later.awaiting and np.array_equal(later.v, now.v) and later.rho == now.rho
+    with pytest.raises(ValueError, match="begin"):
+        later.step(r0, r0, a0, a0)
+    later.begin(r0, a0)
+    for _ in range(5):
+        args = rng.normal(size=(4, 2)), rng.normal(size=(4, 2)), rng.normal(size=(3, 2)), rng.normal(size=(3, 2))
+        a, b = now.step(*args), later.step(*args)
+        assert np.array_equal(a.v, b.v) and np.array_equal(a.w, b.w) and a.rho == b.rho
+        assert (a.primal_residual, a.dual_residual) == (b.primal_residual, b.dual_residual)
+    with pytest.raises(ValueError, match="stepped"):
+        later.begin(r0, a0)
+
+
 def test_bad_rho_rule_raises():
     with pytest.raises(ValueError, match="rho_rule"):
         make_layer(np.zeros((2, 1)), None, 1.0, np.zeros((2, 1)), rho_rule="magic")
