@@ -35,9 +35,10 @@ from ..api.spec import InputError, split_overrides
 from ..core.fused import compile_batch, eligible
 from ..core.tracker.ilqr import solve_ilqr_baseline
 
-__all__ = ["BATCH_SCENARIOS", "BATCH_SIZES", "DEFAULT_SCENARIOS", "SEQUENTIAL_STARTS", "TRAJAX_MEASURED",
-           "TRAJAX_MS_PER_ITER", "VARIANTS", "STARTUP_COMMANDS", "bench_batch", "bench_graph", "bench_ilqr_iteration",
-           "bench_scenario", "bench_startup", "main", "main_batch", "print_startup"]
+__all__ = ["BATCH_SCENARIOS", "BATCH_SIZES", "DEFAULT_SCENARIOS", "GRAPH_STARTUP_COMMANDS", "SEQUENTIAL_STARTS",
+           "STARTUP_COMMANDS", "STARTUP_EXIT", "TRAJAX_MEASURED", "TRAJAX_MS_PER_ITER", "VARIANTS", "bench_batch",
+           "bench_graph", "bench_ilqr_iteration", "bench_scenario", "bench_startup", "main", "main_batch",
+           "print_startup"]
 
 DEFAULT_SCENARIOS = ("linear2d", "cartpole", "cartpole-rk4", "unicycle", "unicycle-corridor", "unicycle-loworder",
                      "unicycle-loworder-corridor", "unicycle-loworder-corridor-speed", "quadrotor",
@@ -50,6 +51,10 @@ BATCH_SIZES = (1, 20, 200, 1000)
 SEQUENTIAL_STARTS = 20
 #: the start-up row: label -> ``lca-ros`` arguments, each run as a whole new process
 STARTUP_COMMANDS = {"--help": ("--help",), "refusal": ("solve", "nope"), "solve unicycle": ("solve", "unicycle")}
+#: ``--graph``'s start-up row: the whole graph command beside the whole one-process solve (issue 32, item 1)
+GRAPH_STARTUP_COMMANDS = {"solve unicycle": ("solve", "unicycle"), "launch unicycle": ("launch", "unicycle", "--quiet")}
+#: the exit code each measured command must end with (any other: RuntimeError, no figure); 0 otherwise
+STARTUP_EXIT = {"refusal": 2}
 
 
 def _timed(fn):
@@ -92,15 +97,19 @@ def bench_startup(repeats: int = 5, commands: dict | None = None) -> dict:
     commands = STARTUP_COMMANDS if commands is None else commands
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
 
-    def run(argv) -> float:
+    def run(label, argv) -> float:
         t = time.perf_counter()
-        subprocess.run([sys.executable, "-m", "lca_ros", *argv], env=env, stdout=subprocess.DEVNULL,
-                       stderr=subprocess.DEVNULL, timeout=600)
-        return time.perf_counter() - t
+        out = subprocess.run([sys.executable, "-m", "lca_ros", *argv], env=env, stdout=subprocess.DEVNULL,
+                             stderr=subprocess.PIPE, text=True, timeout=600)
+        dt = time.perf_counter() - t
+        if out.returncode != STARTUP_EXIT.get(label, 0):  # a command that failed measures nothing
+            raise RuntimeError(f"lca-ros {' '.join(argv)} exited {out.returncode}: {out.stderr.strip()[-500:]}")
+        return dt
 
-    for argv in commands.values():
-        run(argv)  # warm: the OS's file cache, the compile cache
-    return {label: statistics.median(run(argv) for _ in range(max(1, repeats))) for label, argv in commands.items()}
+    for label, argv in commands.items():
+        run(label, argv)  # warm: the OS's file cache, the compile cache
+    return {label: statistics.median(run(label, argv) for _ in range(max(1, repeats)))
+            for label, argv in commands.items()}
 
 
 def print_startup(repeats: int) -> None:
@@ -282,6 +291,13 @@ def main(args) -> int:
             t = launch("unicycle", verbose=False)["graph"]["timings"]
             print(f"{'lca-ros launch unicycle':<34}{t['graph_ready_s']:>12.2f}{t['total_s']:>15.2f}"
                   f"{t['first_solve_s']:>13.3f}", flush=True)
+        w = bench_startup(3, GRAPH_STARTUP_COMMANDS)
+        print(f"{'whole commands, median of 3 (s)':<34}" + "".join(f"{label:>16}" for label in w) + f"{'ratio':>8}")
+        print(f"{'wall time of a new process':<34}" + "".join(f"{v:>16.2f}" for v in w.values())
+              + f"{w['launch unicycle'] / w['solve unicycle']:>8.2f}", flush=True)
+        print("(ready / total: the launcher's own timings from its start, in this process; whole commands: "
+              "`lca-ros solve unicycle` and `lca-ros launch unicycle` each a new process, start to exit; "
+              "the goal is a ratio of 1.5, ready within 2 s)")
         from ..client import IN_FLIGHT  # noqa: PLC0415  (rclpy only with --graph)
         from .serving import bench_serving  # noqa: PLC0415  (as above)
 

@@ -205,3 +205,14 @@ def test_the_result_file_is_collected_from_a_run_and_reads_back(all_result, tmp_
             assert back["experiments"][name]["entries"][label] == [
                 {k: e.get(k) for k in published.ENTRY_KEYS} for e in entries]
     assert "| Ours (rk4) |" in published.page_block(back)
+
+
+def test_the_start_up_row_times_whole_commands_and_a_failed_one_gives_no_figure():
+    """``lca-ros bench``'s start-up rows time whole ``lca-ros`` processes; a command that exits other
+    than it should (a refusal 2, anything else 0) raises, naming it, instead of being timed."""
+    from lca_ros.experiments.bench import bench_startup
+
+    t = bench_startup(1, {"refusal": ("solve", "nope")})
+    assert set(t) == {"refusal"} and t["refusal"] > 0
+    with pytest.raises(RuntimeError, match=r"lca-ros solve nope exited 2"):
+        bench_startup(1, {"solve nope": ("solve", "nope")})
