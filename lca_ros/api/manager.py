@@ -15,7 +15,15 @@ from collections.abc import Callable
 
 from ..graph.msgs import message_class
 
-__all__ = ["LifecycleError", "LifecycleManager"]
+__all__ = ["ASK_AGAIN_S", "LifecycleError", "LifecycleManager", "TARGET"]
+
+#: a request unanswered this long is followed up: rmw_fastrtps drops a response whose client's reader the
+#: server has not discovered yet (the server logs "failed to send response (timeout)"; seen under load),
+#: so ``get_state`` (a query) is asked again, and a transition's outcome is read from the node's state
+ASK_AGAIN_S = 1.0
+#: the state each transition ends in (lifecycle_msgs' primary states)
+TARGET = {"configure": "inactive", "activate": "active", "deactivate": "inactive", "cleanup": "unconfigured",
+          "shutdown": "finalized"}
 
 
 class LifecycleError(RuntimeError):
@@ -54,23 +62,70 @@ class LifecycleManager:
                                                            and self.get[n].service_is_ready())],
                    timeout, "the lifecycle services")
 
+    def _asking(self, names) -> Callable[[], dict[str, str]]:
+        """A poll of the lifecycle states of ``names``: each call returns the labels answered so far,
+        asking again (:data:`ASK_AGAIN_S`) a node whose answer has not come."""
+        asked: dict = {}  # name -> every request sent to it (a late answer to any of them counts)
+        sent_at: dict = {}
+        got: dict[str, str] = {}
+
+        def poll() -> dict[str, str]:
+            now = time.monotonic()
+            for n in names:
+                if n in got:
+                    continue
+                done = next((f for f in asked.get(n, ()) if f.done()), None)
+                if done is not None:
+                    got[n] = done.result().current_state.label
+                elif now - sent_at.get(n, -ASK_AGAIN_S) >= ASK_AGAIN_S:
+                    asked.setdefault(n, []).append(self.get[n].call_async(self.GetState.Request()))
+                    sent_at[n] = now
+            return got
+
+        return poll
+
     def states(self, timeout: float = 5.0) -> dict[str, str]:
         """Each node's lifecycle state label now."""
-        futures = {n: self.get[n].call_async(self.GetState.Request()) for n in self.names}
-        self._wait(lambda: [n for n, f in futures.items() if not f.done()], timeout, "get_state")
-        return {n: f.result().current_state.label for n, f in futures.items()}
+        poll = self._asking(self.names)
+        self._wait(lambda: [n for n in self.names if n not in poll()], timeout, "get_state")
+        got = poll()
+        return {n: got[n] for n in self.names}
 
     def transition(self, label: str, names=None, timeout: float = 30.0) -> None:
         """Transition ``label`` (``configure``, ``activate``, ``deactivate``, ``cleanup``,
-        ``shutdown``) of ``names`` (default: all), all at once; LifecycleError for one that fails."""
+        ``shutdown``) of ``names`` (default: all), all at once; LifecycleError for one that fails.
+        A node whose answer has not come within :data:`ASK_AGAIN_S` is asked its state meanwhile
+        (again while it has not moved): in :data:`TARGET`'s state it has made the transition."""
         names = self.names if names is None else list(names)
-        futures = {}
+        futures, started = {}, time.monotonic()  # (first state check ASK_AGAIN_S after the requests)
         for n in names:
             req = self.ChangeState.Request()
             req.transition.label = label
             futures[n] = self.change[n].call_async(req)
-        self._wait(lambda: [n for n, f in futures.items() if not f.done()], timeout, label)
-        failed = [n for n, f in futures.items() if not f.result().success]
+        outcome: dict[str, bool] = {}
+        checks: dict = {n: (None, started) for n in names}  # name -> (its latest get_state, when it was sent)
+
+        def missing() -> list[str]:
+            now = time.monotonic()
+            for n in names:
+                if n in outcome:
+                    continue
+                if futures[n].done():
+                    outcome[n] = bool(futures[n].result().success)
+                    continue
+                check, sent = checks[n]
+                if check is not None and check.done():
+                    if check.result().current_state.label == TARGET[label]:
+                        outcome[n] = True  # made; its answer was lost
+                        continue
+                    check = None  # not there yet (configure compiles)
+                if now - sent >= ASK_AGAIN_S:
+                    check, sent = self.get[n].call_async(self.GetState.Request()), now
+                checks[n] = (check, sent)
+            return [n for n in names if n not in outcome]
+
+        self._wait(missing, timeout, label)
+        failed = [n for n in names if not outcome[n]]
         if failed:
             raise LifecycleError(f"{label} failed on {', '.join(failed)} (its log says why)", failed[0])
 

@@ -200,6 +200,7 @@ def lifecycle(graph):
 
     names = [f"{graph.ns}/{r}" for r in ("planner", "tracker", "dual", "plant")]
     mgr = LifecycleManager(graph.client._node, names, graph.client.spin)
+    mgr.wait_for_services(30)  # (a request sent before its server is matched is not heard)
     yield mgr
     for n, s in mgr.states().items():  # leave the graph serving
         if s == "inactive":
