@@ -185,6 +185,19 @@ def test_the_iteration_and_the_dual_step_load_without_jax():
     assert out.returncode == 0 and out.stdout.strip() == "[]", out.stdout + out.stderr
 
 
+def test_the_launcher_checks_and_starts_a_graph_without_jax():
+    """Issue 32, item 1: ``lca-ros launch``'s own process loads JAX only for the answer's summary, on a
+    thread of its own once the nodes are starting (``launcher._preload_answer``): its module and its
+    pre-flight checks (the problem, the plant's settings, the time limit; MPC too) import none."""
+    script = ("import sys\nfrom lca_ros.api.launcher import preflight\nfrom lca_ros.graph.topics import NODES\n"
+              "for sc, mpc in (('unicycle', False), ('unicycle-corridor', True), ('cartpole-rk4', True)):\n"
+              "    preflight(sc, 0, 0, {'mismatch': {'u_gain': 1.1}}, mpc, NODES, None, None)\n"
+              "print(sorted(m for m in ('jax', 'cvxpy') if m in sys.modules))")
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(PACKAGE.parent), os.environ.get("PYTHONPATH", "")]))
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env, timeout=120)
+    assert out.returncode == 0 and out.stdout.strip() == "[]", out.stdout + out.stderr
+
+
 def _third_party(name: str) -> set[str]:
     """The top-level packages module ``name`` imports anywhere in its body (absolute imports only)."""
     out = set()

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import importlib
 import os
 import shutil
 import signal
@@ -43,7 +44,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..core.mpc import MPCSchedule
-from ..core.plant import PlantSettings, check_mpc, make_step
+from ..core.plant import PlantSettings, check_mpc, check_plant
 from ..core.robot import check_robot_problem
 from ..graph.auth import KEY_ENV, key_from_env, new_key, write_key
 from ..graph.env import ros_environment
@@ -54,7 +55,6 @@ from ..nodes.params import node_settings
 from .collector import Collector, first_solve
 from .problems import resolve
 from .processes import NodeProcesses, check_nodes, graph_command, remote_commands
-from .solving import summary
 from .spec import GraphSettings, InputError, Spec, new_graph_id, split_overrides
 
 __all__ = ["DEFAULT_STARTUP_TIMEOUT", "GraphError", "Launch", "foxglove_bridge", "launch", "preflight", "time_limit"]
@@ -131,7 +131,7 @@ def preflight(target: str, ic: int, seed: int, overrides: dict | None, mpc: bool
 
             plant_stepper(spec.problem, plant)
         else:
-            make_step(spec.problem, plant.plant_integrator, plant.plant_substeps, plant.mismatch)
+            check_plant(spec.problem, plant.plant_integrator, plant.mismatch)
         if plant.plant_interface == "robot":  # a robot it does not simulate: a diff-drive base (core/robot.py)
             check_robot_problem(spec.problem)
     except (ValueError, TypeError, AttributeError) as e:
@@ -384,8 +384,19 @@ def _finish(col: Collector, node, plan: Launch, started_at: float, stop: _Stop) 
     return t_done
 
 
+def _preload_answer() -> threading.Thread:
+    """Import what the answer needs (:mod:`.solving`: JAX, for the summary's executed rollout) on a
+    thread of its own while the nodes start, instead of before they start or after they answered."""
+    t = threading.Thread(target=importlib.import_module, args=(f"{__package__}.solving",), name="preload-answer",
+                         daemon=True)
+    t.start()
+    return t
+
+
 def _answer(plan: Launch, col: Collector, times: dict, bridge, foxglove_port) -> dict:
     """``api.summary`` of solve 1 as the graph computed it, with ``closed_loop`` and ``graph``."""
+    from .solving import summary  # noqa: PLC0415  (JAX, the solvers' module, once the graph has answered)
+
     res = first_solve(plan.spec, col)
     out = summary(plan.spec, res)
     out["closed_loop"] = {k: v for k, v in col.summary.items() if k != "x_final"}
@@ -455,6 +466,7 @@ def launch(target: str, ic: int = 0, seed: int = 0, overrides: dict | None = Non
             _listeners(plan, record, foxglove_port, foxglove_all, verbose, key) as (node, col, bridge), \
             NodeProcesses(plan.log_dir, plan.env, namespace=plan.namespace) as procs:
         _start_nodes(plan, procs, node.get_logger(), verbose)
+        _preload_answer()
         if on_started is not None:
             on_started(procs.pids())
         t_start = time.monotonic()

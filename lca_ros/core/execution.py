@@ -26,10 +26,8 @@ from __future__ import annotations
 
 from functools import lru_cache
 
-import jax
 import numpy as np
 
-from .. import _jax  # noqa: F401  (float64 + the compile cache, before any tracing)
 from .tracker import LinearGains
 from .tracker.lqr import apply_2dof
 
@@ -73,6 +71,10 @@ def plan_input(plan: dict, t: int, x, input_box=None, K_lqr=None, feedback: bool
 def _jacobians(dynamics):
     """Jitted ``(x, u) -> (f, df/dx)`` and ``(x, u) -> (f, df/du)`` of ``dynamics`` at step 0,
     as ``(fx, fu)`` with ``fx`` returning ``(df/dx, df/du)``."""
+
+    import jax  # noqa: PLC0415  (JAX where a model is linearised: the launcher checks a plan's settings without it)
+
+    from .. import _jax  # noqa: F401, PLC0415  (float64 and the compile cache before any tracing)
 
     f = lambda x, u: dynamics(x, u, 0)  # noqa: E731
     jac = jax.jit(lambda x, u: (jax.jacobian(f, 0)(x, u), jax.jacobian(f, 1)(x, u)))

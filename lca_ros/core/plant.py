@@ -14,16 +14,14 @@ from __future__ import annotations
 
 from typing import Callable
 
-import jax
 import numpy as np
 
-from .. import _jax  # noqa: F401  (float64 + the compile cache, before any tracing)
 from ..systems.integrators import discretize
 from .plant_settings import INPUT_GAIN, INTEGRATORS, MPC_MODES, PlantSettings, check_mismatch
 from .problem import Problem
 
-__all__ = ["INPUT_GAIN", "MPC_MODES", "PlantSettings", "ProcessNoise", "check_mismatch", "check_mpc", "hold_steps",
-           "make_step", "violation"]
+__all__ = ["INPUT_GAIN", "MPC_MODES", "PlantSettings", "ProcessNoise", "check_mismatch", "check_mpc", "check_plant",
+           "hold_steps", "make_step", "violation"]
 
 def make_step(problem: Problem, integrator: str = "rk4", substeps: int = 10,
               mismatch: dict | None = None) -> Callable:
@@ -33,7 +31,7 @@ def make_step(problem: Problem, integrator: str = "rk4", substeps: int = 10,
     scales every input the plant receives (``F(x, g u)``; any system, the linear ones included).
     Every factor must be a finite number > 0 (ValueError)."""
     mismatch = dict(mismatch or {})
-    check_mismatch(mismatch)
+    check_plant(problem, integrator, mismatch)
     gain = float(mismatch.pop(INPUT_GAIN, 1.0))
     step = _model_step(problem, integrator, substeps, mismatch)
     if gain == 1.0:
@@ -41,13 +39,16 @@ def make_step(problem: Problem, integrator: str = "rk4", substeps: int = 10,
     return lambda x, u: step(x, gain * np.asarray(u, dtype=float))
 
 
-def _model_step(problem: Problem, integrator: str, substeps: int, mismatch: dict) -> Callable:
-    """:func:`make_step` without the input gain."""
+def check_plant(problem: Problem, integrator: str = "rk4", mismatch: dict | None = None) -> None:
+    """ValueError for a plant :func:`make_step` would refuse (the mismatch's factors and keys, the
+    integrator), without building it (no JAX: the launcher checks its nodes' settings with it)."""
+    mismatch = dict(mismatch or {})
+    check_mismatch(mismatch)
+    mismatch.pop(INPUT_GAIN, None)
     if problem.is_linear:
         if mismatch:
             raise ValueError(f"mismatch {sorted(mismatch)}: {problem.name} is linear and has no parameters")
-        A, B = np.asarray(problem.A, dtype=float), np.asarray(problem.B, dtype=float)
-        return lambda x, u: A @ x + B @ u
+        return
     unknown = sorted(set(mismatch) - set(problem.params))
     if unknown:
         raise ValueError(f"mismatch: unknown parameter(s) {unknown}; {problem.name} has {sorted(problem.params)}")
@@ -55,6 +56,17 @@ def _model_step(problem: Problem, integrator: str, substeps: int, mismatch: dict
         raise ValueError("plant_integrator mujoco: the plant's stepper is lca_ros.mujoco.plant.MujocoStepper")
     if integrator not in INTEGRATORS:
         raise ValueError(f"plant_integrator must be one of {list(INTEGRATORS)}, got {integrator!r}")
+
+
+def _model_step(problem: Problem, integrator: str, substeps: int, mismatch: dict) -> Callable:
+    """:func:`make_step` without the input gain (its settings checked: :func:`check_plant`)."""
+    import jax  # noqa: PLC0415  (JAX where a step is made, not where a plant's settings are checked)
+
+    from .. import _jax  # noqa: F401, PLC0415  (float64 and the compile cache before any tracing)
+
+    if problem.is_linear:
+        A, B = np.asarray(problem.A, dtype=float), np.asarray(problem.B, dtype=float)
+        return lambda x, u: A @ x + B @ u
     params = {k: v * float(mismatch.get(k, 1.0)) for k, v in problem.params.items()}
     if integrator == "model" and not mismatch:
         f = problem.dynamics
