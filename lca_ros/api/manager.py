@@ -14,13 +14,10 @@ import time
 from collections.abc import Callable
 
 from ..graph.msgs import message_class
+from ..graph.node import ASK_AGAIN_S
 
-__all__ = ["ASK_AGAIN_S", "LifecycleError", "LifecycleManager", "TARGET"]
+__all__ = ["LifecycleError", "LifecycleManager", "TARGET"]
 
-#: a request unanswered this long is followed up: rmw_fastrtps drops a response whose client's reader the
-#: server has not discovered yet (the server logs "failed to send response (timeout)"; seen under load),
-#: so ``get_state`` (a query) is asked again, and a transition's outcome is read from the node's state
-ASK_AGAIN_S = 1.0
 #: the state each transition ends in (lifecycle_msgs' primary states)
 TARGET = {"configure": "inactive", "activate": "active", "deactivate": "inactive", "cleanup": "unconfigured",
           "shutdown": "finalized"}
@@ -64,7 +61,7 @@ class LifecycleManager:
 
     def _asking(self, names) -> Callable[[], dict[str, str]]:
         """A poll of the lifecycle states of ``names``: each call returns the labels answered so far,
-        asking again (:data:`ASK_AGAIN_S`) a node whose answer has not come."""
+        asking again (:data:`~lca_ros.graph.node.ASK_AGAIN_S`: a lost response) a node whose answer has not come."""
         asked: dict = {}  # name -> every request sent to it (a late answer to any of them counts)
         sent_at: dict = {}
         got: dict[str, str] = {}
@@ -94,7 +91,7 @@ class LifecycleManager:
     def transition(self, label: str, names=None, timeout: float = 30.0) -> None:
         """Transition ``label`` (``configure``, ``activate``, ``deactivate``, ``cleanup``,
         ``shutdown``) of ``names`` (default: all), all at once; LifecycleError for one that fails.
-        A node whose answer has not come within :data:`ASK_AGAIN_S` is asked its state meanwhile
+        A node whose answer has not come within ``ASK_AGAIN_S`` (a lost response) is asked its state meanwhile
         (again while it has not moved): in :data:`TARGET`'s state it has made the transition."""
         names = self.names if names is None else list(names)
         futures, started = {}, time.monotonic()  # (first state check ASK_AGAIN_S after the requests)

@@ -60,10 +60,15 @@ from .msgs import message_class
 from .qos import QOS_DEFAULT, to_rclpy
 from .ratelog import RateLimitedLog
 
-__all__ = ["TRANSITIONS", "RosNode", "check_namespace", "init", "shutdown", "split_node_name", "split_ros_args"]
+__all__ = ["ASK_AGAIN_S", "TRANSITIONS", "RosNode", "check_namespace", "init", "shutdown", "split_node_name",
+           "split_ros_args"]
 
 #: The lifecycle transitions a managed node runs hooks for (``ros2 lifecycle set NODE <transition>``).
 TRANSITIONS = ("configure", "activate", "deactivate", "cleanup", "shutdown")
+#: A service request unanswered this long is followed up (asked again where that is harmless): a server
+#: drops the response to a client whose response reader it has not discovered yet (rmw_fastrtps logs
+#: "failed to send response (timeout)"); a new client's first request meets it under load
+ASK_AGAIN_S = 1.0
 
 _lock = threading.Lock()
 

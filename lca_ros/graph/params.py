@@ -11,6 +11,7 @@ sorted, block style), a file ``--params-file`` loads back.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -27,6 +28,7 @@ from rclpy.validate_namespace import validate_namespace
 from rclpy.validate_node_name import validate_node_name
 
 from .introspect import _tool_node
+from .node import ASK_AGAIN_S
 
 __all__ = ["ParamError", "check_node_name", "param_dump", "param_list", "param_get", "param_set", "parse_value",
            "read_params_file"]
@@ -78,13 +80,24 @@ class _Client:
             raise ParamError(f"node {node_name} offers no parameter services within {timeout:g} s "
                              f"(is it running? `lca-ros node list`)", code=1)
 
-    def call(self, future):
-        deadline = time.monotonic() + self.timeout
-        while not future.done():
-            if time.monotonic() > deadline:
+    def call(self, request: Callable):
+        """``request()`` (one of the client's calls, returning its future) answered: sent again every
+        :data:`~.node.ASK_AGAIN_S` while unanswered (a response can be lost before the server has
+        discovered this new client; asking again is harmless: each is a query, or a set of the same
+        value); ParamError once ``timeout`` passes."""
+        start = time.monotonic()
+        futures, sent = [request()], start
+        while True:
+            done = next((f for f in futures if f.done()), None)
+            if done is not None:
+                return done.result()
+            now = time.monotonic()
+            if now - start > self.timeout:
                 raise ParamError(f"node {self.name} did not answer within {self.timeout:g} s", code=1)
+            if now - sent >= ASK_AGAIN_S:
+                futures.append(request())
+                sent = now
             self.node.spin_once(0.05)
-        return future.result()
 
     def close(self) -> None:
         self.node.shutdown()
@@ -98,9 +111,9 @@ def param_list(node_name: str, timeout: float = 5.0) -> dict[str, dict]:
     """``{name: {"value", "type", "description", "read_only", "range"}}`` of every parameter."""
     c = _Client(node_name, timeout)
     try:
-        names = sorted(c.call(c.client.list_parameters()).result.names)
-        descs = c.call(c.client.describe_parameters(names)).descriptors
-        values = c.call(c.client.get_parameters(names)).values
+        names = sorted(c.call(c.client.list_parameters).result.names)
+        descs = c.call(lambda: c.client.describe_parameters(names)).descriptors
+        values = c.call(lambda: c.client.get_parameters(names)).values
     finally:
         c.close()
     out = {}
@@ -114,7 +127,7 @@ def param_list(node_name: str, timeout: float = 5.0) -> dict[str, dict]:
 def param_get(node_name: str, name: str, timeout: float = 5.0) -> Any:
     c = _Client(node_name, timeout)
     try:
-        values = c.call(c.client.get_parameters([name])).values
+        values = c.call(lambda: c.client.get_parameters([name])).values
     finally:
         c.close()
     if not values or values[0].type == ParameterType.PARAMETER_NOT_SET:
@@ -127,7 +140,7 @@ def param_set(node_name: str, name: str, value: Any, timeout: float = 5.0) -> No
 
     c = _Client(node_name, timeout)
     try:
-        current = c.call(c.client.get_parameters([name])).values
+        current = c.call(lambda: c.client.get_parameters([name])).values
         if current and current[0].type == ParameterType.PARAMETER_DOUBLE and isinstance(value, int) \
                 and not isinstance(value, bool):
             value = float(value)  # `param set /lca/dual rho 10`, as a user means it
@@ -135,7 +148,7 @@ def param_set(node_name: str, name: str, value: Any, timeout: float = 5.0) -> No
             param = Parameter(name, value=value)
         except TypeError as e:
             raise ParamError(f"{name}: unsupported value {value!r} ({e})") from None
-        result = c.call(c.client.set_parameters([param])).results[0]
+        result = c.call(lambda: c.client.set_parameters([param])).results[0]
     finally:
         c.close()
     if not result.successful:
@@ -146,8 +159,8 @@ def param_dump(node_name: str, timeout: float = 5.0) -> str:
     """Every parameter of ``node_name`` as ``ros2 param dump`` prints it (dotted names nested)."""
     c = _Client(node_name, timeout)
     try:
-        names = sorted(c.call(c.client.list_parameters()).result.names)
-        values = c.call(c.client.get_parameters(names)).values if names else []
+        names = sorted(c.call(c.client.list_parameters).result.names)
+        values = c.call(lambda: c.client.get_parameters(names)).values if names else []
     finally:
         c.close()
     params: dict = {}

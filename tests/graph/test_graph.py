@@ -108,3 +108,33 @@ def test_ring_measures_a_hop():
 
     hop = ring_hop_ms(rounds=50)
     assert 0.0 < hop < 50.0
+
+
+def test_a_parameter_request_whose_answer_is_lost_is_sent_again(monkeypatch):
+    """A server drops the response to a client it has not discovered yet: the tools' parameter client
+    asks again every ASK_AGAIN_S, takes the first answer, and gives up (exit 1) only at its timeout."""
+    from types import SimpleNamespace
+
+    from lca_ros.graph import params
+    from lca_ros.graph.node import ASK_AGAIN_S
+
+    clock = [0.0]
+    monkeypatch.setattr(params.time, "monotonic", lambda: clock[0])
+    client = object.__new__(params._Client)
+    client.timeout, client.name = 5.0, "/lca/dual"
+    client.node = SimpleNamespace(spin_once=lambda period: clock.__setitem__(0, clock[0] + period))
+    sent = []
+
+    def request(answered_from: int):
+        def send():
+            sent.append(clock[0])
+            nth = len(sent)  # this request is answered if it is the answered_from-th or later
+            return SimpleNamespace(done=lambda: nth >= answered_from, result=lambda: "answer")
+        return send
+
+    assert client.call(request(3)) == "answer"
+    assert len(sent) == 3 and sent[1] - sent[0] == pytest.approx(ASK_AGAIN_S, abs=0.06)
+    sent.clear()
+    with pytest.raises(params.ParamError, match="did not answer within 5 s") as e:
+        client.call(request(10**6))
+    assert e.value.code == 1 and len(sent) == pytest.approx(5.0 / ASK_AGAIN_S, abs=1)
