@@ -28,8 +28,8 @@ ALLOWED = {
     "graph": set(),
     "api": {"core", "systems", "scenarios", "graph", "nodes", "viz"},  # viz: the launcher's Foxglove bridge
     "nodes": {"core", "systems", "api", "graph", "scenarios", "viz", "mujoco"},  # viz: the planner's markers
-    # client: serving rows; mujoco: the closed-loop study's MuJoCo rows
-    "experiments": {"core", "systems", "scenarios", "api", "graph", "nodes", "client", "mujoco"},
+    # client: serving rows; mujoco: the closed-loop study's MuJoCo rows; _jax: the benchmark jits its own
+    "experiments": {"_jax", "core", "systems", "scenarios", "api", "graph", "nodes", "client", "mujoco"},
     "mujoco": {"core", "systems", "scenarios"},  # the physics engine's plant and robot (sim/models/)
     "faults": {"core", "systems", "scenarios", "api", "graph", "nodes", "experiments", "client"},
     "viz": {"core", "systems", "scenarios", "api", "graph", "nodes"},
@@ -207,6 +207,16 @@ def _third_party(name: str) -> set[str]:
         elif isinstance(node, ast.ImportFrom) and not node.level and node.module:
             out.add(node.module.split(".")[0])
     return out
+
+
+def test_every_module_that_imports_jax_configures_it_too():
+    """A module that imports JAX (at its top or where it first uses it) imports :mod:`lca_ros._jax` as well,
+    which enables float64 and the compile cache before any tracing: seen when the launcher stopped importing
+    JAX at its top, the stand-in robot jitted its step in float32 and failed on float64 input
+    (RuntimeProgramInputMismatch)."""
+    bare = sorted(n for n in MODULES
+                  if "jax" in _third_party(n) and n != "lca_ros._jax" and "lca_ros._jax" not in GRAPH[n])
+    assert not bare, f"{bare} import jax without lca_ros._jax"
 
 
 #: the modules that may import lca_ros.mujoco: where a plant or robot runs MuJoCo, the launcher's pre-flight

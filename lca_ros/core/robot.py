@@ -123,6 +123,7 @@ def robot_step(problem, dt: float, substeps: int = 10):
     """The stand-in robot's real-time step: RK4 (``substeps``) of the unicycle over ``dt`` seconds."""
     import jax  # noqa: PLC0415  (jit only where the robot runs)
 
+    from .. import _jax  # noqa: F401, PLC0415  (float64 and the compile cache before any tracing)
     from ..systems.integrators import discretize  # noqa: PLC0415  (as above)
 
     ode = problem.ode

@@ -30,7 +30,11 @@ import time
 import jax
 import numpy as np
 
-from .. import api, scenarios
+from .. import (
+    _jax,  # noqa: F401  (float64 + the compile cache, before any tracing)
+    api,
+    scenarios,
+)
 from ..api.spec import InputError, split_overrides
 from ..core.fused import compile_batch, eligible
 from ..core.tracker.ilqr import solve_ilqr_baseline
