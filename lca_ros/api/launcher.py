@@ -384,13 +384,11 @@ def _finish(col: Collector, node, plan: Launch, started_at: float, stop: _Stop) 
     return t_done
 
 
-def _preload_answer() -> threading.Thread:
+def _preload_answer() -> None:
     """Import what the answer needs (:mod:`.solving`: JAX, for the summary's executed rollout) on a
     thread of its own while the nodes start, instead of before they start or after they answered."""
-    t = threading.Thread(target=importlib.import_module, args=(f"{__package__}.solving",), name="preload-answer",
-                         daemon=True)
-    t.start()
-    return t
+    threading.Thread(target=importlib.import_module, args=(f"{__package__}.solving",), name="preload-answer",
+                     daemon=True).start()
 
 
 def _answer(plan: Launch, col: Collector, times: dict, bridge, foxglove_port) -> dict:

@@ -14,7 +14,7 @@ import time
 from collections.abc import Callable
 
 from ..graph.msgs import message_class
-from ..graph.node import ASK_AGAIN_S
+from ..graph.node import ASK_AGAIN_S, Asking
 
 __all__ = ["LifecycleError", "LifecycleManager", "TARGET"]
 
@@ -60,26 +60,21 @@ class LifecycleManager:
                    timeout, "the lifecycle services")
 
     def _asking(self, names) -> Callable[[], dict[str, str]]:
-        """A poll of the lifecycle states of ``names``: each call returns the labels answered so far,
-        asking again (:data:`~lca_ros.graph.node.ASK_AGAIN_S`: a lost response) a node whose answer has not come."""
-        asked: dict = {}  # name -> every request sent to it (a late answer to any of them counts)
-        sent_at: dict = {}
+        """A poll of the lifecycle states of ``names``: each call returns the labels answered so far
+        (a node whose answer has not come is asked again: :class:`~lca_ros.graph.node.Asking`)."""
+        asks = {n: Asking(self._get_state(n)) for n in names}
         got: dict[str, str] = {}
 
         def poll() -> dict[str, str]:
-            now = time.monotonic()
             for n in names:
-                if n in got:
-                    continue
-                done = next((f for f in asked.get(n, ()) if f.done()), None)
-                if done is not None:
-                    got[n] = done.result().current_state.label
-                elif now - sent_at.get(n, -ASK_AGAIN_S) >= ASK_AGAIN_S:
-                    asked.setdefault(n, []).append(self.get[n].call_async(self.GetState.Request()))
-                    sent_at[n] = now
+                if n not in got and (answer := asks[n].poll()) is not None:
+                    got[n] = answer.current_state.label
             return got
 
         return poll
+
+    def _get_state(self, name: str) -> Callable:
+        return lambda: self.get[name].call_async(self.GetState.Request())
 
     def states(self, timeout: float = 5.0) -> dict[str, str]:
         """Each node's lifecycle state label now."""
@@ -94,31 +89,25 @@ class LifecycleManager:
         A node whose answer has not come within ``ASK_AGAIN_S`` (a lost response) is asked its state meanwhile
         (again while it has not moved): in :data:`TARGET`'s state it has made the transition."""
         names = self.names if names is None else list(names)
-        futures, started = {}, time.monotonic()  # (first state check ASK_AGAIN_S after the requests)
+        futures = {}
         for n in names:
             req = self.ChangeState.Request()
             req.transition.label = label
             futures[n] = self.change[n].call_async(req)
         outcome: dict[str, bool] = {}
-        checks: dict = {n: (None, started) for n in names}  # name -> (its latest get_state, when it was sent)
+        checks = {n: Asking(self._get_state(n), delay=ASK_AGAIN_S) for n in names}  # first one ASK_AGAIN_S on
 
         def missing() -> list[str]:
-            now = time.monotonic()
             for n in names:
                 if n in outcome:
                     continue
                 if futures[n].done():
                     outcome[n] = bool(futures[n].result().success)
-                    continue
-                check, sent = checks[n]
-                if check is not None and check.done():
-                    if check.result().current_state.label == TARGET[label]:
+                elif (state := checks[n].poll()) is not None:
+                    if state.current_state.label == TARGET[label]:
                         outcome[n] = True  # made; its answer was lost
-                        continue
-                    check = None  # not there yet (configure compiles)
-                if now - sent >= ASK_AGAIN_S:
-                    check, sent = self.get[n].call_async(self.GetState.Request()), now
-                checks[n] = (check, sent)
+                    else:  # not there yet (configure compiles): asked again
+                        checks[n] = Asking(self._get_state(n), delay=ASK_AGAIN_S)
             return [n for n in names if n not in outcome]
 
         self._wait(missing, timeout, label)

@@ -39,6 +39,7 @@ from __future__ import annotations
 import os
 import re
 import threading
+import time
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
@@ -60,7 +61,7 @@ from .msgs import message_class
 from .qos import QOS_DEFAULT, to_rclpy
 from .ratelog import RateLimitedLog
 
-__all__ = ["ASK_AGAIN_S", "TRANSITIONS", "RosNode", "check_namespace", "init", "shutdown", "split_node_name",
+__all__ = ["ASK_AGAIN_S", "TRANSITIONS", "Asking", "RosNode", "check_namespace", "init", "shutdown", "split_node_name",
            "split_ros_args"]
 
 #: The lifecycle transitions a managed node runs hooks for (``ros2 lifecycle set NODE <transition>``).
@@ -69,6 +70,25 @@ TRANSITIONS = ("configure", "activate", "deactivate", "cleanup", "shutdown")
 #: drops the response to a client whose response reader it has not discovered yet (rmw_fastrtps logs
 #: "failed to send response (timeout)"); a new client's first request meets it under load
 ASK_AGAIN_S = 1.0
+
+
+class Asking:
+    """A query sent again every :data:`ASK_AGAIN_S` while none of its sends is answered (a lost
+    response): ``Asking(send)``, ``send()`` a client call returning its future; :meth:`poll` the first
+    answer of any send, else None (sending again when due). ``delay``: the first send that much later."""
+
+    def __init__(self, send: Callable[[], Any], delay: float = 0.0) -> None:
+        self.send, self.futures, self.due = send, [], time.monotonic() + delay
+
+    def poll(self) -> Any:
+        done = next((f for f in self.futures if f.done()), None)
+        if done is not None:
+            return done.result()
+        now = time.monotonic()
+        if now >= self.due:
+            self.futures.append(self.send())
+            self.due = now + ASK_AGAIN_S
+        return None
 
 _lock = threading.Lock()
 

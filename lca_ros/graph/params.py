@@ -28,7 +28,7 @@ from rclpy.validate_namespace import validate_namespace
 from rclpy.validate_node_name import validate_node_name
 
 from .introspect import _tool_node
-from .node import ASK_AGAIN_S
+from .node import Asking
 
 __all__ = ["ParamError", "check_node_name", "param_dump", "param_list", "param_get", "param_set", "parse_value",
            "read_params_file"]
@@ -81,23 +81,16 @@ class _Client:
                              f"(is it running? `lca-ros node list`)", code=1)
 
     def call(self, request: Callable):
-        """``request()`` (one of the client's calls, returning its future) answered: sent again every
-        :data:`~.node.ASK_AGAIN_S` while unanswered (a response can be lost before the server has
-        discovered this new client; asking again is harmless: each is a query, or a set of the same
-        value); ParamError once ``timeout`` passes."""
-        start = time.monotonic()
-        futures, sent = [request()], start
-        while True:
-            done = next((f for f in futures if f.done()), None)
-            if done is not None:
-                return done.result()
-            now = time.monotonic()
-            if now - start > self.timeout:
+        """``request()`` (one of the client's calls, returning its future) answered, asked again while
+        unanswered (:class:`~.node.Asking`: a response can be lost before the server has discovered this
+        new client; asking again is harmless: each is a query, or a set of the same value); ParamError
+        once ``timeout`` passes."""
+        start, asking = time.monotonic(), Asking(request)
+        while (answer := asking.poll()) is None:
+            if time.monotonic() - start > self.timeout:
                 raise ParamError(f"node {self.name} did not answer within {self.timeout:g} s", code=1)
-            if now - sent >= ASK_AGAIN_S:
-                futures.append(request())
-                sent = now
             self.node.spin_once(0.05)
+        return answer
 
     def close(self) -> None:
         self.node.shutdown()
