@@ -28,9 +28,11 @@ solve from the current state (shrinking: a new task, its final time ``N`` steps 
 asks for the plan from the state now and the loop does not step until it is adopted (no
 deadline, no overrun, no look-ahead): the same closed loop however loaded the machine is.
 
-``mpc_margin`` > 0: the plant measures the one-step model error each step (the state reached against the
-model's step from the last state with the input applied) along the constraint normals, and each re-solve
-plans against the sets tightened by ``mpc_margin`` times its largest so far (:mod:`.tighten`).
+``mpc_margin`` > 0: the plant measures the model error each step, the state reached against the state the
+plan it follows predicted for that step (the plan's ``x``: the model's closed loop from the plan's start, so
+the error adds up over the steps since the last re-solve), along the constraint normals
+(:meth:`PlantLoop.measure`), and each re-solve plans against the sets tightened by ``mpc_margin`` times its
+largest so far (:mod:`.tighten`).
 
 A state or input that becomes NaN or infinite ends the run at that step (``stop_reason:
 non_finite`` in the summary, with the step and the last finite state): nothing after it means
@@ -156,8 +158,10 @@ class PlantLoop:
         if self.schedule.shrinking:  # the hold's linearisation, traced once before the loop runs
             hold_law(p, p.x0)
         self.solve_id = 0
-        # the largest one-step model error along the constraint normals (mpc_margin > 0; None: not measured)
+        # the largest model error measured (:meth:`measure`: the state reached against its plan's, along the
+        # constraint normals; mpc_margin > 0; None: not measured)
         self.model_error = None
+        self.measures_here = True  # tick measures the state it steps to (False: MeasuredLoop measures the odometry)
         self.restart(p.x0)
 
     def restart(self, x0, goal=None) -> None:
@@ -289,11 +293,11 @@ class PlantLoop:
         u = self.control(self.x)
         with np.errstate(over="ignore", invalid="ignore"):  # a blow-up is measured, and said below
             x = self.noise(self.step_fn(self.x, u))
-            err = float(np.linalg.norm(x - self.plan["x"][min(self.plan_t + 1, self.plan["end"])]))
+            planned = self.plan["x"][min(self.plan_t + 1, self.plan["end"])]  # the plan's state of this step
+            err = float(np.linalg.norm(x - planned))
             viol = violation(p, x, min(self.t + 1, p.N))
-            if self.settings.mpc_margin > 0 and np.all(np.isfinite(x)):  # the model's one-step error, measured
-                e = model_error(p, x - self.predict(self.x, u))
-                self.model_error = e if self.model_error is None else max(self.model_error, e)
+            if self.measures_here:  # (MeasuredLoop: x is the model's prediction here, measured on the odometry)
+                self.measure(x, planned)
         ask = self._due_ask(u)  # (after this step's model error is measured: a re-solve asked now plans with it)
         if self.non_finite is None and not (np.all(np.isfinite(x)) and np.all(np.isfinite(u))):
             self.non_finite = {"step": self.t + 1, "input_finite": bool(np.all(np.isfinite(u))),
@@ -306,6 +310,14 @@ class PlantLoop:
         self.done = self.t >= self.total or self.non_finite is not None
         executing = self.solve_id - (self.outstanding is not None or self.waiting is not None)
         return PlantStep(self.t, self.x, u, err, viol, executing, ask, self.done, self.non_finite is not None)
+
+    def measure(self, x, planned) -> None:
+        """``mpc_margin`` > 0: the model error of a step, the state reached ``x`` against the state ``planned``
+        that the plan it followed predicted for it, along the constraint normals (:func:`.tighten.model_error`
+        of ``x - planned``), into the largest so far (:attr:`model_error`); nothing of a non-finite state."""
+        if self.settings.mpc_margin > 0 and np.all(np.isfinite(x)):
+            e = model_error(self.problem, np.asarray(x, dtype=float) - np.asarray(planned, dtype=float))
+            self.model_error = e if self.model_error is None else max(self.model_error, e)
 
     def summary(self) -> dict:
         """The closed loop's figures (terminal error against the goal's problem, its success)."""
@@ -327,7 +339,8 @@ class PlantLoop:
             "mpc_overruns": int(self.overruns),
             # the re-solve the plant was still waiting for at the end (None: none)
             "outstanding_solve": None if self.outstanding is None else int(self.outstanding[0]),
-            # the largest one-step model error along the constraint normals (None: not measured, mpc_margin 0)
+            # the largest model error measured, the margin's (the state reached against the plan's, along the
+            # constraint normals; None: not measured, mpc_margin 0)
             "model_error": None if self.model_error is None else float(self.model_error),
             "stop_reason": "non_finite" if self.non_finite is not None else "finished",
             "non_finite": self.non_finite,

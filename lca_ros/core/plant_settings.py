@@ -41,9 +41,9 @@ class PlantSettings:
     mpc_deadline: float = setting(_, "a re-solve's time budget, as a fraction of the time to the next boundary "
                                   "(0: none)", "[0, 1]", owner="plant", read_only=True)
     mpc_margin: float = setting(_, "tighten the planner's state constraints (and grow its obstacles) by this many "
-                                "times the largest one-step model error the plant has measured along their normals "
-                                "(core/tighten.py; 0: the sets as they are)", "[0, 1000]", owner="plant",
-                                read_only=True)
+                                "times the largest model error the plant has measured along their normals, the "
+                                "state reached against the state its plan predicted (core/tighten.py; 0: the sets "
+                                "as they are)", "[0, 1000]", owner="plant", read_only=True)
     mpc_lockstep: bool = setting(_, "simulated time: at each re-solve the plant waits for its plan, planned from the "
                                  "state now (false: wall clock, a late re-solve is an overrun)", owner="plant",
                                  read_only=True)

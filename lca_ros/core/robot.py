@@ -12,9 +12,9 @@ each step the loop runs the law at the measured state; its model's prediction st
 next state until the odometry reports it, and :meth:`MeasuredLoop.measure` then replaces it (the
 state, the tracking error and the violation of that step). With the stand-in robot in lockstep
 (one step of the built-in plant's integrator per command, then its odometry), that is the
-built-in plant's closed loop. With ``mpc_margin`` > 0 the one-step model error is measured there too
-(:mod:`.tighten`: the measured state against the model's step from the state the command was made at, with
-its input), so a re-solve's margin is the robot's error, not the prediction's (which is 0); a lockstep
+built-in plant's closed loop. With ``mpc_margin`` > 0 the model error is measured there too
+(:meth:`.mpc.PlantLoop.measure`: the measured state against the plan's state of its step), so a re-solve's
+margin is the robot's error, not the prediction's (the loop's ticks measure nothing); a lockstep
 re-solve (``mpc_lockstep``, asked after the step before it is measured) takes that step's error, a
 real-time one (asked with the command, before its odometry) the errors up to the step before.
 
@@ -31,7 +31,6 @@ import numpy as np
 from .mpc import PlantLoop, PlantStep
 from .plant import violation
 from .robot_settings import RobotSettings
-from .tighten import model_error
 
 __all__ = ["MeasuredLoop", "RobotSettings", "check_robot_problem", "clamp_command", "is_unicycle", "robot_step",
            "state_from_pose", "yaw_quaternion"]
@@ -78,9 +77,10 @@ class MeasuredLoop:
     def __init__(self, loop: PlantLoop) -> None:
         self.loop = loop
         self.u = None  # the input of the last step, to be sent
-        # (the step awaiting its measurement, the plan's state it is compared with, the state it was commanded at)
+        # (the step awaiting its measurement, the plan's state it is compared with)
         self.pending = None
         loop.step_fn = self._predict
+        loop.measures_here = False  # (its ticks step to the model's prediction: the odometry is measured instead)
         loop.noise = lambda x: x  # the noise is the robot's
 
     def _predict(self, x, u):
@@ -96,11 +96,10 @@ class MeasuredLoop:
         its input is :attr:`u`, its state a prediction until :meth:`measure`."""
         if self.pending is not None:
             raise RuntimeError("a step awaits its measurement")
-        before = np.asarray(self.loop.x, dtype=float).copy()
         step = self.loop.tick()
         if step is not None:
             plan = self.loop.plan
-            self.pending = (step, np.asarray(plan["x"][min(self.loop.plan_t, plan["end"])], dtype=float), before)
+            self.pending = (step, np.asarray(plan["x"][min(self.loop.plan_t, plan["end"])], dtype=float))
         return step
 
     def measure(self, x) -> PlantStep | None:
@@ -109,12 +108,10 @@ class MeasuredLoop:
         loop.x = x
         if self.pending is None:
             return None
-        (step, ref, before), self.pending = self.pending, None
+        (step, ref), self.pending = self.pending, None
         err = float(np.linalg.norm(x - ref))
         viol = violation(loop.problem, x, min(step.t, loop.problem.N))
-        if loop.settings.mpc_margin > 0 and np.all(np.isfinite(x)) and np.all(np.isfinite(step.u)):
-            e = model_error(loop.problem, x - loop.predict(before, step.u))  # (the loop's own is its prediction's: 0)
-            loop.model_error = e if loop.model_error is None else max(loop.model_error, e)
+        loop.measure(x, ref)  # the model error of the measured state (its tick measured nothing: a prediction)
         loop.errors[-1], loop.violations[-1] = err, viol
         return dataclasses.replace(step, x=x, tracking_error=err, violation=viol)
 

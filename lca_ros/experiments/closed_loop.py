@@ -12,8 +12,9 @@ per step; the linear system exactly) by three laws (:func:`lca_ros.core.executio
   the final time re-solved in process from the measured state (:func:`lca_ros.core.shrinking.advance`),
   at most :data:`MPC_MAX_ITERS` ADMM iterations, warm-started from the last plan and duals at the
   same original steps, then its 2DOF law; each re-solve plans inside the constraints tightened by the plant's
-  ``mpc_margin`` times the largest one-step model error measured so far (:mod:`lca_ros.core.tighten`, as
-  the plant node does; :data:`MPC_MARGIN`, the plant's default).
+  ``mpc_margin`` times the largest model error measured so far (the state reached against the state its
+  plan predicted, along the constraints' normals: :mod:`lca_ros.core.tighten`, as the plant node does;
+  :data:`MPC_MARGIN`, the plant's default).
 
 Every run lasts ``N`` steps and then holds for :data:`HOLD_S` seconds (the last law around the
 plan's final state); success is a terminal error (goal coordinates, angles wrapped) within the
@@ -86,7 +87,7 @@ MPC_EVERY = 5
 MPC_MAX_ITERS = 50
 HOLD_S = 1.0
 VIOLATION_TOL = 1e-6
-#: the MPC law's constraint margin, in one-step model errors: the plant's default (sim/plant.yaml)
+#: the MPC law's constraint margin, in measured model errors: the plant's default (sim/plant.yaml)
 MPC_MARGIN = plant_settings({}).mpc_margin
 
 
@@ -120,8 +121,8 @@ def run_law(problem, options, nominal, law: str, step_fn: Callable, noise_std: f
             rng: np.random.Generator, hold: int, margin: float = MPC_MARGIN) -> tuple[np.ndarray, int, int]:
     """One closed loop of ``law`` from ``problem.x0`` with the nominal solve ``nominal``: the
     final state (non-finite where the run blew up: it stops there), the steps whose state violated
-    a constraint, and the MPC re-solves (their sets tightened by ``margin`` times the largest one-step
-    model error so far, :mod:`lca_ros.core.tighten`; 0: as they are)."""
+    a constraint, and the MPC re-solves (their sets tightened by ``margin`` times the largest model
+    error so far, :mod:`lca_ros.core.tighten`; 0: as they are)."""
 
     schedule = MPCSchedule(problem.N, MPC_EVERY, hold, shrinking=True, steps=problem.N)  # the plant's, in process
     noise = ProcessNoise(problem, False, noise_std, rng)
@@ -134,8 +135,7 @@ def run_law(problem, options, nominal, law: str, step_fn: Callable, noise_std: f
     violations = resolves = 0
     constrained = bool(problem.state_constraints or problem.obstacles)
     measure = constrained and law == "mpc" and margin > 0
-    predict = make_step(problem, "model") if measure else None  # the solvers' model
-    worst = 0.0  # the largest one-step model error along the constraints' normals
+    worst = 0.0  # the largest model error measured (PlantLoop.measure: the state against its plan's)
     for t in range(schedule.total()):
         if law == "mpc" and t > 0 and schedule.due(t):  # (the nominal solve is the plan of step 0)
             shift = t - start
@@ -147,11 +147,11 @@ def run_law(problem, options, nominal, law: str, step_fn: Callable, noise_std: f
         if t == schedule.last():  # the final time: hold the plan's final state
             plan["hold"] = hold_law(problem, plan["x"][plan["end"]])
         u = plan_input(plan, t - start, x, problem.input_box, feedback=law != "ff")
-        x_prev, x = x, noise(step_fn(x, u))
+        x = noise(step_fn(x, u))
         if not np.all(np.isfinite(x)):  # it blew up: nothing after this step means anything
             break
-        if measure:
-            worst = max(worst, model_error(problem, x - predict(x_prev, u)))
+        if measure:  # the state reached against the plan's state of its step (the plant's PlantLoop.measure)
+            worst = max(worst, model_error(problem, x - plan["x"][min(t - start + 1, plan["end"])]))
         if constrained and violation(problem, x, min(t + 1, problem.N)) > VIOLATION_TOL:
             violations += 1
     return x, violations, resolves

@@ -79,8 +79,9 @@ def test_the_measured_loop_is_the_built_in_plants_when_it_measures_the_true_stat
 
 
 def test_the_measured_loop_measures_the_robots_model_error_not_its_prediction():
-    """mpc_margin > 0: the one-step model error is the measured state against the model's step from the state
-    the command was made at (the built-in loop's on the same plant), not the prediction it stood in with (0)."""
+    """mpc_margin > 0: the model error is the measured state against the plan's state of its step (the built-in
+    loop's on the same plant), not the prediction the loop's tick stood in with (its deviation from the plan is
+    the model's own, not the robot's)."""
     spec = api.resolve("unicycle-corridor", 0, 0)
     p, settings = spec.problem, plant_settings()
     assert settings.mpc_margin > 0
@@ -100,5 +101,27 @@ def test_the_measured_loop_measures_the_robots_model_error_not_its_prediction():
                 robot.command()
                 robot.measure(true_step(x, robot.u))
         errors[measured] = loop.summary()["model_error"]
-    assert errors[False] > 0.01  # (the RK4 plant against the Euler model: docs/mujoco.md's 0.088 on the MPC run)
+    assert errors[False] > 0.01  # (the RK4 plant against the Euler model, under one plan: no re-solve)
     assert errors[True] == pytest.approx(errors[False], rel=0, abs=1e-12)
+
+
+def test_the_measured_loop_counts_the_odometry_against_the_plan_and_not_its_own_prediction():
+    """A robot whose odometry puts it on the plan's positions with its heading 0.3 rad off: along the corridor's
+    normals (x, y) it never deviates, so its model error is 0; the loop's tick stands in with the model's step
+    from that heading, off the plan's positions, which is not counted."""
+    spec = api.resolve("unicycle-corridor", 0, 0)
+    p, settings = spec.problem, plant_settings()
+    sol = api.solve(spec)
+    loop = PlantLoop(p, settings)
+    robot = MeasuredLoop(loop)
+    loop.ask()
+    loop.adopt(sol.x, sol.u, sol.gains, sol.r)
+    off = 0.0
+    while not loop.done:
+        step = robot.command()
+        predicted = step.x.copy()
+        on_plan = np.asarray(sol.x[min(step.t, p.N)], dtype=float) + [0.0, 0.0, 0.3]
+        off = max(off, float(np.max(np.abs((predicted - on_plan)[:2]))))
+        robot.measure(on_plan)
+    assert off > 0.01  # the prediction left the plan's positions
+    assert loop.summary()["model_error"] == 0.0

@@ -104,7 +104,8 @@ def test_lockstep_mpc_is_the_closed_loop_studys_mpc():
 
 def _corridor_mpc(margin: float):
     """unicycle-corridor, shrinking lockstep MPC with the plant's defaults (the RK4 plant, re-solves every
-    5 steps, full ADMM budget) and ``mpc_margin`` = ``margin``, answered by the solver nodes' rule."""
+    5 steps, full ADMM budget) and ``mpc_margin`` = ``margin``, answered by the solver nodes' rule: the summary,
+    the margins asked, the plans (the step each was asked at, its states) and the steps executed."""
     spec = api.resolve("unicycle-corridor", 0, 0)
     p = spec.problem
     loop = PlantLoop(p, plant_settings({"mpc": True, "mpc_lockstep": True, "mpc_margin": margin}))
@@ -112,34 +113,63 @@ def _corridor_mpc(margin: float):
     nominal = solve_admm(tighten(p, first.margin), spec.options)
     loop.adopt(nominal.x, nominal.u, nominal.gains, nominal.r)
     duals = {"now": DualStart(nominal.v, nominal.w, nominal.rho)}
-    margins = [first.margin]
+    margins, plans = [first.margin], [(0, np.asarray(nominal.x))]
 
     def solve(ask):
         margins.append(ask.margin)
         res = solve_admm(tighten(advance(p, ask.start_step, ask.x0), ask.margin), spec.options, u_init=ask.u_init,
                          dual_start=shifted_duals(duals["now"], ask.shift))
         duals["now"] = DualStart(res.v, res.w, res.rho)
+        plans.append((loop.t, np.asarray(res.x)))
         return res.x, res.u, res.gains, res.r
 
-    _run(loop, solve)
-    return loop.summary(), margins
+    steps = _run(loop, solve)
+    return loop.summary(), margins, plans, steps
 
 
 def test_the_corridor_is_crossed_without_a_margin_and_held_with_one():
     """The RK4 plant is not the solvers' Euler model: planned on the corridor's boundary, the closed loop
-    leaves it (mpc_margin 0, today's behaviour before the margin); with the default margin (one largest
-    one-step model error) every re-solve plans inside and no step leaves the corridor, and the goal is
-    still reached."""
-    bare, margins0 = _corridor_mpc(0.0)
+    leaves it (mpc_margin 0, today's behaviour before the margin); with the default margin (the largest
+    measured deviation from the plan) every re-solve plans inside and no step leaves the corridor, and the
+    goal is still reached."""
+    bare, margins0, _, _ = _corridor_mpc(0.0)
     assert bare["constraint_violations"] > 0 and bare["max_violation"] > 1e-3
     assert bare["model_error"] is None and margins0 == [0.0] * 4
     default = plant_settings({}).mpc_margin
     assert default == 1.0
-    held, margins = _corridor_mpc(default)
+    held, margins, _, _ = _corridor_mpc(default)
     assert held["constraint_violations"] == 0 and held["success"]
     e = held["model_error"]
-    assert 0.01 < e < 0.2  # Euler against RK4 at dt 0.1: the measured one-step error, along x and y
+    assert 0.1 < e < 0.2  # Euler against RK4 at dt 0.1, added up over a re-solve's steps (measured 0.122)
     assert margins[0] == 0.0 and all(0 < m <= default * e for m in margins[1:]) and margins[-1] == default * e
+
+
+def test_the_measured_model_error_is_the_largest_deviation_from_the_plan_along_the_corridor():
+    """The model error a margin is derived from, computed by hand from a recorded run: each step's state
+    against the state the plan it ran under predicted for it (the plan adopted at step ``a`` predicts step
+    ``s`` at its index ``min(s, N) - a``, held past the final time), along the corridor's normals (the x and y
+    axes: ``max(|dx|, |dy|)``), its largest so far; each re-solve's margin is the largest up to its step. It is
+    more than the largest one-step error ``x_{t+1} - f(x_t, u_t)`` (what the margin was before): the error adds
+    up between re-solves."""
+    p = api.resolve("unicycle-corridor", 0, 0).problem
+    for c in p.state_constraints:  # the corridor is two bounds on the position's axes: its normals are x and y
+        assert np.array_equal(np.abs(c.G), [[1, 0, 0], [1, 0, 0]]) or np.array_equal(np.abs(c.G), [[0, 1, 0]] * 2)
+    assert np.array_equal(p.C, np.eye(3))
+    held, margins, plans, steps = _corridor_mpc(1.0)
+    assert [a for a, _ in plans] == [0, 5, 10, 15] and len(steps) == p.N + 10
+    deviations, one_step, x = [], [], np.asarray(p.x0, dtype=float)
+    euler = lambda x, u: x + p.dt * np.array([u[0] * np.cos(x[2]), u[0] * np.sin(x[2]), u[1]])  # noqa: E731
+    for step in steps:
+        a, xs = [plan for plan in plans if plan[0] < step.t][-1]  # the plan this step ran under
+        d = step.x - xs[min(step.t, p.N) - a]
+        deviations.append(max(abs(d[0]), abs(d[1])))
+        e = step.x - euler(x, step.u)  # the unicycle's Euler model, the solvers' (scenario: integrator euler)
+        one_step.append(max(abs(e[0]), abs(e[1])))
+        x = step.x
+    assert held["model_error"] == pytest.approx(max(deviations), rel=0, abs=1e-12)
+    for (a, _), m in zip(plans[1:], margins[1:]):  # (asked at step a, after its state was measured)
+        assert m == pytest.approx(max(deviations[:a]), rel=0, abs=1e-12)
+    assert 0.08 < max(one_step) < 0.1 and max(deviations) > 1.2 * max(one_step)  # measured 0.088 and 0.122
 
 
 def test_a_margin_tightens_constraints_and_grows_obstacles():

@@ -153,12 +153,12 @@ def test_the_studys_base_row_is_the_base_with_the_factor_as_a_gain_on_its_comman
         study.plant_step("unicycle-base@diffdrive.xml", p, 1.1)
 
 
-def test_shrinking_mpc_on_the_base_holds_the_corridor_from_two_one_step_errors_not_one():
+def test_shrinking_mpc_on_the_base_holds_the_corridor_at_the_default_margin():
     """unicycle-base-corridor from ic 0 (inside the corridor), the study's shrinking MPC on the base: the plan
-    rides the corridor's edge and the base's lag takes it out at margin 0 (5 steps, by up to 0.10 m); a margin of
-    one largest one-step error (0.08 m, the default) still leaves it on 4 steps (the errors add up over the steps
-    between re-solves: the base carries a velocity the model does not); two hold it, the goal reached
-    (docs/mujoco.md)."""
+    rides the corridor's edge and the base's lag takes it out at margin 0 (5 steps, by up to 0.10 m); at the
+    default margin, the largest deviation from the plan measured so far (0.15 m: the base's errors add up over
+    the steps between re-solves, it carries a velocity the model does not), and at twice it, no step leaves the
+    corridor and the goal is reached (docs/mujoco.md)."""
     from lca_ros import api
     from lca_ros.core.plant import hold_steps
     from lca_ros.experiments import closed_loop as study
@@ -166,10 +166,11 @@ def test_shrinking_mpc_on_the_base_holds_the_corridor_from_two_one_step_errors_n
     spec = api.resolve("unicycle-base-corridor", 0, 0)
     p, nominal = spec.problem, api.solve(spec)
     step = study.plant_step("unicycle-base@diffdrive.xml", p, 1.0)
+    assert study.MPC_MARGIN == 1.0  # the plant's default
     out = {}
-    for margin in (0.0, 1.0, 2.0):
+    for margin in (0.0, study.MPC_MARGIN, 2.0):
         xf, violations, resolves = study.run_law(p, spec.options, nominal, "mpc", step, 0.0, np.random.default_rng(0),
                                                  hold_steps(study.HOLD_S, p.dt), margin=margin)
         out[margin] = (violations, p.terminal_error(xf))
         assert resolves == 9 and out[margin][1] < 0.15, (margin, out)
-    assert out[0.0][0] >= 3 and out[1.0][0] >= 1 and out[2.0][0] == 0, out
+    assert out[0.0][0] >= 3 and out[1.0][0] == 0 and out[2.0][0] == 0, out

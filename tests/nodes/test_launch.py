@@ -283,8 +283,9 @@ def test_shrinking_mpc_runs_the_time_indexed_problems():
 
 def test_shrinking_mpc_holds_the_corridor_on_the_rk4_plant_with_the_default_margin():
     """Through the graph (lockstep, so the same run however loaded the machine is): the plant's default
-    mpc_margin tightens each re-solve's corridor by the one-step model error it measured and no step leaves it
-    (with mpc_margin 0 the same run leaves it: tests/core/test_mpc.py), the goal still reached."""
+    mpc_margin tightens each re-solve's corridor by the largest model error it measured (the state's deviation
+    from its plan's along the corridor's normals) and no step leaves it (with mpc_margin 0 the same run leaves
+    it: tests/core/test_mpc.py), the goal still reached."""
     cor = launch("unicycle-corridor", mpc=True, overrides={"mpc_lockstep": True}, verbose=False)["closed_loop"]
     assert cor["constraint_violations"] == 0 and cor["success"] and cor["mpc_solves"] >= 3, cor
-    assert 0.01 < cor["model_error"] < 0.2, cor
+    assert 0.1 < cor["model_error"] < 0.2, cor  # measured 0.122 (in process the same; its one-step error 0.088)

@@ -65,22 +65,24 @@ def test_lockstep_the_graph_drives_the_base_to_the_goal_on_its_true_pose(cli, wa
     assert m[5] is None  # lockstep: no deadlines, no overruns
 
 
-def test_lockstep_shrinking_mpc_holds_the_corridor_on_the_base_with_a_margin_of_two_one_step_errors(
+def test_lockstep_shrinking_mpc_holds_the_corridor_on_the_base_at_the_default_margin(
         cli, run_cli, wait_stderr, tmp_path):
-    """unicycle-base-corridor, ic 0: the plant measures the base's one-step model error from its odometry (0.076)
-    and plans each re-solve inside the corridor by twice it: no step leaves it, the goal reached. (At the
-    default margin 1 the same run leaves it on 4 steps by up to 0.073, at 0 on 5 by 0.10: docs/mujoco.md.)
-    ``--render`` draws the run afterwards on the base's model, a frame per state."""
+    """unicycle-base-corridor, ic 0, the plant's default mpc_margin: the plant measures the base's model error
+    from its odometry, its deviation from the plan's state along the corridor's normals (0.151, more than its
+    largest one-step error, 0.071: the base's lag adds up between re-solves), and plans each re-solve inside the
+    corridor by it: no step leaves it, the goal reached. (At margin 0 the same run leaves it on 5 steps by
+    0.10; with the one-step error as the margin it left on 4 by 0.073: docs/mujoco.md.) ``--render`` draws the
+    run afterwards on the base's model, a frame per state."""
     target, gif = "unicycle-base-corridor", tmp_path / "run.gif"
     robot = _robot(cli, wait_stderr, "robot_lockstep=true", target=target)
     out = run_cli("launch", target, "--mpc", "--quiet", "--json", "--render", str(gif),
-                  *[a for s in ("plant_interface=robot", "odom_lockstep=true", "mpc_lockstep=true", "mpc_margin=2")
+                  *[a for s in ("plant_interface=robot", "odom_lockstep=true", "mpc_lockstep=true")
                     for a in ("--set", s)], timeout=300)
     _done(robot)
     assert out.returncode == 0, out.stderr[-3000:]
     cl = json.loads(out.stdout)["closed_loop"]
     assert cl["stop_reason"] == "finished" and cl["success"] and cl["terminal_error"] < TOLERANCE, cl
-    assert cl["mpc_solves"] >= 9 and 0.05 < cl["model_error"] < 0.15, cl  # measured on the odometry, not 0
+    assert cl["mpc_solves"] >= 9 and 0.1 < cl["model_error"] < 0.25, cl  # measured on the odometry, not 0
     assert cl["constraint_violations"] == 0, cl
     from PIL import Image
 

@@ -34,7 +34,7 @@
     mpc_steps: 0  # receding: closed-loop length in steps (0: twice the horizon); [0, 100000000]
     mpc_max_iters: 0  # ADMM iterations per re-solve (0: no cap); [0, 10000000]
     mpc_deadline: 0.8  # a re-solve's time budget, as a fraction of the time to the next boundary (0: none); [0, 1]
-    mpc_margin: 1.0  # tighten the planner's state constraints (and grow its obstacles) by this many times the largest one-step model error the plant has measured along their normals (core/tighten.py; 0: the sets as they are); [0, 1000]
+    mpc_margin: 1.0  # tighten the planner's state constraints (and grow its obstacles) by this many times the largest model error the plant has measured along their normals, the state reached against the state its plan predicted (core/tighten.py; 0: the sets as they are); [0, 1000]
     mpc_lockstep: false  # simulated time: at each re-solve the plant waits for its plan, planned from the state now (false: wall clock, a late re-solve is an overrun)
     plant_rate_hz: 50.0  # plant steps per second (wall clock); [0.001, 10000]
     plant_integrator: rk4  # 'rk4' (plant_substeps per step), 'model' (the solver's discretisation) or 'mujoco' (MuJoCo steps the scenario's mujoco_model, plant_substeps per step); rk4 / model / mujoco
