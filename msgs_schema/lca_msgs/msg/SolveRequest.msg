@@ -41,6 +41,6 @@ float64 tol
 bool cancel
 # Constraint tightening (MPC against a plant that is not the model): every state constraint row
 # G_i r <= h_i is planned as G_i r <= h_i - margin ||G_i|| (moved inward by this distance) and every
-# obstacle grown by it; 0 = the sets as they are. The plant sets it from the one-step model error it
-# measures (mpc_margin, lca_ros.core.tighten).
+# obstacle grown by it; 0 = the sets as they are. The plant sets it from the model error it measures,
+# its state's deviation from the plan's (mpc_margin, lca_ros.core.tighten).
 float64 margin
