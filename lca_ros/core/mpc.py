@@ -158,9 +158,6 @@ class PlantLoop:
         if self.schedule.shrinking:  # the hold's linearisation, traced once before the loop runs
             hold_law(p, p.x0)
         self.solve_id = 0
-        # the largest model error measured (:meth:`measure`: the state reached against its plan's, along the
-        # constraint normals; mpc_margin > 0; None: not measured)
-        self.model_error = None
         self.measures_here = True  # tick measures the state it steps to (False: MeasuredLoop measures the odometry)
         self.restart(p.x0)
 
@@ -180,6 +177,10 @@ class PlantLoop:
         self.plan, self.plan_t = None, 0  # the plan executed (make_plan) and its index now
         self.errors, self.violations = [], []
         self.solves = self.overruns = 0
+        # the largest model error measured (:meth:`measure`: the state reached against its plan's, along the
+        # constraint normals; mpc_margin > 0; None: not measured): a run's own, so a serving plant's goal does
+        # not plan with the margin of the goal before it
+        self.model_error = None
         self.done = False
         self.non_finite = None  # {"step", "input_finite", "last_finite_state"} once the run blew up
         self._last_boundary = -1

@@ -172,6 +172,27 @@ def test_the_measured_model_error_is_the_largest_deviation_from_the_plan_along_t
     assert 0.08 < max(one_step) < 0.1 and max(deviations) > 1.2 * max(one_step)  # measured 0.088 and 0.122
 
 
+def test_a_restarted_loop_plans_its_first_solve_without_the_margin_of_the_run_before():
+    """A serving plant restarts its loop for each goal: the model error measured on the goal before is that
+    run's, so the next goal's first request asks for no margin (as a fresh plant's), and an answer does not
+    depend on the goal before it."""
+    spec = api.resolve("unicycle-corridor", 0, 0)
+    p = spec.problem
+    loop = PlantLoop(p, plant_settings({"mpc": True, "mpc_lockstep": True}))
+    assert loop.ask().margin == 0.0
+    res = solve_admm(p, spec.options)
+    loop.adopt(res.x, res.u, res.gains, res.r)
+
+    def solve(ask):
+        r = solve_admm(tighten(advance(p, ask.start_step, ask.x0), ask.margin), spec.options, u_init=ask.u_init)
+        return r.x, r.u, r.gains, r.r
+
+    _run(loop, solve)
+    assert loop.summary()["model_error"] > 0
+    loop.restart(spec.problem.x0)
+    assert loop.summary()["model_error"] is None and loop.ask().margin == 0.0
+
+
 def test_a_margin_tightens_constraints_and_grows_obstacles():
     spec = api.resolve("unicycle-obstacle", 0, 0)
     p = spec.problem
