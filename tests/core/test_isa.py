@@ -43,19 +43,29 @@ print(json.dumps(out))
 """
 
 
-def _answers(isa: str) -> dict:
+def _start(isa: str) -> subprocess.Popen:
     env = {**os.environ, "PYTHONPATH": str(ROOT), "XLA_FLAGS": f"--xla_cpu_max_isa={isa}", **ISAS[isa],
            # a compile cache of its own: the cache key does not hold every flag
            "LCA_ROS_JAX_CACHE": ""}
-    out = subprocess.run([sys.executable, "-c", CODE, ",".join(SCENARIOS), str(STARTS)], capture_output=True,
-                         text=True, env=env, cwd=ROOT, timeout=1200)
-    assert out.returncode == 0, out.stderr[-3000:]
-    return json.loads(out.stdout.strip().splitlines()[-1])
+    return subprocess.Popen([sys.executable, "-c", CODE, ",".join(SCENARIOS), str(STARTS)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=env, cwd=ROOT)
+
+
+def _answers(proc: subprocess.Popen) -> dict:
+    out, err = proc.communicate(timeout=1200)
+    assert proc.returncode == 0, err[-3000:]
+    return json.loads(out.strip().splitlines()[-1])
 
 
 @pytest.fixture(scope="module")
 def answers() -> dict:
-    return {isa: _answers(isa) for isa in ISAS}
+    """Each instruction set's answers, the processes run at once (each compiles on one core)."""
+    procs = {isa: _start(isa) for isa in ISAS}
+    try:
+        return {isa: _answers(proc) for isa, proc in procs.items()}
+    finally:  # (one that failed leaves no other running)
+        for proc in procs.values():
+            proc.kill()
 
 
 @pytest.mark.slow
