@@ -1,11 +1,13 @@
 """Test-wide settings and fixtures. Every DDS participant the tests start stays on loopback,
 whatever the calling shell says, on this test process's own ROS_DOMAIN_ID (``domains.private_domain``)."""
 
+import faulthandler
 import os
 import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -16,6 +18,28 @@ REPO = Path(__file__).resolve().parents[1]
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.pop("ROS_STATIC_PEERS", None)
 os.environ["ROS_DOMAIN_ID"] = str(private_domain())  # every conftest and test below keeps it
+
+# A native crash of this process (rclpy, Fast DDS) writes its Python stacks to CRASH_LOG: rclpy's EventsExecutor()
+# calls faulthandler.enable() on sys.stderr, which inside a test is pytest's capture, lost with the process (a
+# crash at stop 36 left nothing). .ci/run prints the file when pytest dies of a signal.
+CRASH_LOG = Path(os.environ.get("LCA_ROS_CRASH_LOG")
+                 or Path(tempfile.gettempdir()) / f"lca_ros_pytest_{os.getpid()}.crash")
+_crash_file = open(CRASH_LOG, "w")  # noqa: SIM115  (open for the whole session: a crash can come at any time)
+_enable = faulthandler.enable
+
+
+def _enable_to_crash_log(file=None, all_threads: bool = True) -> None:
+    _enable(file=_crash_file if file is None else file, all_threads=all_threads)
+
+
+faulthandler.enable = _enable_to_crash_log
+
+
+def pytest_unconfigure(config) -> None:
+    """The crash log goes with a session that did not crash."""
+    _crash_file.close()
+    if CRASH_LOG.exists() and CRASH_LOG.stat().st_size == 0:
+        CRASH_LOG.unlink()
 
 
 class ProcessGroup:
