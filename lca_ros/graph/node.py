@@ -428,8 +428,12 @@ class RosNode:
         if getattr(self, "_destroyed", False):
             return
         self._destroyed = True
-        for step in (lambda: self._executor.remove_node(self._node), self._node.destroy_node,
-                     self._executor.shutdown):
+        # The executor first: its shutdown takes its callbacks off every entity and lets go of them
+        # while all are alive; destroy_node then finalizes each at once, in rclpy's order (a
+        # subscription's event handlers before it). The other way round, what the executor still
+        # held was finalized only as it let go, in its own order (subscriptions before the
+        # waitables, among them their event handlers): seen as a segfault in EventHandler.__exit__.
+        for step in (self._executor.shutdown, self._node.destroy_node):
             try:
                 step()
             except Exception:  # noqa: BLE001  (rclpy already shut down)

@@ -107,8 +107,23 @@ def _until(node: RosNode, cond, timeout: float, what: str) -> float:
     return time.monotonic()
 
 
+def _said(proc: subprocess.Popen, word: str) -> None:
+    """Read ``proc``'s output up to its line ``word`` (lines before it, such as Fast DDS's own
+    log lines on stdout, are passed over); AssertionError if it ends first."""
+    seen = []
+    for line in proc.stdout:
+        if line.strip() == word:
+            return
+        seen.append(line)
+    raise AssertionError(f"the child ended without saying {word!r}: {''.join(seen)[-2000:]}")
+
+
+# The watching nodes depend on ``children``: they are shut down before the children are killed.
+# (The other way round, this process's participant was destroyed right after a SIGKILL of its
+# peers, one of them stopped: Fast DDS segfaulted in its shared-memory teardown, at
+# rclpy's destroy_node, in four of nine runs of 30 such rounds; in none of six in this order.)
 @pytest.fixture
-def watcher():
+def watcher(children):
     node = RosNode("/lca/launcher")
     changes = []
     watch = Watch(node, ["planner"], LEASE_S, on_change=lambda *a: changes.append(a))
@@ -117,7 +132,7 @@ def watcher():
 
 
 @pytest.fixture
-def keyed(tmp_path):
+def keyed(tmp_path, children):
     """A watcher of the planner under a message key (the key file's path for the children)."""
     key = new_key()
     path = write_key(tmp_path / "graph.key", key)
@@ -232,7 +247,7 @@ def test_a_foreign_writer_that_asserts_once_and_falls_silent_changes_nothing(key
     lines = []
     node.get_logger().warn = lambda text, *a, **k: lines.append(text)  # (the watch's one line per foreign GID)
     children.append(_child("foreign", tmp_path / "never", how="once"))
-    assert children[-1].stdout.readline().strip() == "asserted"
+    _said(children[-1], "asserted")
     t0 = time.monotonic()
     _until(node, lambda: watch.nodes[name].suspect is not None or time.monotonic() - t0 > 3 * LEASE_S, 10,
            "the lapse")
@@ -252,7 +267,7 @@ def test_a_stopped_or_killed_node_is_lost_whatever_a_foreign_writer_asserts(keye
     name = "/lca/planner"
     children.append(_child("planner", tmp_path / "never", key=key))
     children.append(_child("foreign", tmp_path / "never"))
-    assert children[-1].stdout.readline().strip() == "asserted"
+    _said(children[-1], "asserted")
     _until(node, lambda: name in watch.seen, 60, "the planner's signs of life seen")
     _spin(node, watch, 0.5)
     t_fault = time.monotonic()
@@ -274,7 +289,7 @@ def test_replayed_signs_of_life_count_for_nothing(keyed, children, tmp_path):
     children.append(_child("planner", tmp_path / "never", key=key))
     replay = tmp_path / "replay"
     children.append(_child("foreign", replay, how="replay"))
-    assert children[-1].stdout.readline().strip() == "asserted"
+    _said(children[-1], "asserted")
     _until(node, lambda: watch.first_lost() is None and name in watch.seen, 60, "the planner's signs of life seen")
     _spin(node, watch, 1.0)
     os.kill(children[0].pid, signal.SIGSTOP)
@@ -291,7 +306,7 @@ def test_its_own_writer_leaving_is_a_loss_whatever_foreign_writers_remain(keyed,
     name = "/lca/planner"
     children.append(_child("planner", tmp_path / "never", key=key))
     children.append(_child("foreign", tmp_path / "never"))
-    assert children[-1].stdout.readline().strip() == "asserted"
+    _said(children[-1], "asserted")
     _until(node, lambda: watch.first_lost() is None and name in watch.seen and watch.nodes[name].present, 60,
            "the planner's writer seen")
     os.killpg(children[0].pid, signal.SIGTERM)  # rclpy's handler: the participant says goodbye
@@ -308,9 +323,9 @@ def test_a_node_stopped_before_its_first_sign_is_named_behind_a_foreign_writer(k
     node, watch, changes, path = keyed if key else (*watcher, None)
     name = "/lca/planner"
     children.append(_child("foreign", tmp_path / "never"))
-    assert children[-1].stdout.readline().strip() == "asserted"
+    _said(children[-1], "asserted")
     children.append(_child("planner", tmp_path / "never", key=path, how="stop"))
-    assert children[-1].stdout.readline().strip() == "up"
+    _said(children[-1], "up")
     _until(node, lambda: watch.subs[0].get_publisher_count() == 2, 30, "both writers matched")
     watch.expect(name)  # (it said it is ready)
     t0 = time.monotonic()
