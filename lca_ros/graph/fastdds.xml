@@ -6,8 +6,17 @@
      late, or a `lca-ros node list`, does not wait a 3 s period to be matched. Reliable writers
      send a heartbeat every 0.1 s (Fast DDS: 3 s), so a sample lost on the network is repaired
      within about 0.1 s, not 3 s (each ADMM hop is one sample). Transports, peers and the loopback
-     rule stay rmw_fastrtps's (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST). -->
-<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+     rule stay rmw_fastrtps's (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST). Fast DDS's own log lines
+     go to stderr (its default consumer writes them to stdout, where they broke a command's JSON). -->
+<dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+<log>
+  <use_default>FALSE</use_default>
+  <consumer>
+    <class>StdoutErrConsumer</class>
+    <property><name>stderr_threshold</name><value>Log::Kind::Info</value></property>
+  </consumer>
+</log>
+<profiles>
   <participant profile_name="lca_ros_participant" is_default_profile="true">
     <rtps>
       <builtin>
@@ -25,3 +34,4 @@
     </times>
   </data_writer>
 </profiles>
+</dds>

@@ -1,5 +1,6 @@
 """Loopback by default, shown: while a launch (and a CLI tool) runs, a capture on every non-loopback
-interface of this machine finds no DDS (RTPS) packet. Needs root and tcpdump (`.ci/run` installs it)."""
+interface of this machine finds no DDS (RTPS) packet, and nodes run with the project's Fast DDS
+profile (captures: root and tcpdump, which `.ci/run` installs); Fast DDS's own log lines go to stderr."""
 
 from __future__ import annotations
 
@@ -144,3 +145,33 @@ def test_nodes_run_with_the_projects_fast_dds_profile(tmp_path):
         cap.stderr.close()
     leases = spdp_lease_durations(_pcap_packets(pcap))
     assert leases and set(leases) == {10.0}, sorted(set(leases))
+
+
+def test_fast_dds_logs_to_stderr_under_the_projects_profile(tmp_path):
+    """Fast DDS's own log lines (its default consumer writes them to stdout, where one broke a
+    ``--json`` answer: ``Failed init_port ...``) go to stderr under ``lca_ros/graph/fastdds.xml``:
+    the project's file with one invalid participant profile added after its ``<log>`` makes Fast
+    DDS log parse errors; the same without the ``<log>`` section logs them to stdout."""
+    import sys
+
+    from lca_ros.graph.env import ros_environment
+
+    text = (Path(__file__).resolve().parents[2] / "lca_ros/graph/fastdds.xml").read_text()
+    bad = '<participant profile_name="bad"><rtps><no_such_element>1</no_such_element></rtps></participant>'
+    with_bad = text.replace("<profiles>", "<profiles>" + bad, 1)
+    assert with_bad != text and "<log>" in text
+    node = "from lca_ros.graph.node import RosNode; RosNode('/lca_test/log').shutdown()"
+    for name, xml, where in [("project", with_bad, "stderr"),
+                             ("no_log", with_bad[:with_bad.index("<log>")] + with_bad[with_bad.index("</log>") + 6:],
+                              "stdout")]:
+        path = tmp_path / f"{name}.xml"
+        path.write_text(xml)
+        env = {k: v for k, v in os.environ.items() if not k.endswith("_DEFAULT_PROFILES_FILE")}
+        env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(path)
+        out = subprocess.run([sys.executable, "-c", node], env=ros_environment(env), capture_output=True, text=True,
+                             timeout=120)
+        assert out.returncode == 0, out.stderr[-2000:]
+        logged = out.stderr if where == "stderr" else out.stdout
+        other = out.stdout if where == "stderr" else out.stderr
+        assert "XMLPARSER" in logged and "no_such_element" in logged, (name, out.stdout[-500:], out.stderr[-500:])
+        assert "XMLPARSER" not in other, (name, other[-500:])
